@@ -1,0 +1,35 @@
+"""rllib-damarl: delay-aware multi-agent reinforcement learning for Ray RLlib.
+
+Public API:
+
+* :class:`DelayedMultiAgentEnv` - the delayed world (per-agent action / observation delays).
+* :class:`PendingActions` - the delay-aware observation (an env-to-module connector).
+* :func:`with_delays` - both, from one delay configuration, on any ``AlgorithmConfig``.
+* :class:`DelayConfig` / :class:`AgentDelay` - the delay configuration and its per-agent resolution.
+* :class:`EpisodeMetrics` - task metrics (e.g. predator-prey touches) in RLlib's results.
+
+Importing the package registers the env names ``damarl/mpe_speaker_listener``,
+``damarl/mpe_spread``, ``damarl/mpe_tag`` and ``damarl/delayed``.
+"""
+
+from rllib_damarl.callbacks import EpisodeMetrics
+from rllib_damarl.delayed_env import DelayedMultiAgentEnv
+from rllib_damarl.delays import AgentDelay, DelayConfig
+from rllib_damarl.envs import MPEEnv, register_envs
+from rllib_damarl.pending_actions import PendingActions
+from rllib_damarl.with_delays import with_delays
+
+__version__ = "0.1.0"
+
+register_envs()
+
+__all__ = [
+    "AgentDelay",
+    "DelayConfig",
+    "DelayedMultiAgentEnv",
+    "EpisodeMetrics",
+    "MPEEnv",
+    "PendingActions",
+    "register_envs",
+    "with_delays",
+]

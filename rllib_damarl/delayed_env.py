@@ -1,0 +1,280 @@
+"""The delayed world: a MultiAgentEnv wrapper that owns per-agent action and observation delays.
+
+What executes when (agent i, action delay ``k`` steps, observation delay ``d`` steps):
+
+* Reset: i's queue holds ``k`` copies of its initial action (default: the no-op, zeros clipped into
+  Box bounds or 0 for Discrete). The observation is the wrapped env's reset observation.
+* Step t with chosen action ``u_t``: the env executes the oldest queued action (``u_{t-k}``, or the
+  initial action while ``t < k``) and ``u_t`` joins the queue. For a fractional delay
+  ``k = I + f`` on a Box action the executed action is ``f * u_{t-I-1} + (1-f) * u_{t-I}``.
+  Rewards, terminations, truncations and infos of that executed step pass through.
+* Observation delay ``d``: at step t the agent receives the observation, reward and info produced
+  ``d`` steps earlier. Start padding: until ``d`` steps have passed it receives its first (reset)
+  observation again with reward 0. Episode end (flush): when the wrapped env ends for the agent, the
+  agent keeps receiving its ``d`` outstanding observations and rewards, one per step, with its actions
+  ignored, and gets its termination / truncation flag with the last of them. So the delivered
+  rewards always sum to the true return, and no delayed observation is lost.
+* Audits: ``infos[agent]["executed_action"]`` is the action executed for the agent in this step;
+  ``infos[agent]["pending_actions"]`` is the tuple of the agent's last ``ceil(k) + d`` chosen actions,
+  oldest first (the initial action where none was chosen yet), exactly as the env executes them. It
+  is what :class:`~rllib_damarl.PendingActions` appends to the observation.
+* Agents that finish early drop out (their queues are discarded with them); agents that appear
+  later start with a fresh queue. Delays count each agent's own steps.
+* With every delay 0 the wrapper is the identity (same observations, rewards, flags; infos gain the
+  two audit keys).
+
+Actions are copied on arrival; stored copies are read-only and the wrapped env gets a fresh copy.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+from ray.rllib.env.multi_agent_env import MultiAgentEnv
+
+from rllib_damarl.delays import AgentDelay, AgentID, DelayConfig, DelayValue, PolicyID, Rounding
+
+EXECUTED_ACTION = "executed_action"
+PENDING_ACTIONS = "pending_actions"
+
+
+def _frozen_copy(action: Any) -> Any:
+    """An immutable copy of an action as it arrived (arrays become read-only copies)."""
+    if isinstance(action, (np.ndarray, list, tuple)):
+        arr = np.array(action, copy=True)
+        arr.flags.writeable = False
+        return arr
+    return action
+
+
+def _fresh(action: Any) -> Any:
+    return action.copy() if isinstance(action, np.ndarray) else action
+
+
+class _Delivery:
+    """One step's output for one agent, waiting out the observation delay."""
+
+    __slots__ = ("obs", "reward", "terminated", "truncated", "info")
+
+    def __init__(self, obs, reward, terminated=False, truncated=False, info=None):
+        self.obs, self.reward = obs, reward
+        self.terminated, self.truncated = terminated, truncated
+        self.info = info or {}
+
+
+class _AgentChannel:
+    """An agent's link to the world: its chosen-action history and its observation inbox."""
+
+    def __init__(self, delay: AgentDelay, space: gym.Space, first_obs: Any):
+        self.delay = delay
+        self.space = space
+        self.history: deque = deque([_frozen_copy(delay.initial_action)] * delay.pending_length,
+                                    maxlen=delay.pending_length)
+        self.inbox: deque[_Delivery] = deque()
+        self.first_obs = first_obs
+        self.carry_reward = 0.0
+        self.ended = False  # the wrapped env is done with this agent (it may still be flushing)
+
+    def choose(self, u: Any) -> Any:
+        """Records chosen action ``u`` and returns the action to execute now."""
+        whole, f = self.delay.whole_steps, self.delay.fraction
+        newest = u if whole == 0 else self.history[-whole]
+        if f > 0.0:
+            older = self.history[-(whole + 1)]
+            executed = (f * np.asarray(older) + (1.0 - f) * np.asarray(newest)).astype(self.space.dtype)
+        else:
+            executed = newest
+        if self.delay.pending_length:
+            self.history.append(u)
+        return executed
+
+    def pending(self) -> tuple:
+        return tuple(self.history)
+
+    def receive(self, delivery: _Delivery) -> None:
+        delivery.reward += self.carry_reward
+        self.carry_reward = 0.0
+        self.inbox.append(delivery)
+
+    def deliver(self) -> _Delivery | None:
+        """The output due now: the oldest entry once ``d`` are waiting (or while flushing),
+        the start padding before that, or None if nothing is due (the agent did not step)."""
+        if self.inbox and (self.ended or len(self.inbox) > self.delay.observation_steps):
+            return self.inbox.popleft()
+        if self.ended:
+            return None
+        return _Delivery(self.first_obs, 0.0)
+
+
+class DelayedMultiAgentEnv(MultiAgentEnv):
+    """Wraps any :class:`ray.rllib.env.MultiAgentEnv` with per-agent action and observation delays.
+
+    Args:
+        env: the wrapped multi-agent env.
+        action_delay: steps (int, or a float for Box actions), for all agents or per agent id
+            (or per policy id, with ``policy_of``).
+        observation_delay: whole steps, for all agents or per agent / policy.
+        action_delay_s, observation_delay_s: the same in seconds; need ``dt``.
+        initial_action: the action that fills each queue at reset, one for all agents or per agent.
+        dt: seconds per env step. If ``env`` has a ``dt`` attribute it is used (and must agree).
+        rounding: "ceil" | "floor" | "nearest" for fractional delays that cannot be blended.
+        policy_of: agent id -> policy id, to key delays by policy.
+
+    Raises:
+        ValueError: see :meth:`DelayConfig.resolve`.
+    """
+
+    def __init__(
+        self,
+        env: MultiAgentEnv,
+        *,
+        action_delay: DelayValue | None = None,
+        observation_delay: DelayValue | None = None,
+        action_delay_s: DelayValue | None = None,
+        observation_delay_s: DelayValue | None = None,
+        initial_action: Any = None,
+        dt: float | None = None,
+        rounding: Rounding | None = None,
+        policy_of: Mapping[AgentID, PolicyID] | None = None,
+    ):
+        super().__init__()
+        if not isinstance(env, MultiAgentEnv):
+            raise TypeError(f"DelayedMultiAgentEnv wraps a ray.rllib.env.MultiAgentEnv, got {type(env).__name__}")
+        self.env = env
+        self.possible_agents = list(env.possible_agents or env.agents)
+        self.observation_spaces = {a: env.get_observation_space(a) for a in self.possible_agents}
+        self.action_spaces = {a: env.get_action_space(a) for a in self.possible_agents}
+        self.delay_config = DelayConfig(
+            action_delay=action_delay,
+            observation_delay=observation_delay,
+            action_delay_s=action_delay_s,
+            observation_delay_s=observation_delay_s,
+            initial_action=initial_action,
+            dt=dt,
+            rounding=rounding,
+        ).with_dt(getattr(env, "dt", None))
+        self.policy_of = dict(policy_of) if policy_of else None
+        self.delays: dict[AgentID, AgentDelay] = self.delay_config.resolve(
+            self.possible_agents, self.action_spaces, self.policy_of
+        )
+        self.agents = []
+        self._channels: dict[AgentID, _AgentChannel] = {}
+        self._env_done = False
+        self._all_flags = (False, False)
+
+    @property
+    def dt(self) -> float | None:
+        return self.delay_config.dt
+
+    def _open_channel(self, aid: AgentID, first_obs: Any) -> _AgentChannel:
+        if aid not in self.delays:
+            raise ValueError(f"the wrapped env produced agent {aid!r}, which is not in possible_agents")
+        ch = _AgentChannel(self.delays[aid], self.action_spaces[aid], first_obs)
+        self._channels[aid] = ch
+        return ch
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self._channels = {}
+        self._env_done = False
+        self._all_flags = (False, False)
+        out_infos = {k: v for k, v in infos.items() if k not in obs}
+        for aid, o in obs.items():
+            ch = self._open_channel(aid, o)
+            out_infos[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: ch.pending()}
+        self.agents = list(self._channels)
+        return dict(obs), out_infos
+
+    def step(self, action_dict: Mapping[AgentID, Any]):
+        executed: dict[AgentID, Any] = {}
+        for aid, u in action_dict.items():
+            ch = self._channels.get(aid)
+            if ch is None:
+                raise ValueError(f"got an action for agent {aid!r}, which has no observation in this episode")
+            a = ch.choose(_frozen_copy(u))
+            if not ch.ended:
+                executed[aid] = a
+
+        out_obs, out_rew, out_term, out_trunc, out_info = {}, {}, {}, {}, {}
+        stepped: set = set()
+        if not self._env_done:
+            obs, rew, term, trunc, infos = self.env.step({aid: _fresh(a) for aid, a in executed.items()})
+            all_term, all_trunc = bool(term.get("__all__", False)), bool(trunc.get("__all__", False))
+            if "__common__" in infos:
+                out_info["__common__"] = infos["__common__"]
+            for aid, o in obs.items():
+                ch = self._channels.get(aid)
+                if ch is None:  # an agent that appears later: a fresh queue, its first obs now
+                    ch = self._open_channel(aid, o)
+                    out_obs[aid], out_rew[aid] = o, rew.get(aid, 0.0)
+                    out_info[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: ch.pending()}
+                    continue
+                stepped.add(aid)
+                ch.receive(_Delivery(o, rew.get(aid, 0.0), bool(term.get(aid, False)),
+                                     bool(trunc.get(aid, False)), infos.get(aid)))
+            for aid, r in rew.items():  # rewards for agents without an observation this step
+                ch = self._channels.get(aid)
+                if aid not in obs and ch is not None:
+                    if ch.delay.observation_steps == 0:
+                        out_rew[aid] = r
+                    else:
+                        ch.carry_reward += r
+            for aid, ch in self._channels.items():
+                done_now = bool(term.get(aid, False) or trunc.get(aid, False)) or all_term or all_trunc
+                if done_now and not ch.ended:
+                    ch.ended = True
+                    if aid not in stepped:  # done without a final observation: reuse the newest one
+                        last = ch.inbox[-1].obs if ch.inbox else ch.first_obs
+                        ch.receive(_Delivery(last, 0.0))
+                        stepped.add(aid)
+                    final = ch.inbox[-1]
+                    final.terminated = bool(term.get(aid, False)) or (all_term and not final.truncated)
+                    final.truncated = bool(trunc.get(aid, False)) or (all_trunc and not final.terminated)
+            if all_term or all_trunc:
+                self._env_done = True
+                self._all_flags = (all_term, all_trunc)
+
+        for aid, ch in list(self._channels.items()):
+            if aid in out_obs or not (aid in stepped or ch.ended):
+                continue
+            due = ch.deliver()
+            if due is None:
+                continue
+            out_obs[aid], out_rew[aid] = due.obs, due.reward
+            out_info[aid] = dict(due.info)
+            if aid in executed:
+                out_info[aid][EXECUTED_ACTION] = executed[aid]
+            out_info[aid][PENDING_ACTIONS] = ch.pending()
+            if ch.ended and not ch.inbox:
+                out_term[aid], out_trunc[aid] = due.terminated, due.truncated
+                del self._channels[aid]
+            else:
+                out_term[aid] = out_trunc[aid] = False
+
+        finished = self._env_done and not self._channels
+        out_term["__all__"] = finished and self._all_flags[0]
+        out_trunc["__all__"] = finished and self._all_flags[1]
+        self.agents = list(self._channels)
+        return out_obs, out_rew, out_term, out_trunc, out_info
+
+    def render(self):
+        return self.env.render()
+
+    def close(self):
+        self.env.close()
+
+    @classmethod
+    def from_env_config(cls, env_config: Mapping[str, Any]) -> "DelayedMultiAgentEnv":
+        """The env creator behind the registered name ``"damarl/delayed"`` (used by
+        :func:`~rllib_damarl.with_delays`): ``env_config = {"env": <registered name or
+        MultiAgentEnv class>, "env_config": {...}, "delays": {...DelayConfig keywords},
+        "policy_of": {agent: policy}}``."""
+        from rllib_damarl.env_factory import make_env
+
+        cfg = dict(env_config)
+        base = make_env(cfg["env"], cfg.get("env_config", {}), env_config)
+        delays = DelayConfig.from_dict(cfg.get("delays", {}))
+        return cls(base, **delays.to_dict(), policy_of=cfg.get("policy_of"))

@@ -1,0 +1,53 @@
+"""Building an env the way RLlib does: from a registered name, a class, or a creator callable."""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping
+
+from ray.rllib.env.env_context import EnvContext
+from ray.rllib.env.multi_agent_env import MultiAgentEnv
+from ray.tune.registry import ENV_CREATOR, _global_registry
+
+
+def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any = None) -> MultiAgentEnv:
+    """Creates the multi-agent env described by ``env`` (as in ``config.environment(env=...)``).
+
+    ``parent`` is the EnvContext RLlib handed to us, if any: its worker and vector indices are kept
+    so that per-worker seeding in the wrapped env's creator still works.
+    """
+    cfg = dict(env_config or {})
+    if isinstance(parent, EnvContext):
+        ctx = parent.copy_with_overrides(env_config=cfg)
+    else:
+        ctx = EnvContext(cfg, worker_index=0)
+    if isinstance(env, str):
+        if not _global_registry.contains(ENV_CREATOR, env):
+            raise ValueError(
+                f"env {env!r} is not registered; register it with ray.tune.registry.register_env "
+                "or pass a MultiAgentEnv class"
+            )
+        instance = _global_registry.get(ENV_CREATOR, env)(ctx)
+    elif callable(env):
+        instance = env(ctx)
+    else:
+        raise ValueError(f"cannot build an env from {env!r}: give a registered name, a class or a creator")
+    if not isinstance(instance, MultiAgentEnv):
+        raise ValueError(f"env {env!r} built a {type(instance).__name__}, not a ray.rllib.env.MultiAgentEnv")
+    return instance
+
+
+def find_env(env: Any, predicate: Callable[[Any], bool]) -> Any | None:
+    """The first env in the wrapper chain of ``env`` (a vector env's first sub-env, then each
+    ``.env`` inward) for which ``predicate`` holds, or None."""
+    for _ in range(32):
+        if env is None:
+            return None
+        if predicate(env):
+            return env
+        if hasattr(env, "envs"):
+            env = env.envs[0]
+        elif hasattr(env, "env"):
+            env = env.env
+        else:
+            return None
+    return None

@@ -1,0 +1,23 @@
+"""Envs registered for RLlib under stable names."""
+
+from __future__ import annotations
+
+from ray.tune.registry import register_env
+
+from rllib_damarl.envs.mpe import SCENARIOS, MPEEnv, make_creator
+
+MPE_ENVS = {f"damarl/mpe_{name}": name for name in SCENARIOS}
+
+
+def register_envs() -> list[str]:
+    """Registers every env name with Ray Tune's registry (idempotent); returns the names."""
+    from rllib_damarl.delayed_env import DelayedMultiAgentEnv
+    from rllib_damarl.with_delays import DELAYED_ENV
+
+    for name, scenario in MPE_ENVS.items():
+        register_env(name, make_creator(scenario))
+    register_env(DELAYED_ENV, DelayedMultiAgentEnv.from_env_config)
+    return [*MPE_ENVS, DELAYED_ENV]
+
+
+__all__ = ["MPEEnv", "MPE_ENVS", "register_envs"]

@@ -1,0 +1,207 @@
+"""The delay-aware observation: an env-to-module connector that appends each delay-aware agent's
+pending actions to its observation (the paper's Definition 5: ``x_i = (o_i, pending actions of i)``).
+
+The pending actions are the agent's last ``ceil(k_i) + d_i`` chosen actions, oldest first, exactly
+as the delayed world holds and executes them: :class:`~rllib_damarl.DelayedMultiAgentEnv`
+publishes them in ``infos[agent]["pending_actions"]`` at every reset and step, and this connector
+reads them from the episode's latest infos. Reading the world's own queue (rather than rebuilding it
+from the episode's action history) makes the augmented observation right by construction: at episode
+start (initial actions), across episode-chunk boundaries (no lookback horizon needed), during
+random-action warm-up (whose actions bypass the module-to-env pipeline) and whatever units the
+RLModule emits (the queue holds the actions in the env's units, after unsquashing and clipping).
+
+Discrete actions are one-hot encoded, MultiDiscrete as concatenated one-hots, Box actions flattened.
+The augmented observation is written back into the episode, so OBS and NEXT_OBS in any replay buffer
+are the augmented ones, and the observation spaces the RLModules see are updated.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping
+
+import gymnasium as gym
+import numpy as np
+from ray.rllib.connectors.connector_v2 import ConnectorV2
+
+from rllib_damarl.delayed_env import PENDING_ACTIONS, DelayedMultiAgentEnv
+from rllib_damarl.env_factory import find_env
+from rllib_damarl.delays import (
+    AgentID,
+    DelayConfig,
+    DelayValue,
+    PolicyID,
+    Rounding,
+    resolve_awareness,
+)
+
+
+def action_encoder(space: gym.Space) -> tuple[int, np.ndarray, np.ndarray, Callable[[Any, np.ndarray], None]]:
+    """(width, low, high, write) for encoding one action of ``space`` into a float32 slice."""
+    if isinstance(space, gym.spaces.Box):
+        width = int(np.prod(space.shape))
+
+        def write(a, out):
+            out[:] = np.asarray(a, np.float32).reshape(-1)
+
+        return width, space.low.reshape(-1).astype(np.float32), space.high.reshape(-1).astype(np.float32), write
+    if isinstance(space, gym.spaces.Discrete):
+        n, start = int(space.n), int(space.start)
+
+        def write(a, out):
+            out[:] = 0.0
+            out[int(a) - start] = 1.0
+
+        return n, np.zeros(n, np.float32), np.ones(n, np.float32), write
+    if isinstance(space, gym.spaces.MultiDiscrete):
+        nvec = space.nvec.reshape(-1).astype(int)
+        starts = np.asarray(space.start).reshape(-1).astype(int)
+        offsets = np.concatenate([[0], np.cumsum(nvec)[:-1]])
+        width = int(nvec.sum())
+
+        def write(a, out):
+            out[:] = 0.0
+            out[offsets + np.asarray(a).reshape(-1).astype(int) - starts] = 1.0
+
+        return width, np.zeros(width, np.float32), np.ones(width, np.float32), write
+    raise ValueError(f"unsupported action space {space!r}")
+
+
+class _Augmentation:
+    """How one agent's observation is augmented."""
+
+    __slots__ = ("length", "obs_dim", "width", "write", "space", "initial")
+
+    def __init__(self, obs_space: gym.Space, act_space: gym.Space, length: int, initial: Any, aid: AgentID):
+        if not isinstance(obs_space, gym.spaces.Box):
+            raise ValueError(
+                f"agent {aid!r}: PendingActions needs a Box observation space, got {obs_space!r} "
+                "(flatten the observation first)"
+            )
+        self.length = length
+        self.obs_dim = int(np.prod(obs_space.shape))
+        self.width, low, high, self.write = action_encoder(act_space)
+        self.initial = initial
+        self.space = gym.spaces.Box(
+            low=np.concatenate([obs_space.low.reshape(-1).astype(np.float32), np.tile(low, length)]),
+            high=np.concatenate([obs_space.high.reshape(-1).astype(np.float32), np.tile(high, length)]),
+            dtype=np.float32,
+        )
+
+    def augment(self, obs: Any, pending: tuple) -> np.ndarray:
+        out = np.empty(self.space.shape, np.float32)
+        out[: self.obs_dim] = np.asarray(obs, np.float32).reshape(-1)
+        for j, a in enumerate(pending):
+            lo = self.obs_dim + j * self.width
+            self.write(a, out[lo : lo + self.width])
+        return out
+
+
+class PendingActions(ConnectorV2):
+    """Appends each delay-aware agent's pending actions (oldest first) to its observation.
+
+    Takes the same delay keywords as :class:`~rllib_damarl.DelayedMultiAgentEnv` (so one delay
+    configuration drives both), plus ``aware``: a bool, or a mapping from policy (or agent) ids to
+    bools; delay-unaware agents keep their raw observation. Use it as::
+
+        config.env_runners(env_to_module_connector=lambda env, spaces, device: PendingActions(action_delay=2))
+
+    or let :func:`~rllib_damarl.with_delays` wire it together with the delayed env. The connector
+    checks that the world's queue has the length its delays imply, and at episode start that it
+    holds the configured initial actions: a world and an agent that disagree fail loudly.
+    """
+
+    def __init__(
+        self,
+        input_observation_space: gym.Space | None = None,
+        input_action_space: gym.Space | None = None,
+        *,
+        action_delay: DelayValue | None = None,
+        observation_delay: DelayValue | None = None,
+        action_delay_s: DelayValue | None = None,
+        observation_delay_s: DelayValue | None = None,
+        initial_action: Any = None,
+        dt: float | None = None,
+        rounding: Rounding | None = None,
+        aware: bool | Mapping[Any, bool] = True,
+        policy_of: Mapping[AgentID, PolicyID] | None = None,
+        **kwargs,
+    ):
+        # Attributes first: the base class recomputes the output spaces as soon as it has input spaces.
+        self.delay_config = DelayConfig(
+            action_delay=action_delay,
+            observation_delay=observation_delay,
+            action_delay_s=action_delay_s,
+            observation_delay_s=observation_delay_s,
+            initial_action=initial_action,
+            dt=dt,
+            rounding=rounding,
+        )
+        self.aware = aware
+        self.policy_of = dict(policy_of) if policy_of else None
+        self._augmentations: dict[AgentID, _Augmentation] = {}
+        super().__init__(input_observation_space, input_action_space, **kwargs)
+
+    @classmethod
+    def for_env(cls, env: Any, *, aware: bool | Mapping[Any, bool] = True) -> "PendingActions":
+        """A connector configured from the delays of the :class:`DelayedMultiAgentEnv` inside
+        ``env`` (an env runner's vector env, or the delayed env itself)."""
+        delayed = find_delayed_env(env)
+        return cls(**delayed.delay_config.to_dict(), aware=aware, policy_of=delayed.policy_of)
+
+    @property
+    def augmented_agents(self) -> dict[AgentID, int]:
+        """Agent id -> number of pending actions appended to its observation."""
+        return {aid: aug.length for aid, aug in self._augmentations.items()}
+
+    def recompute_output_observation_space(self, input_observation_space, input_action_space):
+        agents = list(input_action_space.spaces)
+        act_spaces = dict(input_action_space.spaces)
+        delays = self.delay_config.resolve(agents, act_spaces, self.policy_of)
+        aware = resolve_awareness(self.aware, agents, self.policy_of)
+        self._augmentations = {}
+        out = {}
+        for aid, obs_space in input_observation_space.spaces.items():
+            n = delays[aid].pending_length if aware.get(aid, True) else 0
+            if n == 0:
+                out[aid] = obs_space
+                continue
+            aug = _Augmentation(obs_space, act_spaces[aid], n, delays[aid].initial_action, aid)
+            self._augmentations[aid] = aug
+            out[aid] = aug.space
+        return gym.spaces.Dict(out)
+
+    def __call__(self, *, rl_module, batch, episodes, explore=None, shared_data=None, **kwargs):
+        for sa in self.single_agent_episode_iterator(episodes, agents_that_stepped_only=True):
+            aug = self._augmentations.get(sa.agent_id)
+            if aug is None:
+                continue
+            obs = sa.get_observations(-1)
+            if np.shape(obs) == aug.space.shape:  # already augmented (final obs of a done episode)
+                continue
+            pending = sa.get_infos(-1).get(PENDING_ACTIONS)
+            if pending is None:
+                raise ValueError(
+                    f"agent {sa.agent_id!r}: no infos['{PENDING_ACTIONS}'] in the episode; PendingActions "
+                    "reads the queue of a DelayedMultiAgentEnv, so wrap the env in one (with_delays does both)"
+                )
+            if len(pending) != aug.length:
+                raise ValueError(
+                    f"agent {sa.agent_id!r}: the env holds {len(pending)} pending actions but PendingActions "
+                    f"expects {aug.length}; the env's delays and the connector's delays disagree"
+                )
+            if sa.t == 0 and any(not np.array_equal(a, aug.initial) for a in pending):
+                raise ValueError(
+                    f"agent {sa.agent_id!r}: the env's initial actions {list(pending)} differ from the "
+                    f"connector's initial action {aug.initial!r}"
+                )
+            sa.set_observations(at_indices=-1, new_data=aug.augment(obs, pending))
+            sa.observation_space = aug.space
+        return batch
+
+
+def find_delayed_env(env: Any) -> DelayedMultiAgentEnv:
+    """The DelayedMultiAgentEnv in ``env``: itself, a vector env's first sub-env, or a wrapper's inner env."""
+    found = find_env(env, lambda e: isinstance(e, DelayedMultiAgentEnv))
+    if found is None:
+        raise ValueError(f"no DelayedMultiAgentEnv found in {env!r}")
+    return found

@@ -1,0 +1,133 @@
+"""``with_delays``: one delay configuration applied to any RLlib ``AlgorithmConfig``.
+
+It wires both halves from the same :class:`~rllib_damarl.delays.DelayConfig`:
+
+* the world: ``config.env`` becomes ``"damarl/delayed"``, a :class:`DelayedMultiAgentEnv` around the
+  original env, with the delays in ``env_config["delays"]`` (so Ray Tune can sweep them, e.g.
+  ``action_delay=tune.grid_search([0, 1, 3])``);
+* the agent: a :class:`PendingActions` env-to-module connector built on every env runner from the
+  delays of that runner's own env (after any connector pieces the config already had).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping
+
+from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
+
+from rllib_damarl.delays import (
+    AgentID,
+    DelayConfig,
+    DelayValue,
+    PolicyID,
+    Rounding,
+    resolve_awareness,
+)
+from rllib_damarl.env_factory import make_env
+from rllib_damarl.pending_actions import PendingActions
+
+DELAYED_ENV = "damarl/delayed"
+
+
+class DelayAwareConnectorFactory:
+    """The ``env_to_module_connector`` callable that :func:`with_delays` installs.
+
+    On an env runner with an env it returns the previous pieces (if any) followed by a
+    :class:`PendingActions` configured from that env's delays. A runner without an env (the local
+    runner when sampling is remote) takes its spaces from a remote runner and never samples, so it
+    gets the previous pieces only.
+    """
+
+    def __init__(self, aware: bool | Mapping[Any, bool], previous: Callable | None = None):
+        self.aware = aware
+        self.previous = previous
+
+    def __call__(self, env, spaces=None, device=None):
+        pieces = []
+        if self.previous is not None:
+            prev = self.previous(env, spaces, device)
+            pieces.extend(prev if isinstance(prev, (list, tuple)) else [prev])
+        if env is not None:
+            pieces.append(PendingActions.for_env(env, aware=self.aware))
+        return pieces
+
+
+def policy_mapping(config: AlgorithmConfig, agents: list) -> dict[AgentID, PolicyID]:
+    """Agent id -> policy id through ``config.policy_mapping_fn``, checked against ``config.policies``."""
+    out = {}
+    for aid in agents:
+        try:
+            pid = config.policy_mapping_fn(aid, None)
+        except Exception as e:  # noqa: BLE001 - report which agent and why
+            raise ValueError(
+                f"policy_mapping_fn failed for agent {aid!r} with episode=None ({e!r}); delays are resolved "
+                "per policy before any episode exists, so the mapping must not need the episode"
+            ) from e
+        if config.policies and pid not in config.policies:
+            raise ValueError(
+                f"policy_mapping_fn maps agent {aid!r} to {pid!r}, which is not in config.policies "
+                f"{sorted(map(str, config.policies))}"
+            )
+        out[aid] = pid
+    return out
+
+
+def with_delays(
+    config: AlgorithmConfig,
+    *,
+    action_delay: DelayValue | None = None,
+    observation_delay: DelayValue | None = None,
+    initial_action: Any = None,
+    aware: bool | Mapping[Any, bool] = True,
+    dt: float | None = None,
+    action_delay_s: DelayValue | None = None,
+    observation_delay_s: DelayValue | None = None,
+    rounding: Rounding | None = None,
+) -> AlgorithmConfig:
+    """Applies delays to ``config`` (in place, returned for chaining). Call it after
+    ``environment(...)`` and ``multi_agent(...)``.
+
+    Delays are keyed as in :class:`DelayedMultiAgentEnv` (one number, or per agent or per policy
+    id); ``aware`` is a bool or per policy/agent: a delay-unaware policy sees the raw observation
+    while its agents are still delayed. Concrete values are validated now (one probe env is built
+    to learn the agents and action spaces); Tune search spaces are validated when Tune has sampled
+    them, in each trial's envs.
+
+    Raises:
+        ValueError: for bad delays (see :meth:`DelayConfig.resolve`), a config without an env, a
+            policy mapping that leaves an agent out, or a second application.
+    """
+    if config.env is None:
+        raise ValueError("call config.environment(env=...) before with_delays(config, ...)")
+    if config.env == DELAYED_ENV:
+        raise ValueError("with_delays was already applied to this config; apply it once, with all delays")
+    delays = DelayConfig(
+        action_delay=action_delay,
+        observation_delay=observation_delay,
+        action_delay_s=action_delay_s,
+        observation_delay_s=observation_delay_s,
+        initial_action=initial_action,
+        dt=dt,
+        rounding=rounding,
+    )
+    base_env, base_cfg = config.env, dict(config.env_config or {})
+    probe = make_env(base_env, base_cfg)
+    try:
+        agents = list(probe.possible_agents or probe.agents)
+        action_spaces = {a: probe.get_action_space(a) for a in agents}
+        delays = delays.with_dt(getattr(probe, "dt", None))
+    finally:
+        probe.close()
+    policy_of = policy_mapping(config, agents)
+    if not delays.has_search_space():
+        delays.resolve(agents, action_spaces, policy_of)
+    resolve_awareness(aware, agents, policy_of)
+
+    config.environment(
+        env=DELAYED_ENV,
+        env_config={"env": base_env, "env_config": base_cfg, "delays": delays.to_dict(), "policy_of": policy_of},
+    )
+    config.env_runners(
+        env_to_module_connector=DelayAwareConnectorFactory(aware, previous=config._env_to_module_connector)
+    )
+    return config
