@@ -57,10 +57,11 @@ def _fresh(action: Any) -> Any:
 class _Delivery:
     """One step's output for one agent, waiting out the observation delay."""
 
-    __slots__ = ("obs", "reward", "terminated", "truncated", "info")
+    __slots__ = ("obs", "reward", "terminated", "truncated", "info", "due")
 
     def __init__(self, obs, reward, terminated=False, truncated=False, info=None):
         self.obs, self.reward = obs, reward
+        self.due = 0  # the agent step at which it is delivered
         self.terminated, self.truncated = terminated, truncated
         self.info = info or {}
 
@@ -76,6 +77,8 @@ class _AgentChannel:
         self.inbox: deque[_Delivery] = deque()
         self.first_obs = first_obs
         self.carry_reward = 0.0
+        self.steps = 0  # wrapper steps this agent has taken
+        self.received = 0  # world steps this agent has taken
         self.ended = False  # the wrapped env is done with this agent (it may still be flushing)
 
     def choose(self, u: Any) -> Any:
@@ -94,18 +97,21 @@ class _AgentChannel:
     def pending(self) -> tuple:
         return tuple(self.history)
 
-    def receive(self, delivery: _Delivery) -> None:
+    def receive(self, delivery: _Delivery, new_step: bool = True) -> None:
+        """Queues the world's output of the agent's ``received``-th step, due ``d`` steps later.
+        (``new_step=False``: a done flag without an observation, due with the last real output.)"""
+        self.received += new_step
         delivery.reward += self.carry_reward
+        delivery.due = self.received + self.delay.observation_steps
         self.carry_reward = 0.0
         self.inbox.append(delivery)
 
-    def deliver(self) -> _Delivery | None:
-        """The output due now: the oldest entry once ``d`` are waiting (or while flushing),
-        the start padding before that, or None if nothing is due (the agent did not step)."""
-        if self.inbox and (self.ended or len(self.inbox) > self.delay.observation_steps):
+    def deliver(self) -> _Delivery:
+        """Takes one wrapper step and returns its output: the oldest queued output if it is due,
+        else the start padding (first observation, reward 0)."""
+        self.steps += 1
+        if self.inbox and self.inbox[0].due <= self.steps:
             return self.inbox.popleft()
-        if self.ended:
-            return None
         return _Delivery(self.first_obs, 0.0)
 
 
@@ -228,7 +234,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                     ch.ended = True
                     if aid not in stepped:  # done without a final observation: reuse the newest one
                         last = ch.inbox[-1].obs if ch.inbox else ch.first_obs
-                        ch.receive(_Delivery(last, 0.0))
+                        ch.receive(_Delivery(last, 0.0), new_step=False)
                         stepped.add(aid)
                     final = ch.inbox[-1]
                     final.terminated = bool(term.get(aid, False)) or (all_term and not final.truncated)
@@ -241,8 +247,6 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
             if aid in out_obs or not (aid in stepped or ch.ended):
                 continue
             due = ch.deliver()
-            if due is None:
-                continue
             out_obs[aid], out_rew[aid] = due.obs, due.reward
             out_info[aid] = dict(due.info)
             if aid in executed:
