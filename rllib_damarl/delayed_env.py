@@ -43,35 +43,39 @@ PENDING_ACTIONS = "pending_actions"
 
 def _frozen_copy(action: Any) -> Any:
     """An immutable copy of an action as it arrived (arrays become read-only copies)."""
-    if isinstance(action, (np.ndarray, list, tuple)):
+    if type(action) is np.ndarray:
+        arr = action.copy()
+    elif isinstance(action, (np.ndarray, list, tuple)):
         arr = np.array(action, copy=True)
-        arr.flags.writeable = False
-        return arr
-    return action
+    else:
+        return action
+    arr.flags.writeable = False
+    return arr
 
 
 def _fresh(action: Any) -> Any:
-    return action.copy() if isinstance(action, np.ndarray) else action
+    return action.copy() if type(action) is np.ndarray else action
 
 
 class _Delivery:
-    """One step's output for one agent, waiting out the observation delay."""
+    """One world step's output for one agent, waiting out the observation delay."""
 
     __slots__ = ("obs", "reward", "terminated", "truncated", "info", "due")
 
-    def __init__(self, obs, reward, terminated=False, truncated=False, info=None):
-        self.obs, self.reward = obs, reward
-        self.due = 0  # the agent step at which it is delivered
+    def __init__(self, obs, reward, terminated, truncated, info, due):
+        self.obs, self.reward, self.info, self.due = obs, reward, info, due
         self.terminated, self.truncated = terminated, truncated
-        self.info = info or {}
 
 
 class _AgentChannel:
     """An agent's link to the world: its chosen-action history and its observation inbox."""
 
+    __slots__ = ("whole", "fraction", "d", "dtype", "history", "inbox", "first_obs", "carry_reward",
+                 "steps", "received", "ended")
+
     def __init__(self, delay: AgentDelay, space: gym.Space, first_obs: Any):
-        self.delay = delay
-        self.space = space
+        self.whole, self.fraction, self.d = delay.whole_steps, delay.fraction, delay.observation_steps
+        self.dtype = space.dtype
         self.history: deque = deque([_frozen_copy(delay.initial_action)] * delay.pending_length,
                                     maxlen=delay.pending_length)
         self.inbox: deque[_Delivery] = deque()
@@ -83,28 +87,21 @@ class _AgentChannel:
 
     def choose(self, u: Any) -> Any:
         """Records chosen action ``u`` and returns the action to execute now."""
-        whole, f = self.delay.whole_steps, self.delay.fraction
-        newest = u if whole == 0 else self.history[-whole]
+        whole, f, history = self.whole, self.fraction, self.history
+        newest = u if whole == 0 else history[-whole]
         if f > 0.0:
-            older = self.history[-(whole + 1)]
-            executed = (f * np.asarray(older) + (1.0 - f) * np.asarray(newest)).astype(self.space.dtype)
-        else:
-            executed = newest
-        if self.delay.pending_length:
-            self.history.append(u)
-        return executed
+            older = history[-(whole + 1)]
+            newest = (f * np.asarray(older) + (1.0 - f) * np.asarray(newest)).astype(self.dtype)
+        if history.maxlen:
+            history.append(u)
+        return newest
 
-    def pending(self) -> tuple:
-        return tuple(self.history)
-
-    def receive(self, delivery: _Delivery, new_step: bool = True) -> None:
-        """Queues the world's output of the agent's ``received``-th step, due ``d`` steps later.
-        (``new_step=False``: a done flag without an observation, due with the last real output.)"""
-        self.received += new_step
-        delivery.reward += self.carry_reward
-        delivery.due = self.received + self.delay.observation_steps
+    def receive(self, obs, reward, terminated, truncated, info) -> None:
+        """Queues the world's output of the agent's next step, due ``d`` steps later."""
+        self.received += 1
+        self.inbox.append(_Delivery(obs, reward + self.carry_reward, terminated, truncated, info,
+                                    self.received + self.d))
         self.carry_reward = 0.0
-        self.inbox.append(delivery)
 
     def deliver(self) -> _Delivery:
         """Takes one wrapper step and returns its output: the oldest queued output if it is due,
@@ -112,7 +109,7 @@ class _AgentChannel:
         self.steps += 1
         if self.inbox and self.inbox[0].due <= self.steps:
             return self.inbox.popleft()
-        return _Delivery(self.first_obs, 0.0)
+        return _Delivery(self.first_obs, 0.0, False, False, {}, self.steps)
 
 
 class DelayedMultiAgentEnv(MultiAgentEnv):
@@ -190,14 +187,15 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         out_infos = {k: v for k, v in infos.items() if k not in obs}
         for aid, o in obs.items():
             ch = self._open_channel(aid, o)
-            out_infos[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: ch.pending()}
+            out_infos[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history)}
         self.agents = list(self._channels)
         return dict(obs), out_infos
 
     def step(self, action_dict: Mapping[AgentID, Any]):
+        channels = self._channels
         executed: dict[AgentID, Any] = {}
         for aid, u in action_dict.items():
-            ch = self._channels.get(aid)
+            ch = channels.get(aid)
             if ch is None:
                 raise ValueError(f"got an action for agent {aid!r}, which has no observation in this episode")
             a = ch.choose(_frozen_copy(u))
@@ -205,64 +203,75 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 executed[aid] = a
 
         out_obs, out_rew, out_term, out_trunc, out_info = {}, {}, {}, {}, {}
-        stepped: set = set()
+        stepped: list = []
         if not self._env_done:
             obs, rew, term, trunc, infos = self.env.step({aid: _fresh(a) for aid, a in executed.items()})
             all_term, all_trunc = bool(term.get("__all__", False)), bool(trunc.get("__all__", False))
             if "__common__" in infos:
                 out_info["__common__"] = infos["__common__"]
             for aid, o in obs.items():
-                ch = self._channels.get(aid)
+                ch = channels.get(aid)
                 if ch is None:  # an agent that appears later: a fresh queue, its first obs now
                     ch = self._open_channel(aid, o)
                     out_obs[aid], out_rew[aid] = o, rew.get(aid, 0.0)
-                    out_info[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: ch.pending()}
+                    out_info[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history)}
                     continue
-                stepped.add(aid)
-                ch.receive(_Delivery(o, rew.get(aid, 0.0), bool(term.get(aid, False)),
-                                     bool(trunc.get(aid, False)), infos.get(aid)))
-            for aid, r in rew.items():  # rewards for agents without an observation this step
-                ch = self._channels.get(aid)
-                if aid not in obs and ch is not None:
-                    if ch.delay.observation_steps == 0:
-                        out_rew[aid] = r
-                    else:
-                        ch.carry_reward += r
-            for aid, ch in self._channels.items():
-                done_now = bool(term.get(aid, False) or trunc.get(aid, False)) or all_term or all_trunc
-                if done_now and not ch.ended:
-                    ch.ended = True
-                    if aid not in stepped:  # done without a final observation: reuse the newest one
-                        last = ch.inbox[-1].obs if ch.inbox else ch.first_obs
-                        ch.receive(_Delivery(last, 0.0), new_step=False)
-                        stepped.add(aid)
-                    final = ch.inbox[-1]
-                    final.terminated = bool(term.get(aid, False)) or (all_term and not final.truncated)
-                    final.truncated = bool(trunc.get(aid, False)) or (all_trunc and not final.terminated)
+                te, tr = bool(term.get(aid, False)), bool(trunc.get(aid, False))
+                if (all_term or all_trunc) and not (te or tr):
+                    te, tr = all_term, all_trunc and not all_term
+                ch.receive(o, rew.get(aid, 0.0), te, tr, infos.get(aid) or {})
+                ch.ended = te or tr
+                stepped.append(aid)
+            if len(obs) != len(rew) or len(stepped) != len(channels):
+                self._settle_agents_without_obs(obs, rew, term, trunc, all_term, all_trunc, out_rew, stepped)
             if all_term or all_trunc:
                 self._env_done = True
                 self._all_flags = (all_term, all_trunc)
+        if self._env_done or len(stepped) != len(channels):  # flushing agents deliver too
+            stepped.extend(aid for aid, ch in channels.items() if ch.ended and aid not in stepped)
 
-        for aid, ch in list(self._channels.items()):
-            if aid in out_obs or not (aid in stepped or ch.ended):
-                continue
+        for aid in stepped:
+            ch = channels[aid]
             due = ch.deliver()
             out_obs[aid], out_rew[aid] = due.obs, due.reward
-            out_info[aid] = dict(due.info)
+            info = out_info[aid] = dict(due.info)
             if aid in executed:
-                out_info[aid][EXECUTED_ACTION] = executed[aid]
-            out_info[aid][PENDING_ACTIONS] = ch.pending()
+                info[EXECUTED_ACTION] = executed[aid]
+            info[PENDING_ACTIONS] = tuple(ch.history)
             if ch.ended and not ch.inbox:
                 out_term[aid], out_trunc[aid] = due.terminated, due.truncated
-                del self._channels[aid]
+                del channels[aid]
             else:
                 out_term[aid] = out_trunc[aid] = False
 
-        finished = self._env_done and not self._channels
+        finished = self._env_done and not channels
         out_term["__all__"] = finished and self._all_flags[0]
         out_trunc["__all__"] = finished and self._all_flags[1]
-        self.agents = list(self._channels)
+        self.agents = list(channels)
         return out_obs, out_rew, out_term, out_trunc, out_info
+
+    def _settle_agents_without_obs(self, obs, rew, term, trunc, all_term, all_trunc, out_rew, stepped):
+        """Rewards and done flags for agents that got no observation this step (turn-based envs,
+        or an agent ended without a final observation)."""
+        for aid, r in rew.items():
+            ch = self._channels.get(aid)
+            if aid in obs or ch is None:
+                continue
+            if ch.d == 0 and not ch.ended:
+                out_rew[aid] = r
+            else:
+                ch.carry_reward += r
+        for aid, ch in self._channels.items():
+            if aid in obs or ch.ended:
+                continue
+            te, tr = bool(term.get(aid, False)), bool(trunc.get(aid, False))
+            if (all_term or all_trunc) and not (te or tr):
+                te, tr = all_term, all_trunc and not all_term
+            if te or tr:  # done without a final observation: its newest observation again
+                last = ch.inbox[-1].obs if ch.inbox else ch.first_obs
+                ch.receive(last, 0.0, te, tr, {})
+                ch.ended = True
+                stepped.append(aid)
 
     def render(self):
         return self.env.render()
