@@ -102,3 +102,10 @@ def test_touches_count_predator_prey_contacts_over_the_episode():
         assert env.episode_metrics()["touches_per_episode"] == pytest.approx(adv_return / 10)
         total_checked += env.episode_touches
     assert total_checked > 0
+
+
+def test_rllib_env_check_on_the_registered_delayed_env():
+    env = make("damarl/delayed", env="damarl/mpe_tag", env_config={"dt": 0.2},
+               delays={"action_delay_s": {"adversary_0": 0.4}, "observation_delay": 1})
+    assert env.delays["adversary_0"].action_steps == 2
+    check_multiagent_environments(env)
