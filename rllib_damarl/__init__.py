@@ -2,6 +2,8 @@
 
 Public API:
 
+* :class:`DAMADDPGConfig` / :class:`DAMADDPG` - the paper's algorithm (and its MA, DA, DDPG
+  ablations as per-policy switches) on RLlib's new API stack.
 * :class:`DelayedMultiAgentEnv` - the delayed world (per-agent action / observation delays).
 * :class:`PendingActions` - the delay-aware observation (an env-to-module connector).
 * :func:`with_delays` - both, from one delay configuration, on any ``AlgorithmConfig``.
@@ -9,9 +11,10 @@ Public API:
 * :class:`EpisodeMetrics` - task metrics (e.g. predator-prey touches) in RLlib's results.
 
 Importing the package registers the env names ``damarl/mpe_speaker_listener``,
-``damarl/mpe_spread``, ``damarl/mpe_tag`` and ``damarl/delayed``.
+``damarl/mpe_spread``, ``damarl/mpe_tag``, ``damarl/stop_on_target`` and ``damarl/delayed``.
 """
 
+from rllib_damarl.algorithms.dama_ddpg import DAMADDPG, DAMADDPGConfig, JointReplayBuffer
 from rllib_damarl.callbacks import EpisodeMetrics
 from rllib_damarl.delayed_env import DelayedMultiAgentEnv
 from rllib_damarl.delays import AgentDelay, DelayConfig
@@ -24,6 +27,9 @@ __version__ = "0.1.0"
 register_envs()
 
 __all__ = [
+    "DAMADDPG",
+    "DAMADDPGConfig",
+    "JointReplayBuffer",
     "AgentDelay",
     "DelayConfig",
     "DelayedMultiAgentEnv",

@@ -57,6 +57,12 @@ def _fresh(action: Any) -> Any:
     return action.copy() if type(action) is np.ndarray else action
 
 
+def seed_action_spaces(spaces: Mapping[AgentID, gym.Space], agents: list, seed: int) -> None:
+    """Seeds each agent's action space from ``seed`` (agent i in ``agents`` order gets seed + i)."""
+    for i, aid in enumerate(agents):
+        spaces[aid].seed(int(seed) + i)
+
+
 class _Delivery:
     """One world step's output for one agent, waiting out the observation delay."""
 
@@ -180,6 +186,10 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         return ch
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Resets the wrapped env and every queue. A seed also seeds the agents' action spaces, so
+        random (warm-up) actions are reproducible."""
+        if seed is not None:
+            seed_action_spaces(self.action_spaces, self.possible_agents, seed)
         obs, infos = self.env.reset(seed=seed, options=options)
         self._channels = {}
         self._env_done = False

@@ -35,6 +35,8 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
+from rllib_damarl.delayed_env import seed_action_spaces
+
 SCENARIOS = {
     "speaker_listener": "mpe2.simple_speaker_listener.simple_speaker_listener",
     "spread": "mpe2.simple_spread.simple_spread",
@@ -130,6 +132,8 @@ class MPEEnv(MultiAgentEnv):
         return np.clip(np.asarray(a, np.float32), space.low, space.high)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            seed_action_spaces(self.action_spaces, self.possible_agents, seed)
         obs, infos = self.par_env.reset(seed=seed, options=options)
         self.agents = sorted(obs)
         self.episode_touches = 0

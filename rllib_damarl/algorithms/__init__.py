@@ -1,0 +1,1 @@
+"""RLlib algorithms shipped by rllib-damarl."""

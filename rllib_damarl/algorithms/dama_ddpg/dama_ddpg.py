@@ -1,0 +1,347 @@
+"""DAMA-DDPG (the paper's Algorithm 1) on RLlib's new API stack: config and algorithm.
+
+DAMA-DDPG is MADDPG on delay-augmented observations: per policy a deterministic actor on its own
+observation x_i and a critic Q_i over all agents' observations and actions, target networks, soft
+updates, and a time-aligned joint replay buffer. Its ablations are per-policy switches:
+
+=========  ======================  ====================
+variant    ``centralized_critic``  delay aware
+=========  ======================  ====================
+DAMA       True                    True
+MA         True                    False
+DA         False                   True
+DDPG       False                   False
+=========  ======================  ====================
+
+Delays and delay awareness come from :func:`rllib_damarl.with_delays` (``aware`` per policy), and
+``centralized_critic`` (like every training field) can be overridden per policy through RLlib's
+``config.multi_agent(algorithm_config_overrides_per_module={...})``, so predators and prey can use
+different variants in one run. Several agents may share a policy (RLlib's many-to-one
+``policy_mapping_fn``): its actor and critic then learn from all its agents' rows.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from typing import Any
+
+from ray.rllib.algorithms.algorithm import Algorithm
+from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+from ray.rllib.utils.metrics import (
+    ENV_RUNNER_RESULTS,
+    ENV_RUNNER_SAMPLING_TIMER,
+    LEARNER_RESULTS,
+    LEARNER_UPDATE_TIMER,
+    NUM_AGENT_STEPS_SAMPLED_LIFETIME,
+    NUM_ENV_STEPS_SAMPLED_LIFETIME,
+    SYNCH_WORKER_WEIGHTS_TIMER,
+    TIMERS,
+)
+
+from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
+from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import action_width
+from rllib_damarl.env_factory import make_env
+
+REPLAY_BUFFER_SIZE = "replay_buffer_size"
+NUM_JOINT_UPDATES_LIFETIME = "num_joint_updates_lifetime"
+
+
+@functools.lru_cache(maxsize=64)
+def _probe_agents(env_key: str) -> tuple:
+    """The sorted agent ids of an env (built once per env + env_config)."""
+    env_spec, env_config = json.loads(env_key)
+    env = make_env(env_spec, env_config)
+    try:
+        return tuple(sorted(env.possible_agents or env.agents, key=str))
+    finally:
+        env.close()
+
+
+class DAMADDPGConfig(AlgorithmConfig):
+    """Builder for :class:`DAMADDPG`. Defaults are the paper's preset (its code's MADDPG settings).
+
+    Example::
+
+        config = (
+            DAMADDPGConfig()
+            .environment("damarl/mpe_spread")
+            .multi_agent(policies={"agent_0", "agent_1", "agent_2"},
+                         policy_mapping_fn=lambda aid, *a, **kw: aid)
+        )
+        config = with_delays(config, action_delay=1)      # DAMA; aware=False for MA
+        algo = config.build_algo()
+    """
+
+    def __init__(self, algo_class=None):
+        super().__init__(algo_class=algo_class or DAMADDPG)
+        # The paper's preset.
+        self.actor_lr = 0.01
+        self.critic_lr = 0.01
+        self.lr = None  # per-optimizer learning rates above
+        self.gamma = 0.95  # the paper's code (its table says 0.99)
+        self.tau = 0.01
+        self.replay_buffer_capacity = 1_000_000
+        self.train_batch_size_per_learner = 1024
+        self.env_steps_per_update = 100  # one update of every policy per 100 env steps
+        self.num_steps_sampled_before_learning_starts = 1024  # uniform random actions until then
+        self.actor_hiddens = [64, 64]
+        self.critic_hiddens = [64, 64]
+        self.exploration_initial_scale = 0.2
+        self.exploration_final_scale = 0.0
+        self.exploration_anneal_timesteps = 625_000  # annealed to 0 over the paper's 25,000 episodes
+        self.gumbel_tau = 1.0
+        self.actor_regularization = 1e-3  # on the actor's pre-activations
+        self.grad_clip = 0.5
+        self.grad_clip_by = "global_norm"
+        self.centralized_critic = True
+        self.store_buffer_in_checkpoints = False
+        # Sampling: the module emits env-unit actions (inside the bounds), as does random warm-up.
+        self.normalize_actions = False
+        self.clip_actions = True
+        self.rollout_fragment_length = 25
+        self.num_envs_per_env_runner = 4
+        self.min_time_s_per_iteration = 0
+        self.min_sample_timesteps_per_iteration = 2500
+
+    def training(
+        self,
+        *,
+        actor_lr: float = NotProvided,
+        critic_lr: float = NotProvided,
+        tau: float = NotProvided,
+        replay_buffer_capacity: int = NotProvided,
+        env_steps_per_update: int = NotProvided,
+        num_steps_sampled_before_learning_starts: int = NotProvided,
+        actor_hiddens: list[int] = NotProvided,
+        critic_hiddens: list[int] = NotProvided,
+        exploration_initial_scale: float = NotProvided,
+        exploration_final_scale: float = NotProvided,
+        exploration_anneal_timesteps: int = NotProvided,
+        gumbel_tau: float = NotProvided,
+        actor_regularization: float = NotProvided,
+        centralized_critic: bool = NotProvided,
+        store_buffer_in_checkpoints: bool = NotProvided,
+        **kwargs,
+    ) -> "DAMADDPGConfig":
+        """DAMA-DDPG's training settings (plus AlgorithmConfig's: gamma, grad_clip,
+        train_batch_size_per_learner, ...).
+
+        Args:
+            actor_lr, critic_lr: Adam learning rates (or schedules).
+            tau: soft target update rate, applied after every update.
+            replay_buffer_capacity: env steps kept in the joint replay buffer.
+            env_steps_per_update: sampled env steps per joint update of every policy.
+            num_steps_sampled_before_learning_starts: env steps of uniform random actions first.
+            actor_hiddens, critic_hiddens: MLP layer sizes (the paper: [64, 64]; also [128, 128]).
+            exploration_initial_scale, exploration_final_scale, exploration_anneal_timesteps:
+                Gaussian noise std, as a fraction of half the action range, annealed linearly.
+            gumbel_tau: Gumbel-softmax temperature (Discrete actions).
+            actor_regularization: weight of mean(pre-activation^2) in the actor loss.
+            centralized_critic: the critic sees all agents (MADDPG) or only its own (DDPG).
+            store_buffer_in_checkpoints: include the replay buffer in checkpoints.
+        """
+        super().training(**kwargs)
+        for name, value in dict(
+            actor_lr=actor_lr, critic_lr=critic_lr, tau=tau, replay_buffer_capacity=replay_buffer_capacity,
+            env_steps_per_update=env_steps_per_update,
+            num_steps_sampled_before_learning_starts=num_steps_sampled_before_learning_starts,
+            actor_hiddens=actor_hiddens, critic_hiddens=critic_hiddens,
+            exploration_initial_scale=exploration_initial_scale, exploration_final_scale=exploration_final_scale,
+            exploration_anneal_timesteps=exploration_anneal_timesteps, gumbel_tau=gumbel_tau,
+            actor_regularization=actor_regularization, centralized_critic=centralized_critic,
+            store_buffer_in_checkpoints=store_buffer_in_checkpoints,
+        ).items():
+            if value is not NotProvided:
+                setattr(self, name, value)
+        return self
+
+    # -- the game: agents and their policies ----------------------------------------------------
+    def game_agents(self) -> list[tuple[Any, str]]:
+        """(agent id, policy id) for every agent of the env, in sorted agent order."""
+        try:
+            agents = _probe_agents(json.dumps([self.env, dict(self.env_config or {})], sort_keys=True))
+        except TypeError:  # an env class, or a config that is not JSON: probe without the cache
+            env = make_env(self.env, self.env_config)
+            agents = tuple(sorted(env.possible_agents or env.agents, key=str))
+            env.close()
+        return [(aid, self.policy_mapping_fn(aid, None)) for aid in agents]
+
+    def agents_of_policy(self) -> dict[str, list]:
+        out: dict[str, list] = {pid: [] for pid in sorted(self.policies)}
+        for aid, pid in self.game_agents():
+            out[pid].append(aid)
+        return out
+
+    def validate(self) -> None:
+        super().validate()
+        errors = []
+        if not self.enable_rl_module_and_learner or not self.enable_env_runner_and_connector_v2:
+            errors.append("DAMA-DDPG runs on the new API stack only")
+        for name in ("actor_lr", "critic_lr"):
+            v = getattr(self, name)
+            if not isinstance(v, (list, tuple)) and (not isinstance(v, (int, float)) or v <= 0):
+                errors.append(f"{name} must be a positive number or a schedule, got {v!r}")
+        if not 0 < self.tau <= 1:
+            errors.append(f"tau must be in (0, 1], got {self.tau!r}")
+        if not 0 <= self.gamma <= 1:
+            errors.append(f"gamma must be in [0, 1], got {self.gamma!r}")
+        if self.replay_buffer_capacity < self.train_batch_size_per_learner:
+            errors.append(f"replay_buffer_capacity ({self.replay_buffer_capacity}) is smaller than the batch "
+                          f"size ({self.train_batch_size_per_learner})")
+        if self.env_steps_per_update < 1:
+            errors.append(f"env_steps_per_update must be >= 1, got {self.env_steps_per_update!r}")
+        if self.exploration_initial_scale < 0 or self.exploration_final_scale < 0:
+            errors.append("exploration scales must be >= 0")
+        if self.minibatch_size is not None and self.minibatch_size != self.train_batch_size_per_learner:
+            errors.append("minibatch_size: DAMA-DDPG updates on whole joint batches (per-module shuffling "
+                          "would break their time alignment); leave it unset")
+        if self.num_learners > 1:
+            errors.append("num_learners > 1 is not supported yet (one local or remote learner)")
+        if errors:
+            raise ValueError("DAMADDPGConfig: " + "; ".join(errors))
+        if self.env is not None and self.policies:
+            self._validate_game()
+
+    def _validate_game(self) -> None:
+        from rllib_damarl.delays import DelayConfig
+        from rllib_damarl.with_delays import DELAYED_ENV
+
+        game = self.game_agents()
+        for aid, pid in game:
+            if pid not in self.policies:
+                raise ValueError(f"DAMADDPGConfig: policy_mapping_fn maps agent {aid!r} to {pid!r}, which is not "
+                                 f"in config.policies {sorted(map(str, self.policies))}")
+        unused = set(self.policies) - {pid for _, pid in game}
+        if unused:
+            raise ValueError(f"DAMADDPGConfig: policies {sorted(unused)} have no agents in the env; every policy "
+                             "needs at least one agent")
+        if self.env == DELAYED_ENV:  # re-check the delays (Tune may have sampled them) per policy
+            cfg = dict(self.env_config)
+            delays = DelayConfig.from_dict(cfg.get("delays", {}))
+            if not delays.has_search_space():
+                base = make_env(cfg["env"], cfg.get("env_config", {}))
+                try:
+                    delays = delays.with_dt(getattr(base, "dt", None))
+                    delays.resolve([a for a, _ in game], {a: base.get_action_space(a) for a, _ in game}, dict(game))
+                finally:
+                    base.close()
+
+    # -- RLlib hooks ----------------------------------------------------------------------------
+    def get_config_for_module(self, module_id):
+        """As RLlib's, but also on a frozen config (RLlib 2.61 copies it frozen, then fails to apply
+        the per-module overrides): the override copy is built unfrozen, then frozen."""
+        if module_id in self.algorithm_config_overrides_per_module and module_id not in self._per_module_overrides:
+            config = self.copy(copy_frozen=False).update_from_dict(self.algorithm_config_overrides_per_module[module_id])
+            if self._is_frozen:
+                config.freeze()
+            self._per_module_overrides[module_id] = config
+        return super().get_config_for_module(module_id)
+
+    def get_default_rl_module_spec(self) -> RLModuleSpec:
+        from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import DAMADDPGTorchRLModule
+
+        return RLModuleSpec(module_class=DAMADDPGTorchRLModule)
+
+    def get_default_learner_class(self):
+        from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_learner import DAMADDPGTorchLearner
+
+        return DAMADDPGTorchLearner
+
+    def get_multi_rl_module_spec(self, **kwargs):
+        """Each module's model_config gets its (per-policy) network and exploration settings and, on the
+        learner, the game's agents and its critic's input size (computed from the connector-transformed,
+        i.e. delay-augmented, spaces)."""
+        spec = super().get_multi_rl_module_spec(**kwargs)
+        specs = spec.rl_module_specs
+        for pid, s in specs.items():
+            c = self.get_config_for_module(pid)
+            s.model_config = dict(
+                s.model_config or {},
+                actor_hiddens=list(c.actor_hiddens), critic_hiddens=list(c.critic_hiddens),
+                gumbel_tau=c.gumbel_tau, exploration_initial_scale=c.exploration_initial_scale,
+                exploration_final_scale=c.exploration_final_scale,
+                exploration_anneal_timesteps=c.exploration_anneal_timesteps,
+            )
+        if kwargs.get("inference_only") or any(s.observation_space is None for s in specs.values()):
+            return spec
+        game = self.game_agents()
+        slots = {pid: 0 for pid in specs}
+        game_rows = []
+        for aid, pid in game:
+            game_rows.append([aid, pid, slots[pid]])
+            slots[pid] += 1
+        obs_w = {pid: int(s.observation_space.shape[0]) for pid, s in specs.items()}
+        act_w = {pid: action_width(s.action_space) for pid, s in specs.items()}
+        joint = sum(obs_w[pid] + act_w[pid] for _, pid in game)
+        for pid, s in specs.items():
+            c = self.get_config_for_module(pid)
+            s.model_config["game_agents"] = game_rows
+            s.model_config["critic_input_dim"] = joint if c.centralized_critic else obs_w[pid] + act_w[pid]
+        return spec
+
+
+class DAMADDPG(Algorithm):
+    """DAMA-DDPG: sample (uniform random actions during warm-up) -> joint replay -> one joint
+    update of every policy per ``env_steps_per_update`` sampled env steps -> weight sync."""
+
+    @classmethod
+    def get_default_config(cls) -> DAMADDPGConfig:
+        return DAMADDPGConfig()
+
+    def setup(self, config) -> None:
+        super().setup(config)
+        self.replay_buffer = JointReplayBuffer(
+            self.config.replay_buffer_capacity, self.config.agents_of_policy(), seed=self.config.seed
+        )
+        self._env_steps_not_trained = 0  # sampled env steps not yet paid for by an update
+
+    def training_step(self) -> None:
+        cfg = self.config
+        sampled = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
+        warm_up = sampled < cfg.num_steps_sampled_before_learning_starts
+        with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
+            episodes, env_runner_results = synchronous_parallel_sample(
+                worker_set=self.env_runner_group, concat=True, sample_timeout_s=cfg.sample_timeout_s,
+                random_actions=warm_up, _uses_new_env_runners=True, _return_metrics=True,
+            )
+        self.metrics.aggregate(env_runner_results, key=ENV_RUNNER_RESULTS)
+        added = self.replay_buffer.add(episodes)
+        self.metrics.log_value(REPLAY_BUFFER_SIZE, len(self.replay_buffer), reduce="max", window=1)
+        sampled = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
+        if sampled < cfg.num_steps_sampled_before_learning_starts or len(self.replay_buffer) < cfg.total_train_batch_size:
+            return
+        self._env_steps_not_trained += added
+        n_updates, self._env_steps_not_trained = divmod(self._env_steps_not_trained, cfg.env_steps_per_update)
+        if n_updates == 0:
+            return
+        timesteps = {
+            NUM_ENV_STEPS_SAMPLED_LIFETIME: sampled,
+            NUM_AGENT_STEPS_SAMPLED_LIFETIME: self.metrics.peek(
+                (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}),
+        }
+        with self.metrics.log_time((TIMERS, LEARNER_UPDATE_TIMER)):
+            for _ in range(n_updates):
+                learner_results = self.learner_group.update(
+                    batch=self.replay_buffer.sample(cfg.total_train_batch_size), timesteps=timesteps)
+                self.metrics.aggregate(learner_results, key=LEARNER_RESULTS)
+        self.metrics.log_value(NUM_JOINT_UPDATES_LIFETIME, n_updates, reduce="lifetime_sum")
+        with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
+            self.env_runner_group.sync_weights(
+                from_worker_or_learner_group=self.learner_group, policies=list(cfg.policies), inference_only=True)
+
+    # The joint buffer (optionally) and the update cadence travel with checkpoints.
+    def get_state(self, *args, **kwargs):
+        state = super().get_state(*args, **kwargs)
+        state["env_steps_not_trained"] = self._env_steps_not_trained
+        if self.config.store_buffer_in_checkpoints:
+            state["joint_replay_buffer"] = self.replay_buffer.get_state()
+        return state
+
+    def set_state(self, state) -> None:
+        super().set_state(state)
+        self._env_steps_not_trained = state.get("env_steps_not_trained", 0)
+        if "joint_replay_buffer" in state:
+            self.replay_buffer.set_state(state["joint_replay_buffer"])

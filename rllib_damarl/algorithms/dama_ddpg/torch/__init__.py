@@ -1,0 +1,1 @@
+"""Torch implementations of the DAMA-DDPG learner and RLModule."""

@@ -1,0 +1,145 @@
+"""The DAMA-DDPG RLModule: a deterministic actor mu(x) on the policy's own (augmented) observation,
+and, on the learner only, a critic Q(critic input) plus target copies of both.
+
+Actions. Box: ``low + (tanh(pre) + 1) / 2 * (high - low)``, i.e. always inside the bounds, in env
+units; exploration adds Gaussian noise of std ``scale(t) * (high - low) / 2`` and clips to the
+bounds (``scale`` anneals linearly from ``exploration_initial_scale`` to
+``exploration_final_scale`` over ``exploration_anneal_timesteps`` env steps). Discrete: the actor
+emits logits; env runners explore with a hard Gumbel-softmax sample, act greedily with argmax; the
+learner uses the straight-through Gumbel-softmax in the actor loss and one-hot actions in the
+critic.
+
+The critic's input size comes from ``model_config["critic_input_dim"]`` (the config computes it
+from the game's agents: all agents' observations and actions for a centralized critic, the
+policy's own for a decentralized one).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.learner.utils import make_target_network
+from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, TargetNetworkAPI
+from ray.rllib.core.rl_module.torch.torch_rl_module import TorchRLModule
+
+ACTOR_PRE = "actor_pre"  # actor pre-activations (logits for Discrete), for the regularizer
+PI_ACTION = "pi_action"  # mu(x) as the critic sees it (differentiable; straight-through one-hot)
+TARGET_NEXT_ACTION = "target_next_action"  # mu'(x') as the critic sees it
+
+
+def action_width(space: gym.Space) -> int:
+    """How many critic inputs one action takes: n for Discrete (one-hot), the flat size for Box."""
+    if isinstance(space, gym.spaces.Discrete):
+        return int(space.n)
+    if isinstance(space, gym.spaces.Box):
+        return int(np.prod(space.shape))
+    raise ValueError(f"DAMA-DDPG supports Box and Discrete actions, got {space!r}")
+
+
+def mlp(inputs: int, hiddens: list[int], outputs: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hiddens:
+        layers += [nn.Linear(inputs, h), nn.ReLU()]
+        inputs = h
+    layers.append(nn.Linear(inputs, outputs))
+    return nn.Sequential(*layers)
+
+
+def exploration_scale(t: int | None, initial: float, final: float, anneal_timesteps: int) -> float:
+    """Linear schedule from ``initial`` (t=0) to ``final`` (t >= anneal_timesteps)."""
+    if not t or anneal_timesteps <= 0:
+        return initial if not t else final
+    frac = min(1.0, t / anneal_timesteps)
+    return initial + frac * (final - initial)
+
+
+class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
+    """See the module docstring. ``model_config`` keys: actor_hiddens, critic_hiddens,
+    critic_input_dim (learner only), gumbel_tau, exploration_initial_scale,
+    exploration_final_scale, exploration_anneal_timesteps."""
+
+    def setup(self):
+        mc = self.model_config
+        if not isinstance(self.observation_space, gym.spaces.Box):
+            raise ValueError(f"DAMA-DDPG needs Box observations, got {self.observation_space!r}")
+        self.discrete = isinstance(self.action_space, gym.spaces.Discrete)
+        self.obs_dim = int(np.prod(self.observation_space.shape))
+        self.act_width = action_width(self.action_space)
+        self.actor = mlp(self.obs_dim, list(mc["actor_hiddens"]), self.act_width)
+        if not self.discrete:
+            low = torch.as_tensor(self.action_space.low.reshape(-1), dtype=torch.float32)
+            high = torch.as_tensor(self.action_space.high.reshape(-1), dtype=torch.float32)
+            if not (torch.isfinite(low).all() and torch.isfinite(high).all()):
+                raise ValueError(f"DAMA-DDPG needs bounded Box actions, got {self.action_space!r}")
+            self.register_buffer("action_low", low)
+            self.register_buffer("action_high", high)
+        if not self.inference_only:
+            self.critic = mlp(int(mc["critic_input_dim"]), list(mc["critic_hiddens"]), 1)
+
+    # -- TargetNetworkAPI ---------------------------------------------------------------------
+    def make_target_networks(self) -> None:
+        self.target_actor = make_target_network(self.actor)
+        self.target_critic = make_target_network(self.critic)
+
+    def get_target_network_pairs(self):
+        return [(self.actor, self.target_actor), (self.critic, self.target_critic)]
+
+    def forward_target(self, batch: dict[str, Any]) -> dict[str, Any]:
+        return {TARGET_NEXT_ACTION: self._critic_action(self.target_actor(batch[Columns.NEXT_OBS]), target=True)}
+
+    # -- InferenceOnlyAPI: what env runners do not get ------------------------------------------
+    def get_non_inference_attributes(self) -> list[str]:
+        return ["critic", "target_critic", "target_actor"]
+
+    # -- actions --------------------------------------------------------------------------------
+    def squash(self, pre: torch.Tensor) -> torch.Tensor:
+        """Actor pre-activations -> Box actions inside [low, high]."""
+        return self.action_low + (torch.tanh(pre) + 1.0) * 0.5 * (self.action_high - self.action_low)
+
+    def _critic_action(self, pre: torch.Tensor, target: bool = False) -> torch.Tensor:
+        if not self.discrete:
+            return self.squash(pre)
+        if target:
+            return F.one_hot(pre.argmax(-1), self.act_width).float()
+        return F.gumbel_softmax(pre, tau=self.model_config["gumbel_tau"], hard=True)
+
+    def actions_to_critic_input(self, actions: torch.Tensor) -> torch.Tensor:
+        """Replay-buffer actions -> critic inputs (one-hot for Discrete)."""
+        if self.discrete:
+            return F.one_hot(actions.long(), self.act_width).float()
+        return actions.float()
+
+    # -- forward passes -------------------------------------------------------------------------
+    def _forward_inference(self, batch, **kwargs):
+        with torch.no_grad():
+            pre = self.actor(batch[Columns.OBS].float())
+            action = pre.argmax(-1) if self.discrete else self.squash(pre)
+        return {Columns.ACTIONS: action}
+
+    def _forward_exploration(self, batch, t: int | None = None, **kwargs):
+        mc = self.model_config
+        with torch.no_grad():
+            pre = self.actor(batch[Columns.OBS].float())
+            if self.discrete:
+                return {Columns.ACTIONS: F.gumbel_softmax(pre, tau=mc["gumbel_tau"], hard=True).argmax(-1)}
+            action = self.squash(pre)
+            scale = exploration_scale(t, mc["exploration_initial_scale"], mc["exploration_final_scale"],
+                                      mc["exploration_anneal_timesteps"])
+            if scale > 0:
+                half_range = 0.5 * (self.action_high - self.action_low)
+                action = action + scale * half_range * torch.randn_like(action)
+                action = torch.max(torch.min(action, self.action_high), self.action_low)
+        return {Columns.ACTIONS: action}
+
+    def _forward_train(self, batch, **kwargs):
+        pre = self.actor(batch[Columns.OBS].float())
+        out = {ACTOR_PRE: pre, PI_ACTION: self._critic_action(pre)}
+        with torch.no_grad():
+            out.update(self.forward_target(batch))
+        return out

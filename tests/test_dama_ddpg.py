@@ -1,0 +1,358 @@
+"""DAMA-DDPG: joint replay alignment, the losses and their gradients, Gumbel path, target updates,
+network sizes of every variant, checkpoints, remote runners, Tune, validation errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+from ray.rllib.core.columns import Columns
+
+from rllib_damarl import with_delays
+from rllib_damarl.algorithms.dama_ddpg import DAMADDPG, DAMADDPGConfig
+from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import PI_ACTION
+from tests.probe_env import ProbeEnv, encode
+
+pytestmark = pytest.mark.ray
+
+PROBE_KINDS = {"a": ("box", 2), "b": ("discrete", 3), "c": ("box", 1)}
+
+
+def small(config: DAMADDPGConfig, **training) -> DAMADDPGConfig:
+    return (
+        config.env_runners(num_env_runners=0, num_envs_per_env_runner=2, rollout_fragment_length=10)
+        .training(**{"train_batch_size_per_learner": 32, "num_steps_sampled_before_learning_starts": 40,
+                     "env_steps_per_update": 10, "replay_buffer_capacity": 2000, **training})
+        .reporting(min_sample_timesteps_per_iteration=60)
+        .debugging(seed=0)
+    )
+
+
+def probe_config(**training):
+    cfg = (DAMADDPGConfig()
+           .environment(ProbeEnv, env_config={"kinds": PROBE_KINDS, "horizon": 7})
+           .multi_agent(policies={"pa", "pb", "pc"}, policy_mapping_fn=lambda aid, *a, **k: "p" + aid))
+    return small(cfg, **training)
+
+
+def stop_config(**training):
+    cfg = (DAMADDPGConfig()
+           .environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8})
+           .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    return small(cfg, **training)
+
+
+def tensor_batch(ma_batch):
+    return {pid: {k: torch.as_tensor(np.asarray(v)) for k, v in sb.items()} for pid, sb in ma_batch.policy_batches.items()}
+
+
+def test_joint_replay_rows_are_the_same_env_step(ray_session):
+    algo = probe_config().build_algo()
+    try:
+        for _ in range(3):
+            algo.train()
+        buf = algo.replay_buffer
+        assert len(buf) > 100
+        batch = buf.sample(256).policy_batches
+        t = {pid: batch[pid][Columns.OBS][:, 0, 0] for pid in batch}
+        np.testing.assert_array_equal(t["pa"], t["pb"])
+        np.testing.assert_array_equal(t["pa"], t["pc"])
+        for pid, aid in (("pa", "a"), ("pb", "b"), ("pc", "c")):
+            b = batch[pid]
+            np.testing.assert_array_equal(b[Columns.NEXT_OBS][:, 0, 0], b[Columns.OBS][:, 0, 0] + 1)
+            space = ProbeEnv({"kinds": PROBE_KINDS}).action_spaces[aid]
+            enc = np.stack([encode(space, x) for x in b[Columns.ACTIONS][:, 0]])
+            # Undelayed: the next observation reports the action just taken; reward 10*(t+1) + sum(enc).
+            np.testing.assert_allclose(b[Columns.NEXT_OBS][:, 0, 1:], np.clip(enc, -1, 1), atol=1e-6)
+            np.testing.assert_allclose(b[Columns.REWARDS][:, 0], 10 * (b[Columns.OBS][:, 0, 0] + 1)
+                                       + np.clip(enc, -1, 1).sum(-1), rtol=1e-5)
+        assert 6 in set(t["pa"].tolist())  # the last (truncated) transition of an episode is kept
+    finally:
+        algo.stop()
+
+
+def test_joint_replay_buffer_wraps_around_its_capacity():
+    from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
+    from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
+
+    def episode(start, length):
+        ep = MultiAgentEpisode(agent_module_ids={"a": "p"})
+        ep.add_env_reset(observations={"a": np.array([start], np.float32)})
+        for t in range(start, start + length):
+            ep.add_env_step(observations={"a": np.array([t + 1], np.float32)}, actions={"a": np.array([t], np.float32)},
+                            rewards={"a": float(t)})
+        return ep
+
+    buf = JointReplayBuffer(5, {"p": ["a"]}, seed=0)
+    buf.add([episode(0, 3), episode(100, 4)])
+    assert len(buf) == 5 and buf.pos == 2
+    obs = sorted(buf.data["p"][Columns.OBS][:, 0, 0].tolist())
+    assert obs == [2.0, 100.0, 101.0, 102.0, 103.0]
+    np.testing.assert_array_equal(buf.data["p"][Columns.NEXT_OBS][:, 0, 0], buf.data["p"][Columns.OBS][:, 0, 0] + 1)
+    state = buf.get_state()
+    other = JointReplayBuffer(5, {"p": ["a"]})
+    other.set_state(state)
+    np.testing.assert_array_equal(other.sample(8)["p"][Columns.OBS], buf.sample(8)["p"][Columns.OBS])
+
+
+def reference_losses(module_of, batch, agents, gamma, reg):
+    """The paper's losses written out by hand for a 1:1 game with a centralized critic."""
+    out = {}
+    x = {a: batch[a][Columns.OBS][:, 0].float() for a in agents}
+    x2 = {a: batch[a][Columns.NEXT_OBS][:, 0].float() for a in agents}
+    act = {a: batch[a][Columns.ACTIONS][:, 0].float() for a in agents}
+    with torch.no_grad():
+        nxt = {a: module_of[a].squash(module_of[a].target_actor(x2[a])) for a in agents}
+    for i in agents:
+        order = [i] + [j for j in agents if j != i]
+        m = module_of[i]
+        with torch.no_grad():
+            y = batch[i][Columns.REWARDS][:, 0] + gamma * (1 - batch[i][Columns.TERMINATEDS][:, 0].float()) * \
+                m.target_critic(torch.cat([x2[j] for j in order] + [nxt[j] for j in order], -1)).squeeze(-1)
+        q = m.critic(torch.cat([x[j] for j in order] + [act[j] for j in order], -1)).squeeze(-1)
+        pre = m.actor(x[i])
+        own = m.squash(pre)
+        q_pi = m.critic(torch.cat([x[j] for j in order] + [own if j == i else act[j] for j in order], -1)).squeeze(-1)
+        out[i] = (((q - y) ** 2).mean(), -q_pi.mean() + reg * (pre ** 2).mean())
+    return out
+
+
+def test_each_optimizer_gets_the_gradient_of_its_own_loss_only(ray_session):
+    algo = stop_config().build_algo()
+    try:
+        for _ in range(2):
+            algo.train()
+        learner = algo.learner_group._learner
+        batch = tensor_batch(algo.replay_buffer.sample(64))
+        agents = ["agent_0", "agent_1"]
+        modules = {a: learner.module[a].unwrapped() for a in agents}
+        fwd = learner.module.forward_train(batch)
+        grads = learner.compute_gradients(learner.compute_losses(fwd_out=fwd, batch=batch))
+        ref = reference_losses(modules, batch, agents, gamma=0.95, reg=1e-3)
+        for a in agents:
+            critic_loss, actor_loss = ref[a]
+            critic_params = list(modules[a].critic.parameters())
+            actor_params = list(modules[a].actor.parameters())
+            want_c = torch.autograd.grad(critic_loss, critic_params, retain_graph=True)
+            want_a = torch.autograd.grad(actor_loss, actor_params, retain_graph=True)
+            for p, g in zip(critic_params, want_c):
+                torch.testing.assert_close(grads[learner.get_param_ref(p)], g, rtol=1e-4, atol=1e-6)
+            for p, g in zip(actor_params, want_a):
+                torch.testing.assert_close(grads[learner.get_param_ref(p)], g, rtol=1e-4, atol=1e-6)
+            # The actor loss does reach the critic's weights through Q - so a leak would show above.
+            leak = torch.autograd.grad(actor_loss, critic_params, retain_graph=True)
+            assert max(float(g.abs().max()) for g in leak) > 1e-6
+    finally:
+        algo.stop()
+
+
+def test_actor_loss_leaves_critic_weights_untouched(ray_session):
+    """Apply only the actor optimizers' gradients: no critic weight may move."""
+    algo = stop_config().build_algo()
+    try:
+        for _ in range(2):
+            algo.train()
+        learner = algo.learner_group._learner
+        batch = tensor_batch(algo.replay_buffer.sample(64))
+        before = {a: [p.detach().clone() for p in learner.module[a].unwrapped().critic.parameters()]
+                  for a in ("agent_0", "agent_1")}
+        fwd = learner.module.forward_train(batch)
+        grads = learner.compute_gradients(learner.compute_losses(fwd_out=fwd, batch=batch))
+        for a in before:
+            for name, optim in learner.get_optimizers_for_module(a):
+                if name == "actor":
+                    for ref, p in learner.filter_param_dict_for_optimizer(learner._params, optim).items():
+                        p.grad = grads[ref]
+                    optim.step()
+            for p, q in zip(before[a], learner.module[a].unwrapped().critic.parameters()):
+                torch.testing.assert_close(p, q.detach(), rtol=0, atol=0)
+    finally:
+        algo.stop()
+
+
+def test_soft_target_update_math(ray_session):
+    algo = stop_config(tau=0.25).build_algo()
+    try:
+        algo.train()
+        learner = algo.learner_group._learner
+        m = learner.module["agent_0"].unwrapped()
+        target_before = [p.detach().clone() for p in m.target_critic.parameters()]
+        learner.update(batch=algo.replay_buffer.sample(32), timesteps={"num_env_steps_sampled_lifetime": 100})
+        for main, tgt, old in zip(m.critic.parameters(), m.target_critic.parameters(), target_before):
+            torch.testing.assert_close(tgt.detach(), 0.25 * main.detach() + 0.75 * old, rtol=1e-5, atol=1e-6)
+    finally:
+        algo.stop()
+
+
+def test_gumbel_path_for_discrete_actions(ray_session):
+    cfg = (DAMADDPGConfig()
+           .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
+           .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    algo = small(cfg).build_algo()
+    try:
+        algo.train()
+        algo.train()
+        learner = algo.learner_group._learner
+        speaker = learner.module["speaker_0"].unwrapped()
+        obs = torch.randn(16, 3)
+        explore = speaker.forward_exploration({Columns.OBS: obs})[Columns.ACTIONS]
+        assert explore.dtype == torch.int64 and set(explore.tolist()) <= {0, 1, 2}
+        greedy = speaker.forward_inference({Columns.OBS: obs})[Columns.ACTIONS]
+        assert torch.equal(greedy, speaker.actor(obs).argmax(-1))
+        out = speaker.forward_train({Columns.OBS: obs, Columns.NEXT_OBS: obs})
+        onehot = out[PI_ACTION]
+        assert torch.equal(onehot.sum(-1), torch.ones(16)) and set(onehot.flatten().tolist()) <= {0.0, 1.0}
+        (onehot * torch.arange(3.0)).sum().backward()  # straight-through: gradients reach the logits
+        assert speaker.actor[0].weight.grad.abs().sum() > 0
+        # The critic sees one-hot speaker actions: listener critic input = 3 + 11 + 3 + 5.
+        assert learner.module["listener_0"].unwrapped().critic[0].in_features == 3 + 11 + 3 + 5
+        # Replay holds integer speaker actions.
+        acts = algo.replay_buffer.sample(8)["speaker_0"][Columns.ACTIONS]
+        assert np.issubdtype(acts.dtype, np.integer)
+    finally:
+        algo.stop()
+
+
+@pytest.mark.parametrize("centralized,aware", [(True, True), (True, False), (False, True), (False, False)])
+def test_network_input_sizes_of_the_four_variants(ray_session, centralized, aware):
+    cfg = (DAMADDPGConfig().environment("damarl/mpe_spread")
+           .multi_agent(policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    cfg = with_delays(small(cfg, centralized_critic=centralized), action_delay=2, aware=aware)
+    algo = cfg.build_algo()
+    try:
+        x = 18 + (10 if aware else 0)
+        m = algo.learner_group._learner.module["agent_1"].unwrapped()
+        assert m.actor[0].in_features == x
+        assert m.critic[0].in_features == (3 * (x + 5) if centralized else x + 5)
+        runner_module = algo.env_runner.module["agent_1"]
+        assert runner_module.actor[0].in_features == x and not hasattr(runner_module, "critic")
+        algo.train()
+    finally:
+        algo.stop()
+
+
+def tag_mixed_config(num_env_runners=0):
+    """Three predators on one shared DAMA policy (0.4 s delay), a DDPG prey (undelayed, dt 0.2 s)."""
+    cfg = (DAMADDPGConfig()
+           .environment("damarl/mpe_tag", env_config={"dt": 0.2})
+           .multi_agent(policies={"predator", "prey"},
+                        policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey",
+                        algorithm_config_overrides_per_module={"prey": DAMADDPGConfig.overrides(centralized_critic=False)}))
+    cfg = small(cfg).env_runners(num_env_runners=num_env_runners)
+    return with_delays(cfg, action_delay_s={"predator": 0.4}, aware={"prey": False})
+
+
+def test_mixed_per_policy_variants_and_parameter_sharing(ray_session):
+    algo = tag_mixed_config().build_algo()
+    try:
+        learner = algo.learner_group._learner
+        pred, prey = learner.module["predator"].unwrapped(), learner.module["prey"].unwrapped()
+        assert pred.actor[0].in_features == 16 + 2 * 5
+        assert pred.critic[0].in_features == 3 * (26 + 5) + (14 + 5)
+        assert prey.actor[0].in_features == 14 and prey.critic[0].in_features == 14 + 5
+        result = algo.train()
+        result = algo.train()
+        batch = algo.replay_buffer.sample(4)
+        assert batch["predator"][Columns.OBS].shape == (4, 3, 26)  # all three predators' rows
+        assert batch["prey"][Columns.OBS].shape == (4, 1, 14)
+        assert {"critic_loss", "actor_loss", "q_mean"} <= set(result["learners"]["predator"])
+        assert result["replay_buffer_size"] > 0
+    finally:
+        algo.stop()
+
+
+def test_checkpoint_round_trip_continues_training(ray_session, tmp_path):
+    algo = stop_config(store_buffer_in_checkpoints=True).build_algo()
+    try:
+        for _ in range(2):
+            algo.train()
+        algo.save_to_path(str(tmp_path))
+        weights = {k: v.clone() for k, v in algo.learner_group._learner.module["agent_0"].unwrapped().state_dict().items()}
+        size = len(algo.replay_buffer)
+    finally:
+        algo.stop()
+    restored = DAMADDPG.from_checkpoint(str(tmp_path))
+    try:
+        m = restored.learner_group._learner.module["agent_0"].unwrapped()
+        for k, v in m.state_dict().items():
+            torch.testing.assert_close(v, weights[k], rtol=0, atol=0)
+        assert len(restored.replay_buffer) == size
+        assert restored.training_iteration == 2
+        result = restored.train()
+        assert result["training_iteration"] == 3
+        assert result["env_runners"]["num_env_steps_sampled_lifetime"] > size
+    finally:
+        restored.stop()
+
+
+def test_remote_env_runner_with_vectorised_envs(ray_session):
+    algo = tag_mixed_config(num_env_runners=1).build_algo()
+    try:
+        for _ in range(3):
+            result = algo.train()
+        assert result["num_joint_updates_lifetime"] > 0
+        assert np.isfinite(result["learners"]["predator"]["critic_loss"])
+    finally:
+        algo.stop()
+
+
+def test_greedy_evaluation(ray_session):
+    cfg = stop_config().evaluation(evaluation_interval=1, evaluation_duration=4, evaluation_duration_unit="episodes",
+                                   evaluation_config=DAMADDPGConfig.overrides(explore=False))
+    algo = cfg.build_algo()
+    try:
+        result = algo.train()
+        assert np.isfinite(result["evaluation"]["env_runners"]["episode_return_mean"])
+    finally:
+        algo.stop()
+
+
+def test_tune_grid_search_over_delays(ray_session, tmp_path):
+    from ray import tune
+
+    cfg = with_delays(stop_config(), action_delay=tune.grid_search([0, 2]))
+    results = tune.Tuner(DAMADDPG, param_space=cfg, run_config=tune.RunConfig(
+        stop={"training_iteration": 2}, storage_path=str(tmp_path), verbose=0)).fit()
+    assert not results.errors
+    assert sorted(r.config["env_config"]["delays"]["action_delay"] for r in results) == [0, 2]
+
+
+def test_zero_delay_dama_and_ma_are_the_same_run(ray_session):
+    returns = []
+    for aware in (True, False):
+        algo = with_delays(stop_config(), action_delay=0, aware=aware).build_algo()
+        try:
+            for _ in range(3):
+                r = algo.train()
+            returns.append((r["env_runners"]["episode_return_mean"], r["learners"]["agent_0"]["critic_loss"]))
+        finally:
+            algo.stop()
+    assert returns[0] == returns[1]
+
+
+def test_validation_errors():
+    base = (DAMADDPGConfig().environment("damarl/mpe_spread")
+            .multi_agent(policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    with pytest.raises(ValueError, match=r"maps agent 'agent_2' to 'agent_2', which is not in config.policies"):
+        DAMADDPGConfig().environment("damarl/mpe_spread").multi_agent(
+            policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid).validate()
+    with pytest.raises(ValueError, match=r"policies \['ghost'\] have no agents"):
+        DAMADDPGConfig().environment("damarl/mpe_spread").multi_agent(
+            policies={"agent_0", "agent_1", "agent_2", "ghost"}, policy_mapping_fn=lambda aid, *a, **k: aid).validate()
+    with pytest.raises(ValueError, match="tau must be in"):
+        base.copy(copy_frozen=False).training(tau=0).validate()
+    with pytest.raises(ValueError, match="minibatch_size"):
+        base.copy(copy_frozen=False).training(minibatch_size=32).validate()
+    with pytest.raises(ValueError, match="replay_buffer_capacity"):
+        base.copy(copy_frozen=False).training(replay_buffer_capacity=10).validate()
+    team = (DAMADDPGConfig().environment("damarl/mpe_tag")
+            .multi_agent(policies={"predator", "prey"},
+                         policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey"))
+    with pytest.raises(ValueError, match=r"share policy 'predator' but have different delays"):
+        with_delays(team, action_delay={"adversary_0": 1, "adversary_1": 2})
+    speaker = (DAMADDPGConfig()
+               .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
+               .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    with pytest.raises(ValueError, match=r"agent 'speaker_0'.*Discrete actions cannot be blended"):
+        with_delays(speaker, action_delay=1.5)
