@@ -10,7 +10,7 @@ Public API:
 * :class:`DelayConfig` / :class:`AgentDelay` - the delay configuration and its per-agent resolution.
 * :class:`EpisodeMetrics` - task metrics (e.g. predator-prey touches) in RLlib's results.
 
-Importing the package registers the env names ``damarl/mpe_speaker_listener``,
+Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` and the env names ``damarl/mpe_speaker_listener``,
 ``damarl/mpe_spread``, ``damarl/mpe_tag``, ``damarl/stop_on_target`` and ``damarl/delayed``.
 """
 
@@ -20,11 +20,12 @@ from rllib_damarl.delayed_env import DelayedMultiAgentEnv
 from rllib_damarl.delays import AgentDelay, DelayConfig
 from rllib_damarl.envs import MPEEnv, register_envs
 from rllib_damarl.pending_actions import PendingActions
+from rllib_damarl.registration import register
 from rllib_damarl.with_delays import with_delays
 
 __version__ = "0.1.0"
 
-register_envs()
+register()
 
 __all__ = [
     "DAMADDPG",
@@ -36,6 +37,7 @@ __all__ = [
     "EpisodeMetrics",
     "MPEEnv",
     "PendingActions",
+    "register",
     "register_envs",
     "with_delays",
 ]

@@ -100,6 +100,26 @@ def is_search_space(value: Any) -> bool:
     return type(value).__module__.startswith("ray.tune.search")
 
 
+def has_search_space(value: Any) -> bool:
+    """True if ``value`` holds a Tune search space anywhere (nested dicts and lists)."""
+    if is_search_space(value):
+        return True
+    if isinstance(value, Mapping):
+        return any(has_search_space(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return any(has_search_space(v) for v in value)
+    return False
+
+
+def first_choice(value: Any) -> Any:
+    """``value`` with every ``grid_search`` replaced by its first option (for probing an env)."""
+    if isinstance(value, Mapping) and set(value) == {"grid_search"}:
+        return first_choice(list(value["grid_search"])[0])
+    if isinstance(value, Mapping):
+        return {k: first_choice(v) for k, v in value.items()}
+    return value
+
+
 @dataclass(frozen=True)
 class DelayConfig:
     """A user's delay specification, before it is resolved per agent.
@@ -143,13 +163,7 @@ class DelayConfig:
 
     def has_search_space(self) -> bool:
         """True if any field is still a Tune search space (resolve only after Tune has sampled)."""
-        def walk(v: Any) -> bool:
-            if is_search_space(v):
-                return True
-            if isinstance(v, Mapping):
-                return any(walk(x) for x in v.values())
-            return False
-        return any(walk(v) for v in self.to_dict().values())
+        return has_search_space(self.to_dict())
 
     def with_dt(self, dt: float | None) -> "DelayConfig":
         """Fills in ``dt`` from an env that declares its step length; a different explicit ``dt``

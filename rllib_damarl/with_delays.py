@@ -21,6 +21,8 @@ from rllib_damarl.delays import (
     DelayValue,
     PolicyID,
     Rounding,
+    first_choice,
+    has_search_space,
     resolve_awareness,
 )
 from rllib_damarl.env_factory import make_env
@@ -111,16 +113,17 @@ def with_delays(
         rounding=rounding,
     )
     base_env, base_cfg = config.env, dict(config.env_config or {})
-    probe = make_env(base_env, base_cfg)
+    probe = make_env(base_env, first_choice(base_cfg))
     try:
         agents = list(probe.possible_agents or probe.agents)
         action_spaces = {a: probe.get_action_space(a) for a in agents}
-        delays = delays.with_dt(getattr(probe, "dt", None))
+        probe_dt = getattr(probe, "dt", None)
     finally:
         probe.close()
     policy_of = policy_mapping(config, agents)
-    if not delays.has_search_space():
-        delays.resolve(agents, action_spaces, policy_of)
+    if not delays.has_search_space() and not has_search_space(base_cfg):
+        # Validate now; the env's own dt is applied again by each env (it may be swept by Tune).
+        delays.with_dt(probe_dt).resolve(agents, action_spaces, policy_of)
     resolve_awareness(aware, agents, policy_of)
 
     config.environment(

@@ -43,6 +43,7 @@ from ray.rllib.utils.metrics import (
 
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import action_width
+from rllib_damarl.delays import first_choice
 from rllib_damarl.env_factory import make_env
 
 REPLAY_BUFFER_SIZE = "replay_buffer_size"
@@ -161,10 +162,11 @@ class DAMADDPGConfig(AlgorithmConfig):
     # -- the game: agents and their policies ----------------------------------------------------
     def game_agents(self) -> list[tuple[Any, str]]:
         """(agent id, policy id) for every agent of the env, in sorted agent order."""
+        env_config = first_choice(dict(self.env_config or {}))  # Tune may still have to sample it
         try:
-            agents = _probe_agents(json.dumps([self.env, dict(self.env_config or {})], sort_keys=True))
+            agents = _probe_agents(json.dumps([self.env, env_config], sort_keys=True))
         except TypeError:  # an env class, or a config that is not JSON: probe without the cache
-            env = make_env(self.env, self.env_config)
+            env = make_env(self.env, env_config)
             agents = tuple(sorted(env.possible_agents or env.agents, key=str))
             env.close()
         return [(aid, self.policy_mapping_fn(aid, None)) for aid in agents]
@@ -206,7 +208,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             self._validate_game()
 
     def _validate_game(self) -> None:
-        from rllib_damarl.delays import DelayConfig
+        from rllib_damarl.delays import DelayConfig, has_search_space
         from rllib_damarl.with_delays import DELAYED_ENV
 
         game = self.game_agents()
@@ -221,7 +223,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         if self.env == DELAYED_ENV:  # re-check the delays (Tune may have sampled them) per policy
             cfg = dict(self.env_config)
             delays = DelayConfig.from_dict(cfg.get("delays", {}))
-            if not delays.has_search_space():
+            if not has_search_space(cfg):
                 base = make_env(cfg["env"], cfg.get("env_config", {}))
                 try:
                     delays = delays.with_dt(getattr(base, "dt", None))
