@@ -131,6 +131,8 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         dt: seconds per env step. If ``env`` has a ``dt`` attribute it is used (and must agree).
         rounding: "ceil" | "floor" | "nearest" for fractional delays that cannot be blended.
         policy_of: agent id -> policy id, to key delays by policy.
+        aware: which agents (or policies) see their pending actions. The world does not use it; it
+            is recorded here, with the delays, for the :class:`PendingActions` built from this env.
 
     Raises:
         ValueError: see :meth:`DelayConfig.resolve`.
@@ -148,6 +150,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         dt: float | None = None,
         rounding: Rounding | None = None,
         policy_of: Mapping[AgentID, PolicyID] | None = None,
+        aware: bool | Mapping[Any, bool] = True,
     ):
         super().__init__()
         if not isinstance(env, MultiAgentEnv):
@@ -166,6 +169,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
             rounding=rounding,
         ).with_dt(getattr(env, "dt", None))
         self.policy_of = dict(policy_of) if policy_of else None
+        self.aware = aware
         self.delays: dict[AgentID, AgentDelay] = self.delay_config.resolve(
             self.possible_agents, self.action_spaces, self.policy_of
         )
@@ -294,10 +298,10 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         """The env creator behind the registered name ``"damarl/delayed"`` (used by
         :func:`~rllib_damarl.with_delays`): ``env_config = {"env": <registered name or
         MultiAgentEnv class>, "env_config": {...}, "delays": {...DelayConfig keywords},
-        "policy_of": {agent: policy}}``."""
+        "policy_of": {agent: policy}, "aware": bool or {policy: bool}}``."""
         from rllib_damarl.env_factory import make_env
 
         cfg = dict(env_config)
         base = make_env(cfg["env"], cfg.get("env_config", {}), env_config)
         delays = DelayConfig.from_dict(cfg.get("delays", {}))
-        return cls(base, **delays.to_dict(), policy_of=cfg.get("policy_of"))
+        return cls(base, **delays.to_dict(), policy_of=cfg.get("policy_of"), aware=cfg.get("aware", True))

@@ -142,11 +142,11 @@ class PendingActions(ConnectorV2):
         super().__init__(input_observation_space, input_action_space, **kwargs)
 
     @classmethod
-    def for_env(cls, env: Any, *, aware: bool | Mapping[Any, bool] = True) -> "PendingActions":
-        """A connector configured from the delays of the :class:`DelayedMultiAgentEnv` inside
-        ``env`` (an env runner's vector env, or the delayed env itself)."""
+    def for_env(cls, env: Any) -> "PendingActions":
+        """A connector configured from the delays and delay awareness recorded in the
+        :class:`DelayedMultiAgentEnv` inside ``env`` (an env runner's vector env, or the delayed env)."""
         delayed = find_delayed_env(env)
-        return cls(**delayed.delay_config.to_dict(), aware=aware, policy_of=delayed.policy_of)
+        return cls(**delayed.delay_config.to_dict(), aware=delayed.aware, policy_of=delayed.policy_of)
 
     @property
     def augmented_agents(self) -> dict[AgentID, int]:

@@ -35,13 +35,13 @@ class DelayAwareConnectorFactory:
     """The ``env_to_module_connector`` callable that :func:`with_delays` installs.
 
     On an env runner with an env it returns the previous pieces (if any) followed by a
-    :class:`PendingActions` configured from that env's delays. A runner without an env (the local
-    runner when sampling is remote) takes its spaces from a remote runner and never samples, so it
-    gets the previous pieces only.
+    :class:`PendingActions` configured from that env's delays and delay awareness (both travel in
+    ``env_config``, so Tune can sweep them). A runner without an env (the local runner when
+    sampling is remote) takes its spaces from a remote runner and never samples, so it gets the
+    previous pieces only.
     """
 
-    def __init__(self, aware: bool | Mapping[Any, bool], previous: Callable | None = None):
-        self.aware = aware
+    def __init__(self, previous: Callable | None = None):
         self.previous = previous
 
     def __call__(self, env, spaces=None, device=None):
@@ -50,7 +50,7 @@ class DelayAwareConnectorFactory:
             prev = self.previous(env, spaces, device)
             pieces.extend(prev if isinstance(prev, (list, tuple)) else [prev])
         if env is not None:
-            pieces.append(PendingActions.for_env(env, aware=self.aware))
+            pieces.append(PendingActions.for_env(env))
         return pieces
 
 
@@ -91,7 +91,7 @@ def with_delays(
 
     Delays are keyed as in :class:`DelayedMultiAgentEnv` (one number, or per agent or per policy
     id); ``aware`` is a bool or per policy/agent: a delay-unaware policy sees the raw observation
-    while its agents are still delayed. Concrete values are validated now (one probe env is built
+    while its agents are still delayed. Delays and ``aware`` may be Tune search spaces. Concrete values are validated now (one probe env is built
     to learn the agents and action spaces); Tune search spaces are validated when Tune has sampled
     them, in each trial's envs.
 
@@ -124,13 +124,15 @@ def with_delays(
     if not delays.has_search_space() and not has_search_space(base_cfg):
         # Validate now; the env's own dt is applied again by each env (it may be swept by Tune).
         delays.with_dt(probe_dt).resolve(agents, action_spaces, policy_of)
-    resolve_awareness(aware, agents, policy_of)
+    if not has_search_space(aware):
+        resolve_awareness(aware, agents, policy_of)
 
     config.environment(
         env=DELAYED_ENV,
-        env_config={"env": base_env, "env_config": base_cfg, "delays": delays.to_dict(), "policy_of": policy_of},
+        env_config={"env": base_env, "env_config": base_cfg, "delays": delays.to_dict(), "policy_of": policy_of,
+                    "aware": aware},
     )
     config.env_runners(
-        env_to_module_connector=DelayAwareConnectorFactory(aware, previous=config._env_to_module_connector)
+        env_to_module_connector=DelayAwareConnectorFactory(previous=config._env_to_module_connector)
     )
     return config

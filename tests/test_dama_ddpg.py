@@ -237,8 +237,8 @@ def tag_mixed_config(num_env_runners=0):
     cfg = (DAMADDPGConfig()
            .environment("damarl/mpe_tag", env_config={"dt": 0.2})
            .multi_agent(policies={"predator", "prey"},
-                        policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey",
-                        algorithm_config_overrides_per_module={"prey": DAMADDPGConfig.overrides(centralized_critic=False)}))
+                        policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey")
+           .rl_module(algorithm_config_overrides_per_module={"prey": DAMADDPGConfig.overrides(centralized_critic=False)}))
     cfg = small(cfg).env_runners(num_env_runners=num_env_runners)
     return with_delays(cfg, action_delay_s={"predator": 0.4}, aware={"prey": False})
 

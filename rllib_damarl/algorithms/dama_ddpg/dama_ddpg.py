@@ -15,7 +15,7 @@ DDPG       False                   False
 
 Delays and delay awareness come from :func:`rllib_damarl.with_delays` (``aware`` per policy), and
 ``centralized_critic`` (like every training field) can be overridden per policy through RLlib's
-``config.multi_agent(algorithm_config_overrides_per_module={...})``, so predators and prey can use
+``config.rl_module(algorithm_config_overrides_per_module={...})``, so predators and prey can use
 different variants in one run. Several agents may share a policy (RLlib's many-to-one
 ``policy_mapping_fn``): its actor and critic then learn from all its agents' rows.
 """
@@ -99,6 +99,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.grad_clip_by = "global_norm"
         self.centralized_critic = True
         self.store_buffer_in_checkpoints = False
+        self.torch_num_threads = 1  # per process (env runners, learners); the MLPs are small
         # Sampling: the module emits env-unit actions (inside the bounds), as does random warm-up.
         self.normalize_actions = False
         self.clip_actions = True
@@ -266,6 +267,7 @@ class DAMADDPGConfig(AlgorithmConfig):
                 gumbel_tau=c.gumbel_tau, exploration_initial_scale=c.exploration_initial_scale,
                 exploration_final_scale=c.exploration_final_scale,
                 exploration_anneal_timesteps=c.exploration_anneal_timesteps,
+                torch_num_threads=c.torch_num_threads,
             )
         if kwargs.get("inference_only") or any(s.observation_space is None for s in specs.values()):
             return spec

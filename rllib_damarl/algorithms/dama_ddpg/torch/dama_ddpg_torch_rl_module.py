@@ -66,6 +66,9 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
 
     def setup(self):
         mc = self.model_config
+        # Small MLPs: one intra-op thread per process (more threads on few cores is erratic and slow,
+        # and env runners and learners share the cores). Set in every process that builds the module.
+        torch.set_num_threads(int(mc.get("torch_num_threads", 1)))
         if not isinstance(self.observation_space, gym.spaces.Box):
             raise ValueError(f"DAMA-DDPG needs Box observations, got {self.observation_space!r}")
         self.discrete = isinstance(self.action_space, gym.spaces.Discrete)

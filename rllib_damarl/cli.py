@@ -1,0 +1,239 @@
+"""The ``damarl`` command (also ``python -m rllib_damarl``).
+
+    damarl train FILE.yaml [--stop KEY=VAL] [--set KEY=VAL ...] [--num-samples N] [--address ADDR] [--storage DIR]
+    damarl evaluate CHECKPOINT [--episodes N] [--action-delay D] [--observation-delay D] [--render OUT.gif] [--json OUT]
+    damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
+    damarl plot RESULTS_DIR [--out DIR]
+
+Errors (unknown env or algorithm, unknown config key, malformed YAML, bad override, missing
+checkpoint, ...) print one line naming the problem and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+EXIT_USAGE = 2
+
+
+class CLIError(Exception):
+    """A problem the user can fix; printed as one line, exit status 2."""
+
+
+def _delay_value(text: str) -> Any:
+    """``2``, ``1.5``, ``0.4s`` (seconds) or ``agent=2,other=0`` (per agent or policy)."""
+    import yaml
+
+    def one(v: str):
+        v = v.strip()
+        try:
+            return yaml.safe_load(v)
+        except yaml.YAMLError:
+            raise CLIError(f"bad delay {text!r}") from None
+
+    if "=" in text:
+        out = {}
+        for part in text.split(","):
+            if "=" not in part:
+                raise CLIError(f"bad delay {text!r}: expected KEY=VALUE,KEY=VALUE")
+            k, v = part.split("=", 1)
+            out[k.strip()] = one(v)
+        return out
+    return one(text)
+
+
+def cmd_train(args) -> int:
+    from rllib_damarl import experiment_file as ef
+
+    experiments = ef.load(args.file)
+    stop_overrides = dict(ef.parse_assignment(s) for s in args.stop)
+    set_overrides = [ef.parse_assignment(s) for s in args.set]
+    if args.experiment:
+        if args.experiment not in experiments:
+            raise CLIError(f"no experiment {args.experiment!r} in {args.file}; it has {sorted(experiments)}")
+        experiments = {args.experiment: experiments[args.experiment]}
+    plans = []
+    for name, exp in experiments.items():
+        exp = json.loads(json.dumps(exp))  # a private copy
+        exp.setdefault("config", {})
+        for key, value in set_overrides:
+            ef.set_dotted(exp["config"], key[len("config."):] if key.startswith("config.") else key, value)
+        exp["stop"] = {**(exp.get("stop") or {}), **stop_overrides}
+        if not exp["stop"]:
+            raise CLIError(f"experiment {name!r} has no stop condition; give one in the file or with --stop KEY=VAL")
+        plans.append((name, exp, ef.build_config(name, exp)))
+
+    import ray
+    import torch
+    from ray import tune
+
+    torch.set_num_threads(1)
+    owns_ray = not ray.is_initialized()
+    if owns_ray and args.address:
+        ray.init(address=args.address)
+    elif owns_ray:
+        ray.init(num_cpus=args.num_cpus, include_dashboard=False, configure_logging=False)
+    storage = str(Path(args.storage).resolve())
+    summary = []
+    try:
+        for name, exp, config in plans:
+            tuner = tune.Tuner(
+                exp["run"],
+                param_space=config,
+                tune_config=tune.TuneConfig(num_samples=args.num_samples or exp.get("num_samples", 1)),
+                run_config=tune.RunConfig(
+                    name=name, stop=exp["stop"], storage_path=storage, verbose=args.verbose,
+                    checkpoint_config=tune.CheckpointConfig(
+                        checkpoint_at_end=True, checkpoint_frequency=int(exp.get("checkpoint_freq", 0))),
+                ),
+            )
+            results = tuner.fit()
+            for r in results:
+                env_runners = (r.metrics or {}).get("env_runners", {})
+                summary.append({
+                    "experiment": name, "trial": Path(r.path).name if r.path else None,
+                    "error": str(r.error).splitlines()[0] if r.error else None,
+                    "iterations": (r.metrics or {}).get("training_iteration"),
+                    "env_steps": env_runners.get("num_env_steps_sampled_lifetime"),
+                    "return": (r.metrics or {}).get("evaluation", {}).get("env_runners", {}).get(
+                        "episode_return_mean", env_runners.get("episode_return_mean")),
+                    "checkpoint": r.checkpoint.path if r.checkpoint else None,
+                })
+    finally:
+        if owns_ray:
+            ray.shutdown()
+    for row in summary:
+        print(json.dumps(row))
+    print(f"results: {storage}  (damarl plot {storage}/{plans[-1][0]})")
+    return 1 if any(row["error"] for row in summary) else 0
+
+
+def cmd_evaluate(args) -> int:
+    from rllib_damarl import evaluation
+
+    overrides = {}
+    for flag, key in ((args.action_delay, "action_delay"), (args.observation_delay, "observation_delay")):
+        if flag is None:
+            continue
+        value = _delay_value(flag)
+        if isinstance(value, str) and value.endswith("s"):
+            try:
+                overrides[f"{key}_s"] = float(value[:-1])
+            except ValueError:
+                raise CLIError(f"bad delay {flag!r}") from None
+        else:
+            overrides[key] = value
+    import torch
+
+    torch.set_num_threads(1)
+    result = evaluation.evaluate(args.checkpoint, episodes=args.episodes, delay_overrides=overrides or None,
+                                 seed=args.seed, render_to=args.render)
+    lines = [f"checkpoint {result['checkpoint']}: {result['episodes']} greedy episodes"]
+    for key, v in result.items():
+        if isinstance(v, dict) and "mean" in v:
+            lines.append(f"  {key}: {v['mean']:.3f} ± {v['std']:.3f}")
+    print("\n".join(lines))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def cmd_crossplay(args) -> int:
+    from rllib_damarl import evaluation
+
+    if len(args.checkpoints) < 2:
+        raise CLIError("crossplay needs at least two checkpoints")
+    import torch
+
+    torch.set_num_threads(1)
+    labels = args.labels.split(",") if args.labels else [Path(c).resolve().name for c in args.checkpoints]
+    if len(labels) != len(args.checkpoints):
+        raise CLIError(f"--labels has {len(labels)} names for {len(args.checkpoints)} checkpoints")
+    result = evaluation.crossplay(args.checkpoints, episodes=args.episodes, seed=args.seed)
+    metric = result["matrix"][0][0]["metric"]
+    header = f"| predators \\ prey | " + " | ".join(labels) + " |"
+    md = [f"{metric} (mean ± std over {args.episodes} greedy episodes)", "", header,
+          "|" + "---|" * (len(labels) + 1)]
+    csv = ["predators,prey,mean,std"]
+    for i, row in enumerate(result["matrix"]):
+        md.append(f"| {labels[i]} | " + " | ".join(f"{c['mean']:.2f} ± {c['std']:.2f}" for c in row) + " |")
+        csv += [f"{labels[i]},{labels[j]},{c['mean']:.4f},{c['std']:.4f}" for j, c in enumerate(row)]
+    print("\n".join(md))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "crossplay.md").write_text("\n".join(md) + "\n")
+    (out / "crossplay.csv").write_text("\n".join(csv) + "\n")
+    print(f"written: {out / 'crossplay.md'}, {out / 'crossplay.csv'}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from rllib_damarl import plotting
+
+    if not Path(args.results_dir).is_dir():
+        raise CLIError(f"no such results directory: {args.results_dir}")
+    try:
+        written = plotting.plot(args.results_dir, args.out)
+    except FileNotFoundError as e:
+        raise CLIError(str(e)) from None
+    print(Path(written["markdown"]).read_text(), end="")
+    print(f"written: {written['learning_curves']}, {written['delay_sensitivity']}, {written['csv']}, {written['markdown']}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="damarl", description="Delay-aware multi-agent RL on Ray RLlib")
+    sub = p.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("train", help="run the experiments of a tuned-example YAML file with Ray Tune")
+    t.add_argument("file")
+    t.add_argument("--stop", action="append", default=[], metavar="KEY=VAL", help="override a stop condition")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VAL",
+                   help="override a config key (dotted for nesting, e.g. env_config.N=4)")
+    t.add_argument("--experiment", help="run only this experiment of the file")
+    t.add_argument("--num-samples", type=int, default=None, help="Tune samples (seeds) per grid point")
+    t.add_argument("--address", default=None, help="an existing Ray cluster, e.g. auto (default: local Ray)")
+    t.add_argument("--num-cpus", type=int, default=2, help="CPUs of the local Ray (default 2)")
+    t.add_argument("--storage", default="results", help="Tune storage directory (default: results)")
+    t.add_argument("--verbose", type=int, default=1, help="Tune verbosity 0-3 (default 1: progress table)")
+    t.set_defaults(func=cmd_train)
+    e = sub.add_parser("evaluate", help="greedy episodes of a checkpoint")
+    e.add_argument("checkpoint")
+    e.add_argument("--episodes", type=int, default=100)
+    e.add_argument("--action-delay", help="evaluate under another action delay: 2, 1.5, 0.4s or agent=2,other=0")
+    e.add_argument("--observation-delay", help="evaluate under another observation delay")
+    e.add_argument("--render", metavar="OUT.gif", help="write the first episode as a GIF")
+    e.add_argument("--json", metavar="OUT.json", help="write the results as JSON")
+    e.add_argument("--seed", type=int, default=0)
+    e.set_defaults(func=cmd_evaluate)
+    c = sub.add_parser("crossplay", help="predators of one run against prey of another (the paper's Table II)")
+    c.add_argument("checkpoints", nargs="+")
+    c.add_argument("--labels", help="comma-separated names for the checkpoints")
+    c.add_argument("--episodes", type=int, default=50)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--out", default="results/crossplay")
+    c.set_defaults(func=cmd_crossplay)
+    pl = sub.add_parser("plot", help="learning curves and delay sensitivity from Tune results")
+    pl.add_argument("results_dir")
+    pl.add_argument("--out", default=None, help="output directory (default: RESULTS_DIR)")
+    pl.set_defaults(func=cmd_plot)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rllib_damarl.evaluation import CheckpointError
+    from rllib_damarl.experiment_file import ExperimentFileError
+
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (CLIError, ExperimentFileError, CheckpointError) as e:
+        print(f"damarl {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

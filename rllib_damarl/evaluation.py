@@ -1,0 +1,221 @@
+"""Greedy episodes from checkpoints: evaluation (optionally under another delay) and cross-play.
+
+A checkpoint written by ``Algorithm.save_to_path`` (or by Tune) holds the config and the learner's
+RLModules; episodes are played here, in-process, with each policy's greedy action
+(``forward_inference``) on the delay-augmented observation exactly as PendingActions builds it.
+
+Under a delay different from training, a delay-aware policy still gets the number of pending actions
+it was trained with: the newest ones if the world now holds more, padded at the front with the
+initial action if it holds fewer. That is the mismatch (robustness) evaluation.
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+import torch
+from ray.rllib.core.columns import Columns
+
+from rllib_damarl.delayed_env import PENDING_ACTIONS, DelayedMultiAgentEnv
+from rllib_damarl.env_factory import find_env, make_env
+from rllib_damarl.pending_actions import PendingActions, action_encoder
+from rllib_damarl.with_delays import DELAYED_ENV
+
+
+class CheckpointError(ValueError):
+    """A path that is not a usable checkpoint."""
+
+
+@dataclass
+class Trained:
+    """What a checkpoint holds: the algorithm config and the learner's RLModules."""
+
+    config: Any
+    modules: Any
+    path: Path
+
+    def policy_of(self, agent_id) -> str:
+        return self.config.policy_mapping_fn(agent_id, None)
+
+    def aware(self) -> bool | Mapping:
+        return (self.config.env_config or {}).get("aware", True) if self.config.env == DELAYED_ENV else True
+
+
+def find_checkpoint(path: str | Path) -> Path:
+    """``path`` itself if it is an algorithm checkpoint, else the newest one below it."""
+    path = Path(path)
+    if (path / "rllib_checkpoint.json").is_file() and (path / "learner_group").is_dir():
+        return path
+    found = sorted(path.glob("**/rllib_checkpoint.json"), key=lambda p: p.stat().st_mtime) if path.is_dir() else []
+    found = [p.parent for p in found if (p.parent / "learner_group").is_dir()]
+    if not found:
+        raise CheckpointError(f"no algorithm checkpoint at {path}")
+    return found[-1]
+
+
+def load(path: str | Path) -> Trained:
+    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModule
+
+    ckpt = find_checkpoint(path)
+    with open(ckpt / "class_and_ctor_args.pkl", "rb") as f:
+        saved = pickle.load(f)
+    algo_cls = saved["class"]
+    config = algo_cls.get_default_config().update_from_dict(saved["ctor_args_and_kwargs"][0][0])
+    modules = MultiRLModule.from_checkpoint(str(ckpt / "learner_group" / "learner" / "rl_module"))
+    return Trained(config=config, modules=modules, path=ckpt)
+
+
+def make_world(trained: Trained, delay_overrides: Mapping[str, Any] | None = None, render: bool = False):
+    """The checkpoint's env (with its delays, or ``delay_overrides`` replacing them)."""
+    cfg = trained.config
+    env_config = dict(cfg.env_config or {})
+    if cfg.env == DELAYED_ENV:
+        base_spec, base_cfg = env_config["env"], dict(env_config.get("env_config", {}))
+        delays = dict(env_config.get("delays", {}))
+        policy_of = env_config.get("policy_of")
+    else:
+        base_spec, base_cfg, delays, policy_of = cfg.env, env_config, {}, None
+    if render:
+        base_cfg["render_mode"] = "rgb_array"
+    if delay_overrides:
+        for kind in ("action", "observation"):  # a new delay in steps replaces one in seconds, and vice versa
+            if f"{kind}_delay" in delay_overrides or f"{kind}_delay_s" in delay_overrides:
+                delays.pop(f"{kind}_delay", None)
+                delays.pop(f"{kind}_delay_s", None)
+        delays.update(delay_overrides)
+    base = make_env(base_spec, base_cfg)
+    return DelayedMultiAgentEnv(base, **delays, policy_of=policy_of)
+
+
+class GreedyAgents:
+    """Acts for every agent with its policy's greedy action on its (augmented) observation."""
+
+    def __init__(self, world: DelayedMultiAgentEnv, modules_of: Mapping[Any, Any], aware: Mapping[Any, bool]):
+        self.world = world
+        self.modules_of = dict(modules_of)
+        self.aug = {}
+        for aid in world.possible_agents:
+            module = self.modules_of[aid]
+            trained_dim = int(np.prod(module.observation_space.shape))
+            raw_dim = int(np.prod(world.observation_spaces[aid].shape))
+            width = action_encoder(world.action_spaces[aid])[0] if aware.get(aid, True) else 0
+            n = (trained_dim - raw_dim) // width if width else 0
+            if raw_dim + n * width != trained_dim:
+                raise ValueError(f"agent {aid!r}: the policy expects {trained_dim} inputs, the world gives "
+                                 f"{raw_dim} + pending actions of width {width}")
+            if n:
+                conn = PendingActions(gym.spaces.Dict({aid: world.observation_spaces[aid]}),
+                                      gym.spaces.Dict({aid: world.action_spaces[aid]}), action_delay=n)
+                self.aug[aid] = (conn._augmentations[aid], n, world.delays[aid].initial_action)
+
+    def observe(self, aid, obs, info) -> np.ndarray:
+        if aid not in self.aug:
+            return np.asarray(obs, np.float32).reshape(-1)
+        aug, n, initial = self.aug[aid]
+        pending = tuple(info[PENDING_ACTIONS])[-n:] if n <= len(info[PENDING_ACTIONS]) else \
+            (initial,) * (n - len(info[PENDING_ACTIONS])) + tuple(info[PENDING_ACTIONS])
+        return aug.augment(obs, pending)
+
+    def act(self, obs: Mapping, infos: Mapping) -> dict:
+        actions = {}
+        with torch.no_grad():
+            for aid, o in obs.items():
+                x = torch.as_tensor(self.observe(aid, o, infos[aid]))[None]
+                a = self.modules_of[aid].forward_inference({Columns.OBS: x})[Columns.ACTIONS][0].numpy()
+                actions[aid] = a if isinstance(self.world.action_spaces[aid], gym.spaces.Box) else int(a)
+        return actions
+
+
+def play(world: DelayedMultiAgentEnv, agents: GreedyAgents, episodes: int, seed: int = 0,
+         frames: list | None = None) -> list[dict]:
+    """Greedy episodes; per episode the team return, each agent's return and the task metrics."""
+    out = []
+    for ep in range(episodes):
+        obs, infos = world.reset(seed=seed + ep)
+        returns = {aid: 0.0 for aid in world.possible_agents}
+        if frames is not None and ep == 0:
+            frames.append(world.render())
+        acting = dict(obs)
+        for _ in range(100_000):
+            obs, rew, term, trunc, infos = world.step(agents.act(acting, infos))
+            for aid, r in rew.items():
+                returns[aid] = returns.get(aid, 0.0) + float(r)
+            if frames is not None and ep == 0:
+                frames.append(world.render())
+            if term["__all__"] or trunc["__all__"]:
+                break
+            acting = {aid: o for aid, o in obs.items() if not (term.get(aid) or trunc.get(aid))}
+        source = find_env(world, lambda e: hasattr(e, "episode_metrics"))
+        metrics = source.episode_metrics() if source is not None else {}
+        out.append({"team_return": sum(returns.values()), "agent_returns": returns, **metrics})
+    return out
+
+
+def summarize(episodes: list[dict]) -> dict:
+    keys = [k for k in episodes[0] if k != "agent_returns"]
+    summary = {"episodes": len(episodes)}
+    for k in keys:
+        v = np.array([e[k] for e in episodes], float)
+        summary[k] = {"mean": float(v.mean()), "std": float(v.std())}
+    return summary
+
+
+def evaluate(checkpoint: str | Path, episodes: int = 100, delay_overrides: Mapping[str, Any] | None = None,
+             seed: int = 0, render_to: str | Path | None = None) -> dict:
+    """Greedy evaluation of a checkpoint; mean and std of the team return and task metrics."""
+    trained = load(checkpoint)
+    world = make_world(trained, delay_overrides, render=render_to is not None)
+    from rllib_damarl.delays import resolve_awareness
+
+    aware = resolve_awareness(trained.aware(), world.possible_agents, {a: trained.policy_of(a) for a in world.possible_agents})
+    agents = GreedyAgents(world, {a: trained.modules[trained.policy_of(a)] for a in world.possible_agents}, aware)
+    frames: list | None = [] if render_to is not None else None
+    result = summarize(play(world, agents, episodes, seed=seed, frames=frames))
+    result["checkpoint"] = str(trained.path)
+    result["delays"] = {str(a): {"action_steps": d.action_steps, "observation_steps": d.observation_steps}
+                        for a, d in world.delays.items()}
+    if frames:
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in frames if f is not None]
+        images[0].save(render_to, save_all=True, append_images=images[1:], duration=100, loop=0)
+        result["render"] = str(render_to)
+    world.close()
+    return result
+
+
+def crossplay(checkpoints: list[str | Path], episodes: int = 50, seed: int = 0,
+              predator_prefix: str = "adversary") -> dict:
+    """Predators from checkpoint i against prey from checkpoint j (the paper's Table II), in the world
+    (env and delays) of the predators' checkpoint. Returns the matrix of touches per episode."""
+    from rllib_damarl.delays import resolve_awareness
+
+    runs = [load(c) for c in checkpoints]
+    matrix = []
+    for pred in runs:
+        row = []
+        for prey in runs:
+            world = make_world(pred)
+            is_pred = {a: str(a).startswith(predator_prefix) for a in world.possible_agents}
+            if not any(is_pred.values()) or all(is_pred.values()):
+                raise ValueError(f"crossplay needs predators (agents named {predator_prefix}*) and prey")
+            owner = {a: pred if is_pred[a] else prey for a in world.possible_agents}
+            aware = {}
+            for a in world.possible_agents:
+                run = owner[a]
+                aware[a] = resolve_awareness(run.aware(), world.possible_agents,
+                                             {b: run.policy_of(b) for b in world.possible_agents})[a]
+            agents = GreedyAgents(world, {a: owner[a].modules[owner[a].policy_of(a)] for a in world.possible_agents},
+                                  aware)
+            eps = play(world, agents, episodes, seed=seed)
+            key = "touches_per_episode" if "touches_per_episode" in eps[0] else "team_return"
+            v = np.array([e[key] for e in eps], float)
+            row.append({"mean": float(v.mean()), "std": float(v.std()), "metric": key})
+            world.close()
+        matrix.append(row)
+    return {"checkpoints": [str(r.path) for r in runs], "matrix": matrix}

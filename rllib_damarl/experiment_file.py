@@ -1,0 +1,186 @@
+"""Tuned-example YAML files in RLlib's old format, turned into AlgorithmConfigs for Ray Tune.
+
+A file holds one or more experiments::
+
+    experiment-name:
+      env: damarl/mpe_spread          # a registered env name
+      run: DAMADDPG                   # a registered trainable (DAMADDPG, PPO, SAC, ...)
+      stop: {num_env_steps_sampled_lifetime: 625000}
+      num_samples: 3                  # optional Tune keys: num_samples, storage_path, checkpoint_freq
+      config:
+        env_config: {N: 3}
+        # delays (as in with_delays): action_delay, observation_delay, action_delay_s,
+        # observation_delay_s, initial_action, rounding, dt, aware
+        action_delay: {grid_search: [0, 1, 2]}
+        # policies and the agent-to-policy mapping, without code:
+        policies: [predator, prey]                  # default: one policy per agent, named after it
+        policy_mapping: {"adversary_*": predator, "agent_*": prey}   # ids or fnmatch patterns
+        policy_overrides: {prey: {centralized_critic: false}}         # per-policy config overrides
+        # anything else: AlgorithmConfig fields, e.g. actor_lr, gamma, num_env_runners, evaluation_interval
+        actor_lr: 0.01
+
+``{grid_search: [...]}`` may appear anywhere in ``config`` (Tune resolves it per trial). Errors are
+:class:`ExperimentFileError` with one line naming the problem.
+"""
+
+from __future__ import annotations
+
+import copy
+import fnmatch
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+DELAY_KEYS = ("action_delay", "observation_delay", "action_delay_s", "observation_delay_s",
+              "initial_action", "rounding", "dt", "aware")
+MULTI_AGENT_KEYS = ("policies", "policy_mapping", "policy_overrides")
+EXPERIMENT_KEYS = {"env", "run", "stop", "config", "num_samples", "storage_path", "checkpoint_freq",
+                   "checkpoint_at_end", "max_failures"}
+
+
+class ExperimentFileError(ValueError):
+    """A tuned-example file or override that cannot be used (the message names the problem)."""
+
+
+class PolicyMapping:
+    """``policy_mapping_fn`` from a table: exact agent ids first, then fnmatch patterns in order."""
+
+    def __init__(self, table: Mapping[str, str]):
+        self.table = dict(table)
+
+    def __call__(self, agent_id, episode=None, **kwargs) -> str:
+        key = str(agent_id)
+        if key in self.table:
+            return self.table[key]
+        for pattern, policy in self.table.items():
+            if fnmatch.fnmatchcase(key, pattern):
+                return policy
+        raise ValueError(f"policy_mapping has no entry or pattern for agent {agent_id!r}")
+
+    def __repr__(self) -> str:
+        return f"PolicyMapping({self.table!r})"
+
+
+def load(path: str | Path) -> dict[str, dict]:
+    """Reads the experiments of a YAML file (``{name: {env, run, stop, config, ...}}``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ExperimentFileError(f"no such file: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        where = getattr(e, "problem_mark", None)
+        at = f" (line {where.line + 1})" if where is not None else ""
+        raise ExperimentFileError(f"{path}: malformed YAML{at}: {getattr(e, 'problem', e)}") from None
+    if not isinstance(data, dict) or not data:
+        raise ExperimentFileError(f"{path}: expected a mapping of experiment names to {{env, run, stop, config}}")
+    for name, exp in data.items():
+        if not isinstance(exp, dict):
+            raise ExperimentFileError(f"{path}: experiment {name!r} must be a mapping with env, run, stop, config")
+        unknown = set(exp) - EXPERIMENT_KEYS
+        if unknown:
+            raise ExperimentFileError(f"{path}: experiment {name!r} has unknown keys {sorted(unknown)}; "
+                                      f"allowed: {sorted(EXPERIMENT_KEYS)}")
+        for key in ("env", "run"):
+            if key not in exp and not (key == "env" and "env" in (exp.get("config") or {})):
+                raise ExperimentFileError(f"{path}: experiment {name!r} has no {key!r}")
+    return data
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` (VALUE parsed as YAML, so numbers, lists and dicts work)."""
+    if "=" not in text:
+        raise ExperimentFileError(f"bad override {text!r}: expected KEY=VALUE")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ExperimentFileError(f"bad override {text!r}: empty key")
+    try:
+        return key, yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        raise ExperimentFileError(f"bad override {text!r}: value is not valid YAML") from None
+
+
+def set_dotted(target: dict, key: str, value: Any) -> None:
+    """``set_dotted(cfg, "env_config.N", 4)`` sets ``cfg["env_config"]["N"] = 4``."""
+    parts = key.split(".")
+    node = target
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ExperimentFileError(f"bad override {key!r}: {part!r} is not a mapping")
+    node[parts[-1]] = value
+
+
+def algorithm_class(run: str):
+    from ray.rllib.algorithms.algorithm import Algorithm
+    from ray.tune.registry import TRAINABLE_CLASS, _global_registry
+
+    import rllib_damarl  # noqa: F401  (registers DAMADDPG)
+
+    from ray.rllib.algorithms.registry import ALGORITHMS
+
+    if isinstance(run, str) and _global_registry.contains(TRAINABLE_CLASS, run):
+        cls = _global_registry.get(TRAINABLE_CLASS, run)
+    elif isinstance(run, str) and run in ALGORITHMS:
+        cls = ALGORITHMS[run]()[0]
+    else:
+        raise ExperimentFileError(f"unknown algorithm {run!r}: not a registered trainable "
+                                  "(DAMADDPG, PPO, SAC, ... or a name given to ray.tune.register_trainable)")
+    if not (isinstance(cls, type) and issubclass(cls, Algorithm)):
+        raise ExperimentFileError(f"{run!r} is a Tune trainable but not an RLlib Algorithm")
+    return cls
+
+
+def build_config(name: str, exp: Mapping[str, Any]):
+    """The AlgorithmConfig of one experiment (search spaces left for Tune to resolve)."""
+    from ray.tune.registry import ENV_CREATOR, _global_registry
+
+    from rllib_damarl.callbacks import EpisodeMetrics
+    from rllib_damarl.delays import first_choice
+    from rllib_damarl.env_factory import make_env
+    from rllib_damarl.with_delays import with_delays
+
+    cfg = copy.deepcopy(dict(exp.get("config") or {}))
+    env = cfg.pop("env", None) or exp.get("env")
+    if not isinstance(env, str) or not _global_registry.contains(ENV_CREATOR, env):
+        raise ExperimentFileError(f"experiment {name!r}: unknown env {env!r}; registered damarl envs: "
+                                  "damarl/mpe_speaker_listener, damarl/mpe_spread, damarl/mpe_tag, damarl/stop_on_target")
+    config = algorithm_class(exp["run"]).get_default_config()
+    env_config = cfg.pop("env_config", {}) or {}
+    delays = {k: cfg.pop(k) for k in DELAY_KEYS if k in cfg}
+    policies = cfg.pop("policies", None)
+    mapping = cfg.pop("policy_mapping", None)
+    overrides = cfg.pop("policy_overrides", None) or {}
+    unknown = [k for k in cfg if not hasattr(config, k)]
+    if unknown:
+        raise ExperimentFileError(f"experiment {name!r}: unknown config key(s) {unknown} for {exp['run']}")
+
+    config.environment(env, env_config=env_config)
+    if mapping is None:  # one policy per agent, named after it (the paper's setting)
+        probe = make_env(env, first_choice(env_config))
+        agents = [str(a) for a in (probe.possible_agents or probe.agents)]
+        probe.close()
+        mapping = {a: a for a in agents}
+    if not isinstance(mapping, Mapping):
+        raise ExperimentFileError(f"experiment {name!r}: policy_mapping must be a mapping of agent ids or patterns to policies")
+    policies = list(policies) if policies is not None else sorted(set(mapping.values()))
+    bad = set(overrides) - set(policies)
+    if bad:
+        raise ExperimentFileError(f"experiment {name!r}: policy_overrides name unknown policies {sorted(bad)}")
+    try:
+        config.multi_agent(policies=set(policies), policy_mapping_fn=PolicyMapping(mapping))
+        if overrides:
+            config.rl_module(algorithm_config_overrides_per_module={
+                pid: config.overrides(**o) for pid, o in overrides.items()})
+        config.update_from_dict(cfg)
+        if config.callbacks_class is not None and config.callbacks_class.__name__ == "RLlibCallback":
+            config.callbacks(EpisodeMetrics)
+        if delays:
+            config = with_delays(config, **delays)
+    except ExperimentFileError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise ExperimentFileError(f"experiment {name!r}: {e}") from None
+    return config

@@ -1,0 +1,182 @@
+"""The user's ways in: tuned-example YAMLs, the damarl command (train, evaluate, crossplay, plot)
+and its error paths."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rllib_damarl import DAMADDPGConfig, cli, with_delays
+from rllib_damarl import experiment_file as ef
+
+ROOT = Path(__file__).resolve().parents[1]
+TUNED = sorted((ROOT / "tuned_examples").glob("*.yaml"))
+
+
+def test_there_are_tuned_examples():
+    names = {p.name for p in TUNED}
+    assert {"quickstart.yaml", "fig4_cooperative_tasks.yaml", "fig5_delay_sensitivity.yaml",
+            "table2_predator_prey.yaml"} <= names
+
+
+@pytest.mark.parametrize("path", TUNED, ids=[p.name for p in TUNED])
+def test_every_tuned_example_loads_and_builds_its_config(path):
+    text = path.read_text()
+    assert text.startswith("#") and "Expected result" in text and "Run time on 2 CPUs" in text
+    for name, exp in ef.load(path).items():
+        config = ef.build_config(name, exp)
+        assert config.env == "damarl/delayed" and exp["stop"]
+        assert config.policies
+
+
+def test_pattern_policy_mapping_and_overrides_without_code():
+    exp = ef.load(ROOT / "tuned_examples" / "predator_dama_vs_prey_ddpg.yaml")["predator-dama-vs-prey-ddpg"]
+    config = ef.build_config("x", exp)
+    assert config.policy_mapping_fn("adversary_2", None) == "predator"
+    assert config.policy_mapping_fn("agent_0", None) == "prey"
+    assert config.get_config_for_module("prey").centralized_critic is False
+    assert config.get_config_for_module("predator").centralized_critic is True
+    assert config.env_config["aware"] == {"predator": True, "prey": False}
+    assert config.env_config["delays"]["action_delay_s"] == 0.4
+
+
+def write(tmp_path, text, name="exp.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+TINY = """
+tiny:
+  env: damarl/stop_on_target
+  run: DAMADDPG
+  stop: {training_iteration: 2}
+  config:
+    env_config: {num_agents: 2, max_steps: 8}
+    action_delay: {grid_search: [0, 2]}
+    num_envs_per_env_runner: 2
+    rollout_fragment_length: 8
+    train_batch_size_per_learner: 32
+    num_steps_sampled_before_learning_starts: 64
+    env_steps_per_update: 8
+    replay_buffer_capacity: 2000
+    min_sample_timesteps_per_iteration: 128
+    evaluation_interval: 1
+    evaluation_duration: 3
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
+    seed: 0
+"""
+
+
+@pytest.mark.ray
+def test_train_sweep_then_evaluate_then_plot(ray_session, tmp_path, capsys):
+    storage = tmp_path / "results"
+    assert cli.main(["train", write(tmp_path, TINY), "--storage", str(storage), "--verbose", "0"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+    assert len(rows) == 2 and all(r["error"] is None and r["checkpoint"] for r in rows)
+    assert cli.main(["evaluate", rows[0]["checkpoint"], "--episodes", "3", "--json", str(tmp_path / "e.json")]) == 0
+    result = json.loads((tmp_path / "e.json").read_text())
+    assert result["episodes"] == 3 and "team_return" in result
+    # Robustness: the same checkpoint under another action delay.
+    assert cli.main(["evaluate", rows[1]["checkpoint"], "--episodes", "2", "--action-delay", "3"]) == 0
+    assert cli.main(["plot", str(storage / "tiny"), "--out", str(tmp_path / "plots")]) == 0
+    out = capsys.readouterr().out
+    assert (tmp_path / "plots" / "learning_curves.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "delay_sensitivity.png").is_file()
+    assert "| DAMA | 0 | 1 |" in out and "| DAMA | 2 | 1 |" in out
+
+
+@pytest.mark.ray
+def test_quickstart_trains_through_the_cli(ray_session, tmp_path):
+    args = ["train", str(ROOT / "tuned_examples" / "quickstart.yaml"), "--storage", str(tmp_path), "--verbose", "0",
+            "--stop", "training_iteration=1", "--set", "min_sample_timesteps_per_iteration=500",
+            "--set", "evaluation_interval=1", "--set", "evaluation_duration=2", "--set", "train_batch_size_per_learner=64",
+            "--set", "num_steps_sampled_before_learning_starts=200"]
+    assert cli.main(args) == 0
+    assert list(tmp_path.glob("spread-dama-quickstart/*/checkpoint_*"))
+
+
+def tag_checkpoint(tmp_path, name, centralized, aware):
+    cfg = (DAMADDPGConfig()
+           .environment("damarl/mpe_tag", env_config={"dt": 0.2})
+           .multi_agent(policies={"predator", "prey"},
+                        policy_mapping_fn=ef.PolicyMapping({"adversary_*": "predator", "agent_*": "prey"}))
+           .env_runners(num_env_runners=0, num_envs_per_env_runner=1)
+           .training(centralized_critic=centralized, train_batch_size_per_learner=32,
+                     num_steps_sampled_before_learning_starts=50, replay_buffer_capacity=1000)
+           .reporting(min_sample_timesteps_per_iteration=100))
+    algo = with_delays(cfg, action_delay_s=0.4, aware=aware).build_algo()
+    try:
+        algo.train()
+        return algo.save_to_path(str(tmp_path / name))
+    finally:
+        algo.stop()
+
+
+@pytest.mark.ray
+def test_crossplay_prints_and_writes_the_touches_matrix(ray_session, tmp_path, capsys):
+    dama = tag_checkpoint(tmp_path, "dama", True, True)
+    ddpg = tag_checkpoint(tmp_path, "ddpg", False, False)
+    code = cli.main(["crossplay", dama, ddpg, "--labels", "DAMA,DDPG", "--episodes", "2", "--out", str(tmp_path / "x")])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "touches_per_episode" in out and "| DAMA |" in out and "| DDPG |" in out
+    csv = (tmp_path / "x" / "crossplay.csv").read_text().splitlines()
+    assert csv[0] == "predators,prey,mean,std" and len(csv) == 5
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "rllib_damarl", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("yaml_text,needle", [
+    ("x:\n  env: damarl/nope\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n", "unknown env 'damarl/nope'"),
+    ("x:\n  env: damarl/mpe_spread\n  run: NoSuchAlgo\n  stop: {training_iteration: 1}\n", "unknown algorithm 'NoSuchAlgo'"),
+    ("x:\n  env: damarl/mpe_spread\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n  config: {bogus_key: 1}\n",
+     "unknown config key(s) ['bogus_key']"),
+    ("x: [unclosed\n", "malformed YAML"),
+    ("x:\n  env: damarl/mpe_spread\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n  config: {action_delay: -1}\n",
+     "agent 'agent_0'"),
+])
+def test_train_errors_are_one_line_and_exit_2(tmp_path, yaml_text, needle):
+    proc = run_cli("train", write(tmp_path, yaml_text))
+    assert proc.returncode == 2, proc.stderr
+    assert needle in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_bad_override_missing_file_and_missing_checkpoint(tmp_path):
+    quick = str(ROOT / "tuned_examples" / "quickstart.yaml")
+    for args, needle in (
+        (["train", quick, "--set", "no_equals_sign"], "bad override 'no_equals_sign'"),
+        (["train", str(tmp_path / "missing.yaml")], "no such file"),
+        (["evaluate", str(tmp_path / "nowhere")], "no algorithm checkpoint"),
+        (["crossplay", str(tmp_path / "a"), str(tmp_path / "b")], "no algorithm checkpoint"),
+        (["plot", str(tmp_path / "nothing")], "no such results directory"),
+    ):
+        proc = run_cli(*args)
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert needle in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.ray
+def test_examples_run_shortened(ray_session, tmp_path):
+    import importlib.util
+
+    def load(name):
+        spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    ret = load("dama_ddpg_own_env").main(["--env-steps", "3000"])
+    assert ret == ret  # finite (not NaN)
+    result = load("ppo_with_delays").main(["--iterations", "1"])
+    assert result["env_runners"]["num_env_steps_sampled"] > 0
+    results = load("tune_delay_sweep").main(["--env-steps", "300", "--delays", "0,1", "--storage", str(tmp_path)])
+    assert len(results) == 4 and not results.errors

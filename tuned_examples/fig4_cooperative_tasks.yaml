@@ -1,0 +1,51 @@
+# The paper's Fig. 4: DAMA, MA, DA and DDPG on the three MPE tasks, every agent with a 1-step action
+# delay, the paper's dt per task (0.1 s communication, 0.2 s navigation and predator-prey), paper preset,
+# 25,000 episodes (625k env steps), 3 seeds (--num-samples 3).
+# Variants are the grid over centralized_critic x aware: (T,T)=DAMA, (T,F)=MA, (F,T)=DA, (F,F)=DDPG.
+# Predator-prey here trains predators and prey together (both with the same variant).
+# Expected result: DAMA >= MA > DA > DDPG in greedy team return; on navigation at dt 0.1 s our DAMA
+#   reaches about -47 (docs/results.md); dt 0.2 s moves agents twice as far per step.
+# Run time on 2 CPUs: about 15 minutes per trial (12 trials per seed; run trials in parallel with
+#   --num-cpus or a cluster: --address auto).
+cooperative-communication:
+  env: damarl/mpe_speaker_listener
+  run: DAMADDPG
+  stop: {num_env_steps_sampled_lifetime: 625000}
+  config:
+    env_config: {dt: 0.1, continuous_actions: {speaker_0: false, listener_0: true}}
+    action_delay: 1
+    centralized_critic: {grid_search: [true, false]}
+    aware: {grid_search: [true, false]}
+    evaluation_interval: 25
+    evaluation_duration: 100
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
+cooperative-navigation:
+  env: damarl/mpe_spread
+  run: DAMADDPG
+  stop: {num_env_steps_sampled_lifetime: 625000}
+  config:
+    env_config: {N: 3, dt: 0.2}
+    action_delay: 1
+    centralized_critic: {grid_search: [true, false]}
+    aware: {grid_search: [true, false]}
+    num_envs_per_env_runner: 8
+    evaluation_interval: 25
+    evaluation_duration: 100
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
+predator-prey:
+  env: damarl/mpe_tag
+  run: DAMADDPG
+  stop: {num_env_steps_sampled_lifetime: 625000}
+  config:
+    env_config: {dt: 0.2}
+    action_delay: 1
+    policy_mapping: {"adversary_*": predator, "agent_*": prey}
+    centralized_critic: {grid_search: [true, false]}
+    aware: {grid_search: [true, false]}
+    num_envs_per_env_runner: 8
+    evaluation_interval: 25
+    evaluation_duration: 100
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}

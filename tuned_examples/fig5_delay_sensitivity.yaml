@@ -1,0 +1,31 @@
+# The paper's Fig. 5: delay sensitivity, DAMA vs MA, action delay k = 0..10 steps for every agent, on
+# cooperative communication (dt 0.1 s) and cooperative navigation (dt 0.2 s), paper preset, 625k env
+# steps, 3 seeds (--num-samples 3). `damarl plot` draws return vs k per variant.
+# Expected result: both degrade as k grows; DAMA stays above MA and the gap widens with k (at k <= 1
+#   MA can be slightly better: the augmented input costs more than the delay does).
+# Run time on 2 CPUs: about 15 minutes per trial (22 trials per task and seed).
+communication-delay-sweep:
+  env: damarl/mpe_speaker_listener
+  run: DAMADDPG
+  stop: {num_env_steps_sampled_lifetime: 625000}
+  config:
+    env_config: {dt: 0.1, continuous_actions: {speaker_0: false, listener_0: true}}
+    action_delay: {grid_search: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}
+    aware: {grid_search: [true, false]}
+    evaluation_interval: 25
+    evaluation_duration: 100
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
+navigation-delay-sweep:
+  env: damarl/mpe_spread
+  run: DAMADDPG
+  stop: {num_env_steps_sampled_lifetime: 625000}
+  config:
+    env_config: {N: 3, dt: 0.2}
+    action_delay: {grid_search: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}
+    aware: {grid_search: [true, false]}
+    num_envs_per_env_runner: 8
+    evaluation_interval: 25
+    evaluation_duration: 100
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
