@@ -59,10 +59,11 @@ def pipeline_env_steps_per_s(num_envs: int, n_steps: int) -> float:
 
     runner = MultiAgentEnvRunner(config=config(num_envs))
     try:
-        runner.sample(num_timesteps=500, random_actions=False)  # warm up
-        t0 = time.perf_counter()
-        runner.sample(num_timesteps=n_steps, random_actions=False)
-        return n_steps / (time.perf_counter() - t0)
+        runner.sample()  # warm up
+        done, t0 = 0, time.perf_counter()
+        while done < n_steps:  # as in training: one rollout fragment per env per call
+            done += sum(len(e) for e in runner.sample())
+        return done / (time.perf_counter() - t0)
     finally:
         runner.stop()
 

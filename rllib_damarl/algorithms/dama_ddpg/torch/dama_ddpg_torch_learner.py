@@ -22,7 +22,6 @@ import torch
 import torch.nn.functional as F
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.torch.torch_learner import TorchLearner
-from ray.rllib.core.learner.utils import update_target_network
 
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
     ACTOR_PRE,
@@ -45,7 +44,8 @@ class DAMADDPGTorchLearner(TorchLearner):
         for name, net, lr in (("actor", module.actor, config.actor_lr), ("critic", module.critic, config.critic_lr)):
             params = self.get_parameters(net)
             self.register_optimizer(module_id=module_id, optimizer_name=name,
-                                    optimizer=torch.optim.Adam(params), params=params, lr_or_lr_schedule=lr)
+                                    optimizer=torch.optim.Adam(params, foreach=True), params=params,
+                                    lr_or_lr_schedule=lr)
 
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
         raise NotImplementedError("DAMA-DDPG's losses are joint over all policies: see compute_losses()")
@@ -90,20 +90,29 @@ class DAMADDPGTorchLearner(TorchLearner):
         return losses
 
     def compute_gradients(self, loss_per_module, **kwargs):
-        """One ``autograd.grad`` per optimizer, of that optimizer's own loss only."""
+        """Critic parameters get the gradient of the critic losses only, actor parameters that of the
+        actor losses only. Policy p's losses involve no other policy's trainable parameters (the
+        other agents' actions come from the buffer, targets are constants), so one ``autograd.grad``
+        of the summed critic losses and one of the summed actor losses give every optimizer exactly
+        the gradient of its own loss."""
         grads = {}
-        for pid in loss_per_module:
-            for name, optim in self.get_optimizers_for_module(pid):
-                params = self.filter_param_dict_for_optimizer(self._params, optim)
-                gs = torch.autograd.grad(self._losses[(pid, name)], list(params.values()),
-                                         retain_graph=True, allow_unused=True)
-                grads.update({ref: torch.zeros_like(p) if g is None else g for (ref, p), g in zip(params.items(), gs)})
+        for name in ("critic", "actor"):
+            params = {}
+            for pid in loss_per_module:
+                for opt_name, optim in self.get_optimizers_for_module(pid):
+                    if opt_name == name:
+                        params.update(self.filter_param_dict_for_optimizer(self._params, optim))
+            loss = sum(self._losses[(pid, name)] for pid in loss_per_module)
+            gs = torch.autograd.grad(loss, list(params.values()), retain_graph=name == "critic", allow_unused=True)
+            grads.update({ref: torch.zeros_like(p) if g is None else g for (ref, p), g in zip(params.items(), gs)})
         self._losses.clear()
         return grads
 
+    @torch.no_grad()
     def after_gradient_based_update(self, *, timesteps):
         super().after_gradient_based_update(timesteps=timesteps)
         for pid, module in self.module._rl_modules.items():
             tau = self.config.get_config_for_module(pid).tau
             for main, target in module.unwrapped().get_target_network_pairs():
-                update_target_network(main_net=main, target_net=target, tau=tau)
+                # theta' <- tau * theta + (1 - tau) * theta'
+                torch._foreach_lerp_(list(target.parameters()), list(main.parameters()), tau)
