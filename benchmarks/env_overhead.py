@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from perf_doc import write_section
+
 from rllib_damarl import DelayedMultiAgentEnv
 from rllib_damarl.envs import MPE_ENVS
 from ray.tune.registry import ENV_CREATOR, _global_registry
 
 ROOT = Path(__file__).resolve().parents[1]
-BEGIN, END = "<!-- env-overhead:begin -->", "<!-- env-overhead:end -->"
 
 
 def steps_per_second(env, actions, n_steps: int) -> float:
@@ -60,7 +61,6 @@ def measure(name: str, n_steps: int, repeats: int) -> dict:
 
 def write_docs(rows: list[dict], n_steps: int, repeats: int) -> None:
     lines = [
-        BEGIN,
         f"Measured {time.strftime('%Y-%m-%d')} on {platform.processor() or platform.machine()} "
         f"(2 cores), Python {platform.python_version()}, {n_steps} steps x {repeats} interleaved repeats, "
         "median; `.venv/bin/python benchmarks/env_overhead.py`.",
@@ -71,15 +71,7 @@ def write_docs(rows: list[dict], n_steps: int, repeats: int) -> None:
     for r in rows:
         lines.append(f"| `{r['env']}` | {r['agents']} | {r['raw_steps_per_s']:,} | "
                      f"{r['wrapped_k3_steps_per_s']:,} | {r['overhead_pct']:+.1f}% |")
-    lines.append(END)
-    doc = ROOT / "docs" / "performance.md"
-    text = doc.read_text() if doc.exists() else "# Performance\n\n## Delayed-env wrapper overhead\n\n"
-    if BEGIN in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + "\n".join(lines) + rest.split(END, 1)[1]
-    else:
-        text = text.rstrip() + "\n\n" + "\n".join(lines) + "\n"
-    doc.write_text(text)
+    write_section("env-overhead", lines, "Delayed-env wrapper overhead")
 
 
 def main() -> None:

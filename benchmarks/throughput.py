@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from perf_doc import write_section
+
 ROOT = Path(__file__).resolve().parents[1]
-BEGIN, END = "<!-- throughput:begin -->", "<!-- throughput:end -->"
 AGENTS = ["agent_0", "agent_1", "agent_2"]
 
 
@@ -115,7 +116,6 @@ def main() -> None:
     (out / "throughput.json").write_text(json.dumps(result, indent=2) + "\n")
 
     lines = [
-        BEGIN,
         f"Measured {time.strftime('%Y-%m-%d')} on {platform.machine()} (2 cores, 1 torch thread), "
         f"`.venv/bin/python benchmarks/throughput.py` ({args.sample_steps} env steps per row, "
         f"median of {args.updates} updates).",
@@ -128,15 +128,7 @@ def main() -> None:
         lines.append(f"| env runner, delayed env + PendingActions + DAMA-DDPG actor, {n} env(s) | "
                      f"{v:,.0f} env-steps/s ({v / raw:.2f}x raw) |")
     lines.append(f"| joint learner update, 3 policies (actor + critic), B=1024 | {update_ms:.1f} ms |")
-    lines.append(END)
-    doc = ROOT / "docs" / "performance.md"
-    text = doc.read_text()
-    if BEGIN in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + "\n".join(lines) + rest.split(END, 1)[1]
-    else:
-        text = text.rstrip() + "\n\n## DAMA-DDPG sampling and learning\n\n" + "\n".join(lines) + "\n"
-    doc.write_text(text)
+    write_section("throughput", lines, "DAMA-DDPG sampling and learning")
 
 
 if __name__ == "__main__":
