@@ -3,7 +3,8 @@
 Every trial directory below RESULTS_DIR (one with ``params.json`` and ``result.json``) is one run.
 Runs are grouped by variant (DAMA / MA / DA / DDPG, from ``centralized_critic`` and the delay
 awareness; other algorithms by their name) and action delay; seeds are averaged. The y value is the
-greedy-evaluation team return when the run evaluated, else the training return.
+greedy-evaluation team return when the run evaluated (its evaluation points only), else the
+training return.
 """
 
 from __future__ import annotations
@@ -56,14 +57,11 @@ def read_runs(results_dir: str | Path) -> list[dict]:
         if not result_file.is_file():
             continue
         params = json.loads(params_file.read_text())
+        rows = [json.loads(line) for line in result_file.read_text().splitlines() if line.strip()]
+        key = EVAL_KEY if any(_get(r, EVAL_KEY) is not None for r in rows) else TRAIN_KEY
         steps, values = [], []
-        for line in result_file.read_text().splitlines():
-            if not line.strip():
-                continue
-            r = json.loads(line)
-            v = _get(r, EVAL_KEY)
-            v = _get(r, TRAIN_KEY) if v is None else v
-            s = _get(r, STEPS_KEY) or r.get("num_env_steps_sampled_lifetime")
+        for r in rows:
+            v, s = _get(r, key), _get(r, STEPS_KEY) or r.get("num_env_steps_sampled_lifetime")
             if v is not None and s is not None and math.isfinite(v):
                 steps.append(float(s))
                 values.append(float(v))

@@ -1,7 +1,7 @@
 # Quickstart: DAMA-DDPG on cooperative navigation (damarl/mpe_spread, 3 agents) with a 1-step
 # action delay for every agent, paper preset, short budget.
-# Expected result: the greedy team return rises from about -80 (random: -79) to about -62 by 40k
-#   env steps (the full 625k-step run reaches about -47; see docs/results.md).
+# Expected result: the greedy team return rises from about -88 to about -70 by 40k env steps (random
+#   policy: -79; measured -69.6); the full 625k-step run reaches about -44 (docs/results.md).
 # Run time on 2 CPUs: about 1 minute.
 #   damarl train tuned_examples/quickstart.yaml
 #   damarl evaluate results/spread-dama-quickstart --episodes 50
