@@ -155,7 +155,7 @@ def cmd_crossplay(args) -> int:
         raise CLIError(f"--labels has {len(labels)} names for {len(args.checkpoints)} checkpoints")
     result = evaluation.crossplay(args.checkpoints, episodes=args.episodes, seed=args.seed)
     metric = result["matrix"][0][0]["metric"]
-    header = f"| predators \\ prey | " + " | ".join(labels) + " |"
+    header = "| predators \\ prey | " + " | ".join(labels) + " |"
     md = [f"{metric} (mean ± std over {args.episodes} greedy episodes)", "", header,
           "|" + "---|" * (len(labels) + 1)]
     csv = ["predators,prey,mean,std"]

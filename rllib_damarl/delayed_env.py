@@ -217,7 +217,8 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 executed[aid] = a
 
         out_obs, out_rew, out_term, out_trunc, out_info = {}, {}, {}, {}, {}
-        stepped: list = []
+        stepped: list = []  # agents whose output goes through the observation-delay inbox
+        n_open, n_seen = len(channels), 0
         if not self._env_done:
             obs, rew, term, trunc, infos = self.env.step({aid: _fresh(a) for aid, a in executed.items()})
             all_term, all_trunc = bool(term.get("__all__", False)), bool(trunc.get("__all__", False))
@@ -230,18 +231,30 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                     out_obs[aid], out_rew[aid] = o, rew.get(aid, 0.0)
                     out_info[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history)}
                     continue
+                n_seen += 1
                 te, tr = bool(term.get(aid, False)), bool(trunc.get(aid, False))
                 if (all_term or all_trunc) and not (te or tr):
                     te, tr = all_term, all_trunc and not all_term
+                if ch.d == 0:  # no observation delay: the output passes straight through
+                    out_obs[aid], out_rew[aid] = o, rew.get(aid, 0.0)
+                    info = out_info[aid] = dict(infos.get(aid) or {})
+                    if aid in executed:
+                        info[EXECUTED_ACTION] = executed[aid]
+                    info[PENDING_ACTIONS] = tuple(ch.history)
+                    out_term[aid], out_trunc[aid] = te, tr
+                    if te or tr:
+                        del channels[aid]
+                    continue
                 ch.receive(o, rew.get(aid, 0.0), te, tr, infos.get(aid) or {})
                 ch.ended = te or tr
                 stepped.append(aid)
-            if len(obs) != len(rew) or len(stepped) != len(channels):
-                self._settle_agents_without_obs(obs, rew, term, trunc, all_term, all_trunc, out_rew, stepped)
+            if len(obs) != len(rew) or n_seen != n_open:
+                self._settle_agents_without_obs(obs, rew, term, trunc, all_term, all_trunc, out_rew, out_term,
+                                                out_trunc, stepped)
             if all_term or all_trunc:
                 self._env_done = True
                 self._all_flags = (all_term, all_trunc)
-        if self._env_done or len(stepped) != len(channels):  # flushing agents deliver too
+        if self._env_done or n_seen != n_open:  # agents flushing their observation delay deliver too
             stepped.extend(aid for aid, ch in channels.items() if ch.ended and aid not in stepped)
 
         for aid in stepped:
@@ -264,7 +277,8 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         self.agents = list(channels)
         return out_obs, out_rew, out_term, out_trunc, out_info
 
-    def _settle_agents_without_obs(self, obs, rew, term, trunc, all_term, all_trunc, out_rew, stepped):
+    def _settle_agents_without_obs(self, obs, rew, term, trunc, all_term, all_trunc, out_rew, out_term, out_trunc,
+                                   stepped):
         """Rewards and done flags for agents that got no observation this step (turn-based envs,
         or an agent ended without a final observation)."""
         for aid, r in rew.items():
@@ -275,15 +289,21 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 out_rew[aid] = r
             else:
                 ch.carry_reward += r
-        for aid, ch in self._channels.items():
+        for aid, ch in list(self._channels.items()):
             if aid in obs or ch.ended:
                 continue
             te, tr = bool(term.get(aid, False)), bool(trunc.get(aid, False))
             if (all_term or all_trunc) and not (te or tr):
                 te, tr = all_term, all_trunc and not all_term
-            if te or tr:  # done without a final observation: its newest observation again
+            if not (te or tr):
+                continue
+            if ch.d == 0:  # done without a final observation: the flags alone
+                out_term[aid], out_trunc[aid] = te, tr
+                del self._channels[aid]
+            else:  # its newest observation again, with the flags, due with the last real output
                 last = ch.inbox[-1].obs if ch.inbox else ch.first_obs
-                ch.receive(last, 0.0, te, tr, {})
+                ch.inbox.append(_Delivery(last, ch.carry_reward, te, tr, {}, ch.received + ch.d))
+                ch.carry_reward = 0.0
                 ch.ended = True
                 stepped.append(aid)
 

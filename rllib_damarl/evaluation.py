@@ -47,8 +47,8 @@ class Trained:
 
 
 def find_checkpoint(path: str | Path) -> Path:
-    """``path`` itself if it is an algorithm checkpoint, else the newest one below it."""
-    path = Path(path)
+    """``path`` itself if it is an algorithm checkpoint, else the newest one below it (absolute)."""
+    path = Path(path).resolve()
     if (path / "rllib_checkpoint.json").is_file() and (path / "learner_group").is_dir():
         return path
     found = sorted(path.glob("**/rllib_checkpoint.json"), key=lambda p: p.stat().st_mtime) if path.is_dir() else []

@@ -76,8 +76,15 @@ def summarize(runs: list[dict]) -> list[dict]:
     groups = defaultdict(list)
     for r in runs:
         groups[(r["variant"], r["delay"])].append(r["returns"][-1])
+    def order(item):
+        (variant, delay), _ = item
+        try:
+            return variant, 0, float(str(delay).split()[0]), ""
+        except ValueError:
+            return variant, 1, 0.0, str(delay)
+
     rows = []
-    for (variant, delay), finals in sorted(groups.items()):
+    for (variant, delay), finals in sorted(groups.items(), key=order):
         v = np.array(finals)
         rows.append({"variant": variant, "delay": delay, "runs": len(v), "final_return_mean": float(v.mean()),
                      "final_return_std": float(v.std())})

@@ -4,6 +4,7 @@ and its error paths."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -79,7 +80,8 @@ def test_train_sweep_then_evaluate_then_plot(ray_session, tmp_path, capsys):
     assert cli.main(["train", write(tmp_path, TINY), "--storage", str(storage), "--verbose", "0"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     assert len(rows) == 2 and all(r["error"] is None and r["checkpoint"] for r in rows)
-    assert cli.main(["evaluate", rows[0]["checkpoint"], "--episodes", "3", "--json", str(tmp_path / "e.json")]) == 0
+    relative = os.path.relpath(rows[0]["checkpoint"])  # relative paths work too
+    assert cli.main(["evaluate", relative, "--episodes", "3", "--json", str(tmp_path / "e.json")]) == 0
     result = json.loads((tmp_path / "e.json").read_text())
     assert result["episodes"] == 3 and "team_return" in result
     # Robustness: the same checkpoint under another action delay.

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-import torch.nn.functional as F
 from ray.rllib.core.columns import Columns
 
 from rllib_damarl import with_delays
