@@ -5,6 +5,7 @@ from __future__ import annotations
 from ray.tune.registry import register_env
 
 from rllib_damarl.envs.mpe import SCENARIOS, MPEEnv, make_creator
+from rllib_damarl.envs.intersection import IntersectionEnv
 from rllib_damarl.envs.stop_on_target import StopOnTargetEnv
 
 MPE_ENVS = {f"damarl/mpe_{name}": name for name in SCENARIOS}
@@ -18,8 +19,9 @@ def register_envs() -> list[str]:
     for name, scenario in MPE_ENVS.items():
         register_env(name, make_creator(scenario))
     register_env("damarl/stop_on_target", StopOnTargetEnv)
+    register_env("damarl/intersection", IntersectionEnv)
     register_env(DELAYED_ENV, DelayedMultiAgentEnv.from_env_config)
-    return [*MPE_ENVS, "damarl/stop_on_target", DELAYED_ENV]
+    return [*MPE_ENVS, "damarl/stop_on_target", "damarl/intersection", DELAYED_ENV]
 
 
-__all__ = ["MPEEnv", "MPE_ENVS", "StopOnTargetEnv", "register_envs"]
+__all__ = ["IntersectionEnv", "MPEEnv", "MPE_ENVS", "StopOnTargetEnv", "register_envs"]

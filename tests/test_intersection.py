@@ -1,0 +1,85 @@
+"""damarl/intersection: RLlib's env check, solvable but not trivial, delays wrap it, rendering."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from ray.rllib.utils.pre_checks.env import check_multiagent_environments
+
+from rllib_damarl import DelayedMultiAgentEnv
+from rllib_damarl.envs import IntersectionEnv
+
+
+def opposite_pairs_first(env):
+    """Scripted: south and north (no conflict between opposite left turns) go at once; west and
+    east wait until both have finished, then go."""
+    first_done = env.arrived[0] and env.arrived[2]
+    return {a: np.array([1.0 if i in (0, 2) or first_done else -1.0], np.float32)
+            for i, a in enumerate(env.possible_agents)}
+
+
+def constant_speed(env):
+    return {a: np.zeros(1, np.float32) for a in env.possible_agents}
+
+
+def outcomes(policy, episodes=50):
+    env = IntersectionEnv()
+    counts = {"success": 0, "crash": 0, "stuck": 0}
+    for ep in range(episodes):
+        env.reset(seed=ep)
+        while True:
+            _, _, term, trunc, infos = env.step(policy(env))
+            if term["__all__"] or trunc["__all__"]:
+                break
+        counts[env.outcome] += 1
+        assert infos["veh_0"]["outcome"] == env.outcome
+        assert env.episode_metrics()[f"{env.outcome}_rate"] == 1.0
+    return counts
+
+
+def test_task_is_solvable_and_not_trivial():
+    scripted = outcomes(opposite_pairs_first)
+    assert scripted["success"] >= 48, scripted  # >= 95% of 50 seeded episodes
+    cruising = outcomes(constant_speed)
+    assert cruising["crash"] > 25, cruising  # most constant-speed episodes crash
+
+
+@pytest.mark.parametrize("delayed", [False, True])
+def test_rllib_env_check(delayed):
+    env = IntersectionEnv()
+    if delayed:
+        env = DelayedMultiAgentEnv(env, action_delay_s=0.8)
+        assert env.delays["veh_0"].action_steps == 8  # dt 0.1 s
+    check_multiagent_environments(env)
+
+
+def test_observation_layout_own_vehicle_first():
+    env = IntersectionEnv()
+    obs, _ = env.reset(seed=0)
+    assert obs["veh_0"].shape == (16,)
+    np.testing.assert_allclose(obs["veh_1"][:4], obs["veh_0"][4:8])  # veh_1's own row is veh_0's second
+    np.testing.assert_allclose(obs["veh_0"][:2], env.vehicles[0].position / 100, rtol=1e-6)
+
+
+def test_policy_frequency_sets_dt_and_the_step_limit():
+    env = IntersectionEnv({"policy_frequency": 5, "simulation_frequency": 10, "duration": 4})
+    assert env.dt == 0.2 and env.max_steps == 20
+    env.reset(seed=1)
+    steps = 0
+    while True:
+        _, _, term, trunc, _ = env.step({a: np.array([-1.0], np.float32) for a in env.possible_agents})
+        steps += 1
+        if term["__all__"] or trunc["__all__"]:
+            break
+    assert steps == 20 and env.outcome == "stuck"  # everybody braked: truncated on the step count
+    with pytest.raises(ValueError, match="unknown env_config keys"):
+        IntersectionEnv({"lanes": 2})
+
+
+def test_headless_rendering_draws_something():
+    env = IntersectionEnv({"render_mode": "rgb_array"})
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 4  # road, lane marks, vehicles: not a blank frame
+    env.close()
