@@ -111,15 +111,16 @@ class GreedyAgents:
             if n:
                 conn = PendingActions(gym.spaces.Dict({aid: world.observation_spaces[aid]}),
                                       gym.spaces.Dict({aid: world.action_spaces[aid]}), action_delay=n)
-                self.aug[aid] = (conn._augmentations[aid], n, world.delays[aid].initial_action)
+                self.aug[aid] = (conn, n, world.delays[aid].initial_action)
 
     def observe(self, aid, obs, info) -> np.ndarray:
         if aid not in self.aug:
             return np.asarray(obs, np.float32).reshape(-1)
-        aug, n, initial = self.aug[aid]
-        pending = tuple(info[PENDING_ACTIONS])[-n:] if n <= len(info[PENDING_ACTIONS]) else \
-            (initial,) * (n - len(info[PENDING_ACTIONS])) + tuple(info[PENDING_ACTIONS])
-        return aug.augment(obs, pending)
+        conn, n, initial = self.aug[aid]
+        world_pending = tuple(info[PENDING_ACTIONS])
+        # The trained number of pending actions: the newest ones, or initial-padded at the front.
+        pending = world_pending[-n:] if n <= len(world_pending) else (initial,) * (n - len(world_pending)) + world_pending
+        return conn.augment(aid, obs, pending)
 
     def act(self, obs: Mapping, infos: Mapping) -> dict:
         actions = {}

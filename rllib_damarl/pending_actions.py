@@ -153,6 +153,10 @@ class PendingActions(ConnectorV2):
         """Agent id -> number of pending actions appended to its observation."""
         return {aid: aug.length for aid, aug in self._augmentations.items()}
 
+    def augment(self, agent_id: AgentID, obs: Any, pending: tuple) -> np.ndarray:
+        """``obs`` with ``pending`` (oldest first) appended, as this connector writes it."""
+        return self._augmentations[agent_id].augment(obs, pending)
+
     def recompute_output_observation_space(self, input_observation_space, input_action_space):
         agents = list(input_action_space.spaces)
         act_spaces = dict(input_action_space.spaces)
