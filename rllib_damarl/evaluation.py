@@ -22,6 +22,7 @@ import torch
 from ray.rllib.core.columns import Columns
 
 from rllib_damarl.delayed_env import PENDING_ACTIONS, DelayedMultiAgentEnv
+from rllib_damarl.delays import resolve_awareness
 from rllib_damarl.env_factory import find_env, make_env
 from rllib_damarl.pending_actions import PendingActions, action_encoder
 from rllib_damarl.with_delays import DELAYED_ENV
@@ -171,8 +172,6 @@ def evaluate(checkpoint: str | Path, episodes: int = 100, delay_overrides: Mappi
     """Greedy evaluation of a checkpoint; mean and std of the team return and task metrics."""
     trained = load(checkpoint)
     world = make_world(trained, delay_overrides, render=render_to is not None)
-    from rllib_damarl.delays import resolve_awareness
-
     aware = resolve_awareness(trained.aware(), world.possible_agents, {a: trained.policy_of(a) for a in world.possible_agents})
     agents = GreedyAgents(world, {a: trained.modules[trained.policy_of(a)] for a in world.possible_agents}, aware)
     frames: list | None = [] if render_to is not None else None
@@ -194,8 +193,6 @@ def crossplay(checkpoints: list[str | Path], episodes: int = 50, seed: int = 0,
               predator_prefix: str = "adversary") -> dict:
     """Predators from checkpoint i against prey from checkpoint j (the paper's Table II), in the world
     (env and delays) of the predators' checkpoint. Returns the matrix of touches per episode."""
-    from rllib_damarl.delays import resolve_awareness
-
     runs = [load(c) for c in checkpoints]
     matrix = []
     for pred in runs:

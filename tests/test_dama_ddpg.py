@@ -117,17 +117,23 @@ def reference_losses(module_of, batch, agents, gamma, reg):
     return out
 
 
+def trained_gradients(algo):
+    """Trains briefly, then returns (learner, batch, gradients) of one joint loss evaluation."""
+    for _ in range(2):
+        algo.train()
+    learner = algo.learner_group._learner
+    batch = tensor_batch(algo.replay_buffer.sample(64))
+    fwd = learner.module.forward_train(batch)
+    return learner, batch, learner.compute_gradients(learner.compute_losses(fwd_out=fwd, batch=batch))
+
+
 def test_each_optimizer_gets_the_gradient_of_its_own_loss_only(ray_session):
     algo = stop_config().build_algo()
     try:
-        for _ in range(2):
-            algo.train()
-        learner = algo.learner_group._learner
-        batch = tensor_batch(algo.replay_buffer.sample(64))
         agents = ["agent_0", "agent_1"]
+        learner = algo.learner_group._learner
         modules = {a: learner.module[a].unwrapped() for a in agents}
-        fwd = learner.module.forward_train(batch)
-        grads = learner.compute_gradients(learner.compute_losses(fwd_out=fwd, batch=batch))
+        learner, batch, grads = trained_gradients(algo)
         ref = reference_losses(modules, batch, agents, gamma=0.95, reg=1e-3)
         for a in agents:
             critic_loss, actor_loss = ref[a]
@@ -150,14 +156,9 @@ def test_actor_loss_leaves_critic_weights_untouched(ray_session):
     """Apply only the actor optimizers' gradients: no critic weight may move."""
     algo = stop_config().build_algo()
     try:
-        for _ in range(2):
-            algo.train()
-        learner = algo.learner_group._learner
-        batch = tensor_batch(algo.replay_buffer.sample(64))
+        learner, _, grads = trained_gradients(algo)
         before = {a: [p.detach().clone() for p in learner.module[a].unwrapped().critic.parameters()]
                   for a in ("agent_0", "agent_1")}
-        fwd = learner.module.forward_train(batch)
-        grads = learner.compute_gradients(learner.compute_losses(fwd_out=fwd, batch=batch))
         for a in before:
             for name, optim in learner.get_optimizers_for_module(a):
                 if name == "actor":
