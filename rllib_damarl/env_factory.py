@@ -21,6 +21,10 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
     else:
         ctx = EnvContext(cfg, worker_index=0)
     if isinstance(env, str):
+        if env.startswith("damarl/") and not _global_registry.contains(ENV_CREATOR, env):
+            from rllib_damarl.envs import register_envs  # Ray's registry is emptied by ray.shutdown()
+
+            register_envs()
         if not _global_registry.contains(ENV_CREATOR, env):
             raise ValueError(
                 f"env {env!r} is not registered; register it with ray.tune.registry.register_env "

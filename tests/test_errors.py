@@ -126,6 +126,18 @@ def test_unregistered_env_name():
         with_delays(cfg, action_delay=1)
 
 
+def test_damarl_env_names_survive_a_registry_reset():
+    """ray.shutdown() empties Tune's registry; our own env names are registered again on demand."""
+    from ray.tune.registry import ENV_CREATOR, _global_registry
+
+    from rllib_damarl.env_factory import make_env
+
+    _global_registry.unregister(ENV_CREATOR, "damarl/stop_on_target")
+    env = make_env("damarl/stop_on_target")
+    assert env.possible_agents
+    env.close()
+
+
 def test_wrapping_something_that_is_not_a_multi_agent_env():
     with pytest.raises(TypeError, match="MultiAgentEnv"):
         DelayedMultiAgentEnv(gym.make("CartPole-v1"), action_delay=1)

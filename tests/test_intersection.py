@@ -44,6 +44,34 @@ def test_task_is_solvable_and_not_trivial():
     assert cruising["crash"] > 25, cruising  # most constant-speed episodes crash
 
 
+def episode_return(env, policy, seed):
+    env.reset(seed=seed)
+    total = 0.0
+    while True:
+        _, rew, term, trunc, _ = env.step(policy(env))
+        total += rew["veh_0"]
+        if term["__all__"] or trunc["__all__"]:
+            return total
+
+
+def test_reward_values_and_optional_progress_shaping():
+    """Sparse by default (+1 all arrived, -1 crash, else 0); with progress_reward the shaping adds
+    exactly progress_reward over a successful episode and less when the episode stops early."""
+    sparse, shaped = IntersectionEnv(), IntersectionEnv({"progress_reward": 0.5})
+    for seed in range(6):
+        r_sparse = episode_return(sparse, opposite_pairs_first, seed)
+        r_shaped = episode_return(shaped, opposite_pairs_first, seed)
+        assert sparse.outcome == shaped.outcome == "success"
+        assert r_sparse == 1.0 and r_shaped == pytest.approx(1.5)
+        cruise_sparse = episode_return(sparse, constant_speed, seed)
+        cruise_shaped = episode_return(shaped, constant_speed, seed)
+        if sparse.outcome == "crash":
+            assert cruise_sparse == -1.0 and -1.0 < cruise_shaped < -0.5
+    stopped = IntersectionEnv({"progress_reward": 0.5, "duration": 2})
+    brake = episode_return(stopped, lambda env: {a: np.array([-1.0], np.float32) for a in env.possible_agents}, 0)
+    assert stopped.outcome == "stuck" and 0.0 < brake < 0.5
+
+
 @pytest.mark.parametrize("delayed", [False, True])
 def test_rllib_env_check(delayed):
     env = IntersectionEnv()

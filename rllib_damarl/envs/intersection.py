@@ -11,7 +11,9 @@
   four vehicles, the agent's own first, then the others in approach order.
 * Reward (shared by all agents): ``success_reward`` (+1) once every vehicle has finished its left
   turn (25 m into its exit lane; arrival is sticky and an arrived vehicle leaves the road),
-  ``crash_reward`` (-1) on any collision, else 0. No shaping.
+  ``crash_reward`` (-1) on any collision, else 0. Optional shaping (off by default):
+  ``progress_reward`` times the step's gain in route progress, the mean over vehicles of the fraction
+  of its route (spawn to arrival) covered; a successful episode collects exactly ``progress_reward``.
 * The episode terminates on a crash or when all have arrived, and is truncated after
   ``duration`` seconds counted in policy steps. ``policy_frequency`` (default 10 Hz: dt 0.1 s; the
   authors' fork used 5 Hz) sets ``dt`` so delays in seconds resolve to steps.
@@ -43,6 +45,7 @@ DEFAULTS = {
     "initial_speed": 10.0,
     "success_reward": 1.0,
     "crash_reward": -1.0,
+    "progress_reward": 0.0,
     "render_mode": None,
 }
 
@@ -123,9 +126,15 @@ class IntersectionEnv(MultiAgentEnv):
             v = RouteFollowingVehicle(scene.road, lane.position(s, 0.0), heading=lane.heading_at(s),
                                       speed=self.cfg["initial_speed"], sim_dt=1.0 / self.cfg["simulation_frequency"])
             v.plan_route_to(f"o{(k + 1) % N_VEHICLES}")
+            v.route_length = distance - 11.0 + scene.road.network.get_lane(v.route[1]).length + EXIT_DISTANCE
             scene.road.vehicles.append(v)
             vehicles.append(v)
         return vehicles
+
+    def _progress(self) -> float:
+        """Mean over vehicles of the fraction of the route from spawn to arrival covered."""
+        return float(np.mean([1.0 if done else min(d / v.route_length, 1.0)
+                              for v, d, done in zip(self.vehicles, self.travelled, self.arrived)]))
 
     def _observe(self) -> dict[str, np.ndarray]:
         rows = np.array([[*v.position / 100.0, *v.velocity / 20.0] for v in self.vehicles], np.float32)
@@ -148,6 +157,7 @@ class IntersectionEnv(MultiAgentEnv):
         self.scene.controlled_vehicles = list(self.vehicles)
         self.arrived = [False] * N_VEHICLES
         self._arrival_rows = [None] * N_VEHICLES
+        self.travelled = [0.0] * N_VEHICLES
         self.t, self.outcome = 0, None
         self.agents = list(self.possible_agents)
         return self._observe(), {a: {} for a in self.agents}
@@ -158,7 +168,11 @@ class IntersectionEnv(MultiAgentEnv):
                 u = float(np.clip(np.asarray(action_dict[a]).reshape(-1)[0], -1.0, 1.0))
                 self.vehicles[i].act({"acceleration": ACCELERATION * u})
         sim_dt = 1.0 / self.cfg["simulation_frequency"]
+        progress_before = self._progress()
         for _ in range(self.frames):
+            for i, v in enumerate(self.vehicles):
+                if not self.arrived[i]:
+                    self.travelled[i] += v.speed * sim_dt  # Vehicle.step moves by the current speed
             self.scene.road.act()
             self.scene.road.step(sim_dt)
             self.scene.steps += 1
@@ -172,6 +186,7 @@ class IntersectionEnv(MultiAgentEnv):
         crashed = any(v.crashed for v in self.vehicles)
         success = all(self.arrived)
         reward = self.cfg["crash_reward"] if crashed else (self.cfg["success_reward"] if success else 0.0)
+        reward += self.cfg["progress_reward"] * (self._progress() - progress_before)
         terminated = crashed or success
         truncated = not terminated and self.t >= self.max_steps
         if terminated or truncated:

@@ -1,0 +1,91 @@
+"""Learning runs on the unsignalized intersection (damarl/intersection, the paper's Section V-B):
+one trial of ``tuned_examples/intersection.yaml`` at one delay, variant and seed, then the greedy
+evaluation of its final checkpoint (the same as ``damarl evaluate``).
+
+    .venv/bin/python experiments/intersection_learning.py --variant DAMA --delay-s 0.8 --seed 0
+
+Writes results/intersection_learning/<variant>_<delay>s_s<seed>/ (the checkpoint) and
+results/intersection_learning/<variant>_<delay>s_s<seed>.json: success / crash / stuck rates of the
+greedy policy every --eval-every env steps (--curve-episodes episodes) and over --eval-episodes
+seeded episodes at the end. ``--set KEY=VALUE`` overrides any key of the YAML's config, as with
+``damarl train``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+VARIANTS = {"DAMA": True, "MA": False}  # centralized critics in both; aware or not
+YAML = Path(__file__).resolve().parents[1] / "tuned_examples" / "intersection.yaml"
+
+
+def build(variant: str, delay_s: float, seed: int, steps: int, curve_episodes: int, sets: list[str]):
+    from rllib_damarl import experiment_file as ef
+
+    name, exp = next(iter(ef.load(YAML).items()))
+    cfg = exp["config"]
+    for key, value in [("action_delay_s", delay_s), ("aware", VARIANTS[variant]), ("seed", seed),
+                       ("exploration_anneal_timesteps", steps)] + [ef.parse_assignment(s) for s in sets]:
+        ef.set_dotted(cfg, key, value)
+    cfg.update(evaluation_interval=None, evaluation_duration=curve_episodes, evaluation_num_env_runners=0)
+    return ef.build_config(name, exp), cfg
+
+
+def rates(env_runners: dict) -> dict:
+    return {k: env_runners.get(f"{k}_rate") for k in ("success", "crash", "stuck")}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--variant", choices=sorted(VARIANTS), default="DAMA")
+    p.add_argument("--delay-s", type=float, default=0.8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=300_000)
+    p.add_argument("--eval-every", type=int, default=50_000)
+    p.add_argument("--curve-episodes", type=int, default=20)
+    p.add_argument("--eval-episodes", type=int, default=100)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", default="results/intersection_learning")
+    args = p.parse_args()
+
+    import ray
+    import torch
+
+    from rllib_damarl.evaluation import evaluate
+
+    torch.set_num_threads(1)
+    config, cfg = build(args.variant, args.delay_s, args.seed, args.steps, args.curve_episodes, args.set)
+    tag = f"{args.variant}_{args.delay_s:g}s_s{args.seed}"
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
+    algo = config.build_algo()
+    curve, t0, next_eval, steps = [], time.time(), args.eval_every, 0
+    while steps < args.steps:
+        result = algo.train()
+        steps = int(result["env_runners"]["num_env_steps_sampled_lifetime"])
+        if steps >= next_eval or steps >= args.steps:
+            ev = algo.evaluate()["env_runners"]
+            curve.append({"env_steps": steps, **rates(ev), "train": rates(result["env_runners"]),
+                          "wall_s": round(time.time() - t0, 1)})
+            print(json.dumps(curve[-1]), flush=True)
+            next_eval += args.eval_every
+    train_s = round(time.time() - t0, 1)
+    checkpoint = algo.save_to_path(str(out / tag))
+    algo.stop()
+    ray.shutdown()
+    final = evaluate(checkpoint, episodes=args.eval_episodes, seed=10_000)  # episodes unseen in training
+    record = {"variant": args.variant, "delay_s": args.delay_s, "seed": args.seed, "steps": steps,
+              "overrides": args.set, "config": {k: v for k, v in cfg.items() if k not in ("evaluation_config",)},
+              "final": {k: final[f"{k}_rate"]["mean"] for k in ("success", "crash", "stuck")},
+              "final_episodes": final["episodes"], "train_wall_s": train_s, "checkpoint": str(checkpoint),
+              "curve": curve}
+    (out / f"{tag}.json").write_text(json.dumps(record, indent=1))
+    print(json.dumps({"tag": tag, **record["final"], "train_wall_s": train_s}), flush=True)
+
+
+if __name__ == "__main__":
+    main()
