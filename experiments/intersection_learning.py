@@ -4,10 +4,11 @@ evaluation of its final checkpoint (the same as ``damarl evaluate``).
 
     .venv/bin/python experiments/intersection_learning.py --variant DAMA --delay-s 0.8 --seed 0
 
-Writes results/intersection_learning/<variant>_<delay>s_s<seed>/ (the checkpoint) and
-results/intersection_learning/<variant>_<delay>s_s<seed>.json: success / crash / stuck rates of the
-greedy policy every --eval-every env steps (--curve-episodes episodes) and over --eval-episodes
-seeded episodes at the end. ``--set KEY=VALUE`` overrides any key of the YAML's config, as with
+Writes results/intersection_learning/<variant>_<delay>s_s<seed>/step_<N>/ (a checkpoint at every
+evaluation) and results/intersection_learning/<variant>_<delay>s_s<seed>.json: success / crash /
+stuck rates of the greedy policy every --eval-every env steps (--curve-episodes validation
+episodes), and over --eval-episodes fresh test episodes (seeds 10000+) for the final checkpoint and
+for the one the validation curve selects. ``--set KEY=VALUE`` overrides any key of the YAML's config, as with
 ``damarl train``.
 """
 
@@ -43,9 +44,9 @@ def main() -> None:
     p.add_argument("--variant", choices=sorted(VARIANTS), default="DAMA")
     p.add_argument("--delay-s", type=float, default=0.8)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=300_000)
-    p.add_argument("--eval-every", type=int, default=50_000)
-    p.add_argument("--curve-episodes", type=int, default=20)
+    p.add_argument("--steps", type=int, default=150_000)
+    p.add_argument("--eval-every", type=int, default=25_000)
+    p.add_argument("--curve-episodes", type=int, default=30)
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", default="results/intersection_learning")
@@ -68,23 +69,30 @@ def main() -> None:
         result = algo.train()
         steps = int(result["env_runners"]["num_env_steps_sampled_lifetime"])
         if steps >= next_eval or steps >= args.steps:
-            ev = algo.evaluate()["env_runners"]
+            ev = algo.evaluate()["env_runners"]  # greedy, on the evaluation runner's own env seeds
             curve.append({"env_steps": steps, **rates(ev), "train": rates(result["env_runners"]),
-                          "wall_s": round(time.time() - t0, 1)})
+                          "wall_s": round(time.time() - t0, 1),
+                          "checkpoint": algo.save_to_path(str(out / tag / f"step_{steps}"))})
             print(json.dumps(curve[-1]), flush=True)
             next_eval += args.eval_every
     train_s = round(time.time() - t0, 1)
-    checkpoint = algo.save_to_path(str(out / tag))
     algo.stop()
     ray.shutdown()
-    final = evaluate(checkpoint, episodes=args.eval_episodes, seed=10_000)  # episodes unseen in training
+    # Checkpoint selection on the curve's validation episodes (most successes, then fewest crashes,
+    # then the later one); both the final and the selected checkpoint are then tested on
+    # --eval-episodes fresh seeded episodes.
+    best = max(curve, key=lambda c: (c["success"], -c["crash"], c["env_steps"]))
+    tested = {}
+    for name, point in (("final", curve[-1]), ("selected", best)):
+        result = evaluate(point["checkpoint"], episodes=args.eval_episodes, seed=10_000)
+        tested[name] = {"env_steps": point["env_steps"], "checkpoint": point["checkpoint"],
+                        **{k: result[f"{k}_rate"]["mean"] for k in ("success", "crash", "stuck")}}
     record = {"variant": args.variant, "delay_s": args.delay_s, "seed": args.seed, "steps": steps,
               "overrides": args.set, "config": {k: v for k, v in cfg.items() if k not in ("evaluation_config",)},
-              "final": {k: final[f"{k}_rate"]["mean"] for k in ("success", "crash", "stuck")},
-              "final_episodes": final["episodes"], "train_wall_s": train_s, "checkpoint": str(checkpoint),
-              "curve": curve}
+              **tested, "test_episodes": args.eval_episodes, "train_wall_s": train_s, "curve": curve}
     (out / f"{tag}.json").write_text(json.dumps(record, indent=1))
-    print(json.dumps({"tag": tag, **record["final"], "train_wall_s": train_s}), flush=True)
+    print(json.dumps({"tag": tag, "final": tested["final"], "selected": tested["selected"],
+                      "train_wall_s": train_s}), flush=True)
 
 
 if __name__ == "__main__":

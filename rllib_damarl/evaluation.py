@@ -183,7 +183,8 @@ def evaluate(checkpoint: str | Path, episodes: int = 100, delay_overrides: Mappi
         from PIL import Image
 
         images = [Image.fromarray(f) for f in frames if f is not None]
-        images[0].save(render_to, save_all=True, append_images=images[1:], duration=100, loop=0)
+        frame_ms = int(round(1000 * (world.dt or 0.1)))  # real time: one frame per env step
+        images[0].save(render_to, save_all=True, append_images=images[1:], duration=frame_ms, loop=0)
         result["render"] = str(render_to)
     world.close()
     return result

@@ -11,14 +11,17 @@
 intersection-delays:
   env: damarl/intersection
   run: DAMADDPG
-  stop: {num_env_steps_sampled_lifetime: 1000000}
+  stop: {num_env_steps_sampled_lifetime: 150000}
   config:
-    env_config: {policy_frequency: 10, simulation_frequency: 10, duration: 20.0}
+    # 5 Hz decisions (dt 0.2 s, as in the authors' fork; 0.4 s / 0.8 s = 2 / 4 steps), physics at 10 Hz
+    env_config: {policy_frequency: 5, simulation_frequency: 10, duration: 20.0}
     action_delay_s: {grid_search: [0.4, 0.8]}
     aware: {grid_search: [true, false]}
     num_envs_per_env_runner: 8
     gamma: 0.99
-    exploration_anneal_timesteps: 1000000
+    env_steps_per_update: 25  # 4x the paper preset's replay ratio: much faster on this sparse task
+    exploration_anneal_timesteps: 150000
+    exploration_final_scale: 0.1  # a noise floor: annealed to 0, the policies collapse to "all wait" (stuck)
     evaluation_interval: 25
     evaluation_duration: 100
     evaluation_duration_unit: episodes
