@@ -21,7 +21,8 @@ intersection-delays:
     gamma: 0.99
     env_steps_per_update: 25  # 4x the paper preset's replay ratio: much faster on this sparse task
     exploration_anneal_timesteps: 150000
-    exploration_final_scale: 0.1  # a noise floor: annealed to 0, the policies collapse to "all wait" (stuck)
+    exploration_initial_scale: 0.4  # 2x the preset: 2 m/s^2 std
+    exploration_final_scale: 0.2  # a noise floor: annealed to 0, the policies can collapse to "all wait" (stuck)
     evaluation_interval: 25
     evaluation_duration: 100
     evaluation_duration_unit: episodes
