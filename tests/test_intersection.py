@@ -111,3 +111,30 @@ def test_headless_rendering_draws_something():
     assert frame.ndim == 3 and frame.shape[2] == 3
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 4  # road, lane marks, vehicles: not a blank frame
     env.close()
+
+
+def test_learning_run_script_end_to_end(tmp_path):
+    """experiments/intersection_learning.py (docs/results.md's command), shortened: it trains the
+    tuned example, checkpoints at each validation point, tests two checkpoints, and the plot
+    script turns its JSON into the curves and the table."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run(
+        [sys.executable, str(root / "experiments" / "intersection_learning.py"), "--variant", "MA", "--delay-s", "0.4",
+         "--steps", "2000", "--eval-every", "1000", "--curve-episodes", "1", "--eval-episodes", "2",
+         "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    record = json.loads((tmp_path / "MA_0.4s_s0.json").read_text())
+    assert record["config"]["action_delay_s"] == 0.4 and record["config"]["aware"] is False
+    assert record["test_episodes"] == 2 and record["curve"][-1]["env_steps"] >= 2000
+    for which in ("final", "selected"):
+        rates = [record[which][k] for k in ("success", "crash", "stuck")]
+        assert sum(rates) == pytest.approx(1.0) and Path(record[which]["checkpoint"]).is_dir()
+    plot = subprocess.run([sys.executable, str(root / "experiments" / "plot_intersection_learning.py"), str(tmp_path),
+                           str(tmp_path / "curves.png")], capture_output=True, text=True, timeout=300)
+    assert plot.returncode == 0, plot.stderr[-2000:]
+    assert (tmp_path / "curves.png").stat().st_size > 0 and "| 0.4 s | MA | final |" in plot.stdout

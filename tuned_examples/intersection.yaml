@@ -1,13 +1,15 @@
 # The paper's unsignalized intersection (Section V-B, Fig. 8): four vehicles, one per approach, all
-# turning left, controlling their acceleration through a 0.4 s or 0.8 s actuation delay (dt 0.1 s:
-# 4 or 8 steps); DAMA (delay-aware) vs MA (delay-unaware), centralized critics, paper preset.
-# Outcome rates (success / crash / stuck) appear as evaluation/env_runners/{success,crash,stuck}_rate.
+# turning left, controlling their acceleration through a 0.4 s or 0.8 s actuation delay (decisions
+# at 5 Hz: 2 or 4 steps); DAMA (delay-aware) vs MA (delay-unaware), centralized critics. The paper
+# preset with the changes commented below (chosen by the study in docs/results.md).
+# Outcome rates (success / crash / stuck) appear as evaluation/env_runners/{success,crash,stuck}_rate;
+# test a trial with `damarl evaluate TRIAL_DIR --episodes 100 --seed 10000`.
 # Expected result (the paper's): DAMA succeeds nearly always without crashes at both delays; MA is
-#   clearly worse at 0.8 s (the paper reports < 40% success). Not yet measured here (issue 5's
-#   learning runs are still to do); the env itself: a scripted opposite-pairs-first policy succeeds
-#   in 50/50 seeded episodes, constant speed crashes in 43/50.
-# Run time on 2 CPUs: the env steps at about 1.2-1.7k env-steps/s raw; budget about 30-40 minutes
-#   per trial for 1M env steps (4 trials per seed).
+#   clearly worse at 0.8 s (the paper reports < 40% success).
+# Measured here (docs/results.md, 3 seeds, 100 test episodes): the best seeds reach it (DAMA 0.8 s
+#   seed 0: 98% success, 2% crash) but others collapse to "stuck"; at 150k env steps DAMA and MA
+#   are not yet separated over seeds. The settings are still being tuned (issue 5).
+# Run time on 2 CPUs: about 8-11 minutes per trial (150k env steps, two trials at a time).
 intersection-delays:
   env: damarl/intersection
   run: DAMADDPG
