@@ -168,9 +168,10 @@ class IntersectionEnv(MultiAgentEnv):
                 u = float(np.clip(np.asarray(action_dict[a]).reshape(-1)[0], -1.0, 1.0))
                 self.vehicles[i].act({"acceleration": ACCELERATION * u})
         sim_dt = 1.0 / self.cfg["simulation_frequency"]
-        progress_before = self._progress()
+        shaping = self.cfg["progress_reward"]
+        progress_before = self._progress() if shaping else 0.0
         for _ in range(self.frames):
-            for i, v in enumerate(self.vehicles):
+            for i, v in enumerate(self.vehicles if shaping else ()):
                 if not self.arrived[i]:
                     self.travelled[i] += v.speed * sim_dt  # Vehicle.step moves by the current speed
             self.scene.road.act()
@@ -186,7 +187,8 @@ class IntersectionEnv(MultiAgentEnv):
         crashed = any(v.crashed for v in self.vehicles)
         success = all(self.arrived)
         reward = self.cfg["crash_reward"] if crashed else (self.cfg["success_reward"] if success else 0.0)
-        reward += self.cfg["progress_reward"] * (self._progress() - progress_before)
+        if shaping:
+            reward += shaping * (self._progress() - progress_before)
         terminated = crashed or success
         truncated = not terminated and self.t >= self.max_steps
         if terminated or truncated:
