@@ -7,7 +7,7 @@ evaluation of its final checkpoint (the same as ``damarl evaluate``).
 Writes results/intersection_learning/<variant>_<delay>s_s<seed>/step_<N>/ (a checkpoint at every
 evaluation) and results/intersection_learning/<variant>_<delay>s_s<seed>.json: success / crash /
 stuck rates of the greedy policy every --eval-every env steps (--curve-episodes validation
-episodes), and over --eval-episodes fresh test episodes (seeds 10000+) for the final checkpoint and
+episodes, seeds 20000+, greedy as in ``damarl evaluate``, outside training's random streams), and over --eval-episodes fresh test episodes (seeds 10000+) for the final checkpoint and
 for the one the validation curve selects. ``--set KEY=VALUE`` overrides any key of the YAML's config, as with
 ``damarl train``.
 """
@@ -21,9 +21,11 @@ from pathlib import Path
 
 VARIANTS = {"DAMA": True, "MA": False}  # centralized critics in both; aware or not
 YAML = Path(__file__).resolve().parents[1] / "tuned_examples" / "intersection.yaml"
+OUTCOMES = ("success", "crash", "stuck")
+VALIDATION_SEED, TEST_SEED = 20_000, 10_000  # episode seeds: validation 20000+, test 10000+
 
 
-def build(variant: str, delay_s: float, seed: int, steps: int, curve_episodes: int, sets: list[str]):
+def build(variant: str, delay_s: float, seed: int, steps: int, sets: list[str]):
     from rllib_damarl import experiment_file as ef
 
     name, exp = next(iter(ef.load(YAML).items()))
@@ -31,12 +33,14 @@ def build(variant: str, delay_s: float, seed: int, steps: int, curve_episodes: i
     for key, value in [("action_delay_s", delay_s), ("aware", VARIANTS[variant]), ("seed", seed),
                        ("exploration_anneal_timesteps", steps)] + [ef.parse_assignment(s) for s in sets]:
         ef.set_dotted(cfg, key, value)
-    cfg.update(evaluation_interval=None, evaluation_duration=curve_episodes, evaluation_num_env_runners=0)
+    # No RLlib evaluation: with evaluation_interval=None, Algorithm.evaluate() would run on the
+    # *training* EnvRunner (exploring, resetting its episodes). Validation below is greedy instead.
+    cfg["evaluation_interval"] = None
     return ef.build_config(name, exp), cfg
 
 
 def rates(env_runners: dict) -> dict:
-    return {k: env_runners.get(f"{k}_rate") for k in ("success", "crash", "stuck")}
+    return {k: env_runners.get(f"{k}_rate") for k in OUTCOMES}
 
 
 def main() -> None:
@@ -58,7 +62,7 @@ def main() -> None:
     from rllib_damarl.evaluation import evaluate
 
     torch.set_num_threads(1)
-    config, cfg = build(args.variant, args.delay_s, args.seed, args.steps, args.curve_episodes, args.set)
+    config, cfg = build(args.variant, args.delay_s, args.seed, args.steps, args.set)
     tag = f"{args.variant}_{args.delay_s:g}s_s{args.seed}"
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -69,10 +73,12 @@ def main() -> None:
         result = algo.train()
         steps = int(result["env_runners"]["num_env_steps_sampled_lifetime"])
         if steps >= next_eval or steps >= args.steps:
-            ev = algo.evaluate()["env_runners"]  # greedy, on the evaluation runner's own env seeds
-            curve.append({"env_steps": steps, **rates(ev), "train": rates(result["env_runners"]),
-                          "wall_s": round(time.time() - t0, 1),
-                          "checkpoint": algo.save_to_path(str(out / tag / f"step_{steps}"))})
+            checkpoint = algo.save_to_path(str(out / tag / f"step_{steps}"))
+            with torch.random.fork_rng(devices=[]):  # validation leaves training's random streams alone
+                ev = evaluate(checkpoint, episodes=args.curve_episodes, seed=VALIDATION_SEED)
+            curve.append({"env_steps": steps, **{k: ev[f"{k}_rate"]["mean"] for k in OUTCOMES},
+                          "train": rates(result["env_runners"]), "wall_s": round(time.time() - t0, 1),
+                          "checkpoint": checkpoint})
             print(json.dumps(curve[-1]), flush=True)
             next_eval += args.eval_every
     train_s = round(time.time() - t0, 1)
@@ -84,9 +90,9 @@ def main() -> None:
     best = max(curve, key=lambda c: (c["success"], -c["crash"], c["env_steps"]))
     tested = {}
     for name, point in (("final", curve[-1]), ("selected", best)):
-        result = evaluate(point["checkpoint"], episodes=args.eval_episodes, seed=10_000)
+        result = evaluate(point["checkpoint"], episodes=args.eval_episodes, seed=TEST_SEED)
         tested[name] = {"env_steps": point["env_steps"], "checkpoint": point["checkpoint"],
-                        **{k: result[f"{k}_rate"]["mean"] for k in ("success", "crash", "stuck")}}
+                        **{k: result[f"{k}_rate"]["mean"] for k in OUTCOMES}}
     record = {"variant": args.variant, "delay_s": args.delay_s, "seed": args.seed, "steps": steps,
               "overrides": args.set, "config": {k: v for k, v in cfg.items() if k not in ("evaluation_config",)},
               **tested, "test_episodes": args.eval_episodes, "train_wall_s": train_s, "curve": curve}

@@ -26,7 +26,7 @@ def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners
     config = (
         DAMADDPGConfig()
         .environment("damarl/mpe_spread", env_config={"N": 3, "max_cycles": 25})
-        .multi_agent(policies=set(AGENTS), policy_mapping_fn=lambda aid, *args, **kwargs: aid)
+        .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *args, **kwargs: aid)
         .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=8)
         .training(exploration_anneal_timesteps=env_steps)
         .evaluation(evaluation_duration=50, evaluation_duration_unit="episodes", evaluation_num_env_runners=0,

@@ -170,7 +170,7 @@ def build_config(name: str, exp: Mapping[str, Any]):
     if bad:
         raise ExperimentFileError(f"experiment {name!r}: policy_overrides name unknown policies {sorted(bad)}")
     try:
-        config.multi_agent(policies=set(policies), policy_mapping_fn=PolicyMapping(mapping))
+        config.multi_agent(policies=policies, policy_mapping_fn=PolicyMapping(mapping))
         if overrides:
             config.rl_module(algorithm_config_overrides_per_module={
                 pid: config.overrides(**o) for pid, o in overrides.items()})

@@ -331,6 +331,34 @@ def test_zero_delay_dama_and_ma_are_the_same_run(ray_session):
     assert returns[0] == returns[1]
 
 
+def test_policies_are_kept_sorted_so_a_seed_builds_the_same_weights():
+    """A set of policy ids iterates in a per-process hash order; modules are built in
+    config.policies order from the seeded RNG, so the config sorts them."""
+    cfg = DAMADDPGConfig().multi_agent(policies={"pc", "pa", "pb"}, policy_mapping_fn=lambda aid, *a, **k: "p" + aid)
+    assert list(cfg.policies) == ["pa", "pb", "pc"]
+    assert list(DAMADDPGConfig().multi_agent(policies=["z", "a"]).policies) == ["a", "z"]
+
+
+def test_exploration_noise_is_each_policys_own_stream(ray_session):
+    """Exploration draws from the module's own generator: draws from torch's global RNG in between
+    (evaluation, other code) change nothing, and each policy has its own stream."""
+    algo = stop_config(exploration_initial_scale=0.5, exploration_final_scale=0.5).build_algo()
+    try:
+        modules = algo.env_runner.module
+        m = modules["agent_0"]
+        batch = {Columns.OBS: torch.zeros(5, *m.observation_space.shape)}
+        state = m.noise_rng.get_state()
+        first = m.forward_exploration(batch, t=0)[Columns.ACTIONS]
+        m.noise_rng.set_state(state)
+        torch.randn(1000)
+        again = m.forward_exploration(batch, t=0)[Columns.ACTIONS]
+        torch.testing.assert_close(first, again)
+        assert not torch.equal(first, m.forward_inference(batch)[Columns.ACTIONS])  # it did explore
+        assert modules["agent_0"].noise_rng.initial_seed() != modules["agent_1"].noise_rng.initial_seed()
+    finally:
+        algo.stop()
+
+
 def test_validation_errors():
     base = (DAMADDPGConfig().environment("damarl/mpe_spread")
             .multi_agent(policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda aid, *a, **k: aid))

@@ -72,6 +72,28 @@ def test_reward_values_and_optional_progress_shaping():
     assert stopped.outcome == "stuck" and 0.0 < brake < 0.5
 
 
+def test_optional_clock_and_terminal_time_out():
+    """observe_time appends the fraction of the time limit left; with a timeout_reward the time-out
+    is a terminal failure paying it (not a bootstrapped truncation); that needs the clock."""
+    brake = {f"veh_{i}": np.array([-1.0], np.float32) for i in range(4)}
+    env = IntersectionEnv({"observe_time": True, "timeout_reward": -1.0, "policy_frequency": 5, "duration": 2})
+    obs, _ = env.reset(seed=0)
+    assert env.observation_spaces["veh_0"].shape == obs["veh_0"].shape == (17,) and obs["veh_2"][-1] == 1.0
+    for t in range(1, env.max_steps + 1):
+        obs, rew, term, trunc, _ = env.step(brake)
+        assert obs["veh_0"][-1] == pytest.approx(1.0 - t / env.max_steps)
+    assert term["__all__"] and not trunc["__all__"] and rew["veh_3"] == -1.0 and env.outcome == "stuck"
+    clock_only = IntersectionEnv({"observe_time": True, "policy_frequency": 5, "duration": 2})
+    clock_only.reset(seed=0)
+    for _ in range(clock_only.max_steps):
+        _, rew, term, trunc, _ = clock_only.step(brake)
+    assert trunc["__all__"] and not term["__all__"] and rew["veh_0"] == 0.0
+    with pytest.raises(ValueError, match="timeout_reward .* needs observe_time=True"):
+        IntersectionEnv({"timeout_reward": -1.0})
+    check_multiagent_environments(DelayedMultiAgentEnv(
+        IntersectionEnv({"observe_time": True, "timeout_reward": -1.0}), action_delay_s=0.4))
+
+
 @pytest.mark.parametrize("delayed", [False, True])
 def test_rllib_env_check(delayed):
     env = IntersectionEnv()
@@ -116,24 +138,41 @@ def test_headless_rendering_draws_something():
 def test_learning_run_script_end_to_end(tmp_path):
     """experiments/intersection_learning.py (docs/results.md's command), shortened: it trains the
     tuned example, checkpoints at each validation point, tests two checkpoints, and the plot
-    script turns its JSON into the curves and the table."""
+    script turns its JSON into the curves and the table. A seed reproduces its run exactly,
+    whatever the hash seed of the process and however many validation episodes it plays."""
     import json
+    import os
+    import pickle
     import subprocess
     import sys
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    run = subprocess.run(
-        [sys.executable, str(root / "experiments" / "intersection_learning.py"), "--variant", "MA", "--delay-s", "0.4",
-         "--steps", "2000", "--eval-every", "1000", "--curve-episodes", "1", "--eval-episodes", "2",
-         "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr[-2000:]
+
+    def launch(out: Path, curve_episodes: int, hash_seed: str):
+        return subprocess.Popen(
+            [sys.executable, str(root / "experiments" / "intersection_learning.py"), "--variant", "MA", "--delay-s", "0.4",
+             "--steps", "2000", "--eval-every", "1000", "--curve-episodes", str(curve_episodes), "--eval-episodes", "2",
+             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONHASHSEED": hash_seed})
+
+    runs = [launch(tmp_path, 1, "1"), launch(tmp_path / "again", 2, "2")]
+    for run in runs:
+        _, err = run.communicate(timeout=600)
+        assert run.returncode == 0, err[-2000:]
     record = json.loads((tmp_path / "MA_0.4s_s0.json").read_text())
+    again = json.loads((tmp_path / "again" / "MA_0.4s_s0.json").read_text())
     assert record["config"]["action_delay_s"] == 0.4 and record["config"]["aware"] is False
     assert record["test_episodes"] == 2 and record["curve"][-1]["env_steps"] >= 2000
     for which in ("final", "selected"):
         rates = [record[which][k] for k in ("success", "crash", "stuck")]
         assert sum(rates) == pytest.approx(1.0) and Path(record[which]["checkpoint"]).is_dir()
+    assert [c["env_steps"] for c in again["curve"]] == [c["env_steps"] for c in record["curve"]]
+    for aid in ("veh_0", "veh_3"):
+        weights = [pickle.loads((Path(r["final"]["checkpoint"]) / "learner_group" / "learner" / "rl_module" / aid
+                                 / "module_state.pkl").read_bytes()) for r in (record, again)]
+        for name, value in weights[0].items():
+            np.testing.assert_array_equal(value, weights[1][name])
     plot = subprocess.run([sys.executable, str(root / "experiments" / "plot_intersection_learning.py"), str(tmp_path),
                            str(tmp_path / "curves.png")], capture_output=True, text=True, timeout=300)
     assert plot.returncode == 0, plot.stderr[-2000:]

@@ -8,14 +8,18 @@
   follows the route (highway-env's lane-following controller). Speeds stay in [0, 15] m/s (no
   reversing).
 * Observation (numpy, 16 floats): positions and velocities ``[x/100, y/100, vx/20, vy/20]`` of all
-  four vehicles, the agent's own first, then the others in approach order.
+  four vehicles, the agent's own first, then the others in approach order. With ``observe_time``
+  a 17th float follows: the fraction of the time limit still left (1 at reset, 0 at the limit).
 * Reward (shared by all agents): ``success_reward`` (+1) once every vehicle has finished its left
   turn (25 m into its exit lane; arrival is sticky and an arrived vehicle leaves the road),
   ``crash_reward`` (-1) on any collision, else 0. Optional shaping (off by default):
   ``progress_reward`` times the step's gain in route progress, the mean over vehicles of the fraction
   of its route (spawn to arrival) covered; a successful episode collects exactly ``progress_reward``.
 * The episode terminates on a crash or when all have arrived, and is truncated after
-  ``duration`` seconds counted in policy steps. ``policy_frequency`` (default 10 Hz: dt 0.1 s; the
+  ``duration`` seconds counted in policy steps (a learner bootstraps through the time-out). With a
+  ``timeout_reward`` (default ``None``) the time-out is instead a terminal failure that pays it
+  (the limit becomes part of the task, Pardo et al. 2018); this needs ``observe_time``, since
+  without the clock the time-out is not a function of what the agents observe. ``policy_frequency`` (default 10 Hz: dt 0.1 s; the
   authors' fork used 5 Hz) sets ``dt`` so delays in seconds resolve to steps.
 * Outcomes (success / crash / stuck) are the episode metrics ``success_rate``, ``crash_rate`` and
   ``stuck_rate`` (logged by :class:`~rllib_damarl.EpisodeMetrics`).
@@ -46,6 +50,8 @@ DEFAULTS = {
     "success_reward": 1.0,
     "crash_reward": -1.0,
     "progress_reward": 0.0,
+    "observe_time": False,
+    "timeout_reward": None,
     "render_mode": None,
 }
 
@@ -98,6 +104,9 @@ class IntersectionEnv(MultiAgentEnv):
         self.cfg = {**DEFAULTS, **config}
         if self.cfg["simulation_frequency"] % self.cfg["policy_frequency"]:
             raise ValueError("simulation_frequency must be a multiple of policy_frequency")
+        if self.cfg["timeout_reward"] is not None and not self.cfg["observe_time"]:
+            raise ValueError("timeout_reward makes the time-out a terminal failure, which needs "
+                             "observe_time=True (without the clock the agents cannot see it coming)")
         self.dt = 1.0 / self.cfg["policy_frequency"]
         self.max_steps = int(round(self.cfg["duration"] * self.cfg["policy_frequency"]))
         self.frames = self.cfg["simulation_frequency"] // self.cfg["policy_frequency"]
@@ -109,7 +118,8 @@ class IntersectionEnv(MultiAgentEnv):
         })
         self.possible_agents = [f"veh_{i}" for i in range(N_VEHICLES)]
         self.agents = []
-        self.observation_spaces = {a: gym.spaces.Box(-np.inf, np.inf, (4 * N_VEHICLES,), np.float32)
+        obs_size = 4 * N_VEHICLES + int(bool(self.cfg["observe_time"]))
+        self.observation_spaces = {a: gym.spaces.Box(-np.inf, np.inf, (obs_size,), np.float32)
                                    for a in self.possible_agents}
         self.action_spaces = {a: gym.spaces.Box(-1.0, 1.0, (1,), np.float32) for a in self.possible_agents}
         self.outcome: str | None = None
@@ -141,7 +151,11 @@ class IntersectionEnv(MultiAgentEnv):
         for i, v in enumerate(self.vehicles):
             if self.arrived[i]:
                 rows[i] = self._arrival_rows[i]
-        return {a: np.roll(rows, -i, axis=0).reshape(-1) for i, a in enumerate(self.possible_agents)}
+        obs = {a: np.roll(rows, -i, axis=0).reshape(-1) for i, a in enumerate(self.possible_agents)}
+        if self.cfg["observe_time"]:
+            left = np.float32(1.0 - self.t / self.max_steps)
+            obs = {a: np.append(o, left) for a, o in obs.items()}
+        return obs
 
     def _has_arrived(self, v: RouteFollowingVehicle) -> bool:
         from_node, to_node, _ = v.lane_index
@@ -189,8 +203,12 @@ class IntersectionEnv(MultiAgentEnv):
         reward = self.cfg["crash_reward"] if crashed else (self.cfg["success_reward"] if success else 0.0)
         if shaping:
             reward += shaping * (self._progress() - progress_before)
-        terminated = crashed or success
-        truncated = not terminated and self.t >= self.max_steps
+        timed_out = not (crashed or success) and self.t >= self.max_steps
+        terminal_timeout = timed_out and self.cfg["timeout_reward"] is not None
+        if terminal_timeout:
+            reward += self.cfg["timeout_reward"]
+        terminated = crashed or success or terminal_timeout
+        truncated = timed_out and not terminal_timeout
         if terminated or truncated:
             self.outcome = "crash" if crashed else ("success" if success else "stuck")
         obs = self._observe()

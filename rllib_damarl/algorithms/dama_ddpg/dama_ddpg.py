@@ -69,7 +69,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         config = (
             DAMADDPGConfig()
             .environment("damarl/mpe_spread")
-            .multi_agent(policies={"agent_0", "agent_1", "agent_2"},
+            .multi_agent(policies=["agent_0", "agent_1", "agent_2"],
                          policy_mapping_fn=lambda aid, *a, **kw: aid)
         )
         config = with_delays(config, action_delay=1)      # DAMA; aware=False for MA
@@ -107,6 +107,16 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.num_envs_per_env_runner = 4
         self.min_time_s_per_iteration = 0
         self.min_sample_timesteps_per_iteration = 2500
+
+    def multi_agent(self, *, policies=NotProvided, **kwargs) -> "DAMADDPGConfig":
+        """As :meth:`AlgorithmConfig.multi_agent`, but the policies are kept sorted by id: modules
+        are built (and their weights drawn from the seeded RNG) in ``config.policies`` order, and a
+        ``set`` of ids iterates in a per-process hash order, so the same seed would build different
+        initial weights for each policy in every run."""
+        super().multi_agent(policies=policies, **kwargs)
+        if policies is not NotProvided:
+            self.policies = dict(sorted(self.policies.items(), key=lambda item: str(item[0])))
+        return self
 
     def training(
         self,
@@ -259,7 +269,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         i.e. delay-augmented, spaces)."""
         spec = super().get_multi_rl_module_spec(**kwargs)
         specs = spec.rl_module_specs
-        for pid, s in specs.items():
+        for stream, (pid, s) in enumerate(sorted(specs.items(), key=lambda item: str(item[0]))):
             c = self.get_config_for_module(pid)
             s.model_config = dict(
                 s.model_config or {},
@@ -267,7 +277,7 @@ class DAMADDPGConfig(AlgorithmConfig):
                 gumbel_tau=c.gumbel_tau, exploration_initial_scale=c.exploration_initial_scale,
                 exploration_final_scale=c.exploration_final_scale,
                 exploration_anneal_timesteps=c.exploration_anneal_timesteps,
-                torch_num_threads=c.torch_num_threads,
+                torch_num_threads=c.torch_num_threads, noise_stream=stream,
             )
         if kwargs.get("inference_only") or any(s.observation_space is None for s in specs.values()):
             return spec
@@ -280,7 +290,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         obs_w = {pid: int(s.observation_space.shape[0]) for pid, s in specs.items()}
         act_w = {pid: action_width(s.action_space) for pid, s in specs.items()}
         joint = sum(obs_w[pid] + act_w[pid] for _, pid in game)
-        for pid, s in specs.items():
+        for stream, (pid, s) in enumerate(sorted(specs.items(), key=lambda item: str(item[0]))):
             c = self.get_config_for_module(pid)
             s.model_config["game_agents"] = game_rows
             s.model_config["critic_input_dim"] = joint if c.centralized_critic else obs_w[pid] + act_w[pid]

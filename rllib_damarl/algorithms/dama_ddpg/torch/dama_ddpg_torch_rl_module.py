@@ -62,7 +62,7 @@ def exploration_scale(t: int | None, initial: float, final: float, anneal_timest
 class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
     """See the module docstring. ``model_config`` keys: actor_hiddens, critic_hiddens,
     critic_input_dim (learner only), gumbel_tau, exploration_initial_scale,
-    exploration_final_scale, exploration_anneal_timesteps."""
+    exploration_final_scale, exploration_anneal_timesteps, noise_stream (the policy's index)."""
 
     def setup(self):
         mc = self.model_config
@@ -84,6 +84,11 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
             self.register_buffer("action_high", high)
         if not self.inference_only:
             self.critic = mlp(int(mc["critic_input_dim"]), list(mc["critic_hiddens"]), 1)
+        # This policy's own exploration noise stream, seeded from the process's torch seed (RLlib
+        # seeds it with config.seed + the env runner's index) and the policy's index: exploration
+        # does not depend on what else draws from torch's global RNG, nor on the order policies act.
+        self.noise_rng = torch.Generator().manual_seed(
+            (torch.initial_seed() + 1_000_003 * (1 + int(mc.get("noise_stream", 0)))) % 2**63)
 
     # -- TargetNetworkAPI ---------------------------------------------------------------------
     def make_target_networks(self) -> None:
@@ -129,14 +134,15 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         mc = self.model_config
         with torch.no_grad():
             pre = self.actor(batch[Columns.OBS].float())
-            if self.discrete:
-                return {Columns.ACTIONS: F.gumbel_softmax(pre, tau=mc["gumbel_tau"], hard=True).argmax(-1)}
+            if self.discrete:  # a hard Gumbel-softmax sample: argmax(logits + Gumbel noise)
+                gumbel = -torch.empty_like(pre).exponential_(generator=self.noise_rng).log()
+                return {Columns.ACTIONS: (pre + gumbel).argmax(-1)}
             action = self.squash(pre)
             scale = exploration_scale(t, mc["exploration_initial_scale"], mc["exploration_final_scale"],
                                       mc["exploration_anneal_timesteps"])
             if scale > 0:
                 half_range = 0.5 * (self.action_high - self.action_low)
-                action = action + scale * half_range * torch.randn_like(action)
+                action = action + scale * half_range * torch.randn(action.shape, generator=self.noise_rng)
                 action = torch.max(torch.min(action, self.action_high), self.action_low)
         return {Columns.ACTIONS: action}
 
