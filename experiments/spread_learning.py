@@ -26,7 +26,7 @@ def build(variant: str, delay: int, seed: int, steps: int, eval_episodes: int):
     config = (
         DAMADDPGConfig()
         .environment("damarl/mpe_spread", env_config={"N": 3, "max_cycles": 25})
-        .multi_agent(policies=set(agents), policy_mapping_fn=lambda aid, *a, **kw: aid)
+        .multi_agent(policies=agents, policy_mapping_fn=lambda aid, *a, **kw: aid)
         .env_runners(num_env_runners=0, num_envs_per_env_runner=8, rollout_fragment_length=25)
         .training(centralized_critic=centralized, exploration_anneal_timesteps=steps)
         .evaluation(evaluation_interval=None, evaluation_duration=eval_episodes,

@@ -308,6 +308,25 @@ def test_greedy_evaluation(ray_session):
         algo.stop()
 
 
+def test_evaluate_without_an_interval_is_greedy_and_leaves_training_alone(ray_session):
+    """algo.evaluate() with no evaluation_interval runs on evaluation EnvRunners with the
+    evaluation_config, never on the training runner (whose exploration stream stays untouched)."""
+    cfg = stop_config(exploration_initial_scale=0.5).evaluation(
+        evaluation_duration=3, evaluation_duration_unit="episodes",
+        evaluation_config=DAMADDPGConfig.overrides(explore=False))
+    algo = cfg.build_algo()
+    try:
+        algo.train()
+        training_noise = {m: algo.env_runner.module[m].noise_rng.get_state() for m in ("agent_0", "agent_1")}
+        result = algo.evaluate()
+        assert algo.eval_env_runner_group is not None
+        assert result["env_runners"]["num_episodes"] >= 3
+        for m, state in training_noise.items():
+            assert torch.equal(algo.env_runner.module[m].noise_rng.get_state(), state)
+    finally:
+        algo.stop()
+
+
 def test_tune_grid_search_over_delays(ray_session, tmp_path):
     from ray import tune
 

@@ -305,6 +305,13 @@ class DAMADDPG(Algorithm):
     def get_default_config(cls) -> DAMADDPGConfig:
         return DAMADDPGConfig()
 
+    @classmethod
+    def _should_create_evaluation_env_runners(cls, eval_config) -> bool:
+        """Always. RLlib creates evaluation EnvRunners only for an ``evaluation_interval`` or remote
+        evaluation runners; otherwise ``evaluate()`` samples on the *training* EnvRunner with the
+        training settings (exploring, cutting short its episodes), ignoring ``evaluation_config``."""
+        return True
+
     def setup(self, config) -> None:
         super().setup(config)
         self.replay_buffer = JointReplayBuffer(
