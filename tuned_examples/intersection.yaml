@@ -6,22 +6,26 @@
 # test a trial with `damarl evaluate TRIAL_DIR --episodes 100 --seed 10000`.
 # Expected result (the paper's): DAMA succeeds nearly always without crashes at both delays; MA is
 #   clearly worse at 0.8 s (the paper reports < 40% success).
-# Measured here (docs/results.md, 3 seeds, 100 test episodes): the best seeds reach it (DAMA 0.8 s
-#   seed 0: 98% success, 2% crash) but others collapse to "stuck"; at 150k env steps DAMA and MA
-#   are not yet separated over seeds. The settings are still being tuned (issue 5).
-# Run time on 2 CPUs: about 8-11 minutes per trial (150k env steps, two trials at a time).
+# Measured here (docs/results.md, 3 seeds, 100 test episodes, final checkpoints, mean success / crash):
+#   0.4 s DAMA 49% / 5% (validation-selected checkpoints: 100% / 0%), MA 97% / 3%;
+#   0.8 s DAMA 76% / 24% (selected: 82% / 16%), MA 92% / 6%. DAMA reaches the paper's result on
+#   some seeds and is unstable on others; MA is not worse here (issue 5 is open).
+# Run time on 2 CPUs: about 12 minutes per trial (150k env steps, two trials at a time).
 intersection-delays:
   env: damarl/intersection
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 150000}
   config:
-    # 5 Hz decisions (dt 0.2 s, as in the authors' fork; 0.4 s / 0.8 s = 2 / 4 steps), physics at 10 Hz
-    env_config: {policy_frequency: 5, simulation_frequency: 10, duration: 20.0}
+    # 5 Hz decisions (dt 0.2 s, as in the authors' fork; 0.4 s / 0.8 s = 2 / 4 steps), physics at 10 Hz;
+    # a clock in the observation and the time-out as a terminal failure (-1, as a crash): without
+    # them, waiting forever looked free to the critics and runs collapsed to "stuck"
+    env_config: {policy_frequency: 5, simulation_frequency: 10, duration: 20.0,
+                 observe_time: true, timeout_reward: -1.0}
     action_delay_s: {grid_search: [0.4, 0.8]}
     aware: {grid_search: [true, false]}
     num_envs_per_env_runner: 8
     gamma: 0.99
-    env_steps_per_update: 25  # 4x the paper preset's replay ratio: much faster on this sparse task
+    env_steps_per_update: 10  # 10x the paper preset's replay ratio: much faster on this sparse task
     exploration_anneal_timesteps: 150000
     exploration_initial_scale: 0.4  # 2x the preset: 2 m/s^2 std
     exploration_final_scale: 0.2  # a noise floor: annealed to 0, the policies can collapse to "all wait" (stuck)
