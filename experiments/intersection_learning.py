@@ -7,9 +7,10 @@ evaluation of its final checkpoint (the same as ``damarl evaluate``).
 Writes results/intersection_learning/<variant>_<delay>s_s<seed>/step_<N>/ (a checkpoint at every
 evaluation) and results/intersection_learning/<variant>_<delay>s_s<seed>.json: success / crash /
 stuck rates of the greedy policy every --eval-every env steps (--curve-episodes validation
-episodes, seeds 20000+, greedy as in ``damarl evaluate``, outside training's random streams), and over --eval-episodes fresh test episodes (seeds 10000+) for the final checkpoint and
-for the one the validation curve selects. ``--set KEY=VALUE`` overrides any key of the YAML's config, as with
-``damarl train``.
+episodes, seeds 20000+, played from the saved checkpoint as ``damarl evaluate`` does, outside
+training's random streams), and over --eval-episodes test episodes (seeds 10000+) for the final
+checkpoint and for the one the validation curve selects. ``--set KEY=VALUE`` overrides any key of
+the YAML's config, as with ``damarl train``.
 """
 
 from __future__ import annotations
@@ -33,9 +34,7 @@ def build(variant: str, delay_s: float, seed: int, steps: int, sets: list[str]):
     for key, value in [("action_delay_s", delay_s), ("aware", VARIANTS[variant]), ("seed", seed),
                        ("exploration_anneal_timesteps", steps)] + [ef.parse_assignment(s) for s in sets]:
         ef.set_dotted(cfg, key, value)
-    # No RLlib evaluation: with evaluation_interval=None, Algorithm.evaluate() would run on the
-    # *training* EnvRunner (exploring, resetting its episodes). Validation below is greedy instead.
-    cfg["evaluation_interval"] = None
+    cfg["evaluation_interval"] = None  # validation plays the saved checkpoints instead (main)
     return ef.build_config(name, exp), cfg
 
 

@@ -19,8 +19,9 @@
   ``duration`` seconds counted in policy steps (a learner bootstraps through the time-out). With a
   ``timeout_reward`` (default ``None``) the time-out is instead a terminal failure that pays it
   (the limit becomes part of the task, Pardo et al. 2018); this needs ``observe_time``, since
-  without the clock the time-out is not a function of what the agents observe. ``policy_frequency`` (default 10 Hz: dt 0.1 s; the
-  authors' fork used 5 Hz) sets ``dt`` so delays in seconds resolve to steps.
+  without the clock the time-out is not a function of what the agents observe.
+  ``policy_frequency`` (default 10 Hz: dt 0.1 s; the authors' fork used 5 Hz) sets ``dt`` so
+  delays in seconds resolve to steps.
 * Outcomes (success / crash / stuck) are the episode metrics ``success_rate``, ``crash_rate`` and
   ``stuck_rate`` (logged by :class:`~rllib_damarl.EpisodeMetrics`).
 """

@@ -290,7 +290,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         obs_w = {pid: int(s.observation_space.shape[0]) for pid, s in specs.items()}
         act_w = {pid: action_width(s.action_space) for pid, s in specs.items()}
         joint = sum(obs_w[pid] + act_w[pid] for _, pid in game)
-        for stream, (pid, s) in enumerate(sorted(specs.items(), key=lambda item: str(item[0]))):
+        for pid, s in specs.items():
             c = self.get_config_for_module(pid)
             s.model_config["game_agents"] = game_rows
             s.model_config["critic_input_dim"] = joint if c.centralized_critic else obs_w[pid] + act_w[pid]
