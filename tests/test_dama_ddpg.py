@@ -1,5 +1,5 @@
-"""DAMA-DDPG: joint replay alignment, the losses and their gradients, Gumbel path, target updates,
-network sizes of every variant, checkpoints, remote runners, Tune, validation errors."""
+"""DAMA-DDPG: joint replay alignment, the losses and their gradients, TD3's twin critics and target
+smoothing, learning-rate schedules, Gumbel path, target updates, network sizes of every variant, checkpoints, remote runners, Tune, validation errors."""
 
 from __future__ import annotations
 
@@ -181,6 +181,83 @@ def test_soft_target_update_math(ray_session):
         learner.update(batch=algo.replay_buffer.sample(32), timesteps={"num_env_steps_sampled_lifetime": 100})
         for main, tgt, old in zip(m.critic.parameters(), m.target_critic.parameters(), target_before):
             torch.testing.assert_close(tgt.detach(), 0.25 * main.detach() + 0.75 * old, rtol=1e-5, atol=1e-6)
+    finally:
+        algo.stop()
+
+
+def test_twin_critics_and_target_policy_smoothing(ray_session):
+    """TD3's additions written out by hand: noisy clipped target actions, the smaller target critic,
+    both critics regressed on it, the actor ascending the first; soft updates cover both."""
+    sigma, clip = 0.3, 0.2
+    algo = stop_config(twin_q=True, target_action_noise=sigma, target_action_noise_clip=clip).build_algo()
+    try:
+        agents = ["agent_0", "agent_1"]
+        for _ in range(2):
+            algo.train()
+        learner = algo.learner_group._learner
+        m = {a: learner.module[a].unwrapped() for a in agents}
+        assert len(m["agent_0"].get_target_network_pairs()) == 3
+        batch = tensor_batch(algo.replay_buffer.sample(64))
+        rng_states = {a: m[a].target_noise_rng.get_state() for a in agents}
+        learner.compute_losses(fwd_out=learner.module.forward_train(batch), batch=batch)
+        got = {a: (learner._losses[(a, "critic")], learner._losses[(a, "actor")]) for a in agents}
+        learner._losses.clear()
+
+        x = {a: batch[a][Columns.OBS][:, 0].float() for a in agents}
+        x2 = {a: batch[a][Columns.NEXT_OBS][:, 0].float() for a in agents}
+        act = {a: batch[a][Columns.ACTIONS][:, 0].float() for a in agents}
+        nxt = {}
+        with torch.no_grad():
+            for a in agents:
+                mod, half = m[a], 0.5 * (m[a].action_high - m[a].action_low)
+                clean = mod.squash(mod.target_actor(batch[a][Columns.NEXT_OBS].float()))
+                mod.target_noise_rng.set_state(rng_states[a])
+                noise = sigma * half * torch.randn(clean.shape, generator=mod.target_noise_rng)
+                assert (noise.abs() > clip * half).any()  # the clip below is exercised
+                noisy = torch.clamp(clean + torch.clamp(noise, -clip * half, clip * half), mod.action_low, mod.action_high)
+                assert not torch.equal(noisy, clean) and ((noisy - clean).abs() <= clip * half + 1e-6).all()
+                nxt[a] = noisy[:, 0]
+        for i in agents:
+            order = [i] + [j for j in agents if j != i]
+            mod = m[i]
+            with torch.no_grad():
+                z2 = torch.cat([x2[j] for j in order] + [nxt[j] for j in order], -1)
+                q_next = torch.min(mod.target_critic(z2), mod.target_critic_2(z2)).squeeze(-1)
+                y = batch[i][Columns.REWARDS][:, 0] + 0.95 * (1 - batch[i][Columns.TERMINATEDS][:, 0].float()) * q_next
+            z = torch.cat([x[j] for j in order] + [act[j] for j in order], -1)
+            critic_loss = ((mod.critic(z).squeeze(-1) - y) ** 2).mean() + ((mod.critic_2(z).squeeze(-1) - y) ** 2).mean()
+            pre = mod.actor(x[i])
+            z_pi = torch.cat([x[j] for j in order] + [mod.squash(pre) if j == i else act[j] for j in order], -1)
+            actor_loss = -mod.critic(z_pi).mean() + 1e-3 * (pre ** 2).mean()
+            torch.testing.assert_close(got[i][0], critic_loss, rtol=1e-5, atol=1e-7)
+            torch.testing.assert_close(got[i][1], actor_loss, rtol=1e-5, atol=1e-7)
+        # The critic optimizer trains both critics; inference-only modules (env runners) hold neither.
+        (name, optim), = [(n, o) for n, o in learner.get_optimizers_for_module("agent_0") if n == "critic"]
+        assert len(optim.param_groups[0]["params"]) == 2 * len(list(m["agent_0"].critic.parameters()))
+        runner_module = algo.env_runner.module["agent_0"]
+        assert not hasattr(runner_module, "critic_2") and not hasattr(runner_module, "target_critic_2")
+    finally:
+        algo.stop()
+
+
+def test_target_policy_smoothing_needs_box_actions(ray_session):
+    cfg = (DAMADDPGConfig()
+           .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
+           .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    with pytest.raises(ValueError, match="target_action_noise .* needs Box actions"):
+        small(cfg, target_action_noise=0.1).build_algo()
+
+
+def test_learning_rate_schedules(ray_session):
+    """actor_lr / critic_lr schedules (RLlib's [[t, lr], ...]) follow the sampled env steps."""
+    algo = stop_config(actor_lr=[[0, 0.01], [400, 0.001]], critic_lr=[[0, 0.02], [400, 0.002]]).build_algo()
+    try:
+        for _ in range(8):
+            result = algo.train()
+        assert result["env_runners"]["num_env_steps_sampled_lifetime"] >= 400
+        learner = algo.learner_group._learner
+        lrs = {name: optim.param_groups[0]["lr"] for name, optim in learner.get_optimizers_for_module("agent_0")}
+        assert lrs == pytest.approx({"actor": 0.001, "critic": 0.002})
     finally:
         algo.stop()
 
@@ -393,6 +470,12 @@ def test_validation_errors():
         base.copy(copy_frozen=False).training(minibatch_size=32).validate()
     with pytest.raises(ValueError, match="replay_buffer_capacity"):
         base.copy(copy_frozen=False).training(replay_buffer_capacity=10).validate()
+    with pytest.raises(ValueError, match="twin_q must be True or False"):
+        base.copy(copy_frozen=False).training(twin_q="yes").validate()
+    with pytest.raises(ValueError, match="target_action_noise must be >= 0"):
+        base.copy(copy_frozen=False).training(target_action_noise=-0.1).validate()
+    with pytest.raises(ValueError, match="target_action_noise_clip must be > 0"):
+        base.copy(copy_frozen=False).training(target_action_noise_clip=0).validate()
     team = (DAMADDPGConfig().environment("damarl/mpe_tag")
             .multi_agent(policies={"predator", "prey"},
                          policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey"))

@@ -98,6 +98,10 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.grad_clip = 0.5
         self.grad_clip_by = "global_norm"
         self.centralized_critic = True
+        # TD3's additions (MATD3), off in the paper's preset.
+        self.twin_q = False
+        self.target_action_noise = 0.0
+        self.target_action_noise_clip = 0.5
         self.store_buffer_in_checkpoints = False
         self.torch_num_threads = 1  # per process (env runners, learners); the MLPs are small
         # Sampling: the module emits env-unit actions (inside the bounds), as does random warm-up.
@@ -135,6 +139,9 @@ class DAMADDPGConfig(AlgorithmConfig):
         gumbel_tau: float = NotProvided,
         actor_regularization: float = NotProvided,
         centralized_critic: bool = NotProvided,
+        twin_q: bool = NotProvided,
+        target_action_noise: float = NotProvided,
+        target_action_noise_clip: float = NotProvided,
         store_buffer_in_checkpoints: bool = NotProvided,
         **kwargs,
     ) -> "DAMADDPGConfig":
@@ -153,6 +160,12 @@ class DAMADDPGConfig(AlgorithmConfig):
             gumbel_tau: Gumbel-softmax temperature (Discrete actions).
             actor_regularization: weight of mean(pre-activation^2) in the actor loss.
             centralized_critic: the critic sees all agents (MADDPG) or only its own (DDPG).
+            twin_q: clipped double-Q learning (TD3; MATD3 with a centralized critic): two critics per
+                policy, the targets take the smaller of the two target critics, the actor ascends the
+                first. Off in the paper's preset.
+            target_action_noise, target_action_noise_clip: target policy smoothing (TD3): Gaussian
+                noise of this std, clipped to +-clip (both fractions of half the action range), on
+                every agent's target action a' (Box actions only). 0 (the preset) turns it off.
             store_buffer_in_checkpoints: include the replay buffer in checkpoints.
         """
         super().training(**kwargs)
@@ -164,6 +177,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             exploration_initial_scale=exploration_initial_scale, exploration_final_scale=exploration_final_scale,
             exploration_anneal_timesteps=exploration_anneal_timesteps, gumbel_tau=gumbel_tau,
             actor_regularization=actor_regularization, centralized_critic=centralized_critic,
+            twin_q=twin_q, target_action_noise=target_action_noise, target_action_noise_clip=target_action_noise_clip,
             store_buffer_in_checkpoints=store_buffer_in_checkpoints,
         ).items():
             if value is not NotProvided:
@@ -208,6 +222,12 @@ class DAMADDPGConfig(AlgorithmConfig):
             errors.append(f"env_steps_per_update must be >= 1, got {self.env_steps_per_update!r}")
         if self.exploration_initial_scale < 0 or self.exploration_final_scale < 0:
             errors.append("exploration scales must be >= 0")
+        if not isinstance(self.twin_q, bool):
+            errors.append(f"twin_q must be True or False, got {self.twin_q!r}")
+        if not isinstance(self.target_action_noise, (int, float)) or self.target_action_noise < 0:
+            errors.append(f"target_action_noise must be >= 0, got {self.target_action_noise!r}")
+        if not isinstance(self.target_action_noise_clip, (int, float)) or self.target_action_noise_clip <= 0:
+            errors.append(f"target_action_noise_clip must be > 0, got {self.target_action_noise_clip!r}")
         if self.minibatch_size is not None and self.minibatch_size != self.train_batch_size_per_learner:
             errors.append("minibatch_size: DAMA-DDPG updates on whole joint batches (per-module shuffling "
                           "would break their time alignment); leave it unset")
@@ -277,7 +297,8 @@ class DAMADDPGConfig(AlgorithmConfig):
                 gumbel_tau=c.gumbel_tau, exploration_initial_scale=c.exploration_initial_scale,
                 exploration_final_scale=c.exploration_final_scale,
                 exploration_anneal_timesteps=c.exploration_anneal_timesteps,
-                torch_num_threads=c.torch_num_threads, noise_stream=stream,
+                torch_num_threads=c.torch_num_threads, noise_stream=stream, twin_q=c.twin_q,
+                target_action_noise=c.target_action_noise, target_action_noise_clip=c.target_action_noise_clip,
             )
         if kwargs.get("inference_only") or any(s.observation_space is None for s in specs.values()):
             return spec

@@ -8,6 +8,11 @@ For every agent j (policy p = policy(j), the game's agents in sorted order, batc
     critic loss   L_p  = mean over p's agents and the batch of (Q_p(z_j(x, a)) - y_j)^2
     actor loss    J_p  = -mean Q_p(z_j(x, a with a_j := mu_p(x_j))) + reg * mean(pre_j^2)
 
+With ``twin_q`` (clipped double-Q, TD3 / MATD3) each policy has two critics, the target takes the
+smaller one, ``y_j = r_j + gamma * (1 - term_j) * min(Q'_p1, Q'_p2)(z_j(x', a'))``, both regress on
+it, and the actor ascends Q_p1; with ``target_action_noise`` the target actions a'_l carry clipped
+noise (target policy smoothing, done in the module's ``forward_target``).
+
 "Own agent first" is how a critic shared by several agents (parameter sharing) knows whose row it
 is scoring; with one agent per policy it is a fixed permutation of the paper's joint input. Each
 optimizer gets the gradient of its own loss only (the actor loss never reaches critic weights).
@@ -41,11 +46,18 @@ class DAMADDPGTorchLearner(TorchLearner):
 
     def configure_optimizers_for_module(self, module_id, config=None) -> None:
         module = self.module[module_id].unwrapped()
-        for name, net, lr in (("actor", module.actor, config.actor_lr), ("critic", module.critic, config.critic_lr)):
-            params = self.get_parameters(net)
+        for name, nets, lr in (("actor", [module.actor], config.actor_lr), ("critic", module.critics(), config.critic_lr)):
+            params = [p for net in nets for p in self.get_parameters(net)]
             self.register_optimizer(module_id=module_id, optimizer_name=name,
                                     optimizer=torch.optim.Adam(params, foreach=True), params=params,
                                     lr_or_lr_schedule=lr)
+
+    @staticmethod
+    def _set_optimizer_lr(optimizer: torch.optim.Optimizer, lr) -> None:
+        """As RLlib's, but as a Python float: RLlib's schedules hand over a tensor, which the
+        ``foreach`` Adam refuses ("lr as a Tensor is not supported for capturable=False")."""
+        for g in optimizer.param_groups:
+            g["lr"] = float(lr)
 
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
         raise NotImplementedError("DAMA-DDPG's losses are joint over all policies: see compute_losses()")
@@ -71,15 +83,17 @@ class DAMADDPGTorchLearner(TorchLearner):
             mine = [aid for aid, p, _ in self._agents if p == pid]
             q, y, q_pi, reg = [], [], [], []
             for j in mine:
-                with torch.no_grad():  # y = r_j + gamma * (1 - term_j) * Q'(x', mu'(x'))
-                    q_next = module.target_critic(critic_input(j, x_next, a_next, cfg.centralized_critic)).squeeze(-1)
+                with torch.no_grad():  # y = r_j + gamma * (1 - term_j) * Q'(x', mu'(x'))  (min over twins)
+                    z_next = critic_input(j, x_next, a_next, cfg.centralized_critic)
+                    q_next = torch.stack([tc(z_next).squeeze(-1) for tc in module.target_critics()]).min(0).values
                     y.append(r[j] + cfg.gamma * (1.0 - term[j]) * q_next)
-                q.append(module.critic(critic_input(j, x, a, cfg.centralized_critic)).squeeze(-1))
+                z = critic_input(j, x, a, cfg.centralized_critic)
+                q.append(torch.stack([c(z).squeeze(-1) for c in module.critics()]))  # (n_critics, B)
                 a_with_pi = {**a, j: pi[j]}  # own action from the current actor, the others' from replay
                 q_pi.append(module.critic(critic_input(j, x, a_with_pi, cfg.centralized_critic)).squeeze(-1))
                 reg.append((pre[j] ** 2).mean())
-            q, y, q_pi = torch.stack(q), torch.stack(y), torch.stack(q_pi)  # (n_agents_of_p, B)
-            critic_loss = F.mse_loss(q, y)
+            q, y, q_pi = torch.stack(q), torch.stack(y), torch.stack(q_pi)  # (n_agents, n_critics, B), (n_agents, B) x2
+            critic_loss = F.mse_loss(q, y.unsqueeze(1).expand_as(q)) * q.shape[1]  # the sum of each critic's loss
             actor_loss = -q_pi.mean() + cfg.actor_regularization * torch.stack(reg).mean()
             self._losses[(pid, "critic")], self._losses[(pid, "actor")] = critic_loss, actor_loss
             self.metrics.log_dict(

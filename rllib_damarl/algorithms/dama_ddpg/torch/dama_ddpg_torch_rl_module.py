@@ -11,7 +11,10 @@ critic.
 
 The critic's input size comes from ``model_config["critic_input_dim"]`` (the config computes it
 from the game's agents: all agents' observations and actions for a centralized critic, the
-policy's own for a decentralized one).
+policy's own for a decentralized one). With ``twin_q`` the learner holds a second critic
+``critic_2`` (clipped double-Q, TD3 / MATD3), and ``target_action_noise`` > 0 smooths the target
+policy: ``mu'(x') + clip(N(0, sigma^2), -c, c)``, clipped to the bounds, with ``sigma`` and ``c``
+(``target_action_noise_clip``) as fractions of half the action range (Box actions only).
 """
 
 from __future__ import annotations
@@ -82,8 +85,15 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
                 raise ValueError(f"DAMA-DDPG needs bounded Box actions, got {self.action_space!r}")
             self.register_buffer("action_low", low)
             self.register_buffer("action_high", high)
+        self.twin_q = bool(mc.get("twin_q", False))
+        self.target_action_noise = float(mc.get("target_action_noise", 0.0))
+        if self.target_action_noise > 0 and self.discrete:
+            raise ValueError("target_action_noise (target policy smoothing) needs Box actions; "
+                             f"this policy's action space is {self.action_space!r}")
         if not self.inference_only:
             self.critic = mlp(int(mc["critic_input_dim"]), list(mc["critic_hiddens"]), 1)
+            if self.twin_q:
+                self.critic_2 = mlp(int(mc["critic_input_dim"]), list(mc["critic_hiddens"]), 1)
         # This policy's own exploration noise stream, seeded from the process's torch seed (RLlib
         # seeds it with config.seed + the env runner's index) and the policy's index: exploration
         # does not depend on what else draws from torch's global RNG, nor on the order policies act.
@@ -94,16 +104,36 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
     def make_target_networks(self) -> None:
         self.target_actor = make_target_network(self.actor)
         self.target_critic = make_target_network(self.critic)
+        if self.twin_q:
+            self.target_critic_2 = make_target_network(self.critic_2)
+        # The learner's own stream for target policy smoothing (seeded like the exploration noise).
+        self.target_noise_rng = torch.Generator().manual_seed(
+            (torch.initial_seed() + 7_000_003 * (1 + int(self.model_config.get("noise_stream", 0)))) % 2**63)
+
+    def critics(self) -> list[nn.Module]:
+        """The trained critics: ``[critic]``, or ``[critic, critic_2]`` with ``twin_q``."""
+        return [self.critic, self.critic_2] if self.twin_q else [self.critic]
+
+    def target_critics(self) -> list[nn.Module]:
+        return [self.target_critic, self.target_critic_2] if self.twin_q else [self.target_critic]
 
     def get_target_network_pairs(self):
-        return [(self.actor, self.target_actor), (self.critic, self.target_critic)]
+        return [(self.actor, self.target_actor)] + list(zip(self.critics(), self.target_critics()))
 
     def forward_target(self, batch: dict[str, Any]) -> dict[str, Any]:
-        return {TARGET_NEXT_ACTION: self._critic_action(self.target_actor(batch[Columns.NEXT_OBS]), target=True)}
+        """mu'(x') as the critic sees it; with target policy smoothing, plus clipped Gaussian noise."""
+        action = self._critic_action(self.target_actor(batch[Columns.NEXT_OBS]), target=True)
+        if self.target_action_noise > 0:
+            half_range = 0.5 * (self.action_high - self.action_low)
+            clip = float(self.model_config.get("target_action_noise_clip", 0.5)) * half_range
+            noise = self.target_action_noise * half_range * torch.randn(action.shape, generator=self.target_noise_rng)
+            action = action + torch.max(torch.min(noise, clip), -clip)
+            action = torch.max(torch.min(action, self.action_high), self.action_low)
+        return {TARGET_NEXT_ACTION: action}
 
     # -- InferenceOnlyAPI: what env runners do not get ------------------------------------------
     def get_non_inference_attributes(self) -> list[str]:
-        return ["critic", "target_critic", "target_actor"]
+        return ["critic", "critic_2", "target_critic", "target_critic_2", "target_actor"]
 
     # -- actions --------------------------------------------------------------------------------
     def squash(self, pre: torch.Tensor) -> torch.Tensor:
