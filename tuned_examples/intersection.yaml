@@ -25,6 +25,10 @@ intersection-delays:
     aware: {grid_search: [true, false]}
     num_envs_per_env_runner: 8
     gamma: 0.99
+    # TD3's additions (clipped double-Q, target policy smoothing): without them the greedy policies
+    # swung between 100% success and "all wait" late in training on some seeds
+    twin_q: true
+    target_action_noise: 0.2
     env_steps_per_update: 10  # 10x the paper preset's replay ratio: much faster on this sparse task
     exploration_anneal_timesteps: 150000
     exploration_initial_scale: 0.4  # 2x the preset: 2 m/s^2 std
