@@ -138,7 +138,8 @@ def test_headless_rendering_draws_something():
 def test_learning_run_script_end_to_end(tmp_path):
     """experiments/intersection_learning.py (docs/results.md's command), shortened: it trains the
     tuned example, checkpoints at each validation point, tests two checkpoints, and the plot
-    script turns its JSON into the curves and the table. A seed reproduces its run exactly,
+    script turns its JSON into the curves and the table; the predictability diagnostic runs on its
+checkpoint. A seed reproduces its run exactly,
     whatever the hash seed of the process and however many validation episodes it plays."""
     import json
     import os
@@ -177,3 +178,12 @@ def test_learning_run_script_end_to_end(tmp_path):
                            str(tmp_path / "curves.png")], capture_output=True, text=True, timeout=300)
     assert plot.returncode == 0, plot.stderr[-2000:]
     assert (tmp_path / "curves.png").stat().st_size > 0 and "| 0.4 s | MA | final |" in plot.stdout
+    # The pending-action predictability diagnostic (docs/results.md) on the same checkpoint.
+    diag = subprocess.run([sys.executable, str(root / "experiments" / "intersection_pending_predictability.py"),
+                           record["final"]["checkpoint"], "--episodes", "4", "--exploration-scale", "0.2",
+                           "--out", str(tmp_path / "pred.json")], capture_output=True, text=True, timeout=300)
+    assert diag.returncode == 0, diag.stderr[-2000:]
+    (row,) = json.loads((tmp_path / "pred.json").read_text())
+    assert row["pending_slots"] == 2 and row["exploration_scale"] == 0.2  # 0.4 s at 5 Hz: 2 pending actions
+    for fit in ("linear", "mlp"):
+        assert len(row[fit]["r2_per_slot_oldest_first"]) == 2 and np.isfinite(row[fit]["r2_mean"])

@@ -7,10 +7,9 @@
 # Expected result (the paper's): DAMA succeeds nearly always without crashes at both delays; MA is
 #   clearly worse at 0.8 s (the paper reports < 40% success).
 # Measured here (docs/results.md, 3 seeds, 100 test episodes, final checkpoints, mean success / crash):
-#   0.4 s DAMA 49% / 5% (validation-selected checkpoints: 100% / 0%), MA 97% / 3%;
-#   0.8 s DAMA 76% / 24% (selected: 82% / 16%), MA 92% / 6%. DAMA reaches the paper's result on
-#   some seeds and is unstable on others; MA is not worse here (issue 5 is open).
-# Run time on 2 CPUs: about 12 minutes per trial (150k env steps, two trials at a time).
+#   0.4 s DAMA 100% / 0%, MA 98% / 2%; 0.8 s DAMA 98% / 2%, MA 34% / 2% (98 / 3 / 1% per seed: two
+#   of the three MA runs end "stuck", too slow to finish before the time-out).
+# Run time on 2 CPUs: about 14 minutes per trial (150k env steps, two trials at a time).
 intersection-delays:
   env: damarl/intersection
   run: DAMADDPG

@@ -1,0 +1,124 @@
+"""How much of an agent's pending actions the delay-unaware observation already tells (intersection).
+
+A delay-unaware (MA) policy sees o_i only; the pending actions, which execute over the next k steps,
+are hidden from it. On the greedy closed loop of a trained policy they are not arbitrary, though:
+they were chosen from recent observations, by a deterministic actor, in a deterministic world. This
+script plays greedy test episodes of each checkpoint, records (o_i, pending actions of i) at every
+agent step, fits a regression from o_i to the pending actions on 70% of the episodes and reports
+the R^2 on the other 30% (per pending slot, oldest first, and overall): linear least squares and a
+small MLP. R^2 near 1 means the delayed world is nearly Markov in o_i along these trajectories.
+``--exploration-scale`` adds the training's Gaussian exploration noise (std as a fraction of half the
+action range, clipped to the bounds) to every action, as in the replay data the critics learn from.
+
+    .venv/bin/python experiments/intersection_pending_predictability.py \
+        results/intersection_learning/MA_0.8s_s0/step_151... results/intersection_learning/DAMA_0.8s_s0/step_...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def collect(checkpoint: str, episodes: int, seed: int, exploration_scale: float = 0.0
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(o_i, pending actions of i, episode index) for every agent step of greedy (or, with
+    ``exploration_scale``, noisy) episodes."""
+    from rllib_damarl.delayed_env import PENDING_ACTIONS
+    from rllib_damarl.delays import resolve_awareness
+    from rllib_damarl.evaluation import GreedyAgents, load, make_world
+
+    trained = load(checkpoint)
+    world = make_world(trained)
+    agents_ = world.possible_agents
+    aware = resolve_awareness(trained.aware(), agents_, {a: trained.policy_of(a) for a in agents_})
+    agents = GreedyAgents(world, {a: trained.modules[trained.policy_of(a)] for a in agents_}, aware)
+    rng = np.random.default_rng(seed)
+    obs_rows, pending_rows, episode_rows = [], [], []
+
+    def act(obs, infos):
+        actions = agents.act(obs, infos)
+        for aid, a in actions.items():
+            space = world.action_spaces[aid]
+            noise = exploration_scale * 0.5 * (space.high - space.low) * rng.standard_normal(space.shape)
+            actions[aid] = np.clip(a + noise, space.low, space.high).astype(space.dtype)
+        return actions
+
+    for ep in range(episodes):
+        obs, infos = world.reset(seed=seed + ep)
+        while True:
+            for aid, o in obs.items():
+                obs_rows.append(np.asarray(o, np.float32).reshape(-1))
+                pending_rows.append(np.asarray(infos[aid][PENDING_ACTIONS], np.float32).reshape(-1))
+                episode_rows.append(ep)
+            obs, _, term, trunc, infos = world.step(act(obs, infos))
+            if term["__all__"] or trunc["__all__"]:
+                break
+            obs = {aid: o for aid, o in obs.items() if not (term.get(aid) or trunc.get(aid))}
+    world.close()
+    return np.stack(obs_rows), np.stack(pending_rows), np.asarray(episode_rows)
+
+
+def r2(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    """Per-column R^2 (1 - residual variance / variance), columns of (N, k)."""
+    return 1.0 - ((y - pred) ** 2).mean(0) / np.maximum(y.var(0), 1e-12)
+
+
+def fit_linear(x, y, x_test):
+    a = np.hstack([x, np.ones((len(x), 1))])
+    w, *_ = np.linalg.lstsq(a, y, rcond=None)
+    return np.hstack([x_test, np.ones((len(x_test), 1))]) @ w
+
+
+def fit_mlp(x, y, x_test, steps: int = 3000, seed: int = 0):
+    import torch
+
+    torch.manual_seed(seed)
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    xt, yt = torch.as_tensor((x - mean) / std), torch.as_tensor(y)
+    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], 64), torch.nn.ReLU(), torch.nn.Linear(64, 64),
+                              torch.nn.ReLU(), torch.nn.Linear(64, y.shape[1]))
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    for _ in range(steps):
+        idx = torch.randint(len(xt), (256,))
+        loss = ((net(xt[idx]) - yt[idx]) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        return net(torch.as_tensor((x_test - mean) / std)).numpy()
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("checkpoints", nargs="+")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=10_000)
+    p.add_argument("--exploration-scale", type=float, default=0.0)
+    p.add_argument("--out", default=None, help="write the results to this JSON file")
+    args = p.parse_args()
+
+    import torch
+
+    torch.set_num_threads(1)
+    results = []
+    for ckpt in args.checkpoints:
+        x, y, ep = collect(ckpt, args.episodes, args.seed, args.exploration_scale)
+        train = ep < int(0.7 * args.episodes)
+        row = {"checkpoint": ckpt, "exploration_scale": args.exploration_scale, "agent_steps": len(x),
+               "pending_slots": y.shape[1]}
+        for name, fit in (("linear", fit_linear), ("mlp", fit_mlp)):
+            per_slot = r2(y[~train], fit(x[train], y[train], x[~train]))
+            row[name] = {"r2_per_slot_oldest_first": [round(float(v), 3) for v in per_slot],
+                         "r2_mean": round(float(per_slot.mean()), 3)}
+        results.append(row)
+        print(json.dumps(row), flush=True)
+    if args.out:
+        Path(args.out).write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
