@@ -139,8 +139,8 @@ def test_learning_run_script_end_to_end(tmp_path):
     """experiments/intersection_learning.py (docs/results.md's command), shortened: it trains the
     tuned example, checkpoints at each validation point, tests two checkpoints, and the plot
     script turns its JSON into the curves and the table; the predictability diagnostic runs on its
-checkpoint. A seed reproduces its run exactly,
-    whatever the hash seed of the process and however many validation episodes it plays."""
+    checkpoint. A seed reproduces its run exactly, whatever the hash seed of the process and however
+    many validation episodes it plays."""
     import json
     import os
     import pickle
