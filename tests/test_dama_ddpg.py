@@ -42,6 +42,13 @@ def stop_config(**training):
     return small(cfg, **training)
 
 
+def discrete_speaker_config() -> DAMADDPGConfig:
+    """Speaker-listener with a Discrete speaker and a Box listener."""
+    return (DAMADDPGConfig()
+            .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
+            .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+
+
 def tensor_batch(ma_batch):
     return {pid: {k: torch.as_tensor(np.asarray(v)) for k, v in sb.items()} for pid, sb in ma_batch.policy_batches.items()}
 
@@ -241,11 +248,8 @@ def test_twin_critics_and_target_policy_smoothing(ray_session):
 
 
 def test_target_policy_smoothing_needs_box_actions(ray_session):
-    cfg = (DAMADDPGConfig()
-           .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
-           .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid))
     with pytest.raises(ValueError, match="target_action_noise .* needs Box actions"):
-        small(cfg, target_action_noise=0.1).build_algo()
+        small(discrete_speaker_config(), target_action_noise=0.1).build_algo()
 
 
 def test_learning_rate_schedules(ray_session):
@@ -263,10 +267,7 @@ def test_learning_rate_schedules(ray_session):
 
 
 def test_gumbel_path_for_discrete_actions(ray_session):
-    cfg = (DAMADDPGConfig()
-           .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
-           .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid))
-    algo = small(cfg).build_algo()
+    algo = small(discrete_speaker_config()).build_algo()
     try:
         algo.train()
         algo.train()
@@ -481,8 +482,5 @@ def test_validation_errors():
                          policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey"))
     with pytest.raises(ValueError, match=r"share policy 'predator' but have different delays"):
         with_delays(team, action_delay={"adversary_0": 1, "adversary_1": 2})
-    speaker = (DAMADDPGConfig()
-               .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
-               .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid))
     with pytest.raises(ValueError, match=r"agent 'speaker_0'.*Discrete actions cannot be blended"):
-        with_delays(speaker, action_delay=1.5)
+        with_delays(discrete_speaker_config(), action_delay=1.5)
