@@ -28,14 +28,11 @@ def collect(checkpoint: str, episodes: int, seed: int, exploration_scale: float 
     """(o_i, pending actions of i, episode index) for every agent step of greedy (or, with
     ``exploration_scale``, noisy) episodes."""
     from rllib_damarl.delayed_env import PENDING_ACTIONS
-    from rllib_damarl.delays import resolve_awareness
     from rllib_damarl.evaluation import GreedyAgents, load, make_world
 
     trained = load(checkpoint)
     world = make_world(trained)
-    agents_ = world.possible_agents
-    aware = resolve_awareness(trained.aware(), agents_, {a: trained.policy_of(a) for a in agents_})
-    agents = GreedyAgents(world, {a: trained.modules[trained.policy_of(a)] for a in agents_}, aware)
+    agents = GreedyAgents.of(trained, world)
     rng = np.random.default_rng(seed)
     obs_rows, pending_rows, episode_rows = [], [], []
 

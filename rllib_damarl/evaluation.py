@@ -114,6 +114,14 @@ class GreedyAgents:
                                       gym.spaces.Dict({aid: world.action_spaces[aid]}), action_delay=n)
                 self.aug[aid] = (conn, n, world.delays[aid].initial_action)
 
+    @classmethod
+    def of(cls, trained: Trained, world: DelayedMultiAgentEnv) -> "GreedyAgents":
+        """Every agent of ``world`` played by its policy in one checkpoint, aware as trained."""
+        agents = world.possible_agents
+        policy_of = {a: trained.policy_of(a) for a in agents}
+        aware = resolve_awareness(trained.aware(), agents, policy_of)
+        return cls(world, {a: trained.modules[policy_of[a]] for a in agents}, aware)
+
     def observe(self, aid, obs, info) -> np.ndarray:
         if aid not in self.aug:
             return np.asarray(obs, np.float32).reshape(-1)
@@ -172,8 +180,7 @@ def evaluate(checkpoint: str | Path, episodes: int = 100, delay_overrides: Mappi
     """Greedy evaluation of a checkpoint; mean and std of the team return and task metrics."""
     trained = load(checkpoint)
     world = make_world(trained, delay_overrides, render=render_to is not None)
-    aware = resolve_awareness(trained.aware(), world.possible_agents, {a: trained.policy_of(a) for a in world.possible_agents})
-    agents = GreedyAgents(world, {a: trained.modules[trained.policy_of(a)] for a in world.possible_agents}, aware)
+    agents = GreedyAgents.of(trained, world)
     frames: list | None = [] if render_to is not None else None
     result = summarize(play(world, agents, episodes, seed=seed, frames=frames))
     result["checkpoint"] = str(trained.path)
