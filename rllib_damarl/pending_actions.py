@@ -174,6 +174,38 @@ class PendingActions(ConnectorV2):
             out[aid] = aug.space
         return gym.spaces.Dict(out)
 
+    def augment_from_info(self, agent_id: AgentID, obs: Any, info: Mapping, at_reset: bool) -> np.ndarray:
+        """``obs`` with the pending actions the world published in ``info`` appended (raw ``obs``
+        for an agent that is not augmented), after checking that the world's queue agrees with
+        this connector's delays (its length, and at reset its initial actions). Both sampling
+        paths call this: the episode-based one through ``__call__``, DAMA-DDPG's
+        :class:`~rllib_damarl.algorithms.dama_ddpg.JointEnvRunner` directly.
+
+        Raises:
+            ValueError: if ``info`` has no pending actions (the env is not a DelayedMultiAgentEnv)
+                or the world's queue disagrees with the connector's delays.
+        """
+        aug = self._augmentations.get(agent_id)
+        if aug is None:
+            return obs
+        pending = info.get(PENDING_ACTIONS)
+        if pending is None:
+            raise ValueError(
+                f"agent {agent_id!r}: no infos['{PENDING_ACTIONS}'] in the episode; PendingActions "
+                "reads the queue of a DelayedMultiAgentEnv, so wrap the env in one (with_delays does both)"
+            )
+        if len(pending) != aug.length:
+            raise ValueError(
+                f"agent {agent_id!r}: the env holds {len(pending)} pending actions but PendingActions "
+                f"expects {aug.length}; the env's delays and the connector's delays disagree"
+            )
+        if at_reset and any(not np.array_equal(a, aug.initial) for a in pending):
+            raise ValueError(
+                f"agent {agent_id!r}: the env's initial actions {list(pending)} differ from the "
+                f"connector's initial action {aug.initial!r}"
+            )
+        return aug.augment(obs, pending)
+
     def __call__(self, *, rl_module, batch, episodes, explore=None, shared_data=None, **kwargs):
         for sa in self.single_agent_episode_iterator(episodes, agents_that_stepped_only=True):
             aug = self._augmentations.get(sa.agent_id)
@@ -182,23 +214,8 @@ class PendingActions(ConnectorV2):
             obs = sa.get_observations(-1)
             if np.shape(obs) == aug.space.shape:  # already augmented (final obs of a done episode)
                 continue
-            pending = sa.get_infos(-1).get(PENDING_ACTIONS)
-            if pending is None:
-                raise ValueError(
-                    f"agent {sa.agent_id!r}: no infos['{PENDING_ACTIONS}'] in the episode; PendingActions "
-                    "reads the queue of a DelayedMultiAgentEnv, so wrap the env in one (with_delays does both)"
-                )
-            if len(pending) != aug.length:
-                raise ValueError(
-                    f"agent {sa.agent_id!r}: the env holds {len(pending)} pending actions but PendingActions "
-                    f"expects {aug.length}; the env's delays and the connector's delays disagree"
-                )
-            if sa.t == 0 and any(not np.array_equal(a, aug.initial) for a in pending):
-                raise ValueError(
-                    f"agent {sa.agent_id!r}: the env's initial actions {list(pending)} differ from the "
-                    f"connector's initial action {aug.initial!r}"
-                )
-            sa.set_observations(at_indices=-1, new_data=aug.augment(obs, pending))
+            sa.set_observations(at_indices=-1,
+                                new_data=self.augment_from_info(sa.agent_id, obs, sa.get_infos(-1), sa.t == 0))
             sa.observation_space = aug.space
         return batch
 

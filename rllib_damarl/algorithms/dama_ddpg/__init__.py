@@ -1,6 +1,7 @@
-"""DAMA-DDPG: config, algorithm, torch learner and RLModule, joint replay buffer."""
+"""DAMA-DDPG: config, algorithm, lean env runner, torch learner and RLModule, joint replay buffer."""
 
 from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import DAMADDPG, DAMADDPGConfig
-from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
+from rllib_damarl.algorithms.dama_ddpg.joint_env_runner import EpisodeSummary, JointEnvRunner
+from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer, JointSamples
 
-__all__ = ["DAMADDPG", "DAMADDPGConfig", "JointReplayBuffer"]
+__all__ = ["DAMADDPG", "DAMADDPGConfig", "EpisodeSummary", "JointEnvRunner", "JointReplayBuffer", "JointSamples"]

@@ -41,6 +41,7 @@ from ray.rllib.utils.metrics import (
     TIMERS,
 )
 
+from rllib_damarl.algorithms.dama_ddpg.joint_env_runner import JointEnvRunner
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import action_width
 from rllib_damarl.delays import first_choice
@@ -109,6 +110,9 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.clip_actions = True
         self.rollout_fragment_length = 25
         self.num_envs_per_env_runner = 4
+        # The lean sampling path (joint transitions as arrays); RLlib's MultiAgentEnvRunner is the
+        # standard one: config.env_runners(env_runner_cls=MultiAgentEnvRunner).
+        self.env_runner_cls = JointEnvRunner
         self.min_time_s_per_iteration = 0
         self.min_sample_timesteps_per_iteration = 2500
 
@@ -365,10 +369,14 @@ class DAMADDPG(Algorithm):
                 (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}),
         }
         with self.metrics.log_time((TIMERS, LEARNER_UPDATE_TIMER)):
-            for _ in range(n_updates):
-                learner_results = self.learner_group.update(
-                    batch=self.replay_buffer.sample(cfg.total_train_batch_size), timesteps=timesteps)
-                self.metrics.aggregate(learner_results, key=LEARNER_RESULTS)
+            batches = [self.replay_buffer.sample_columns(cfg.total_train_batch_size) for _ in range(n_updates)]
+            results = self.learner_group.foreach_learner(lambda learner: learner.joint_update(batches, timesteps=timesteps))
+            learner_results = []
+            for r in results:
+                if not r.ok:
+                    raise r.get()
+                learner_results.append(r.get())
+            self.metrics.aggregate(learner_results, key=LEARNER_RESULTS)
         self.metrics.log_value(NUM_JOINT_UPDATES_LIFETIME, n_updates, reduce="lifetime_sum")
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
             self.env_runner_group.sync_weights(

@@ -22,6 +22,30 @@ from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 COLUMNS = (Columns.OBS, Columns.ACTIONS, Columns.REWARDS, Columns.NEXT_OBS, Columns.TERMINATEDS)
 
 
+class JointSamples:
+    """Time-aligned joint transitions as arrays, what :class:`JointEnvRunner` returns from ``sample()``.
+
+    ``columns[policy_id][column]`` has shape ``(rows, agents of the policy, ...)`` for the columns
+    OBS, ACTIONS, REWARDS, NEXT_OBS and TERMINATEDS; row r of every policy is the same env step.
+    Like a list of episodes it reports ``env_steps()`` and ``agent_steps()`` (RLlib's evaluation
+    and sampling loops count with them).
+    """
+
+    __slots__ = ("columns", "num_rows", "num_agent_steps")
+
+    def __init__(self, columns: dict[str, dict[str, np.ndarray]], num_rows: int, num_agent_steps: int):
+        self.columns, self.num_rows, self.num_agent_steps = columns, int(num_rows), int(num_agent_steps)
+
+    def __len__(self) -> int:
+        return self.num_rows
+
+    def env_steps(self) -> int:
+        return self.num_rows
+
+    def agent_steps(self) -> int:
+        return self.num_agent_steps
+
+
 class JointReplayBuffer:
     """Ring buffer of joint transitions.
 
@@ -36,7 +60,6 @@ class JointReplayBuffer:
             raise ValueError(f"replay capacity must be >= 1, got {capacity}")
         self.capacity = int(capacity)
         self.agents_of_policy = {pid: list(agents) for pid, agents in agents_of_policy.items()}
-        self.slot = {aid: (pid, i) for pid, agents in self.agents_of_policy.items() for i, aid in enumerate(agents)}
         self.size = 0
         self.pos = 0
         self.data: dict[str, dict[str, np.ndarray]] | None = None
@@ -45,29 +68,30 @@ class JointReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
-    def _allocate(self, first: dict[Hashable, dict[str, np.ndarray]]) -> None:
-        self.data = {}
-        for pid, agents in self.agents_of_policy.items():
-            row = first[agents[0]]
-            self.data[pid] = {
-                col: np.zeros((self.capacity, len(agents)) + row[col].shape[1:], dtype=row[col].dtype)
-                for col in COLUMNS
-            }
-
-    def add(self, episodes: Sequence[Any]) -> int:
-        """Adds every env step of the given MultiAgentEpisode chunks; returns how many.
+    def add(self, samples: Sequence[Any]) -> int:
+        """Adds every env step of the given :class:`JointSamples` or MultiAgentEpisode chunks (the
+        two sampling paths' outputs, in order); returns how many.
 
         Raises:
             ValueError: if an agent of the game is missing from an episode chunk or did not act at
                 every env step of it (the joint transition would be incomplete).
         """
         added = 0
-        for ep in episodes:
-            L = len(ep)
-            if L == 0:
-                continue
-            cols: dict[Hashable, dict[str, np.ndarray]] = {}
-            for aid in self.slot:
+        for sample in samples:
+            columns = sample.columns if isinstance(sample, JointSamples) else self._episode_columns(sample)
+            n = len(sample)
+            if n:
+                self._write(columns, n)
+                added += n
+        return added
+
+    def _episode_columns(self, ep: Any) -> dict[str, dict[str, np.ndarray]]:
+        """A MultiAgentEpisode chunk as joint columns ``(L, agents of the policy, ...)``."""
+        L = len(ep)
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for pid, agents in self.agents_of_policy.items():
+            per_agent = []
+            for aid in agents:
                 sa = ep.agent_episodes.get(aid)
                 if sa is None or len(sa) != L:
                     raise ValueError(
@@ -77,38 +101,42 @@ class JointReplayBuffer:
                 obs = np.asarray(sa.get_observations(slice(0, L + 1)), np.float32).reshape(L + 1, -1)
                 term = np.zeros(L, bool)
                 term[-1] = sa.is_terminated
-                cols[aid] = {
+                per_agent.append({
                     Columns.OBS: obs[:-1],
                     Columns.NEXT_OBS: obs[1:],
                     Columns.ACTIONS: np.asarray(sa.get_actions(slice(0, L))),
                     Columns.REWARDS: np.asarray(sa.get_rewards(slice(0, L)), np.float32),
                     Columns.TERMINATEDS: term,
-                }
-            if self.data is None:
-                self._allocate(cols)
-            # Write in pieces so that chunks longer than the capacity wrap correctly.
-            start = 0
-            while start < L:
-                n = min(L - start, self.capacity - self.pos)
-                rows = slice(self.pos, self.pos + n)
-                for aid, (pid, i) in self.slot.items():
-                    for col, values in cols[aid].items():
-                        self.data[pid][col][rows, i] = values[start : start + n]
-                self.pos = (self.pos + n) % self.capacity
-                start += n
-            self.size = min(self.size + L, self.capacity)
-            added += L
-        return added
+                })
+            out[pid] = {col: np.stack([a[col] for a in per_agent], axis=1) for col in COLUMNS}
+        return out
+
+    def _write(self, columns: dict[str, dict[str, np.ndarray]], n: int) -> None:
+        """Writes n joint rows, in pieces so that more rows than the capacity wrap correctly."""
+        if self.data is None:
+            self.data = {pid: {col: np.zeros((self.capacity,) + arr.shape[1:], dtype=arr.dtype)
+                               for col, arr in cols.items()} for pid, cols in columns.items()}
+        start = 0
+        while start < n:
+            k = min(n - start, self.capacity - self.pos)
+            for pid, cols in columns.items():
+                for col, values in cols.items():
+                    self.data[pid][col][self.pos : self.pos + k] = values[start : start + k]
+            self.pos = (self.pos + k) % self.capacity
+            start += k
+        self.size = min(self.size + n, self.capacity)
 
     def sample(self, batch_size: int) -> MultiAgentBatch:
         """B joint transitions, drawn uniformly with replacement; one index vector for all policies."""
+        return MultiAgentBatch({pid: SampleBatch(cols) for pid, cols in self.sample_columns(batch_size).items()},
+                               env_steps=batch_size)
+
+    def sample_columns(self, batch_size: int) -> dict[str, dict[str, np.ndarray]]:
+        """As :meth:`sample` (the same draw), as plain arrays: policy id -> column -> ``(B, agents, ...)``."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = self.rng.integers(0, self.size, batch_size)
-        return MultiAgentBatch(
-            {pid: SampleBatch({col: arr[idx] for col, arr in cols.items()}) for pid, cols in self.data.items()},
-            env_steps=batch_size,
-        )
+        return {pid: {col: arr[idx] for col, arr in cols.items()} for pid, cols in self.data.items()}
 
     def get_state(self) -> dict:
         return {"size": self.size, "pos": self.pos, "data": self.data, "rng": self.rng.bit_generator.state}

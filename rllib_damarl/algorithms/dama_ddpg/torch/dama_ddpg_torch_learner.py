@@ -17,16 +17,33 @@ noise (target policy smoothing, done in the module's ``forward_target``).
 is scoring; with one agent per policy it is a fixed permutation of the paper's joint input. Each
 optimizer gets the gradient of its own loss only (the actor loss never reaches critic weights).
 Episodes that end by truncation (MPE's time limit) bootstrap; only termination stops it.
+
+How it is computed (the same losses, fewer tensor ops): all agents' observations and actions are
+concatenated once per batch into the joint input ``J = [x_1..x_N, a_1..a_N]`` (and ``J'`` with the
+target actions); agent j's critic input ``z_j`` is a fixed column selection of ``J``, and its
+actor-loss input differs from ``z_j`` only in the own-action columns, so the first critic layer
+of the actor loss reuses ``W1 z_j`` and adds ``W1[:, own action] (mu(x_j) - a_j)``; both passes
+then share one forward through the remaining layers. :meth:`joint_update` runs a number of such
+updates back to back without RLlib's per-call ``Learner.update`` plumbing (batch conversion,
+minibatch iterator, per-update metrics reduction); the losses' metrics are logged for the last.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as F
+from ray.rllib.core import ALL_MODULES
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.torch.torch_learner import TorchLearner
+from ray.rllib.utils.metrics import (
+    NUM_ENV_STEPS_TRAINED,
+    NUM_ENV_STEPS_TRAINED_LIFETIME,
+    NUM_MODULE_STEPS_TRAINED,
+    NUM_MODULE_STEPS_TRAINED_LIFETIME,
+)
 
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
     ACTOR_PRE,
@@ -43,6 +60,28 @@ class DAMADDPGTorchLearner(TorchLearner):
         any_module = next(iter(self.module._rl_modules.values())).unwrapped()
         self._agents: list[tuple[Any, str, int]] = [tuple(row) for row in any_module.model_config["game_agents"]]
         self._losses: dict[tuple[str, str], torch.Tensor] = {}
+        self._log_losses = True  # joint_update logs the losses of its last update only
+        self._critic_columns = self._critic_input_columns()
+
+    def _critic_input_columns(self) -> dict[tuple[str, int], tuple["_Columns", tuple[int, int]]]:
+        """(policy, agent index) -> (columns of J that make z_j, (start, width) of a_j in z_j).
+
+        ``J = [x_1..x_N, a_1..a_N]`` in game order; ``z_j = [x_j, x_others.., a_j, a_others..]``
+        (own agent first) for a centralized critic, ``[x_j, a_j]`` for a decentralized one."""
+        specs = {pid: m.unwrapped() for pid, m in self.module._rl_modules.items()}
+        obs_w = [specs[pid].obs_dim for _, pid, _ in self._agents]
+        act_w = [specs[pid].act_width for _, pid, _ in self._agents]
+        obs_at = [sum(obs_w[:k]) for k in range(len(obs_w))]
+        act_at = [sum(obs_w) + sum(act_w[:k]) for k in range(len(act_w))]
+        out = {}
+        for j, (_, pid, _) in enumerate(self._agents):
+            centralized = self.config.get_config_for_module(pid).centralized_critic
+            order = [j] + [k for k in range(len(self._agents)) if k != j] if centralized else [j]
+            cols = [c for k in order for c in range(obs_at[k], obs_at[k] + obs_w[k])]
+            own_at = len(cols)
+            cols += [c for k in order for c in range(act_at[k], act_at[k] + act_w[k])]
+            out[(pid, j)] = (_Columns(cols, sum(obs_w) + sum(act_w)), (own_at, act_w[j]))
+        return out
 
     def configure_optimizers_for_module(self, module_id, config=None) -> None:
         module = self.module[module_id].unwrapped()
@@ -64,42 +103,49 @@ class DAMADDPGTorchLearner(TorchLearner):
 
     def compute_losses(self, *, fwd_out, batch):
         modules = {pid: self.module[pid].unwrapped() for pid in batch}
-        # Per agent j, tensors of shape (B, ...): x_j, x'_j, a_j (critic units), a'_j, mu(x_j), pre_j, r_j, term_j.
-        x, x_next, a, a_next, pi, pre, r, term = ({} for _ in range(8))
-        for aid, pid, i in self._agents:
+        agents = self._agents
+        # Per agent j, tensors of shape (B, ...): x_j, x'_j, a_j (critic units), a'_j = mu'(x'_j), mu(x_j), pre_j.
+        x, x_next, a, a_next, pi, pre = ([] for _ in range(6))
+        for aid, pid, i in agents:
             b, out, m = batch[pid], fwd_out[pid], modules[pid]
-            x[aid], x_next[aid] = b[Columns.OBS][:, i].float(), b[Columns.NEXT_OBS][:, i].float()
-            a[aid] = m.actions_to_critic_input(b[Columns.ACTIONS][:, i])
-            a_next[aid], pi[aid], pre[aid] = out[TARGET_NEXT_ACTION][:, i], out[PI_ACTION][:, i], out[ACTOR_PRE][:, i]
-            r[aid], term[aid] = b[Columns.REWARDS][:, i].float(), b[Columns.TERMINATEDS][:, i].float()
-
-        def critic_input(j, obs, acts, centralized):  # (B, critic_input_dim)
-            order = [j] + [l for l, _, _ in self._agents if l != j] if centralized else [j]
-            return torch.cat([obs[l] for l in order] + [acts[l] for l in order], dim=-1)
+            x.append(b[Columns.OBS][:, i].float())
+            x_next.append(b[Columns.NEXT_OBS][:, i].float())
+            a.append(m.actions_to_critic_input(b[Columns.ACTIONS][:, i]))
+            a_next.append(out[TARGET_NEXT_ACTION][:, i])
+            pi.append(out[PI_ACTION][:, i])
+            pre.append(out[ACTOR_PRE][:, i])
+        J = torch.cat(x + a, dim=-1)  # (B, sum of obs + action widths), agents in game order
+        with torch.no_grad():
+            J_next = torch.cat(x_next + a_next, dim=-1)
 
         losses = {}
         for pid, module in modules.items():
+            if not self.should_module_be_updated(pid):
+                continue
             cfg = self.config.get_config_for_module(pid)
-            mine = [aid for aid, p, _ in self._agents if p == pid]
             q, y, q_pi, reg = [], [], [], []
-            for j in mine:
+            for j in (k for k, (_, p, _) in enumerate(agents) if p == pid):
+                cols, own = self._critic_columns[(pid, j)]
+                r, term = (batch[pid][c][:, agents[j][2]].float() for c in (Columns.REWARDS, Columns.TERMINATEDS))
                 with torch.no_grad():  # y = r_j + gamma * (1 - term_j) * Q'(x', mu'(x'))  (min over twins)
-                    z_next = critic_input(j, x_next, a_next, cfg.centralized_critic)
-                    q_next = torch.stack([tc(z_next).squeeze(-1) for tc in module.target_critics()]).min(0).values
-                    y.append(r[j] + cfg.gamma * (1.0 - term[j]) * q_next)
-                z = critic_input(j, x, a, cfg.centralized_critic)
-                q.append(torch.stack([c(z).squeeze(-1) for c in module.critics()]))  # (n_critics, B)
-                a_with_pi = {**a, j: pi[j]}  # own action from the current actor, the others' from replay
-                q_pi.append(module.critic(critic_input(j, x, a_with_pi, cfg.centralized_critic)).squeeze(-1))
+                    q_next = torch.stack([_critic(tc, J_next, cols).squeeze(-1) for tc in module.target_critics()])
+                    y.append(r + cfg.gamma * (1.0 - term) * q_next.min(0).values)
+                h = _first_layer(module.critic[0], J, cols)  # W1 z_j + b1: (B, hidden)
+                # The actor's input: z_j with a_j := mu(x_j), i.e. W1 z_j + W1[:, own] (mu(x_j) - a_j).
+                h_pi = h + F.linear(pi[j] - a[j], module.critic[0].weight.narrow(1, *own))
+                qs = [module.critic[1:](h)] + [_critic(c, J, cols) for c in module.critics()[1:]]
+                q.append(torch.cat(qs, dim=-1).T)  # (n_critics, B)
+                q_pi.append(module.critic[1:](h_pi).squeeze(-1))
                 reg.append((pre[j] ** 2).mean())
             q, y, q_pi = torch.stack(q), torch.stack(y), torch.stack(q_pi)  # (n_agents, n_critics, B), (n_agents, B) x2
             critic_loss = F.mse_loss(q, y.unsqueeze(1).expand_as(q)) * q.shape[1]  # the sum of each critic's loss
             actor_loss = -q_pi.mean() + cfg.actor_regularization * torch.stack(reg).mean()
             self._losses[(pid, "critic")], self._losses[(pid, "actor")] = critic_loss, actor_loss
-            self.metrics.log_dict(
-                {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": q.mean(), "target_mean": y.mean()},
-                key=pid, window=1,
-            )
+            if self._log_losses:
+                self.metrics.log_dict(
+                    {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": q.mean(), "target_mean": y.mean()},
+                    key=pid, window=1,
+                )
             losses[pid] = critic_loss + actor_loss  # RLlib's total_loss log only; gradients come from _losses
         return losses
 
@@ -122,6 +168,63 @@ class DAMADDPGTorchLearner(TorchLearner):
         self._losses.clear()
         return grads
 
+    def postprocess_gradients(self, gradients_dict):
+        """RLlib's clipping, with global-norm clipping (the preset) done per optimizer in a few
+        fused ops: ``coef = clip / max(norm + 1e-6, clip)``, each norm as RLlib computes it
+        (per-tensor norms with inf mapped to 1e9, then their 2-norm)."""
+        if not all(self.config.get_config_for_module(pid).grad_clip_by == "global_norm" for pid in self.module.keys()):
+            return super().postprocess_gradients(gradients_dict)
+        for pid in self.module.keys():
+            cfg = self.config.get_config_for_module(pid)
+            if not cfg.grad_clip:
+                continue
+            for name, optim in self.get_optimizers_for_module(pid):
+                grads = [g for g in self.filter_param_dict_for_optimizer(gradients_dict, optim).values() if g is not None]
+                if not grads:
+                    continue
+                norm = torch.stack(torch._foreach_norm(grads)).nan_to_num(neginf=-10e8, posinf=10e8).norm()
+                norm = norm.nan_to_num(neginf=-10e8, posinf=10e8)
+                torch._foreach_mul_(grads, torch.clamp(cfg.grad_clip / torch.clamp(norm + 1e-6, min=cfg.grad_clip), max=1.0))
+                if self._log_losses:
+                    self.metrics.log_value((pid, f"gradients_{name}_global_norm"), norm, window=1)
+        return gradients_dict
+
+    def apply_gradients(self, gradients_dict) -> None:
+        """RLlib's, with one finiteness check for all gradients (RLlib checks each tensor and sets
+        non-finite entries to zero; that path runs only when some gradient is not finite)."""
+        grads = list(gradients_dict.values())
+        if self._lr_scheduler_classes is not None or not bool(torch.isfinite(torch.stack(torch._foreach_norm(grads))).all()):
+            return super().apply_gradients(gradients_dict)
+        for ref, g in gradients_dict.items():
+            self._params[ref].grad = g
+        for pid in self.module.keys():
+            for _, optim in self.get_optimizers_for_module(pid):
+                optim.step()
+
+    def joint_update(self, batches: list, *, timesteps: dict) -> dict:
+        """``len(batches)`` joint updates of every trained policy, back to back; returns the reduced
+        metrics, as ``Learner.update`` does. Each batch maps policy id -> column -> array
+        ``(B, agents of the policy, ...)`` (a :class:`JointReplayBuffer` sample). Per update:
+        learning-rate schedules, forward, losses, per-optimizer gradients, clipping, optimizer steps,
+        soft target updates; the losses and gradient norms are logged for the last update."""
+        for k, batch in enumerate(batches):
+            self._log_losses = k == len(batches) - 1
+            tensors = {pid: {col: torch.from_numpy(np.asarray(v)) for col, v in cols.items()}
+                       for pid, cols in _policy_batches(batch).items()}
+            self.before_gradient_based_update(timesteps=timesteps)
+            fwd = {pid: self.module[pid].forward_train(b) for pid, b in tensors.items()}
+            loss_per_module = self.compute_losses(fwd_out=fwd, batch=tensors)
+            self.apply_gradients(self.postprocess_gradients(self.compute_gradients(loss_per_module)))
+            self.after_gradient_based_update(timesteps=timesteps)
+        self._log_losses = True
+        n = len(next(iter(tensors.values()))[Columns.OBS]) * len(batches)
+        for pid in loss_per_module:
+            self.metrics.log_value((pid, NUM_MODULE_STEPS_TRAINED), n, reduce="sum")
+            self.metrics.log_value((pid, NUM_MODULE_STEPS_TRAINED_LIFETIME), n, reduce="lifetime_sum")
+        self.metrics.log_value((ALL_MODULES, NUM_ENV_STEPS_TRAINED), n, reduce="sum")
+        self.metrics.log_value((ALL_MODULES, NUM_ENV_STEPS_TRAINED_LIFETIME), n, reduce="lifetime_sum")
+        return self.metrics.reduce()
+
     @torch.no_grad()
     def after_gradient_based_update(self, *, timesteps):
         super().after_gradient_based_update(timesteps=timesteps)
@@ -130,3 +233,30 @@ class DAMADDPGTorchLearner(TorchLearner):
             for main, target in module.unwrapped().get_target_network_pairs():
                 # theta' <- tau * theta + (1 - tau) * theta'
                 torch._foreach_lerp_(list(target.parameters()), list(main.parameters()), tau)
+
+
+class _Columns:
+    """Which columns of the joint input J make a critic's input z = J[:, cols]. A centralized
+    critic's z is a permutation of J, applied to the first layer's weight columns instead
+    (``W1 z = W1[:, inverse] J``: a (hidden, D) gather, not a (B, D) one)."""
+
+    def __init__(self, cols: list[int], width: int):
+        self.cols = torch.tensor(cols)
+        self.inverse = torch.argsort(self.cols) if len(cols) == width else None
+
+
+def _first_layer(linear: torch.nn.Linear, J: torch.Tensor, cols: _Columns) -> torch.Tensor:
+    """``linear(J[:, cols])``."""
+    if cols.inverse is not None:
+        return F.linear(J, linear.weight.index_select(1, cols.inverse), linear.bias)
+    return linear(J.index_select(1, cols.cols))
+
+
+def _critic(critic: torch.nn.Sequential, J: torch.Tensor, cols: _Columns) -> torch.Tensor:
+    """``critic(J[:, cols])``: (B, 1)."""
+    return critic[1:](_first_layer(critic[0], J, cols))
+
+
+def _policy_batches(batch) -> dict:
+    """policy id -> column -> array, from a MultiAgentBatch or such a dict."""
+    return {pid: dict(b) for pid, b in getattr(batch, "policy_batches", batch).items()}
