@@ -69,6 +69,8 @@ from rllib_damarl.with_delays import DelayAwareConnectorFactory
 
 logger = logging.getLogger(__name__)
 
+_EVERY_AGENT = "DAMA-DDPG's joint transitions need every agent to act at every env step of an episode"
+
 STANDARD_PATH_HINT = ("use the standard sampling path: config.env_runners(env_runner_cls="
                       "ray.rllib.env.multi_agent_env_runner.MultiAgentEnvRunner)")
 
@@ -152,8 +154,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
         """agent -> the observation its policy sees (float32, flat; augmented by PendingActions)."""
         if set(obs) != set(self._agents):
             missing = sorted(map(str, set(self._agents) - set(obs)))
-            raise ValueError(f"agents {missing} got no observation at this env step; DAMA-DDPG's joint transitions "
-                             "need every agent to act at every env step")
+            raise ValueError(f"agents {missing} got no observation at this env step; {_EVERY_AGENT}")
         pa = self._pending_actions
         if pa is None:
             return {aid: np.asarray(o, np.float32).reshape(-1) for aid, o in obs.items()}
@@ -231,12 +232,18 @@ class JointEnvRunner(MultiAgentEnvRunner):
             if step is not None:
                 steps.append(step)
                 env_ts += len(acting)
-            for i in ended:  # RLlib's order; with num_episodes it stops counting (and ending) at the goal
+            if ended:  # counted as RLlib counts them: all that ended, even past a num_episodes goal
+                self.metrics.log_value(NUM_EPISODES, len(ended), reduce="sum")
+                self.metrics.log_value(NUM_EPISODES_LIFETIME, len(ended), reduce="lifetime_sum")
+            for i in ended:  # RLlib's order; with num_episodes it stops returning (and ending) at the goal
                 if num_episodes is not None and eps >= num_episodes:
                     break
                 finished.append(self._summaries[i].id_)
                 self._end_episode(i)
                 eps += 1
+        if num_episodes is not None:  # whole episodes only, as RLlib returns them
+            kept = set(finished)
+            steps = [s.only(kept) for s in steps if kept.intersection(s.episode_ids)]
         return [self._joint_samples(steps, finished)]
 
     def _step_envs(self, step: "_Step | None") -> list[int]:
@@ -258,6 +265,9 @@ class JointEnvRunner(MultiAgentEnvRunner):
             summary = self._summaries[i]
             summary.length += 1
             term_all, trunc_all = bool(terms.get("__all__", False)), bool(truncs.get("__all__", False))
+            if not (term_all or trunc_all) and any(terms.get(a) or truncs.get(a) for a in self._agents):
+                early = sorted(str(a) for a in self._agents if terms.get(a) or truncs.get(a))
+                raise ValueError(f"agents {early} ended before the episode did; {_EVERY_AGENT}")
             x_next = self._observe(obs, infos, at_reset=False)
             for p in self._policies:
                 for j, a in enumerate(p.agents):
@@ -294,8 +304,6 @@ class JointEnvRunner(MultiAgentEnvRunner):
         modules: dict[str, float] = {}
         for p in self._policies:
             modules[p.pid] = sum(s.agent_returns[a] for a in p.agents)
-        self.metrics.log_value(NUM_EPISODES, 1, reduce="sum")
-        self.metrics.log_value(NUM_EPISODES_LIFETIME, 1, reduce="lifetime_sum")
         self._episode_callback("on_episode_end", i)
         self._log_episode_metrics(s.length, s.get_return(), s.get_duration_s(),
                                   {str(a): r for a, r in s.agent_returns.items()}, modules,
