@@ -1,14 +1,21 @@
-"""DAMA-DDPG throughput on cooperative navigation (damarl/mpe_spread, 3 agents, k=1, delay-aware):
+"""DAMA-DDPG throughput on cooperative navigation (damarl/mpe_spread, 3 agents, k=1, delay-aware,
+paper preset, 1 torch thread), the lean and the standard path side by side in one run:
 
-* sampling: env-steps/s of RLlib's env runner with our pipeline (delayed env + PendingActions +
-  the DAMA-DDPG actor, exploring) for 1 and 8 envs per runner, against the raw env stepped with
-  random actions in the same process;
-* learning: milliseconds per joint learner update (all 3 policies, actor + critic, B=1024).
+* raw env: env-steps/s of the registered env stepped with random actions in this process;
+* sampling: env-steps/s of one env runner with 1 and 8 envs, exploring, one rollout fragment per
+  env per ``sample()`` call (as in training): the standard path (RLlib's MultiAgentEnvRunner +
+  PendingActions) and the lean path (JointEnvRunner), as ratios to the raw env;
+* joint update: ms per update of all 3 policies (actor + critic, B=1024), through RLlib's
+  ``Learner.update`` (the standard update) and through the learner's ``joint_update``;
+* end to end: env-steps/s of a paper-preset training run (8 envs, one update per 100 env steps,
+  no evaluation), standard path (MultiAgentEnvRunner + one ``Learner.update`` per batch, the loop
+  before the lean path) against the default (lean path + ``joint_update``);
+* scaling: sampling env-steps/s of the lean path with ``num_env_runners`` = 0, 1, 2.
 
 Writes benchmarks/results/throughput.json and the table in docs/performance.md (between the
-throughput markers).
+throughput markers). Timings on a shared machine vary; compare rows of one run.
 
-    .venv/bin/python benchmarks/throughput.py [--sample-steps 20000] [--updates 100]
+    .venv/bin/python benchmarks/throughput.py [--sample-steps 10000] [--updates 60] [--train-steps 20000]
 """
 
 from __future__ import annotations
@@ -27,18 +34,37 @@ ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ["agent_0", "agent_1", "agent_2"]
 
 
-def config(num_envs: int):
+def config(num_envs: int, runner: str = "lean", num_env_runners: int = 0):
+    from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
+
     from rllib_damarl import with_delays
-    from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig
+    from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig, JointEnvRunner
 
     cfg = (
         DAMADDPGConfig()
         .environment("damarl/mpe_spread")
-        .multi_agent(policies=set(AGENTS), policy_mapping_fn=lambda aid, *a, **kw: aid)
-        .env_runners(num_env_runners=0, num_envs_per_env_runner=num_envs, rollout_fragment_length=25)
+        .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *a, **kw: aid)
+        .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=num_envs, rollout_fragment_length=25,
+                     env_runner_cls={"lean": JointEnvRunner, "standard": MultiAgentEnvRunner}[runner])
         .debugging(seed=0)
     )
     return with_delays(cfg, action_delay=1)
+
+
+def standard_update_algo():
+    """DAMA-DDPG with the update loop as it was before ``joint_update``: one RLlib
+    ``Learner.update`` per joint batch."""
+    from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+
+    from rllib_damarl.algorithms.dama_ddpg import DAMADDPG
+
+    class StandardUpdateDAMADDPG(DAMADDPG):
+        def update_learners(self, batches, timesteps):
+            return [r for b in batches for r in self.learner_group.update(batch=MultiAgentBatch(
+                {pid: SampleBatch(cols) for pid, cols in b.items()}, env_steps=self.config.total_train_batch_size),
+                timesteps=timesteps)]
+
+    return StandardUpdateDAMADDPG
 
 
 def raw_env_steps_per_s(n_steps: int) -> float:
@@ -55,42 +81,82 @@ def raw_env_steps_per_s(n_steps: int) -> float:
     return n_steps / (time.perf_counter() - t0)
 
 
-def pipeline_env_steps_per_s(num_envs: int, n_steps: int) -> float:
-    from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
-
-    runner = MultiAgentEnvRunner(config=config(num_envs))
+def sampling_env_steps_per_s(runner: str, num_envs: int, n_steps: int) -> float:
+    cfg = config(num_envs, runner)
+    r = cfg.env_runner_cls(config=cfg)
     try:
-        runner.sample()  # warm up
+        r.sample()  # warm up
         done, t0 = 0, time.perf_counter()
         while done < n_steps:  # as in training: one rollout fragment per env per call
-            done += sum(len(e) for e in runner.sample())
+            done += sum(len(e) for e in r.sample())
         return done / (time.perf_counter() - t0)
     finally:
-        runner.stop()
+        r.stop()
 
 
-def ms_per_update(n_updates: int) -> float:
+def ms_per_update(n_updates: int) -> dict[str, float]:
+    from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+
     algo = config(8).training(num_steps_sampled_before_learning_starts=10**9).reporting(
         min_sample_timesteps_per_iteration=5000).build_algo()
     try:
         algo.train()  # fills the joint replay buffer (random actions, no updates)
-        batches = [algo.replay_buffer.sample(1024) for _ in range(n_updates + 5)]
-        for b in batches[:5]:
-            algo.learner_group.update(batch=b)
-        times = []
-        for b in batches[5:]:
+        learner = algo.learner_group._learner
+        batches = [algo.replay_buffer.sample_columns(1024) for _ in range(n_updates)]
+        times = {"Learner.update": [], "joint_update": []}
+        for k, b in enumerate(batches):  # interleaved, so that both see the same machine
+            ma_batch = MultiAgentBatch({pid: SampleBatch(cols) for pid, cols in b.items()}, env_steps=1024)
             t0 = time.perf_counter()
-            algo.learner_group.update(batch=b)
-            times.append(time.perf_counter() - t0)
-        return 1000 * float(np.median(times))
+            algo.learner_group.update(batch=ma_batch)
+            t1 = time.perf_counter()
+            learner.joint_update([b], timesteps={})
+            t2 = time.perf_counter()
+            if k >= 5:  # warm-up
+                times["Learner.update"].append(t1 - t0)
+                times["joint_update"].append(t2 - t1)
+        return {k: 1000 * float(np.median(v)) for k, v in times.items()}
+    finally:
+        algo.stop()
+
+
+def training_env_steps_per_s(path: str, n_steps: int) -> float:
+    cfg = config(8, "lean" if path == "lean" else "standard").reporting(min_sample_timesteps_per_iteration=1000)
+    algo = (cfg.build_algo() if path == "lean" else standard_update_algo()(config=cfg))
+    try:
+        steps = algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]  # warm-up (1024 random steps)
+        start, t0 = steps, time.perf_counter()
+        while steps - start < n_steps:
+            steps = algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]
+        return (steps - start) / (time.perf_counter() - t0)
+    finally:
+        algo.stop()
+
+
+def scaling_env_steps_per_s(num_env_runners: int, n_steps: int) -> float:
+    from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+
+    algo = config(8, "lean", num_env_runners).build_algo()
+    try:
+        def sample():
+            return sum(len(s) for s in synchronous_parallel_sample(worker_set=algo.env_runner_group, concat=True,
+                                                                   _uses_new_env_runners=True))
+        sample()
+        done, t0 = 0, time.perf_counter()
+        while done < n_steps:
+            n = sample()
+            if n == 0:
+                raise RuntimeError(f"no samples from {num_env_runners} env runner(s) (a runner failed?)")
+            done += n
+        return done / (time.perf_counter() - t0)
     finally:
         algo.stop()
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sample-steps", type=int, default=20000)
-    parser.add_argument("--updates", type=int, default=100)
+    parser.add_argument("--sample-steps", type=int, default=10000)
+    parser.add_argument("--updates", type=int, default=60)
+    parser.add_argument("--train-steps", type=int, default=20000)
     args = parser.parse_args()
 
     import ray
@@ -99,16 +165,26 @@ def main() -> None:
     torch.set_num_threads(1)
     ray.init(num_cpus=2, include_dashboard=False, configure_logging=False, log_to_driver=False)
     try:
-        raw = raw_env_steps_per_s(args.sample_steps)
-        rows = {n: pipeline_env_steps_per_s(n, args.sample_steps) for n in (1, 8)}
+        raw = [raw_env_steps_per_s(args.sample_steps)]
+        sampling = {}
+        for n in (1, 8):
+            for runner in ("standard", "lean"):
+                sampling[f"{runner}_{n}"] = sampling_env_steps_per_s(runner, n, args.sample_steps)
+        raw.append(raw_env_steps_per_s(args.sample_steps))  # before and after: the machine drifts
         update_ms = ms_per_update(args.updates)
+        training = {path: training_env_steps_per_s(path, args.train_steps) for path in ("standard", "lean")}
+        scaling = {k: scaling_env_steps_per_s(k, args.sample_steps) for k in (0, 1, 2)}
     finally:
         ray.shutdown()
+    raw_mean = float(np.mean(raw))
     result = {
-        "raw_env_steps_per_s": round(raw),
-        "pipeline_env_steps_per_s": {str(n): round(v) for n, v in rows.items()},
-        "pipeline_over_raw": {str(n): round(v / raw, 3) for n, v in rows.items()},
-        "ms_per_joint_update_B1024_3_agents": round(update_ms, 2),
+        "raw_env_steps_per_s": round(raw_mean),
+        "sampling_env_steps_per_s": {k: round(v) for k, v in sampling.items()},
+        "sampling_over_raw": {k: round(v / raw_mean, 3) for k, v in sampling.items()},
+        "ms_per_joint_update_B1024_3_policies": {k: round(v, 2) for k, v in update_ms.items()},
+        "training_env_steps_per_s": {k: round(v) for k, v in training.items()},
+        "training_speedup": round(training["lean"] / training["standard"], 2),
+        "sampling_env_steps_per_s_by_num_env_runners": {str(k): round(v) for k, v in scaling.items()},
     }
     print(json.dumps(result, indent=1))
     out = ROOT / "benchmarks" / "results"
@@ -117,17 +193,23 @@ def main() -> None:
 
     lines = [
         f"Measured {time.strftime('%Y-%m-%d')} on {platform.machine()} (2 cores, 1 torch thread), "
-        f"`.venv/bin/python benchmarks/throughput.py` ({args.sample_steps} env steps per row, "
-        f"median of {args.updates} updates).",
+        f"`.venv/bin/python benchmarks/throughput.py` ({args.sample_steps} env steps per sampling row, "
+        f"median of {args.updates - 5} interleaved updates, {args.train_steps} env steps per training row).",
         "",
-        "| what | value |",
-        "|---|---|",
-        f"| raw `damarl/mpe_spread`, random actions | {raw:,.0f} env-steps/s |",
+        "| what | standard path | lean path (default) |",
+        "|---|---|---|",
+        f"| raw `damarl/mpe_spread`, random actions | {raw_mean:,.0f} env-steps/s | |",
     ]
-    for n, v in rows.items():
-        lines.append(f"| env runner, delayed env + PendingActions + DAMA-DDPG actor, {n} env(s) | "
-                     f"{v:,.0f} env-steps/s ({v / raw:.2f}x raw) |")
-    lines.append(f"| joint learner update, 3 policies (actor + critic), B=1024 | {update_ms:.1f} ms |")
+    for n in (1, 8):
+        s, l = sampling[f"standard_{n}"], sampling[f"lean_{n}"]
+        lines.append(f"| sampling, {n} env(s) per runner | {s:,.0f} env-steps/s ({s / raw_mean:.2f}x raw) | "
+                     f"{l:,.0f} env-steps/s ({l / raw_mean:.2f}x raw) |")
+    lines.append(f"| joint update, 3 policies (actor + critic), B=1024 | {update_ms['Learner.update']:.1f} ms "
+                 f"(`Learner.update`) | {update_ms['joint_update']:.1f} ms (`joint_update`) |")
+    lines.append(f"| training, paper preset, 8 envs, updates included | {training['standard']:,.0f} env-steps/s | "
+                 f"{training['lean']:,.0f} env-steps/s ({training['lean'] / training['standard']:.2f}x) |")
+    lines.append("| sampling by `num_env_runners` = 0 / 1 / 2 (8 envs each) | | "
+                 + " / ".join(f"{scaling[k]:,.0f}" for k in (0, 1, 2)) + " env-steps/s |")
     write_section("throughput", lines, "DAMA-DDPG sampling and learning")
 
 

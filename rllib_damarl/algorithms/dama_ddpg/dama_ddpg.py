@@ -370,17 +370,22 @@ class DAMADDPG(Algorithm):
         }
         with self.metrics.log_time((TIMERS, LEARNER_UPDATE_TIMER)):
             batches = [self.replay_buffer.sample_columns(cfg.total_train_batch_size) for _ in range(n_updates)]
-            results = self.learner_group.foreach_learner(lambda learner: learner.joint_update(batches, timesteps=timesteps))
-            learner_results = []
-            for r in results:
-                if not r.ok:
-                    raise r.get()
-                learner_results.append(r.get())
-            self.metrics.aggregate(learner_results, key=LEARNER_RESULTS)
+            self.metrics.aggregate(self.update_learners(batches, timesteps), key=LEARNER_RESULTS)
         self.metrics.log_value(NUM_JOINT_UPDATES_LIFETIME, n_updates, reduce="lifetime_sum")
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
             self.env_runner_group.sync_weights(
                 from_worker_or_learner_group=self.learner_group, policies=list(cfg.policies), inference_only=True)
+
+    def update_learners(self, batches: list[dict], timesteps: dict) -> list[dict]:
+        """One joint update per batch (in one call of the learner's ``joint_update``, local or
+        remote); returns each learner's reduced metrics."""
+        results = self.learner_group.foreach_learner(lambda learner: learner.joint_update(batches, timesteps=timesteps))
+        out = []
+        for r in results:
+            if not r.ok:
+                raise r.get()
+            out.append(r.get())
+        return out
 
     # The joint buffer (optionally) and the update cadence travel with checkpoints.
     def get_state(self, *args, **kwargs):
