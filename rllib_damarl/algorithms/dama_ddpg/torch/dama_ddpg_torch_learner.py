@@ -207,12 +207,15 @@ class DAMADDPGTorchLearner(TorchLearner):
         ``(B, agents of the policy, ...)`` (a :class:`JointReplayBuffer` sample). Per update:
         learning-rate schedules, forward, losses, per-optimizer gradients, clipping, optimizer steps,
         soft target updates; the losses and gradient norms are logged for the last update."""
+        modules = {pid: m.unwrapped() for pid, m in self.module._rl_modules.items()}
+        for m in modules.values():
+            m.train()  # what RLlib's forward_train does first, once here
         for k, batch in enumerate(batches):
             self._log_losses = k == len(batches) - 1
             tensors = {pid: {col: torch.from_numpy(np.asarray(v)) for col, v in cols.items()}
                        for pid, cols in _policy_batches(batch).items()}
             self.before_gradient_based_update(timesteps=timesteps)
-            fwd = {pid: self.module[pid].forward_train(b) for pid, b in tensors.items()}
+            fwd = {pid: modules[pid]._forward_train(b) for pid, b in tensors.items()}
             loss_per_module = self.compute_losses(fwd_out=fwd, batch=tensors)
             self.apply_gradients(self.postprocess_gradients(self.compute_gradients(loss_per_module)))
             self.after_gradient_based_update(timesteps=timesteps)
