@@ -110,10 +110,10 @@ class EpisodeSummary:
 class _Policy:
     """One policy's slice of the game: its agents and how its actions reach the env."""
 
-    __slots__ = ("pid", "agents", "space", "low", "high")
+    __slots__ = ("pid", "agents", "low", "high")
 
     def __init__(self, pid: str, agents: list, space: Any, clip: bool):
-        self.pid, self.agents, self.space = pid, agents, space
+        self.pid, self.agents = pid, agents
         bounded = clip and hasattr(space, "low") and np.issubdtype(space.dtype, np.floating)
         self.low, self.high = (space.low, space.high) if bounded else (None, None)
 
