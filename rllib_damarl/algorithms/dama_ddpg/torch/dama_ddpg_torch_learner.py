@@ -20,10 +20,12 @@ Episodes that end by truncation (MPE's time limit) bootstrap; only termination s
 
 How it is computed (the same losses, fewer tensor ops): all agents' observations and actions are
 concatenated once per batch into the joint input ``J = [x_1..x_N, a_1..a_N]`` (and ``J'`` with the
-target actions); agent j's critic input ``z_j`` is a fixed column selection of ``J``, and its
+target actions); agent j's critic input ``z_j`` is a fixed column selection of ``J`` (for a
+centralized critic a permutation, applied to the first layer's weight columns instead), and its
 actor-loss input differs from ``z_j`` only in the own-action columns, so the first critic layer
-of the actor loss reuses ``W1 z_j`` and adds ``W1[:, own action] (mu(x_j) - a_j)``; both passes
-then share one forward through the remaining layers. :meth:`joint_update` runs a number of such
+of the actor loss reuses ``W1 z_j`` and adds ``W1[:, own action] (mu(x_j) - a_j)``. Measured on
+this CPU this is about as fast as per-agent concatenation (the update is bound by the matrix
+products, docs/performance.md); it is kept for its fewer ops. :meth:`joint_update` runs a number of such
 updates back to back without RLlib's per-call ``Learner.update`` plumbing (batch conversion,
 minibatch iterator, per-update metrics reduction); the losses' metrics are logged for the last.
 """
