@@ -6,7 +6,8 @@ paper preset, 1 torch thread), the lean and the standard path side by side in on
   env per ``sample()`` call (as in training): the standard path (RLlib's MultiAgentEnvRunner +
   PendingActions) and the lean path (JointEnvRunner), as ratios to the raw env;
 * joint update: ms per update of all 3 policies (actor + critic, B=1024), through RLlib's
-  ``Learner.update`` (the standard update) and through the learner's ``joint_update``;
+  ``Learner.update`` (the standard update) and through the learner's ``joint_update``, and, as the
+  floor for these losses on this machine, the same update hand-written in plain PyTorch (no RLlib);
 * end to end: env-steps/s of a paper-preset training run (8 envs, one update per 100 env steps,
   no evaluation), standard path (MultiAgentEnvRunner + one ``Learner.update`` per batch, the loop
   before the lean path) against the default (lean path + ``joint_update``);
@@ -119,6 +120,65 @@ def ms_per_update(n_updates: int) -> dict[str, float]:
         algo.stop()
 
 
+def bare_torch_update_ms(n_updates: int, batch: int = 1024) -> float:
+    """ms per update of the same losses hand-written in plain PyTorch, CleanRL style (3 agents,
+    x_i of width 23, Box(5) actions, 2x64 nets, centralized critics, fused Adam, global-norm
+    clipping 0.5, soft target updates): what these tensor ops cost here without any framework."""
+    import copy
+
+    import torch
+    import torch.nn as nn
+    import torch.nn.functional as F
+
+    def mlp(i, o):
+        return nn.Sequential(nn.Linear(i, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, o))
+
+    n, obs_w, act_w = 3, 23, 5
+    actors = [mlp(obs_w, act_w) for _ in range(n)]
+    critics = [mlp(n * (obs_w + act_w), 1) for _ in range(n)]
+    t_actors, t_critics = copy.deepcopy(actors), copy.deepcopy(critics)
+    a_opt = [torch.optim.Adam(m.parameters(), lr=0.01, fused=True) for m in actors]
+    c_opt = [torch.optim.Adam(m.parameters(), lr=0.01, fused=True) for m in critics]
+    g = torch.Generator().manual_seed(0)
+    data = [(torch.randn(batch, n, obs_w, generator=g), torch.rand(batch, n, act_w, generator=g),
+             torch.randn(batch, n, generator=g), torch.randn(batch, n, obs_w, generator=g)) for _ in range(8)]
+
+    def squash(pre):
+        return (torch.tanh(pre) + 1.0) * 0.5
+
+    def update(x, a, r, x2):  # x, x2: (B, n, obs_w); a: (B, n, act_w); r: (B, n)
+        with torch.no_grad():
+            a2 = torch.stack([squash(t_actors[i](x2[:, i])) for i in range(n)], 1)
+            z2 = torch.cat([x2.flatten(1), a2.flatten(1)], -1)  # (B, n * (obs_w + act_w))
+        z = torch.cat([x.flatten(1), a.flatten(1)], -1)
+        for i in range(n):
+            with torch.no_grad():
+                y = r[:, i] + 0.95 * t_critics[i](z2).squeeze(-1)  # (B,)
+            critic_loss = F.mse_loss(critics[i](z).squeeze(-1), y)
+            c_opt[i].zero_grad()
+            critic_loss.backward()
+            nn.utils.clip_grad_norm_(critics[i].parameters(), 0.5)
+            c_opt[i].step()
+            pre = actors[i](x[:, i])
+            a_pi = torch.cat([a[:, :i], squash(pre).unsqueeze(1), a[:, i + 1:]], 1)
+            actor_loss = -critics[i](torch.cat([x.flatten(1), a_pi.flatten(1)], -1)).mean() + 1e-3 * (pre ** 2).mean()
+            a_opt[i].zero_grad()
+            actor_loss.backward()
+            nn.utils.clip_grad_norm_(actors[i].parameters(), 0.5)
+            a_opt[i].step()
+        with torch.no_grad():
+            for net, target in zip(actors + critics, t_actors + t_critics):
+                torch._foreach_lerp_(list(target.parameters()), list(net.parameters()), 0.01)
+
+    times = []
+    for k in range(n_updates):
+        t0 = time.perf_counter()
+        update(*data[k % len(data)])
+        if k >= 5:
+            times.append(time.perf_counter() - t0)
+    return 1000 * float(np.median(times))
+
+
 def training_env_steps_per_s(path: str, n_steps: int) -> float:
     cfg = config(8, "lean" if path == "lean" else "standard").reporting(min_sample_timesteps_per_iteration=1000)
     algo = (cfg.build_algo() if path == "lean" else standard_update_algo()(config=cfg))
@@ -172,11 +232,13 @@ def main() -> None:
                 sampling[f"{runner}_{n}"] = sampling_env_steps_per_s(runner, n, args.sample_steps)
         raw.append(raw_env_steps_per_s(args.sample_steps))  # before and after: the machine drifts
         update_ms = ms_per_update(args.updates)
+        update_ms["plain PyTorch"] = bare_torch_update_ms(args.updates)
         training = {path: training_env_steps_per_s(path, args.train_steps) for path in ("standard", "lean")}
         scaling = {k: scaling_env_steps_per_s(k, args.sample_steps) for k in (0, 1, 2)}
     finally:
         ray.shutdown()
     raw_mean = float(np.mean(raw))
+    bound = 1.0 / (1.0 / raw_mean + update_ms["plain PyTorch"] / 1000.0 / 100)
     result = {
         "raw_env_steps_per_s": round(raw_mean),
         "sampling_env_steps_per_s": {k: round(v) for k, v in sampling.items()},
@@ -184,6 +246,10 @@ def main() -> None:
         "ms_per_joint_update_B1024_3_policies": {k: round(v, 2) for k, v in update_ms.items()},
         "training_env_steps_per_s": {k: round(v) for k, v in training.items()},
         "training_speedup": round(training["lean"] / training["standard"], 2),
+        # What no sampler can beat on this machine today: the raw env, plus the plain-PyTorch update
+        # once per 100 env steps (the paper preset's replay ratio).
+        "training_bound_env_steps_per_s": round(bound),
+        "training_bound_over_standard": round(bound / training["standard"], 2),
         "sampling_env_steps_per_s_by_num_env_runners": {str(k): round(v) for k, v in scaling.items()},
     }
     print(json.dumps(result, indent=1))
@@ -206,8 +272,11 @@ def main() -> None:
                      f"{l:,.0f} env-steps/s ({l / raw_mean:.2f}x raw) |")
     lines.append(f"| joint update, 3 policies (actor + critic), B=1024 | {update_ms['Learner.update']:.1f} ms "
                  f"(`Learner.update`) | {update_ms['joint_update']:.1f} ms (`joint_update`) |")
+    lines.append(f"| the same update hand-written in plain PyTorch (the floor) | | {update_ms['plain PyTorch']:.1f} ms |")
     lines.append(f"| training, paper preset, 8 envs, updates included | {training['standard']:,.0f} env-steps/s | "
                  f"{training['lean']:,.0f} env-steps/s ({training['lean'] / training['standard']:.2f}x) |")
+    lines.append(f"| bound: the raw env + the plain-PyTorch update per 100 env steps | | {bound:,.0f} env-steps/s "
+                 f"({bound / training['standard']:.2f}x the standard path) |")
     lines.append("| sampling by `num_env_runners` = 0 / 1 / 2 (8 envs each) | | "
                  + " / ".join(f"{scaling[k]:,.0f}" for k in (0, 1, 2)) + " env-steps/s |")
     write_section("throughput", lines, "DAMA-DDPG sampling and learning")

@@ -4,6 +4,9 @@
     damarl evaluate CHECKPOINT [--episodes N] [--action-delay D] [--observation-delay D] [--render OUT.gif] [--json OUT]
     damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
     damarl plot RESULTS_DIR [--out DIR]
+    damarl campaign run NAME [--jobs N] [--address ADDR] [--only GLOB] [--limit N]
+    damarl campaign status NAME
+    damarl campaign report
 
 Errors (unknown env or algorithm, unknown config key, malformed YAML, bad override, missing
 checkpoint, ...) print one line naming the problem and exit with status 2.
@@ -185,6 +188,31 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_campaign(args) -> int:
+    from rllib_damarl.campaign import report, runner
+    from rllib_damarl.campaign.trials import CAMPAIGNS
+
+    if args.action != "report" and args.name not in CAMPAIGNS:
+        raise CLIError(f"unknown campaign {args.name!r}; choose from {sorted(CAMPAIGNS)}")
+    if args.action == "run":
+        if args.jobs is not None and args.jobs < 1:
+            raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
+        try:
+            failed = runner.run(args.name, jobs=args.jobs, address=args.address, only=args.only, limit=args.limit)
+        except (FileNotFoundError, KeyError) as e:
+            raise CLIError(str(e)) from None
+        return 1 if failed else 0
+    if args.action == "status":
+        st = runner.status(args.name)
+        print(f"campaign {args.name}: {st['finished']} finished, {st['running']} running, {st['pending']} pending"
+              + (f"; {st['mean_trial_wall_s'] / 60:.0f} min per trial on average" if st["mean_trial_wall_s"] else ""))
+        for cell, c in st["cells"].items():
+            print(f"  {cell}: {c['finished']} finished, {c['running']} running, {c['pending']} pending")
+        return 0
+    print(f"written: {report.report()}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="damarl", description="Delay-aware multi-agent RL on Ray RLlib")
     sub = p.add_subparsers(dest="command", required=True)
@@ -220,6 +248,18 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("results_dir")
     pl.add_argument("--out", default=None, help="output directory (default: RESULTS_DIR)")
     pl.set_defaults(func=cmd_plot)
+    cp = sub.add_parser("campaign", help="the paper's experiments as resumable campaigns (fig4, fig5, table2, intersection)")
+    cp_sub = cp.add_subparsers(dest="action", required=True)
+    cr = cp_sub.add_parser("run", help="run every unfinished trial of a campaign (resumable)")
+    cr.add_argument("name")
+    cr.add_argument("--jobs", type=int, default=None, help="trials at a time (default: the CPU count)")
+    cr.add_argument("--address", default=None, help="run on this Ray cluster (e.g. auto) instead of locally")
+    cr.add_argument("--only", default=None, metavar="GLOB", help="only trials whose name matches, e.g. 'navigation-*'")
+    cr.add_argument("--limit", type=int, default=None, help="start at most this many trials")
+    cs = cp_sub.add_parser("status", help="finished, running and pending trials of a campaign")
+    cs.add_argument("name")
+    cp_sub.add_parser("report", help="regenerate docs/reproduction.md from the finished trials")
+    cp.set_defaults(func=cmd_campaign, name=None)
     return p
 
 

@@ -167,11 +167,17 @@ def play(world: DelayedMultiAgentEnv, agents: GreedyAgents, episodes: int, seed:
 
 
 def summarize(episodes: list[dict]) -> dict:
+    """Mean and std over the episodes of the team return, each task metric and each agent's return
+    (``agent_returns``: agent id -> {mean, std})."""
     keys = [k for k in episodes[0] if k != "agent_returns"]
-    summary = {"episodes": len(episodes)}
+    summary: dict = {"episodes": len(episodes)}
     for k in keys:
         v = np.array([e[k] for e in episodes], float)
         summary[k] = {"mean": float(v.mean()), "std": float(v.std())}
+    summary["agent_returns"] = {}
+    for aid in episodes[0]["agent_returns"]:
+        v = np.array([e["agent_returns"][aid] for e in episodes], float)
+        summary["agent_returns"][str(aid)] = {"mean": float(v.mean()), "std": float(v.std())}
     return summary
 
 

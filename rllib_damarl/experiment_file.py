@@ -16,6 +16,8 @@ A file holds one or more experiments::
         policies: [predator, prey]                  # default: one policy per agent, named after it
         policy_mapping: {"adversary_*": predator, "agent_*": prey}   # ids or fnmatch patterns
         policy_overrides: {prey: {centralized_critic: false}}         # per-policy config overrides
+        policies_to_train: [predator]               # default: all; the others stay frozen
+        load_policies: {prey: results/prey/checkpoint}              # start policies from a checkpoint
         # anything else: AlgorithmConfig fields, e.g. actor_lr, gamma, num_env_runners, evaluation_interval
         actor_lr: 0.01
 
@@ -34,7 +36,7 @@ import yaml
 
 DELAY_KEYS = ("action_delay", "observation_delay", "action_delay_s", "observation_delay_s",
               "initial_action", "rounding", "dt", "aware")
-MULTI_AGENT_KEYS = ("policies", "policy_mapping", "policy_overrides")
+MULTI_AGENT_KEYS = ("policies", "policy_mapping", "policy_overrides", "policies_to_train", "load_policies")
 EXPERIMENT_KEYS = {"env", "run", "stop", "config", "num_samples", "storage_path", "checkpoint_freq",
                    "checkpoint_at_end", "max_failures"}
 
@@ -153,6 +155,8 @@ def build_config(name: str, exp: Mapping[str, Any]):
     policies = cfg.pop("policies", None)
     mapping = cfg.pop("policy_mapping", None)
     overrides = cfg.pop("policy_overrides", None) or {}
+    to_train = cfg.pop("policies_to_train", None)
+    load_policies = cfg.pop("load_policies", None)
     unknown = [k for k in cfg if not hasattr(config, k)]
     if unknown:
         raise ExperimentFileError(f"experiment {name!r}: unknown config key(s) {unknown} for {exp['run']}")
@@ -166,21 +170,31 @@ def build_config(name: str, exp: Mapping[str, Any]):
     if not isinstance(mapping, Mapping):
         raise ExperimentFileError(f"experiment {name!r}: policy_mapping must be a mapping of agent ids or patterns to policies")
     policies = list(policies) if policies is not None else sorted(set(mapping.values()))
-    bad = set(overrides) - set(policies)
-    if bad:
-        raise ExperimentFileError(f"experiment {name!r}: policy_overrides name unknown policies {sorted(bad)}")
+    for key, named in (("policy_overrides", overrides), ("policies_to_train", to_train or []),
+                       ("load_policies", load_policies or {})):
+        if isinstance(named, str) or not hasattr(named, "__iter__"):
+            raise ExperimentFileError(f"experiment {name!r}: {key} must be a list or mapping of policy ids, got {named!r}")
+        bad = set(named) - set(policies)
+        if bad:
+            raise ExperimentFileError(f"experiment {name!r}: {key} name unknown policies {sorted(bad)}; "
+                                      f"policies: {sorted(policies)}")
     try:
-        config.multi_agent(policies=policies, policy_mapping_fn=PolicyMapping(mapping))
+        config.multi_agent(policies=policies, policy_mapping_fn=PolicyMapping(mapping),
+                           **({} if to_train is None else {"policies_to_train": list(to_train)}))
         if overrides:
             config.rl_module(algorithm_config_overrides_per_module={
                 pid: config.overrides(**o) for pid, o in overrides.items()})
         config.update_from_dict(cfg)
         if config.callbacks_class is not None and config.callbacks_class.__name__ == "RLlibCallback":
             config.callbacks(EpisodeMetrics)
+        if load_policies:
+            from rllib_damarl.policy_loading import LoadPolicies
+
+            config.callbacks(on_algorithm_init=LoadPolicies(load_policies))
         if delays:
             config = with_delays(config, **delays)
     except ExperimentFileError:
         raise
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, FileNotFoundError) as e:
         raise ExperimentFileError(f"experiment {name!r}: {e}") from None
     return config

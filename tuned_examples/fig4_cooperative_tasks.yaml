@@ -1,8 +1,13 @@
 # The paper's Fig. 4: DAMA, MA, DA and DDPG on the three MPE tasks, every agent with a 1-step action
 # delay, the paper's dt per task (0.1 s communication, 0.2 s navigation and predator-prey), paper preset,
-# 25,000 episodes (625k env steps), 3 seeds (--num-samples 3).
+# 25,000 episodes (625k env steps).
+# Settings: the paper preset of the authors' code (gamma 0.95, 2x64 actor and critic, lr 0.01, tau 0.01,
+#   batch 1024, one update per 100 env steps); greedy evaluation on 100 episodes every 62,500 env steps.
+#   The paper's table says gamma 0.99 and 2x128: the campaign runs navigation once more at those.
 # Variants are the grid over centralized_critic x aware: (T,T)=DAMA, (T,F)=MA, (F,T)=DA, (F,F)=DDPG.
-# Predator-prey here trains predators and prey together (both with the same variant).
+# Predator-prey here trains predators and prey together (both with the same variant); the paper's
+#   Fig. 4c trains the predators against a fixed prey, which the campaign does (`damarl campaign run
+#   fig4`: the prey of one DDPG run, frozen with policies_to_train and load_policies; 5 seeds 0..4).
 # Expected result: DAMA >= MA > DA > DDPG in greedy team return; on navigation at dt 0.1 s our DAMA
 #   reaches about -47 (docs/results.md); dt 0.2 s moves agents twice as far per step.
 # Run time on 2 CPUs: about 15 minutes per trial (12 trials per seed; run trials in parallel with

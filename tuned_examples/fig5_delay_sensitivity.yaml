@@ -1,6 +1,9 @@
 # The paper's Fig. 5: delay sensitivity, DAMA vs MA, action delay k = 0..10 steps for every agent, on
 # cooperative communication (dt 0.1 s) and cooperative navigation (dt 0.2 s), paper preset, 625k env
 # steps, 3 seeds (--num-samples 3). `damarl plot` draws return vs k per variant.
+# Settings: the paper preset (gamma 0.95, 2x64, lr 0.01, tau 0.01, batch 1024, one update per 100 env steps).
+#   The campaign (`damarl campaign run fig5`) runs both tasks at dt 0.1 s and 0.2 s (the paper's Fig. 5a-d),
+#   k in {0, 1, 2, 4, 7, 10}, seeds 0..2, each trial evaluated greedily on 100 episodes from seed 10000.
 # Expected result: both degrade as k grows; DAMA stays above MA and the gap widens with k (at k <= 1
 #   MA can be slightly better: the augmented input costs more than the delay does).
 # Run time on 2 CPUs: about 15 minutes per trial (22 trials per task and seed).

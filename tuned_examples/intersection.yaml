@@ -9,6 +9,10 @@
 # Measured here (docs/results.md, 3 seeds, 100 test episodes, final checkpoints, mean success / crash):
 #   0.4 s DAMA 100% / 0%, MA 98% / 2%; 0.8 s DAMA 98% / 2%, MA 34% / 2% (98 / 3 / 1% per seed: two
 #   of the three MA runs end "stuck", too slow to finish before the time-out).
+# Settings: the campaign (`damarl campaign run intersection`, seeds 0..4, greedy evaluation on 100 episodes
+#   from seed 10000) runs this file as it is (the TD3 extension rows), with twin_q false and
+#   target_action_noise 0 (the paper's algorithm: single critics), and MA with twin critics and no target
+#   smoothing (the control).
 # Run time on 2 CPUs: about 14 minutes per trial (150k env steps, two trials at a time).
 intersection-delays:
   env: damarl/intersection

@@ -90,13 +90,13 @@ class DAMADDPGTorchLearner(TorchLearner):
         for name, nets, lr in (("actor", [module.actor], config.actor_lr), ("critic", module.critics(), config.critic_lr)):
             params = [p for net in nets for p in self.get_parameters(net)]
             self.register_optimizer(module_id=module_id, optimizer_name=name,
-                                    optimizer=torch.optim.Adam(params, foreach=True), params=params,
+                                    optimizer=torch.optim.Adam(params, fused=True), params=params,
                                     lr_or_lr_schedule=lr)
 
     @staticmethod
     def _set_optimizer_lr(optimizer: torch.optim.Optimizer, lr) -> None:
-        """As RLlib's, but as a Python float: RLlib's schedules hand over a tensor, which the
-        ``foreach`` Adam refuses ("lr as a Tensor is not supported for capturable=False")."""
+        """As RLlib's, but as a Python float: RLlib's schedules hand over a tensor, which a
+        non-capturable fused or foreach Adam refuses ("lr as a Tensor is not supported ...")."""
         for g in optimizer.param_groups:
             g["lr"] = float(lr)
 
@@ -234,6 +234,8 @@ class DAMADDPGTorchLearner(TorchLearner):
     def after_gradient_based_update(self, *, timesteps):
         super().after_gradient_based_update(timesteps=timesteps)
         for pid, module in self.module._rl_modules.items():
+            if not self.should_module_be_updated(pid):
+                continue  # a frozen policy (not in policies_to_train) keeps its target networks too
             tau = self.config.get_config_for_module(pid).tau
             for main, target in module.unwrapped().get_target_network_pairs():
                 # theta' <- tau * theta + (1 - tau) * theta'

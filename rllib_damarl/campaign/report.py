@@ -1,0 +1,378 @@
+"""``docs/reproduction.md``: the paper's claims against the campaigns' finished trials.
+
+Each trial contributes one number per metric: its final greedy evaluation (100 episodes from a fixed
+seed). A cell (e.g. navigation / DAMA) is summarised by the mean over its seeds and a 95% bootstrap
+confidence interval of that mean (:func:`bootstrap_ci`: 10,000 resamples of the seeds, percentile
+interval, fixed RNG seed, so the page is reproducible). A claim "A is better than B" gets a verdict
+by :data:`VERDICT_RULE`; a claim against a number (e.g. "below 40%") compares A's interval with it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from rllib_damarl.campaign.trials import CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, trials
+
+ROOT = Path(__file__).resolve().parents[2]
+MIN_SEEDS = 2  # fewer finished seeds in a cell: no verdict yet
+
+VERDICT_RULE = (
+    "A claim \"A is better than B\" **holds** when the 95% confidence interval of A's mean lies entirely on "
+    "the better side of B's interval (no overlap), **does not hold** when it lies entirely on the worse side, "
+    "and is **inconclusive** when the two intervals overlap. A claim against a number (\"below 40%\") holds "
+    "when A's whole interval is on the claimed side of it, does not hold when the whole interval is on the "
+    f"other side, and is inconclusive otherwise. A cell with fewer than {MIN_SEEDS} finished seeds gets "
+    "**pending**. Intervals: mean over seeds, 95% percentile bootstrap over seeds (10,000 resamples)."
+)
+
+
+def bootstrap_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+    """(mean, low, high): the mean of ``values`` and the percentile bootstrap interval of the mean."""
+    v = np.asarray(values, float)
+    if v.size == 0:
+        raise ValueError("bootstrap_ci of no values")
+    if not np.isfinite(v).all():
+        raise ValueError(f"bootstrap_ci of non-finite values {v.tolist()}")
+    rng = np.random.default_rng(seed)
+    means = v[rng.integers(0, v.size, size=(resamples, v.size))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    return float(v.mean()), float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
+
+
+def verdict(a: tuple[float, float, float] | None, b: tuple[float, float, float] | float | None,
+            higher_is_better: bool = True) -> str:
+    """:data:`VERDICT_RULE` for "A better than B"; ``b`` an interval (mean, low, high) or a number;
+    ``None`` for a cell without enough seeds."""
+    if a is None or b is None:
+        return "pending"
+    b_low, b_high = (b, b) if isinstance(b, (int, float)) else (b[1], b[2])
+    _, a_low, a_high = a
+    if not higher_is_better:  # "A lower than B": mirror both
+        a_low, a_high, b_low, b_high = -a_high, -a_low, -b_high, -b_low
+    if a_low > b_high:
+        return "holds"
+    if a_high < b_low:
+        return "does not hold"
+    return "inconclusive"
+
+
+# -- results ----------------------------------------------------------------------------------------
+def results_dir(campaign: str, root: Path = ROOT) -> Path:
+    return root / "docs" / "data" / "reproduction" / campaign
+
+
+def load_results(campaign: str, root: Path = ROOT) -> list[dict]:
+    """The campaign's result files that belong to a trial it defines (with the same overrides)."""
+    defined = {t.name: t for t in trials(campaign)}
+    out = []
+    for path in sorted(results_dir(campaign, root).glob("*.json")):
+        record = json.loads(path.read_text())
+        trial = defined.get(record["trial"]["name"])
+        if trial is None or record["trial"]["overrides"] != trial.overrides:
+            continue  # a trial no longer in the campaign (or redefined): not counted
+        out.append(record)
+    return out
+
+
+def metric(record: dict, name: str) -> float | None:
+    """A trial's final greedy-evaluation mean of ``name``: ``team_return``, a task metric, or
+    ``predator_return`` (the predators' summed returns, predator-prey)."""
+    final = record["final_eval"]
+    if name == "predator_return":
+        returns = final.get("agent_returns", {})
+        predators = [v["mean"] for aid, v in returns.items() if aid.startswith("adversary")]
+        return float(sum(predators)) if predators else None
+    v = final.get(name)
+    return None if v is None else float(v["mean"])
+
+
+@dataclasses.dataclass
+class Cells:
+    """Final metric values grouped by cell labels."""
+
+    records: list[dict]
+
+    def values(self, metric_name: str, **labels) -> list[float]:
+        out = []
+        for r in self.records:
+            if all(r["trial"]["labels"].get(k) == v for k, v in labels.items()):
+                v = metric(r, metric_name)
+                if v is not None:
+                    out.append(v)
+        return out
+
+    def ci(self, metric_name: str, **labels) -> tuple[float, float, float] | None:
+        v = self.values(metric_name, **labels)
+        return bootstrap_ci(v) if len(v) >= MIN_SEEDS else None
+
+
+@dataclasses.dataclass
+class Claim:
+    """The paper says ``a`` is better than ``b`` (a cell) or than a number, on ``metric``."""
+
+    quote: str
+    row: str  # where, in words
+    metric: str
+    a: dict
+    b: dict | float
+    higher_is_better: bool = True
+
+
+def _fmt(ci: tuple[float, float, float] | None, n: int, scale: float = 1.0) -> str:
+    if ci is None:
+        return f"({n} seed{'s' if n != 1 else ''})"
+    m, lo, hi = (x * scale for x in ci)
+    return f"{m:.2f} [{lo:.2f}, {hi:.2f}] (n={n})"
+
+
+def _label(d: dict) -> str:
+    return " ".join(str(v) for v in d.values())
+
+
+def claims_table(cells: Cells, claims: list[Claim]) -> list[str]:
+    lines = ["| paper's claim | where | metric | A | A: mean [95% CI] | B | B: mean [95% CI] | verdict |",
+             "|---|---|---|---|---|---|---|---|"]
+    for c in claims:
+        a_ci = cells.ci(c.metric, **c.a)
+        a_n = len(cells.values(c.metric, **c.a))
+        if isinstance(c.b, dict):
+            b_ci, b_text, b_name = cells.ci(c.metric, **c.b), None, _label(c.b)
+            b_text = _fmt(b_ci, len(cells.values(c.metric, **c.b)))
+        else:
+            b_ci, b_text, b_name = float(c.b), f"{c.b:g}", "the number"
+        better = "higher" if c.higher_is_better else "lower"
+        lines.append(f"| {c.quote} | {c.row} | {c.metric} ({better} is better) | {_label(c.a)} | "
+                     f"{_fmt(a_ci, a_n)} | {b_name} | {b_text} | **{verdict(a_ci, b_ci, c.higher_is_better)}** |")
+    return lines
+
+
+def cells_table(cells: Cells, group_keys: list[str], metrics: list[str]) -> list[str]:
+    rows: dict[tuple, None] = {}
+    for r in cells.records:
+        rows[tuple(r["trial"]["labels"].get(k) for k in group_keys)] = None
+    lines = ["| " + " | ".join(group_keys + metrics) + " |", "|" + "---|" * (len(group_keys) + len(metrics))]
+    for key in sorted(rows, key=lambda t: tuple(str(x) for x in t)):
+        labels = dict(zip(group_keys, key))
+        vals = []
+        for m in metrics:
+            v = cells.values(m, **labels)
+            ci = bootstrap_ci(v) if v else None
+            vals.append("–" if ci is None else _fmt(ci, len(v)))
+        lines.append("| " + " | ".join(str(x) for x in key) + " | " + " | ".join(vals) + " |")
+    return lines
+
+
+# -- the claims of each campaign -------------------------------------------------------------------
+FIG4_QUOTE = "\"DAMA outperforms other algorithms in all 3 tasks [...] while the vanilla DDPG has the worst performance\""
+FIG4_CENTRAL = "\"The result of cooperation communication shows the importance of centralized training\""
+FIG5_QUOTE = ("\"In most cases, the delay-aware algorithm maintains higher performance than the delay-unaware "
+              "algorithm, and the performance gap gets more significant as the delay time increases\"")
+FIG5_DEGRADE = "\"as the delay time increases, both delay-aware and delay-unaware algorithms get degraded performance\""
+FIG5_EXCEPTION = ("\"The only exception is in Fig. 5c when the delay time is less than 0.2 seconds. The performance "
+                  "of the delay-unaware algorithm is slightly better\"")
+INT_QUOTE = "\"delay-awareness drastically improves the performance of vehicles, both in success rate and crash rate\""
+INT_MA40 = "\"under 0.8 seconds delay, the success rate is less than 40%\" (delay-unaware)"
+
+
+def fig4_claims() -> list[Claim]:
+    out = []
+    for task in ("communication", "navigation", "navigation (gamma 0.99, 2x128)"):
+        for other in ("MA", "DA", "DDPG"):
+            out.append(Claim(FIG4_QUOTE, task, "team_return", {"task": task, "variant": "DAMA"},
+                             {"task": task, "variant": other}))
+        for other in ("MA", "DA"):
+            out.append(Claim(FIG4_QUOTE, task, "team_return", {"task": task, "variant": other},
+                             {"task": task, "variant": "DDPG"}))
+    for metric_name in ("predator_return", "touches_per_episode"):  # Fig. 4c: predators against the fixed prey
+        for other in ("MA", "DA", "DDPG"):
+            out.append(Claim(FIG4_QUOTE, "predator-prey (fixed DDPG prey)", metric_name,
+                             {"task": "predator-prey", "variant": "DAMA"}, {"task": "predator-prey", "variant": other}))
+        for other in ("MA", "DA"):
+            out.append(Claim(FIG4_QUOTE, "predator-prey (fixed DDPG prey)", metric_name,
+                             {"task": "predator-prey", "variant": other}, {"task": "predator-prey", "variant": "DDPG"}))
+    out.append(Claim(FIG4_CENTRAL, "communication", "team_return", {"task": "communication", "variant": "MA"},
+                     {"task": "communication", "variant": "DA"}))
+    return out
+
+
+def fig5_claims() -> list[Claim]:
+    out = []
+    for task in ("communication", "navigation"):
+        for dt in (0.1, 0.2):
+            for k in (1, 2, 4, 7, 10):
+                where = f"{task}, dt {dt} s, k={k} ({k * dt:.1f} s)"
+                cell = {"task": task, "dt": dt, "k": k}
+                if task == "navigation" and dt == 0.1 and k * dt < 0.2 - 1e-9:
+                    out.append(Claim(FIG5_EXCEPTION, where, "team_return", {**cell, "variant": "MA"},
+                                     {**cell, "variant": "DAMA"}))
+                else:
+                    out.append(Claim(FIG5_QUOTE, where, "team_return", {**cell, "variant": "DAMA"},
+                                     {**cell, "variant": "MA"}))
+            for variant in ("DAMA", "MA"):
+                out.append(Claim(FIG5_DEGRADE, f"{task}, dt {dt} s: k=0 vs k=10", "team_return",
+                                 {"task": task, "dt": dt, "k": 0}, {"task": task, "dt": dt, "k": 10, "variant": variant}))
+    return out
+
+
+def intersection_claims() -> list[Claim]:
+    out = []
+    for algorithm in ("paper (single critics)", "TD3 extension"):
+        for delay in (0.4, 0.8):
+            cell = {"algorithm": algorithm, "delay_s": delay}
+            out.append(Claim(INT_QUOTE, f"{algorithm}, {delay} s", "success_rate", {**cell, "variant": "DAMA"},
+                             {**cell, "variant": "MA"}))
+            out.append(Claim(INT_QUOTE, f"{algorithm}, {delay} s", "crash_rate", {**cell, "variant": "DAMA"},
+                             {**cell, "variant": "MA"}, higher_is_better=False))
+        out.append(Claim(INT_MA40, f"{algorithm}, 0.8 s", "success_rate",
+                         {"algorithm": algorithm, "delay_s": 0.8, "variant": "MA"}, 0.4, higher_is_better=False))
+    control = {"algorithm": "control: twin critics, no smoothing", "variant": "MA"}
+    for delay in (0.4, 0.8):
+        out.append(Claim(INT_QUOTE + " (against the control)", f"{delay} s: TD3 DAMA vs MA + twin critics",
+                         "success_rate", {"algorithm": "TD3 extension", "delay_s": delay, "variant": "DAMA"},
+                         {**control, "delay_s": delay}))
+    return out
+
+
+CLAIMS: dict[str, Callable[[], list[Claim]]] = {"fig4": fig4_claims, "fig5": fig5_claims,
+                                                "intersection": intersection_claims, "table2": lambda: []}
+GROUPS = {"fig4": (["task", "variant"], ["team_return", "predator_return", "touches_per_episode"]),
+          "fig5": (["task", "dt", "k", "variant"], ["team_return"]),
+          "table2": (["delay_s", "variant"], ["touches_per_episode", "team_return"]),
+          "intersection": (["algorithm", "delay_s", "variant"], ["success_rate", "crash_rate", "stuck_rate"])}
+TITLES = {"fig4": "Fig. 4: the effect of delay awareness (k=1)",
+          "fig5": "Fig. 5: delay sensitivity, DAMA vs MA",
+          "table2": "Table II: predator-prey cross-play",
+          "intersection": "The unsignalized intersection"}
+
+
+# -- plots ------------------------------------------------------------------------------------------
+def _plot_fig4(cells: Cells, out: Path) -> Path | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({r["trial"]["labels"]["task"] for r in cells.records})
+    if not tasks:
+        return None
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for variant in ("DAMA", "MA", "DA", "DDPG"):
+            runs = [r for r in cells.records if r["trial"]["labels"] == {"task": task, "variant": variant, "k": 1}]
+            curves = [[(p["env_steps"], p["eval_return"]) for p in r["curve"] if "eval_return" in p] for r in runs]
+            curves = [c for c in curves if c]
+            if not curves:
+                continue
+            n = min(len(c) for c in curves)
+            x = np.array([c[i][0] for i in range(n) for c in curves[:1]])
+            y = np.array([[c[i][1] for i in range(n)] for c in curves])
+            ax.plot(x, y.mean(0), label=f"{variant} (n={len(curves)})")
+            if len(curves) > 1:
+                ax.fill_between(x, y.min(0), y.max(0), alpha=0.15)
+        ax.set_title(task, fontsize=9)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("greedy team return")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _plot_fig5(cells: Cells, out: Path) -> Path | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [(task, dt) for task in ("communication", "navigation") for dt in (0.1, 0.2)]
+    panels = [p for p in panels if cells.values("team_return", task=p[0], dt=p[1])]
+    if not panels:
+        return None
+    fig, axes = plt.subplots(2, len(panels), figsize=(4.2 * len(panels), 6.2), squeeze=False)
+    for col, (task, dt) in enumerate(panels):
+        ax, gap_ax = axes[0][col], axes[1][col]
+        means = {}
+        for variant in ("DAMA", "MA"):
+            ks, m, lo, hi = [], [], [], []
+            for k in (0, 1, 2, 4, 7, 10):
+                v = cells.values("team_return", task=task, dt=dt, k=k, **({} if k == 0 else {"variant": variant}))
+                if v:
+                    c = bootstrap_ci(v)
+                    ks.append(k), m.append(c[0]), lo.append(c[1]), hi.append(c[2])
+            means[variant] = dict(zip(ks, m))
+            ax.plot(ks, m, marker="o", label=variant)
+            ax.fill_between(ks, lo, hi, alpha=0.2)
+        ax.set_title(f"{task}, dt {dt} s", fontsize=9)
+        ax.set_xlabel("action delay k (steps)")
+        ax.set_ylabel("greedy team return")
+        ax.legend(fontsize=7)
+        ks = sorted(set(means["DAMA"]) & set(means["MA"]))
+        gap_ax.bar(ks, [means["DAMA"][k] - means["MA"][k] for k in ks])
+        gap_ax.axhline(0, color="k", lw=0.5)
+        gap_ax.set_xlabel("action delay k (steps)")
+        gap_ax.set_ylabel("DAMA - MA")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+PLOTS = {"fig4": _plot_fig4, "fig5": _plot_fig5}
+
+
+# -- the page ---------------------------------------------------------------------------------------
+def report(root: Path = ROOT, out: Path | None = None) -> Path:
+    """Writes ``docs/reproduction.md`` (and its plots under ``docs/img/reproduction/``)."""
+    out = out or root / "docs" / "reproduction.md"
+    img_dir = root / "docs" / "img" / "reproduction"
+    lines = [
+        "# Reproducing the paper",
+        "",
+        "Generated by `damarl campaign report` from the result files under `docs/data/reproduction/` "
+        "(one per finished trial: config, seed, learning curve, final greedy evaluation, wall time, git "
+        "commit); do not edit by hand. `damarl campaign status NAME` lists what is still running or pending.",
+        "",
+        "**Verdict rule.** " + VERDICT_RULE,
+        "",
+        f"**Settings** (the YAML headers in `tuned_examples/` hold the rest): the paper preset of the authors' "
+        "code (gamma 0.95, 2x64 actor and critic, Adam lr 0.01, tau 0.01, batch 1024, one update of every "
+        "policy per 100 env steps, Gaussian exploration annealed to 0 over the run); 25,000 episodes of 25 "
+        "steps (625k env steps; Table II 30,000); every trial's final policy evaluated greedily on "
+        f"{FINAL_EVAL_EPISODES} episodes seeded {FINAL_EVAL_SEED}, {FINAL_EVAL_SEED}+1, ... (the same for all "
+        "trials); explicit seeds 0..S-1.",
+        "",
+        "| campaign | trials defined | finished |",
+        "|---|---|---|",
+    ]
+    sections = []
+    for campaign in CAMPAIGNS:
+        records = load_results(campaign, root)
+        lines.append(f"| {campaign} | {len(trials(campaign))} | {len(records)} |")
+        cells = Cells(records)
+        sec = ["", f"## {TITLES[campaign]}", ""]
+        if not records:
+            sec.append(f"No finished trials yet (`damarl campaign run {campaign}`).")
+            sections += sec
+            continue
+        wall = [r["wall_s"] for r in records]
+        sec.append(f"{len(records)} of {len(trials(campaign))} trials finished; wall time per trial "
+                   f"{np.mean(wall) / 60:.0f} min on average (min {min(wall) / 60:.0f}, max {max(wall) / 60:.0f}).")
+        claims = CLAIMS[campaign]()
+        if claims:
+            sec += ["", "### What the paper claims, and what we measure", ""] + claims_table(cells, claims)
+        keys, metrics = GROUPS[campaign]
+        sec += ["", "### Every cell", ""] + cells_table(cells, keys, metrics)
+        if campaign in PLOTS:
+            img_dir.mkdir(parents=True, exist_ok=True)
+            written = PLOTS[campaign](cells, img_dir / f"{campaign}.png")
+            if written is not None:
+                sec += ["", f"![{campaign}](img/reproduction/{campaign}.png)"]
+        sections += sec
+    out.write_text("\n".join(lines + sections) + "\n")
+    return out

@@ -1,0 +1,425 @@
+"""Running a campaign: one result file per finished trial, resumable, trials in parallel.
+
+* ``run``: every trial of the campaign without a result file (and not running right now) is
+  trained from scratch, ``jobs`` at a time, each in its own process with its own embedded Ray
+  (``address=None``), or as Ray tasks of one CPU each on a running cluster (``address="auto"``).
+  A trial writes ``docs/data/reproduction/<campaign>/<trial>.json`` when it ends; stopping a run
+  loses only the trials in progress, and the next ``run`` starts them again.
+* ``status``: finished / running / pending trials per cell, and the wall time they took.
+
+A trial (:func:`run_trial`): build the tuned example with the trial's overrides, train until the
+experiment's stop condition (recording the learning curve: training return every iteration, the
+greedy evaluation return whenever the YAML's ``evaluation_interval`` runs one), checkpoint, then
+evaluate the checkpoint greedily on :data:`FINAL_EVAL_EPISODES` episodes from the fixed seed
+:data:`FINAL_EVAL_SEED`. Checkpoints and logs stay under ``results/campaign/`` (not committed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import platform
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from rllib_damarl.campaign.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, Trial, kept_module, trials
+
+SCHEMA = 1
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def result_path(trial: Trial, root: Path = ROOT) -> Path:
+    return root / "docs" / "data" / "reproduction" / trial.campaign / f"{trial.name}.json"
+
+
+def work_dir(trial: Trial, root: Path = ROOT) -> Path:
+    return root / "results" / "campaign" / trial.campaign / trial.name
+
+
+def experiment_of(trial: Trial, root: Path = ROOT) -> dict:
+    """The trial's experiment: the tuned example's, with the trial's overrides set."""
+    from rllib_damarl import experiment_file as ef
+
+    path = root / trial.file
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: campaigns run from a source checkout (tuned_examples/, docs/)")
+    exp = copy.deepcopy(ef.load(path)[trial.experiment])
+    exp.setdefault("config", {})
+    for key, value in trial.overrides.items():
+        ef.set_dotted(exp["config"], key, value)
+    exp["stop"] = {**(exp.get("stop") or {}), **trial.stop}
+    loads = exp["config"].get("load_policies") or {}
+    exp["config"]["load_policies"] = {pid: str(root / path) for pid, path in loads.items()} or None
+    if exp["config"]["load_policies"] is None:
+        del exp["config"]["load_policies"]
+    return exp
+
+
+def _lookup(result: dict, key: str):
+    """A result value by Tune's flattened key (``a/b``), or by a top-level / env_runners key."""
+    node: Any = result
+    for part in key.split("/"):
+        if not isinstance(node, dict) or part not in node:
+            node = None
+            break
+        node = node[part]
+    if node is None and "/" not in key:
+        node = result.get("env_runners", {}).get(key)
+    return node
+
+
+def _stopped(result: dict, stop: dict) -> bool:
+    for key, bound in stop.items():
+        value = _lookup(result, key)
+        if value is None:
+            raise KeyError(f"stop condition {key!r} is not in the training results")
+        if value >= bound:
+            return True
+    return False
+
+
+def _number(v) -> float | None:
+    try:
+        return None if v is None else round(float(v), 4)
+    except (TypeError, ValueError):
+        return None
+
+
+def _task_metrics(env_runner_results: dict) -> dict:
+    """The EpisodeMetrics of an env-runner result (touches, success/crash/stuck rates)."""
+    keys = ("touches_per_episode", "success_rate", "crash_rate", "stuck_rate")
+    return {k: _number(env_runner_results[k]) for k in keys if k in env_runner_results}
+
+
+def git_state(root: Path = ROOT) -> dict:
+    def git(*args) -> str:
+        try:
+            return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            return ""
+
+    dirty = git("status", "--porcelain", "--untracked-files=no", "--", "rllib_damarl", "tuned_examples")
+    return {"commit": git("rev-parse", "HEAD") or None, "dirty": bool(dirty)}
+
+
+def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = True,
+              log: Callable[[str], None] = print) -> dict:
+    """Trains and evaluates one trial; returns its result record (see the module docstring)."""
+    import ray
+    import torch
+
+    from rllib_damarl import evaluation
+    from rllib_damarl import experiment_file as ef
+
+    torch.set_num_threads(1)
+    config = ef.build_config(trial.experiment, experiment)
+    workdir.mkdir(parents=True, exist_ok=True)
+    if own_ray:
+        ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
+    started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.time()
+    try:
+        algo = config.build_algo()
+        curve = []
+        while True:
+            result = algo.train()
+            runners = result.get("env_runners", {})
+            row = {"iteration": int(result["training_iteration"]),
+                   "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
+                   "wall_s": round(time.time() - t0, 1),
+                   "train_return": _number(runners.get("episode_return_mean"))}
+            evaluated = result.get("evaluation", {}).get("env_runners")
+            if evaluated and "episode_return_mean" in evaluated:
+                row["eval_return"] = _number(evaluated["episode_return_mean"])
+                row.update({f"eval_{k}": v for k, v in _task_metrics(evaluated).items()})
+                log(json.dumps(row))
+            curve.append(row)
+            if _stopped(result, experiment["stop"]):
+                break
+        checkpoint = algo.save_to_path(str(workdir / "checkpoint"))
+        algo.stop()
+    finally:
+        if own_ray:
+            ray.shutdown()
+    train_s = time.time() - t0
+    final = evaluation.evaluate(checkpoint, episodes=FINAL_EVAL_EPISODES, seed=FINAL_EVAL_SEED)
+    return {
+        "schema": SCHEMA,
+        "trial": trial.spec(),
+        "experiment": experiment,
+        "seed": trial.seed,
+        "env_steps": curve[-1]["env_steps"],
+        "final_eval": {"episodes": FINAL_EVAL_EPISODES, "seed": FINAL_EVAL_SEED,
+                       **{k: v for k, v in final.items() if k not in ("checkpoint",)}},
+        "curve": curve,
+        "wall_s": round(time.time() - t0, 1),
+        "train_wall_s": round(train_s, 1),
+        "started": started,
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "git": git_state(),
+        "machine": {"host": socket.gethostname(), "cpus": os.cpu_count(), "platform": platform.platform()},
+        "checkpoint": str(checkpoint),
+    }
+
+
+def write_result(trial: Trial, record: dict, root: Path = ROOT) -> Path:
+    """Writes the result file atomically (a reader never sees half a file)."""
+    path = result_path(trial, root)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    tmp.replace(path)
+    return path
+
+
+def keep_modules(trial: Trial, checkpoint: str | Path, root: Path = ROOT) -> None:
+    """Copies the trial's ``keep_modules`` policies out of its checkpoint into the committed tree
+    (other trials start from them, on any machine)."""
+    import shutil
+
+    from rllib_damarl.policy_loading import module_dir
+
+    for pid in trial.keep_modules:
+        dest = root / kept_module(trial.campaign, trial.name, pid)
+        if dest.exists():
+            shutil.rmtree(dest)
+        shutil.copytree(module_dir(checkpoint, pid), dest)
+
+
+def _unpack_modules(trial: Trial, packed: bytes, root: Path) -> None:
+    """The kept modules a cluster worker sent (a tar of ``<policy>/`` directories), committed."""
+    import io
+    import shutil
+    import tarfile
+
+    for pid in trial.keep_modules:
+        dest = root / kept_module(trial.campaign, trial.name, pid)
+        if dest.exists():
+            shutil.rmtree(dest)
+    with tarfile.open(fileobj=io.BytesIO(packed)) as tar:
+        tar.extractall(root / kept_module(trial.campaign, trial.name, "_"), filter="data")
+    tmp = root / kept_module(trial.campaign, trial.name, "_")
+    for pid in trial.keep_modules:
+        (tmp / pid).rename(root / kept_module(trial.campaign, trial.name, pid))
+    tmp.rmdir()
+
+
+def _ready(trial: Trial, root: Path) -> bool:
+    """Whether every trial this one needs has its result file."""
+    by_name = {t.name: t for t in trials(trial.campaign)}
+    return all(result_path(by_name[n], root).exists() for n in trial.needs)
+
+
+def _running_marker(trial: Trial, root: Path) -> Path:
+    return work_dir(trial, root) / "running.json"
+
+
+def is_running(trial: Trial, root: Path = ROOT) -> bool:
+    """Whether a live process on this host holds the trial (a stale marker does not count)."""
+    marker = _running_marker(trial, root)
+    try:
+        info = json.loads(marker.read_text())
+    except (OSError, ValueError):
+        return False
+    if info.get("host") != socket.gethostname():
+        return True  # another machine's run (shared storage): trust it
+    try:
+        os.kill(int(info["pid"]), 0)
+    except (OSError, ValueError, KeyError):
+        return False
+    return True
+
+
+def _write_marker(trial: Trial, root: Path, pid: int) -> Path:
+    marker = _running_marker(trial, root)
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    marker.write_text(json.dumps({"pid": pid, "host": socket.gethostname(),
+                                  "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}))
+    return marker
+
+
+def _trial_main(spec: str, root: str) -> int:
+    """The process of one local trial: marker, training, result file."""
+    trial, root_path = Trial.from_spec(json.loads(spec)), Path(root)
+    marker = _write_marker(trial, root_path, os.getpid())
+    try:
+        record = run_trial(trial, experiment_of(trial, root_path), work_dir(trial, root_path))
+        keep_modules(trial, record["checkpoint"], root_path)
+        print(f"written: {write_result(trial, record, root_path)}", flush=True)
+    finally:
+        marker.unlink(missing_ok=True)
+    return 0
+
+
+def pending(campaign: str, root: Path = ROOT, only: str | None = None) -> list[Trial]:
+    import fnmatch
+
+    out = [t for t in trials(campaign) if not result_path(t, root).exists()]
+    return [t for t in out if only is None or fnmatch.fnmatchcase(t.name, only)]
+
+
+def run(campaign: str, *, jobs: int | None = None, address: str | None = None, only: str | None = None,
+        root: Path = ROOT, limit: int | None = None, log: Callable[[str], None] = print) -> int:
+    """Runs the campaign's unfinished trials; returns how many failed."""
+    todo = [t for t in pending(campaign, root, only) if not is_running(t, root)]
+    if limit is not None:
+        todo = todo[:limit]
+    jobs = jobs or os.cpu_count() or 1
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    log(f"campaign {campaign}: {len(todo)} trial(s) to run, {jobs} at a time"
+        + (f" on the Ray cluster at {address}" if address else ""))
+    for t in todo:
+        experiment_of(t, root)  # fail now, not hours later, on a broken tuned example
+    if not todo:
+        return 0
+    return _run_on_cluster(todo, jobs, address, root, log) if address else _run_local(todo, jobs, root, log)
+
+
+def _run_local(todo: list[Trial], jobs: int, root: Path, log) -> int:
+    running: dict[str, tuple[Trial, subprocess.Popen, Any]] = {}
+    failed = 0
+    queue = list(todo)
+    try:
+        while queue or running:
+            while len(running) < jobs:
+                trial = next((t for t in queue if _ready(t, root)), None)
+                if trial is None:
+                    if queue and not running:  # what they wait for failed or is not in this run
+                        for t in queue:
+                            log(f"SKIPPED {t.name}: it needs {t.needs} to finish first")
+                        failed += len(queue)
+                        queue.clear()
+                    break
+                queue.remove(trial)
+                if result_path(trial, root).exists() or is_running(trial, root):
+                    continue  # another `run` of this campaign took it meanwhile
+                wd = work_dir(trial, root)
+                wd.mkdir(parents=True, exist_ok=True)
+                logfile = open(wd / "log.txt", "w")
+                proc = subprocess.Popen(
+                    [sys.executable, "-m", "rllib_damarl.campaign.runner", "--trial", json.dumps(trial.spec()),
+                     "--root", str(root)], stdout=logfile, stderr=subprocess.STDOUT, cwd=root)
+                _write_marker(trial, root, proc.pid)
+                running[trial.name] = (trial, proc, logfile)
+                log(f"started {trial.name} (pid {proc.pid}, log {wd / 'log.txt'})")
+            time.sleep(2)
+            for name, (trial, proc, logfile) in list(running.items()):
+                if proc.poll() is None:
+                    continue
+                logfile.close()
+                del running[name]
+                if proc.returncode == 0 and result_path(trial, root).exists():
+                    record = json.loads(result_path(trial, root).read_text())
+                    log(f"finished {name} in {record['wall_s']:.0f} s: greedy team return "
+                        f"{record['final_eval']['team_return']['mean']:.2f}")
+                else:
+                    failed += 1
+                    tail = (work_dir(trial, root) / "log.txt").read_text().strip().splitlines()[-3:]
+                    log(f"FAILED {name} (exit {proc.returncode}): " + " | ".join(tail))
+    finally:
+        for trial, proc, logfile in running.values():  # interrupted: end the trials this run started
+            proc.terminate()
+            proc.wait()
+            logfile.close()
+            _running_marker(trial, root).unlink(missing_ok=True)
+    return failed
+
+
+def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log) -> int:
+    import ray
+
+    owns = not ray.is_initialized()
+    if owns:
+        ray.init(address=address)
+
+    @ray.remote(num_cpus=1)
+    def remote_trial(spec: dict, experiment: dict) -> dict:
+        import tempfile
+
+        trial = Trial.from_spec(spec)
+        record = run_trial(trial, experiment, Path(tempfile.mkdtemp(prefix=f"damarl-{trial.name}-")), own_ray=False)
+        record["modules_dir"] = None
+        if trial.keep_modules:  # the checkpoint is on the worker's disk: send the kept modules' files
+            import io
+            import tarfile
+
+            from rllib_damarl.policy_loading import module_dir
+
+            buf = io.BytesIO()
+            with tarfile.open(fileobj=buf, mode="w") as tar:
+                for pid in trial.keep_modules:
+                    tar.add(module_dir(record["checkpoint"], pid), arcname=pid)
+            record["modules_dir"] = buf.getvalue()
+        return record
+
+    failed = 0
+    try:
+        queue, running = list(todo), {}
+        while queue or running:
+            while len(running) < jobs:
+                trial = next((t for t in queue if _ready(t, root)), None)
+                if trial is None:
+                    if queue and not running:
+                        for t in queue:
+                            log(f"SKIPPED {t.name}: it needs {t.needs} to finish first")
+                        failed += len(queue)
+                        queue.clear()
+                    break
+                queue.remove(trial)
+                running[remote_trial.remote(trial.spec(), experiment_of(trial, root))] = trial
+                log(f"submitted {trial.name}")
+            done, _ = ray.wait(list(running), num_returns=1)
+            trial = running.pop(done[0])
+            try:
+                record = ray.get(done[0])
+            except Exception as e:  # noqa: BLE001 - report the trial and go on with the others
+                failed += 1
+                log(f"FAILED {trial.name}: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
+                continue
+            record["git"] = git_state(root)  # the driver's checkout, which defined the trial
+            packed = record.pop("modules_dir")
+            if packed:
+                _unpack_modules(trial, packed, root)
+            write_result(trial, record, root)
+            log(f"finished {trial.name} in {record['wall_s']:.0f} s")
+    finally:
+        if owns:
+            ray.shutdown()
+    return failed
+
+
+def status(campaign: str, root: Path = ROOT) -> dict:
+    """Per cell: finished, running and pending trials; overall counts and wall time."""
+    cells: dict[str, dict] = {}
+    wall = []
+    for t in trials(campaign):
+        cell = cells.setdefault(" / ".join(f"{k}={v}" for k, v in t.labels.items()),
+                                {"finished": 0, "running": 0, "pending": 0})
+        if result_path(t, root).exists():
+            cell["finished"] += 1
+            wall.append(json.loads(result_path(t, root).read_text())["wall_s"])
+        elif is_running(t, root):
+            cell["running"] += 1
+        else:
+            cell["pending"] += 1
+    total = {k: sum(c[k] for c in cells.values()) for k in ("finished", "running", "pending")}
+    return {"campaign": campaign, "cells": cells, **total,
+            "mean_trial_wall_s": round(sum(wall) / len(wall), 1) if wall else None}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="one campaign trial (internal: started by `damarl campaign run`)")
+    p.add_argument("--trial", required=True)
+    p.add_argument("--root", required=True)
+    args = p.parse_args(argv)
+    return _trial_main(args.trial, args.root)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

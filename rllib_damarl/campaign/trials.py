@@ -1,0 +1,169 @@
+"""The reproduction campaigns: which trials reproduce which figure or table of the paper.
+
+A trial is one training run of a tuned example (``tuned_examples/*.yaml``) at one point of its
+grid, with an explicit seed: the YAML holds the settings (the paper preset, dt, budget, evaluation),
+the trial only fixes the grid values and the seed, plus the campaign's overrides (e.g. the paper
+table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task, variant, delay, ...) say which cell of the report it belongs to.
+
+    fig4          communication, navigation, predator-prey x DAMA / MA / DA / DDPG, k=1, 5 seeds;
+                  predator-prey trains the predators against a fixed prey (as the paper's Fig. 4c):
+                  the prey of one DDPG run (both sides trained, seed 0), frozen
+                  + navigation at the paper table's gamma 0.99 and 2x128 nets, 3 seeds (sensitivity)
+    fig5          communication and navigation at dt 0.1 s and 0.2 s, DAMA vs MA,
+                  k in {0, 1, 2, 4, 7, 10} (k=0 once: no delay, nothing to be aware of), 3 seeds
+    table2        predator-prey at 0.2 / 0.4 / 0.6 s x the four variants, 3 seeds, 30,000 episodes
+    intersection  DAMA vs MA at 0.4 s and 0.8 s, 5 seeds: the paper's algorithm (single critics),
+                  the TD3 extension, and MA with twin critics and no target smoothing (the control)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+# The ablations as (centralized_critic, aware): the paper's four algorithms.
+VARIANTS = {"DAMA": (True, True), "MA": (True, False), "DA": (False, True), "DDPG": (False, False)}
+
+# Greedy evaluation of every finished trial: episodes and the seed of the first (fixed for all).
+FINAL_EVAL_EPISODES = 100
+FINAL_EVAL_SEED = 10_000
+
+
+@dataclasses.dataclass(frozen=True)
+class Trial:
+    """One training run: ``file``'s ``experiment`` with ``overrides`` (dotted config keys) set."""
+
+    campaign: str
+    name: str  # unique in its campaign; the result file's name
+    file: str  # a tuned example, relative to the repository root
+    experiment: str
+    labels: dict[str, Any]  # the report's cell: task, variant, delay, ...
+    overrides: dict[str, Any]  # config keys (dotted for nesting) set on the experiment, seed included
+    stop: dict[str, Any] = dataclasses.field(default_factory=dict)  # extra stop conditions
+    needs: list[str] = dataclasses.field(default_factory=list)  # trials that must finish first
+    keep_modules: list[str] = dataclasses.field(default_factory=list)  # policies whose trained module is committed
+
+    @property
+    def seed(self) -> int:
+        return int(self.overrides["seed"])
+
+    def spec(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_spec(cls, spec: dict) -> "Trial":
+        return cls(**spec)
+
+    def __hash__(self) -> int:
+        return hash((self.campaign, self.name))
+
+
+def _variant(name: str) -> dict:
+    centralized, aware = VARIANTS[name]
+    return {"centralized_critic": centralized, "aware": aware}
+
+
+PREY_SOURCE = "predator-prey-prey-source-s0"
+
+
+def kept_module(campaign: str, trial: str, policy: str) -> str:
+    """Where a trial's kept policy module is committed (relative to the repository root)."""
+    return f"docs/data/reproduction/{campaign}/modules/{trial}/{policy}"
+
+
+def fig4() -> list[Trial]:
+    file = "tuned_examples/fig4_cooperative_tasks.yaml"
+    tasks = {"communication": "cooperative-communication", "navigation": "cooperative-navigation"}
+    # The fixed prey of Fig. 4c: the prey of a DDPG run (predators and prey trained together).
+    out = [Trial("fig4", PREY_SOURCE, file, "predator-prey", {"task": "predator-prey (prey source)", "variant": "DDPG"},
+                 {**_variant("DDPG"), "seed": 0}, keep_modules=["prey"])]
+    for seed in range(5):  # seed-major: a partial campaign has every cell at some seeds
+        for task, experiment in tasks.items():
+            for variant in VARIANTS:
+                out.append(Trial("fig4", f"{task}-{variant}-s{seed}", file, experiment,
+                                 {"task": task, "variant": variant, "k": 1},
+                                 {**_variant(variant), "seed": seed}))
+        for variant in VARIANTS:  # predators of each variant against the frozen DDPG prey
+            centralized, aware = VARIANTS[variant]
+            out.append(Trial("fig4", f"predator-prey-{variant}-s{seed}", file, "predator-prey",
+                             {"task": "predator-prey", "variant": variant, "k": 1},
+                             {"centralized_critic": centralized, "aware": {"predator": aware, "prey": False},
+                              "policy_overrides": {"prey": {"centralized_critic": False}},
+                              "policies_to_train": ["predator"],
+                              "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
+                             needs=[PREY_SOURCE]))
+    for seed in range(3):  # the paper's table (gamma 0.99, 2x128) where it differs from its code
+        for variant in VARIANTS:
+            out.append(Trial("fig4", f"navigation-table-preset-{variant}-s{seed}", file, "cooperative-navigation",
+                             {"task": "navigation (gamma 0.99, 2x128)", "variant": variant, "k": 1},
+                             {**_variant(variant), "seed": seed, "gamma": 0.99,
+                              "actor_hiddens": [128, 128], "critic_hiddens": [128, 128]}))
+    return out
+
+
+def fig5() -> list[Trial]:
+    file = "tuned_examples/fig5_delay_sensitivity.yaml"
+    tasks = {"communication": "communication-delay-sweep", "navigation": "navigation-delay-sweep"}
+    out = []
+    for seed in range(3):
+        for dt in (0.1, 0.2):
+            for task, experiment in tasks.items():
+                for k in (0, 1, 2, 4, 7, 10):
+                    for variant in (("DAMA",) if k == 0 else ("DAMA", "MA")):
+                        out.append(Trial("fig5", f"{task}-dt{dt}-{variant if k else 'k0'}-k{k}-s{seed}", file,
+                                         experiment, {"task": task, "dt": dt, "variant": variant, "k": k},
+                                         {"env_config.dt": dt, "action_delay": k,
+                                          "aware": VARIANTS[variant][1], "seed": seed}))
+    return out
+
+
+def table2() -> list[Trial]:
+    file = "tuned_examples/table2_predator_prey.yaml"
+    out = []
+    for seed in range(3):
+        for delay_s in (0.2, 0.4, 0.6):
+            for variant in VARIANTS:
+                out.append(Trial("table2", f"predator-prey-{delay_s}s-{variant}-s{seed}", file, "table2-predator-prey",
+                                 {"task": "predator-prey", "delay_s": delay_s, "variant": variant},
+                                 {**_variant(variant), "action_delay_s": delay_s, "seed": seed}))
+    return out
+
+
+def intersection() -> list[Trial]:
+    file = "tuned_examples/intersection.yaml"
+    algorithms = {  # label -> (variants, overrides of the tuned example, which uses TD3's additions)
+        "paper (single critics)": (("DAMA", "MA"), {"twin_q": False, "target_action_noise": 0.0}),
+        "TD3 extension": (("DAMA", "MA"), {}),
+        "control: twin critics, no smoothing": (("MA",), {"twin_q": True, "target_action_noise": 0.0}),
+    }
+    short = {"paper (single critics)": "paper", "TD3 extension": "td3", "control: twin critics, no smoothing": "control"}
+    out = []
+    for seed in range(5):
+        for delay_s in (0.4, 0.8):
+            for algorithm, (variants, extra) in algorithms.items():
+                for variant in variants:
+                    out.append(Trial("intersection", f"{short[algorithm]}-{delay_s}s-{variant}-s{seed}", file,
+                                     "intersection-delays",
+                                     {"algorithm": algorithm, "delay_s": delay_s, "variant": variant},
+                                     {**extra, "action_delay_s": delay_s, "aware": VARIANTS[variant][1],
+                                      "seed": seed}))
+    return out
+
+
+CAMPAIGNS = {"fig4": fig4, "fig5": fig5, "table2": table2, "intersection": intersection}
+
+
+def trials(campaign: str) -> list[Trial]:
+    """The campaign's trials, in the order they run (claims with the most weight first)."""
+    if campaign not in CAMPAIGNS:
+        raise ValueError(f"unknown campaign {campaign!r}; choose from {sorted(CAMPAIGNS)}")
+    out = CAMPAIGNS[campaign]()
+    names = [t.name for t in out]
+    assert len(set(names)) == len(names), f"duplicate trial names in {campaign}"
+    return out
+
+
+def canonical(value: Any) -> str:
+    """A stable text of a JSON value (for comparing a result's trial with the definition)."""
+    return json.dumps(value, sort_keys=True)

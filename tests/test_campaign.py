@@ -1,0 +1,239 @@
+"""The reproduction campaigns: trial definitions, the resume logic and result files, the bootstrap
+intervals and verdict rule of the report, and the CLI's errors. Trials here train for a few hundred
+env steps; the real budgets never run in CI."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rllib_damarl import cli
+from rllib_damarl.campaign import report, runner, trials
+from rllib_damarl.campaign.trials import Trial
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# -- definitions ------------------------------------------------------------------------------------
+def test_campaigns_define_the_issues_trials():
+    assert {c: len(trials.trials(c)) for c in trials.CAMPAIGNS} == {
+        "fig4": 1 + 5 * 12 + 12, "fig5": 132, "table2": 36, "intersection": 50}
+    for campaign in trials.CAMPAIGNS:
+        for t in trials.trials(campaign):
+            assert isinstance(t.seed, int) and t.seed >= 0  # explicit seeds, never unseeded
+    assert all(runner.experiment_of(t)["stop"] == {"num_env_steps_sampled_lifetime": 750_000}
+               for t in trials.trials("table2"))  # 30,000 episodes
+    fig5 = trials.trials("fig5")
+    assert sum(t.labels["k"] == 0 for t in fig5) == 3 * 4  # k=0 once per panel and seed
+
+
+def test_fig4_predators_train_against_the_frozen_prey_of_one_ddpg_run():
+    fig4 = {t.name: t for t in trials.trials("fig4")}
+    source = fig4[trials.PREY_SOURCE]
+    assert source.keep_modules == ["prey"] and source.overrides["aware"] is False
+    predators = [t for t in fig4.values() if t.labels.get("task") == "predator-prey"]
+    assert len(predators) == 20
+    for t in predators:
+        assert t.needs == [trials.PREY_SOURCE]
+        assert t.overrides["policies_to_train"] == ["predator"]
+        assert t.overrides["load_policies"] == {"prey": trials.kept_module("fig4", trials.PREY_SOURCE, "prey")}
+
+
+@pytest.mark.parametrize("campaign", sorted(trials.CAMPAIGNS))
+def test_every_kind_of_trial_builds_from_its_tuned_example(campaign):
+    from rllib_damarl import experiment_file as ef
+
+    seen = set()
+    for t in trials.trials(campaign):
+        kind = (t.experiment, tuple(sorted(t.overrides)))
+        if kind in seen or t.needs:  # dependent trials need their source's module on disk
+            continue
+        seen.add(kind)
+        exp = runner.experiment_of(t)
+        config = ef.build_config(t.experiment, exp)
+        assert config.seed == t.seed
+        for key, value in t.overrides.items():
+            if "." not in key and key not in ("aware", "action_delay", "action_delay_s", "seed"):
+                assert getattr(config, key) == value, key
+
+
+def test_unknown_campaign_is_an_error():
+    with pytest.raises(ValueError, match="unknown campaign"):
+        trials.trials("fig9")
+
+
+# -- the report's statistics ------------------------------------------------------------------------
+def test_bootstrap_ci_is_deterministic_and_brackets_the_mean():
+    v = [-45.0, -44.0, -46.5, -43.2, -44.9]
+    m, lo, hi = report.bootstrap_ci(v)
+    assert m == pytest.approx(np.mean(v)) and lo < m < hi
+    assert (m, lo, hi) == report.bootstrap_ci(v)
+    assert min(v) <= lo and hi <= max(v)
+    assert report.bootstrap_ci([3.0]) == (3.0, 3.0, 3.0)
+    wide = report.bootstrap_ci([0.0, 10.0, 0.0, 10.0])
+    assert wide[2] - wide[1] > hi - lo
+    with pytest.raises(ValueError):
+        report.bootstrap_ci([])
+    with pytest.raises(ValueError):
+        report.bootstrap_ci([1.0, float("nan")])
+
+
+def test_verdict_rule():
+    a, b = (10.0, 9.0, 11.0), (5.0, 4.0, 6.0)
+    assert report.verdict(a, b) == "holds"
+    assert report.verdict(b, a) == "does not hold"
+    assert report.verdict(a, (9.5, 8.5, 10.5)) == "inconclusive"
+    assert report.verdict(a, b, higher_is_better=False) == "does not hold"
+    assert report.verdict(b, a, higher_is_better=False) == "holds"
+    assert report.verdict(None, b) == "pending" and report.verdict(a, None) == "pending"
+    assert report.verdict((0.3, 0.2, 0.35), 0.4, higher_is_better=False) == "holds"  # "below 40%"
+    assert report.verdict((0.5, 0.45, 0.6), 0.4, higher_is_better=False) == "does not hold"
+    assert report.verdict((0.4, 0.3, 0.5), 0.4, higher_is_better=False) == "inconclusive"
+
+
+def _fake_record(t: Trial, value: float, env_steps: int = 625_000) -> dict:
+    return {"schema": runner.SCHEMA, "trial": t.spec(), "seed": t.seed, "env_steps": env_steps,
+            "final_eval": {"episodes": 100, "team_return": {"mean": value, "std": 1.0},
+                           "agent_returns": {"agent_0": {"mean": value, "std": 1.0}}},
+            "curve": [{"env_steps": s, "eval_return": value * s / env_steps} for s in (62_500, 625_000)],
+            "wall_s": 1800.0, "git": {"commit": "x", "dirty": False}}
+
+
+def test_report_verdicts_from_result_files(tmp_path):
+    level = {"DAMA": -40.0, "MA": -45.0, "DA": -50.0, "DDPG": -60.0}
+    out = tmp_path / "docs" / "data" / "reproduction" / "fig4"
+    out.mkdir(parents=True)
+    for t in trials.trials("fig4"):
+        if t.labels["task"] == "navigation":
+            rec = _fake_record(t, level[t.labels["variant"]] + 0.3 * t.seed)
+            (out / f"{t.name}.json").write_text(json.dumps(rec))
+    stray = _fake_record(trials.trials("fig4")[1], 0.0)
+    stray["trial"]["overrides"] = {"seed": 99}  # a redefined trial: not counted
+    (out / "stray.json").write_text(json.dumps({**stray, "trial": {**stray["trial"], "name": "gone"}}))
+    page = report.report(root=tmp_path).read_text()
+    assert "| fig4 | 73 | 20 |" in page
+    nav = [line for line in page.splitlines() if line.startswith("| \"DAMA outperforms") and "| navigation |" in line]
+    assert len(nav) == 5 and all("**holds**" in line for line in nav)
+    comm = [line for line in page.splitlines() if "| communication |" in line and "outperforms" in line]
+    assert comm and all("**pending**" in line for line in comm)
+    assert (tmp_path / "docs" / "img" / "reproduction" / "fig4.png").is_file()
+    assert report.VERDICT_RULE in page
+
+
+# -- running: resume, result files, markers -----------------------------------------------------------
+TINY_YAML = """\
+# A tiny navigation run for the campaign tests.
+tiny:
+  env: damarl/mpe_spread
+  run: DAMADDPG
+  stop: {num_env_steps_sampled_lifetime: 400}
+  config:
+    env_config: {N: 2, max_cycles: 10}
+    action_delay: 1
+    num_envs_per_env_runner: 2
+    min_sample_timesteps_per_iteration: 200
+    num_steps_sampled_before_learning_starts: 100
+    train_batch_size_per_learner: 32
+    env_steps_per_update: 50
+    evaluation_interval: 1
+    evaluation_duration: 2
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
+"""
+
+
+@pytest.fixture
+def tiny_campaign(tmp_path, monkeypatch):
+    (tmp_path / "tuned_examples").mkdir()
+    (tmp_path / "tuned_examples" / "tiny.yaml").write_text(TINY_YAML)
+    defined = [Trial("tiny", f"tiny-s{s}", "tuned_examples/tiny.yaml", "tiny", {"variant": "DAMA"}, {"seed": s})
+               for s in (0, 1)]
+    monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: list(defined))
+    monkeypatch.setattr(runner, "FINAL_EVAL_EPISODES", 3)  # the in-process path; the children use 100
+    return tmp_path, defined
+
+
+def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
+    root, defined = tiny_campaign
+    logs = []
+    assert runner.run("tiny", jobs=2, root=root, log=logs.append) == 0
+    paths = [runner.result_path(t, root) for t in defined]
+    assert all(p.is_file() for p in paths), logs
+    rec = json.loads(paths[0].read_text())
+    assert rec["schema"] == runner.SCHEMA and rec["seed"] == 0 and rec["trial"]["name"] == "tiny-s0"
+    assert rec["env_steps"] >= 400 and rec["experiment"]["config"]["seed"] == 0
+    assert rec["final_eval"]["episodes"] == trials.FINAL_EVAL_EPISODES
+    assert rec["final_eval"]["seed"] == trials.FINAL_EVAL_SEED
+    assert "mean" in rec["final_eval"]["team_return"] and rec["curve"][-1]["env_steps"] == rec["env_steps"]
+    assert any("eval_return" in row for row in rec["curve"])
+    assert rec["git"]["commit"] is None or len(rec["git"]["commit"]) == 40  # tmp root: not a git checkout
+    assert rec["wall_s"] > 0 and rec["machine"]["cpus"]
+    # The same seed gives the same run.
+    other = json.loads(paths[1].read_text())
+    assert rec["final_eval"]["team_return"] != other["final_eval"]["team_return"]
+
+    # A second run skips the finished trials; a missing result is run again, alone.
+    mtime = paths[1].stat().st_mtime
+    logs.clear()
+    assert runner.run("tiny", jobs=2, root=root, log=logs.append) == 0
+    assert logs == ["campaign tiny: 0 trial(s) to run, 2 at a time"]
+    paths[0].unlink()
+    assert runner.status("tiny", root)["pending"] == 1
+    assert runner.run("tiny", jobs=1, root=root, log=logs.append) == 0
+    again = json.loads(paths[0].read_text())
+    assert again["final_eval"]["team_return"] == rec["final_eval"]["team_return"]  # seeded: reproducible
+    assert paths[1].stat().st_mtime == mtime
+    assert runner.status("tiny", root) | {"cells": None} == {
+        "campaign": "tiny", "cells": None, "finished": 2, "running": 0, "pending": 0,
+        "mean_trial_wall_s": pytest.approx((again["wall_s"] + other["wall_s"]) / 2, abs=0.1)}
+
+
+def test_running_markers_of_live_processes_block_stale_ones_do_not(tiny_campaign):
+    root, defined = tiny_campaign
+    marker = runner.work_dir(defined[0], root) / "running.json"
+    marker.parent.mkdir(parents=True)
+    import socket
+
+    marker.write_text(json.dumps({"pid": os.getpid(), "host": socket.gethostname()}))
+    assert runner.is_running(defined[0], root)
+    assert runner.status("tiny", root)["running"] == 1
+    marker.write_text(json.dumps({"pid": 2**22 + 12345, "host": socket.gethostname()}))  # no such process
+    assert not runner.is_running(defined[0], root)
+
+
+def test_a_failing_trial_is_reported_and_leaves_no_result(tiny_campaign, monkeypatch):
+    root, defined = tiny_campaign
+    broken = Trial("tiny", "broken", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 0, "gamma": 7})
+    monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [broken])
+    logs = []
+    assert runner.run("tiny", jobs=1, root=root, log=logs.append) == 1
+    assert any(line.startswith("FAILED broken") for line in logs)
+    assert not runner.result_path(broken, root).exists()
+    assert not (runner.work_dir(broken, root) / "running.json").exists()
+
+
+def test_trials_wait_for_what_they_need(tiny_campaign, monkeypatch):
+    root, defined = tiny_campaign
+    needy = Trial("tiny", "needy", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 2}, needs=["missing"])
+    missing = Trial("tiny", "missing", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 0, "gamma": 7})
+    monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [needy, missing])
+    logs = []
+    assert runner.run("tiny", jobs=2, root=root, log=logs.append) == 2  # the source fails: its user is skipped
+    assert any(line.startswith("SKIPPED needy") for line in logs)
+    assert not any(line.startswith("started needy") for line in logs)
+
+
+# -- the command line -------------------------------------------------------------------------------
+def test_cli_campaign_errors(capsys):
+    assert cli.main(["campaign", "run", "fig9"]) == 2
+    assert "unknown campaign 'fig9'" in capsys.readouterr().err
+    assert cli.main(["campaign", "run", "fig4", "--jobs", "0"]) == 2
+    assert "--jobs must be >= 1" in capsys.readouterr().err
+    assert cli.main(["campaign", "status", "fig4"]) == 0
+    assert "campaign fig4:" in capsys.readouterr().out
