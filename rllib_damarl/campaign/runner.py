@@ -122,7 +122,7 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
     workdir.mkdir(parents=True, exist_ok=True)
     if own_ray:
         ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
-    started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.time()
+    started, t0, git = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.time(), git_state()  # the code it starts with
     try:
         algo = config.build_algo()
         curve = []
@@ -161,7 +161,7 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
         "train_wall_s": round(train_s, 1),
         "started": started,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "git": git_state(),
+        "git": git,
         "machine": {"host": socket.gethostname(), "cpus": os.cpu_count(), "platform": platform.platform()},
         "checkpoint": str(checkpoint),
     }
