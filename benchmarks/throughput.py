@@ -17,6 +17,7 @@ Writes benchmarks/results/throughput.json and the table in docs/performance.md (
 throughput markers). Timings on a shared machine vary; compare rows of one run.
 
     .venv/bin/python benchmarks/throughput.py [--sample-steps 10000] [--updates 60] [--train-steps 20000]
+    .venv/bin/python benchmarks/throughput.py --render-only   # the table again from throughput.json
 """
 
 from __future__ import annotations
@@ -212,13 +213,7 @@ def scaling_env_steps_per_s(num_env_runners: int, n_steps: int) -> float:
         algo.stop()
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sample-steps", type=int, default=10000)
-    parser.add_argument("--updates", type=int, default=60)
-    parser.add_argument("--train-steps", type=int, default=20000)
-    args = parser.parse_args()
-
+def measure(args) -> dict:
     import ray
     import torch
 
@@ -238,48 +233,73 @@ def main() -> None:
     finally:
         ray.shutdown()
     raw_mean = float(np.mean(raw))
+    # What no sampler can beat on this machine today: the raw env, plus the plain-PyTorch update once
+    # per 100 env steps (the paper preset's replay ratio).
     bound = 1.0 / (1.0 / raw_mean + update_ms["plain PyTorch"] / 1000.0 / 100)
-    result = {
+    return {
+        "measured": time.strftime("%Y-%m-%d"),
+        "machine": platform.machine(),
+        "args": {"sample_steps": args.sample_steps, "updates": args.updates, "train_steps": args.train_steps},
         "raw_env_steps_per_s": round(raw_mean),
         "sampling_env_steps_per_s": {k: round(v) for k, v in sampling.items()},
         "sampling_over_raw": {k: round(v / raw_mean, 3) for k, v in sampling.items()},
         "ms_per_joint_update_B1024_3_policies": {k: round(v, 2) for k, v in update_ms.items()},
         "training_env_steps_per_s": {k: round(v) for k, v in training.items()},
         "training_speedup": round(training["lean"] / training["standard"], 2),
-        # What no sampler can beat on this machine today: the raw env, plus the plain-PyTorch update
-        # once per 100 env steps (the paper preset's replay ratio).
         "training_bound_env_steps_per_s": round(bound),
         "training_bound_over_standard": round(bound / training["standard"], 2),
         "sampling_env_steps_per_s_by_num_env_runners": {str(k): round(v) for k, v in scaling.items()},
     }
-    print(json.dumps(result, indent=1))
-    out = ROOT / "benchmarks" / "results"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "throughput.json").write_text(json.dumps(result, indent=2) + "\n")
 
+
+def table(r: dict) -> list[str]:
+    """The docs table of one measurement (``throughput.json``)."""
+    a, raw = r["args"], r["raw_env_steps_per_s"]
+    sampling, update_ms = r["sampling_env_steps_per_s"], r["ms_per_joint_update_B1024_3_policies"]
+    training, scaling = r["training_env_steps_per_s"], r["sampling_env_steps_per_s_by_num_env_runners"]
     lines = [
-        f"Measured {time.strftime('%Y-%m-%d')} on {platform.machine()} (2 cores, 1 torch thread), "
-        f"`.venv/bin/python benchmarks/throughput.py` ({args.sample_steps} env steps per sampling row, "
-        f"median of {args.updates - 5} interleaved updates, {args.train_steps} env steps per training row).",
+        f"Measured {r['measured']} on {r['machine']} (2 cores, 1 torch thread), "
+        f"`.venv/bin/python benchmarks/throughput.py` ({a['sample_steps']} env steps per sampling row, "
+        f"median of {a['updates'] - 5} interleaved updates, {a['train_steps']} env steps per training row).",
         "",
         "| what | standard path | lean path (default) |",
         "|---|---|---|",
-        f"| raw `damarl/mpe_spread`, random actions | {raw_mean:,.0f} env-steps/s | |",
+        f"| raw `damarl/mpe_spread`, random actions | {raw:,.0f} env-steps/s | |",
     ]
     for n in (1, 8):
         s, l = sampling[f"standard_{n}"], sampling[f"lean_{n}"]
-        lines.append(f"| sampling, {n} env(s) per runner | {s:,.0f} env-steps/s ({s / raw_mean:.2f}x raw) | "
-                     f"{l:,.0f} env-steps/s ({l / raw_mean:.2f}x raw) |")
+        lines.append(f"| sampling, {n} env(s) per runner | {s:,.0f} env-steps/s ({s / raw:.2f}x raw) | "
+                     f"{l:,.0f} env-steps/s ({l / raw:.2f}x raw) |")
     lines.append(f"| joint update, 3 policies (actor + critic), B=1024 | {update_ms['Learner.update']:.1f} ms "
                  f"(`Learner.update`) | {update_ms['joint_update']:.1f} ms (`joint_update`) |")
     lines.append(f"| the same update hand-written in plain PyTorch (the floor) | | {update_ms['plain PyTorch']:.1f} ms |")
     lines.append(f"| training, paper preset, 8 envs, updates included | {training['standard']:,.0f} env-steps/s | "
-                 f"{training['lean']:,.0f} env-steps/s ({training['lean'] / training['standard']:.2f}x) |")
-    lines.append(f"| bound: the raw env + the plain-PyTorch update per 100 env steps | | {bound:,.0f} env-steps/s "
-                 f"({bound / training['standard']:.2f}x the standard path) |")
+                 f"{training['lean']:,.0f} env-steps/s ({r['training_speedup']:.2f}x) |")
+    lines.append(f"| bound: the raw env + the plain-PyTorch update per 100 env steps | | "
+                 f"{r['training_bound_env_steps_per_s']:,.0f} env-steps/s "
+                 f"({r['training_bound_over_standard']:.2f}x the standard path) |")
     lines.append("| sampling by `num_env_runners` = 0 / 1 / 2 (8 envs each) | | "
-                 + " / ".join(f"{scaling[k]:,.0f}" for k in (0, 1, 2)) + " env-steps/s |")
-    write_section("throughput", lines, "DAMA-DDPG sampling and learning")
+                 + " / ".join(f"{scaling[str(k)]:,.0f}" for k in (0, 1, 2)) + " env-steps/s |")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sample-steps", type=int, default=10000)
+    parser.add_argument("--updates", type=int, default=60)
+    parser.add_argument("--train-steps", type=int, default=20000)
+    parser.add_argument("--render-only", action="store_true",
+                        help="rewrite the docs table from benchmarks/results/throughput.json, measuring nothing")
+    args = parser.parse_args()
+    path = ROOT / "benchmarks" / "results" / "throughput.json"
+    if args.render_only:
+        result = json.loads(path.read_text())
+    else:
+        result = measure(args)
+        print(json.dumps(result, indent=1))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result, indent=2) + "\n")
+    write_section("throughput", table(result), "DAMA-DDPG sampling and learning")
 
 
 if __name__ == "__main__":

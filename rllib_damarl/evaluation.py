@@ -207,7 +207,11 @@ def crossplay(checkpoints: list[str | Path], episodes: int = 50, seed: int = 0,
               predator_prefix: str = "adversary") -> dict:
     """Predators from checkpoint i against prey from checkpoint j (the paper's Table II), in the world
     (env and delays) of the predators' checkpoint. Returns the matrix of touches per episode."""
-    runs = [load(c) for c in checkpoints]
+    return crossplay_runs([load(c) for c in checkpoints], episodes, seed, predator_prefix)
+
+
+def crossplay_runs(runs: list[Trained], episodes: int = 50, seed: int = 0, predator_prefix: str = "adversary") -> dict:
+    """:func:`crossplay` of runs already loaded."""
     matrix = []
     for pred in runs:
         row = []

@@ -237,3 +237,50 @@ def test_cli_campaign_errors(capsys):
     assert "--jobs must be >= 1" in capsys.readouterr().err
     assert cli.main(["campaign", "status", "fig4"]) == 0
     assert "campaign fig4:" in capsys.readouterr().out
+
+
+TINY_TAG_YAML = """\
+# A tiny predator-prey run for the cross-play test.
+tiny-tag:
+  env: damarl/mpe_tag
+  run: DAMADDPG
+  stop: {num_env_steps_sampled_lifetime: 300}
+  config:
+    env_config: {num_adversaries: 1, num_good: 1, num_obstacles: 0, max_cycles: 10, dt: 0.2}
+    action_delay_s: 0.2
+    policy_mapping: {"adversary_*": predator, "agent_*": prey}
+    num_envs_per_env_runner: 2
+    min_sample_timesteps_per_iteration: 150
+    num_steps_sampled_before_learning_starts: 100
+    train_batch_size_per_learner: 32
+    env_steps_per_update: 50
+"""
+
+
+def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
+    from rllib_damarl.campaign import crossplay
+
+    (tmp_path / "tuned_examples").mkdir()
+    (tmp_path / "tuned_examples" / "tag.yaml").write_text(TINY_TAG_YAML)
+    defined = [Trial("table2", f"tag-{v}-s0", "tuned_examples/tag.yaml", "tiny-tag",
+                     {"task": "predator-prey", "delay_s": 0.2, "variant": v},
+                     {**trials._variant(v), "seed": 0}, keep_modules=["predator", "prey"]) for v in ("DAMA", "DDPG")]
+    monkeypatch.setitem(trials.CAMPAIGNS, "table2", lambda: list(defined))
+    monkeypatch.setattr(crossplay, "CROSSPLAY_EPISODES", 2)
+    assert runner.run("table2", jobs=2, root=tmp_path, log=lambda line: None) == 0
+    for t in defined:
+        for pid in ("predator", "prey"):
+            assert (tmp_path / trials.kept_module("table2", t.name, pid) / "module_state.pkl").is_file()
+    assert crossplay.crossplay_path(0.2, tmp_path).is_file()  # `run table2` plays it once the delay is complete
+    crossplay.crossplay_path(0.2, tmp_path).unlink()
+    shutil.rmtree(tmp_path / "results")  # the checkpoints are gone (another machine): the modules suffice
+    written = crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=defined)
+    assert written == [crossplay.crossplay_path(0.2, tmp_path)]
+    data = json.loads(written[0].read_text())
+    assert [r["variant"] for r in data["runs"]] == ["DAMA", "DDPG"] and len(data["matrix"]) == 2
+    assert all(c["metric"] == "touches_per_episode" for row in data["matrix"] for c in row)
+    assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=defined) == []  # done once
+    pairs = report.Cells(crossplay.pair_records(tmp_path))
+    assert len(pairs.values("touches_per_episode", delay_s=0.2)) == 4
+    lines = report.table2_tables(pairs)
+    assert any(line.startswith("| DDPG | ") and "/ 9.1 ± 1.9" in line for line in lines)

@@ -238,8 +238,83 @@ def intersection_claims() -> list[Claim]:
     return out
 
 
+T2_BEST = ("\"with any delay time, the DAMA predator gets the highest touch number against the DDPG prey, "
+           "while the DDPG predator gets the lowest touch number against the DAMA prey\"")
+T2_SHIFT = ("\"When the delay time is relatively small as 0.2 s, the improvement of predator policies by utilizing "
+            "multi-agent centralized training is larger than delay-awareness. When the delay time grows to 0.6 s, "
+            "however, the situation is reversed\"")
+
+# The paper's Table II: touches per episode (mean, std), delay -> prey's variant -> predators' variant.
+PAPER_TABLE2 = {
+    0.2: {"DAMA": {"DAMA": (10.3, 2.1), "MA": (9.6, 2.0), "DA": (8.5, 1.9), "DDPG": (8.1, 1.8)},
+          "MA": {"DAMA": (12.1, 2.3), "MA": (10.1, 2.1), "DA": (9.0, 2.1), "DDPG": (8.5, 1.8)},
+          "DA": {"DAMA": (15.8, 2.9), "MA": (13.2, 2.7), "DA": (9.7, 2.0), "DDPG": (8.8, 1.8)},
+          "DDPG": {"DAMA": (17.0, 3.2), "MA": (14.9, 2.9), "DA": (11.4, 2.2), "DDPG": (9.1, 1.9)}},
+    0.4: {"DAMA": {"DAMA": (10.1, 1.9), "MA": (8.6, 1.7), "DA": (8.2, 1.7), "DDPG": (7.3, 1.6)},
+          "MA": {"DAMA": (14.2, 2.8), "MA": (9.5, 2.0), "DA": (9.0, 1.8), "DDPG": (7.9, 1.8)},
+          "DA": {"DAMA": (14.9, 2.9), "MA": (10.7, 2.2), "DA": (9.5, 1.9), "DDPG": (8.2, 1.8)},
+          "DDPG": {"DAMA": (17.6, 3.3), "MA": (14.5, 2.9), "DA": (13.1, 2.5), "DDPG": (8.8, 1.9)}},
+    0.6: {"DAMA": {"DAMA": (9.6, 1.9), "MA": (6.9, 1.7), "DA": (7.6, 1.7), "DDPG": (5.9, 1.6)},
+          "MA": {"DAMA": (16.0, 3.1), "MA": (8.8, 2.0), "DA": (12.5, 2.4), "DDPG": (7.4, 1.7)},
+          "DA": {"DAMA": (13.7, 2.9), "MA": (7.5, 1.7), "DA": (9.3, 1.9), "DDPG": (6.2, 1.6)},
+          "DDPG": {"DAMA": (19.2, 3.8), "MA": (13.5, 2.8), "DA": (16.8, 3.4), "DDPG": (8.3, 1.8)}},
+}
+
+
+def table2_claims() -> list[Claim]:
+    out = []
+    for d in (0.2, 0.4, 0.6):
+        for other in ("MA", "DA", "DDPG"):
+            out.append(Claim(T2_BEST, f"{d} s, against the DDPG prey", "touches_per_episode",
+                             {"delay_s": d, "predators": "DAMA", "prey": "DDPG"},
+                             {"delay_s": d, "predators": other, "prey": "DDPG"}))
+        for other in ("MA", "DA", "DDPG"):
+            out.append(Claim(T2_BEST, f"{d} s, the DDPG predators: DAMA prey vs {other} prey", "touches_per_episode",
+                             {"delay_s": d, "predators": "DDPG", "prey": "DAMA"},
+                             {"delay_s": d, "predators": "DDPG", "prey": other}, higher_is_better=False))
+    # The improvement over the DDPG predators against the same prey is larger for MA than for DA at
+    # 0.2 s (and the other way round at 0.6 s): MA's predators score more than DA's, over all prey.
+    out.append(Claim(T2_SHIFT, "0.2 s, over all prey", "touches_per_episode",
+                     {"delay_s": 0.2, "predators": "MA"}, {"delay_s": 0.2, "predators": "DA"}))
+    out.append(Claim(T2_SHIFT, "0.6 s, over all prey", "touches_per_episode",
+                     {"delay_s": 0.6, "predators": "DA"}, {"delay_s": 0.6, "predators": "MA"}))
+    return out
+
+
+def table2_tables(pairs: Cells) -> list[str]:
+    """Per delay: ours (mean [95% CI] over seed pairs) beside the paper's (mean ± std), and the
+    paper's improvement columns (touches minus the DDPG predators' against the same prey)."""
+    lines = []
+    variants = ("DAMA", "MA", "DA", "DDPG")
+    for d in (0.2, 0.4, 0.6):
+        if not pairs.values("touches_per_episode", delay_s=d):
+            continue
+        lines += ["", f"Touches per episode at {d} s (rows: the prey's algorithm; columns: the predators'; "
+                      "ours: mean [95% CI] over the 3 x 3 seed pairs; paper: mean ± std):", "",
+                  "| prey | " + " | ".join(f"{v} predators" for v in variants)
+                  + " | improvement DAMA / MA / DA (ours) | (paper) |",
+                  "|---|" + "---|" * (len(variants) + 2)]
+        for prey in variants:
+            cells, means = [], {}
+            for pred in variants:
+                v = pairs.values("touches_per_episode", delay_s=d, predators=pred, prey=prey)
+                paper = PAPER_TABLE2[d][prey][pred]
+                if v:
+                    m, lo, hi = bootstrap_ci(v)
+                    means[pred] = m
+                    cells.append(f"{m:.1f} [{lo:.1f}, {hi:.1f}] / {paper[0]} ± {paper[1]}")
+                else:
+                    cells.append(f"– / {paper[0]} ± {paper[1]}")
+            ours = (" / ".join(f"{means[v] - means['DDPG']:.1f}" for v in variants[:3])
+                    if len(means) == len(variants) else "–")
+            paper_imp = " / ".join(f"{PAPER_TABLE2[d][prey][v][0] - PAPER_TABLE2[d][prey]['DDPG'][0]:.1f}"
+                                   for v in variants[:3])
+            lines.append(f"| {prey} | " + " | ".join(cells) + f" | {ours} | {paper_imp} |")
+    return lines
+
+
 CLAIMS: dict[str, Callable[[], list[Claim]]] = {"fig4": fig4_claims, "fig5": fig5_claims,
-                                                "intersection": intersection_claims, "table2": lambda: []}
+                                                "intersection": intersection_claims, "table2": table2_claims}
 GROUPS = {"fig4": (["task", "variant"], ["team_return", "predator_return", "touches_per_episode"]),
           "fig5": (["task", "dt", "k", "variant"], ["team_return"]),
           "table2": (["delay_s", "variant"], ["touches_per_episode", "team_return"]),
@@ -264,7 +339,8 @@ def _plot_fig4(cells: Cells, out: Path) -> Path | None:
     for ax, task in zip(axes[0], tasks):
         for variant in ("DAMA", "MA", "DA", "DDPG"):
             runs = [r for r in cells.records if r["trial"]["labels"] == {"task": task, "variant": variant, "k": 1}]
-            curves = [[(p["env_steps"], p["eval_return"]) for p in r["curve"] if "eval_return" in p] for r in runs]
+            curves = [[(p["env_steps"], p["eval_return"]) for p in r["curve"]
+                       if p.get("eval_return") is not None and np.isfinite(p["eval_return"])] for r in runs]
             curves = [c for c in curves if c]
             if not curves:
                 continue
@@ -343,7 +419,8 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         f"**Settings** (the YAML headers in `tuned_examples/` hold the rest): the paper preset of the authors' "
         "code (gamma 0.95, 2x64 actor and critic, Adam lr 0.01, tau 0.01, batch 1024, one update of every "
         "policy per 100 env steps, Gaussian exploration annealed to 0 over the run); 25,000 episodes of 25 "
-        "steps (625k env steps; Table II 30,000); every trial's final policy evaluated greedily on "
+        "steps (625k env steps; Table II 30,000; the intersection: its YAML's 150k env steps); every trial's "
+        "final policy evaluated greedily on "
         f"{FINAL_EVAL_EPISODES} episodes seeded {FINAL_EVAL_SEED}, {FINAL_EVAL_SEED}+1, ... (the same for all "
         "trials); explicit seeds 0..S-1.",
         "",
@@ -364,10 +441,20 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         sec.append(f"{len(records)} of {len(trials(campaign))} trials finished; wall time per trial "
                    f"{np.mean(wall) / 60:.0f} min on average (min {min(wall) / 60:.0f}, max {max(wall) / 60:.0f}).")
         claims = CLAIMS[campaign]()
-        if claims:
-            sec += ["", "### What the paper claims, and what we measure", ""] + claims_table(cells, claims)
+        claim_cells = cells
+        if campaign == "table2":
+            from rllib_damarl.campaign.crossplay import pair_records
+
+            claim_cells = Cells(pair_records(root))
+            if not claim_cells.records:
+                sec += ["", "The cross-play runs once all 12 trials of a delay have finished "
+                            "(`damarl campaign run table2`)."]
+        if claims and claim_cells.records:
+            sec += ["", "### What the paper claims, and what we measure", ""] + claims_table(claim_cells, claims)
+        if campaign == "table2":
+            sec += table2_tables(claim_cells)
         keys, metrics = GROUPS[campaign]
-        sec += ["", "### Every cell", ""] + cells_table(cells, keys, metrics)
+        sec += ["", "### Every cell (each trial's own final evaluation)", ""] + cells_table(cells, keys, metrics)
         if campaign in PLOTS:
             img_dir.mkdir(parents=True, exist_ok=True)
             written = PLOTS[campaign](cells, img_dir / f"{campaign}.png")

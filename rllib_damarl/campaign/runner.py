@@ -24,6 +24,7 @@ import platform
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -133,7 +134,9 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
                    "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
                    "wall_s": round(time.time() - t0, 1),
                    "train_return": _number(runners.get("episode_return_mean"))}
-            evaluated = result.get("evaluation", {}).get("env_runners")
+            # RLlib repeats the last evaluation's results in later iterations: take them when one ran.
+            evaluated = result.get("evaluation", {}).get("env_runners") if (
+                config.evaluation_interval and row["iteration"] % config.evaluation_interval == 0) else None
             if evaluated and "episode_return_mean" in evaluated:
                 row["eval_return"] = _number(evaluated["episode_return_mean"])
                 row.update({f"eval_{k}": v for k, v in _task_metrics(evaluated).items()})
@@ -276,12 +279,25 @@ def run(campaign: str, *, jobs: int | None = None, address: str | None = None, o
         + (f" on the Ray cluster at {address}" if address else ""))
     for t in todo:
         experiment_of(t, root)  # fail now, not hours later, on a broken tuned example
-    if not todo:
-        return 0
-    return _run_on_cluster(todo, jobs, address, root, log) if address else _run_local(todo, jobs, root, log)
+    failed = 0
+    if todo:
+        failed = _run_on_cluster(todo, jobs, address, root, log) if address else _run_local(todo, jobs, root, log)
+    if campaign == "table2":  # the cross-play of every delay whose trials have all finished
+        from rllib_damarl.campaign.crossplay import run_crossplay
+
+        run_crossplay(root, log)
+    return failed
+
+
+def _terminate(signum, frame):
+    raise SystemExit(128 + signum)  # so that the run's ``finally`` ends the trials it started
 
 
 def _run_local(todo: list[Trial], jobs: int, root: Path, log) -> int:
+    import signal
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
     running: dict[str, tuple[Trial, subprocess.Popen, Any]] = {}
     failed = 0
     queue = list(todo)
@@ -358,7 +374,7 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
             record["modules_dir"] = buf.getvalue()
         return record
 
-    failed = 0
+    failed, git = 0, git_state(root)
     try:
         queue, running = list(todo), {}
         while queue or running:
@@ -382,7 +398,7 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
                 failed += 1
                 log(f"FAILED {trial.name}: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
                 continue
-            record["git"] = git_state(root)  # the driver's checkout, which defined the trial
+            record["git"] = git  # the driver's checkout, which defined the trial
             packed = record.pop("modules_dir")
             if packed:
                 _unpack_modules(trial, packed, root)

@@ -126,7 +126,8 @@ def table2() -> list[Trial]:
             for variant in VARIANTS:
                 out.append(Trial("table2", f"predator-prey-{delay_s}s-{variant}-s{seed}", file, "table2-predator-prey",
                                  {"task": "predator-prey", "delay_s": delay_s, "variant": variant},
-                                 {**_variant(variant), "action_delay_s": delay_s, "seed": seed}))
+                                 {**_variant(variant), "action_delay_s": delay_s, "seed": seed},
+                                 keep_modules=["predator", "prey"]))  # for the cross-play, on any machine
     return out
 
 

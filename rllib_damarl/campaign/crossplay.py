@@ -1,0 +1,90 @@
+"""Table II's cross-play: the predators of every ``table2`` trial against the prey of every
+``table2`` trial at the same delay (12 x 12 runs per delay: 4 variants x 3 seeds each side).
+
+Each pair plays :data:`CROSSPLAY_EPISODES` greedy episodes from the fixed seed
+:data:`~rllib_damarl.campaign.trials.FINAL_EVAL_SEED`, in the predators' world (env and delays),
+from the trials' committed modules (``keep_modules``), so it runs on any machine. One file per
+delay, ``docs/data/reproduction/table2/crossplay-<delay>s.json``, written once all 12 trials of
+that delay have finished; the report reads a cell (predators' variant, prey's variant) as the mean
+over its 3 x 3 seed pairs.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Callable
+
+from rllib_damarl.campaign.trials import FINAL_EVAL_SEED, Trial, kept_module, trials
+
+CROSSPLAY_EPISODES = 50
+
+
+def crossplay_path(delay_s: float, root: Path) -> Path:
+    return root / "docs" / "data" / "reproduction" / "table2" / f"crossplay-{delay_s}s.json"
+
+
+def trained_from_record(trial: Trial, record: dict, root: Path):
+    """A finished trial as :class:`~rllib_damarl.evaluation.Trained`: its config rebuilt from the
+    result file's experiment, its modules from the committed module directories."""
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    from rllib_damarl import experiment_file as ef
+    from rllib_damarl.evaluation import Trained
+
+    config = ef.build_config(trial.experiment, record["experiment"])
+    modules = {pid: RLModule.from_checkpoint(str(root / kept_module(trial.campaign, trial.name, pid)))
+               for pid in trial.keep_modules}
+    return Trained(config=config, modules=modules, path=root / kept_module(trial.campaign, trial.name, ""))
+
+
+def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int | None = None,
+                  defined: list[Trial] | None = None) -> list[Path]:
+    """Writes the cross-play file of every delay whose trials have all finished (and that has none)."""
+    import torch
+
+    from rllib_damarl.campaign.runner import git_state, result_path
+    from rllib_damarl.evaluation import crossplay_runs
+
+    torch.set_num_threads(1)
+    episodes = episodes or CROSSPLAY_EPISODES
+    defined = defined if defined is not None else trials("table2")
+    written = []
+    for delay_s in sorted({t.labels["delay_s"] for t in defined}):
+        group = [t for t in defined if t.labels["delay_s"] == delay_s]
+        out = crossplay_path(delay_s, root)
+        if out.exists() or not all(result_path(t, root).exists() for t in group):
+            continue
+        log(f"cross-play at {delay_s} s: {len(group)} x {len(group)} runs, {episodes} episodes each")
+        t0 = time.time()
+        runs = [trained_from_record(t, json.loads(result_path(t, root).read_text()), root) for t in group]
+        result = crossplay_runs(runs, episodes=episodes, seed=FINAL_EVAL_SEED)
+        record = {
+            "delay_s": delay_s, "episodes": episodes, "seed": FINAL_EVAL_SEED,
+            "runs": [{"trial": t.name, "variant": t.labels["variant"], "seed": t.seed} for t in group],
+            "matrix": result["matrix"],  # [predators' run][prey's run] -> {mean, std, metric}
+            "wall_s": round(time.time() - t0, 1), "git": git_state(root),
+        }
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(record, indent=1) + "\n")
+        tmp.replace(out)
+        written.append(out)
+        log(f"written: {out}")
+    return written
+
+
+def pair_records(root: Path) -> list[dict]:
+    """Every (predators' run, prey's run) pair of the cross-play files as report records: labels
+    delay_s / predators / prey, metric ``touches_per_episode``."""
+    out = []
+    for path in sorted((root / "docs" / "data" / "reproduction" / "table2").glob("crossplay-*s.json")):
+        data = json.loads(path.read_text())
+        runs = data["runs"]
+        for i, row in enumerate(data["matrix"]):
+            for j, cell in enumerate(row):
+                out.append({"trial": {"labels": {"delay_s": data["delay_s"], "predators": runs[i]["variant"],
+                                                 "prey": runs[j]["variant"]}},
+                            "final_eval": {"touches_per_episode": {"mean": cell["mean"]}}})
+    return out
