@@ -8,6 +8,8 @@ Public API:
 * :class:`PendingActions` - the delay-aware observation (an env-to-module connector).
 * :func:`with_delays` - both, from one delay configuration, on any ``AlgorithmConfig``.
 * :class:`DelayConfig` / :class:`AgentDelay` - the delay configuration and its per-agent resolution.
+* :class:`ConstantDelay` / :class:`RandomDelay` - delay models (per episode, per step, conservative),
+  accepted wherever a delay is.
 * :class:`EpisodeMetrics` - task metrics (e.g. predator-prey touches) in RLlib's results.
 
 Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` and the env names ``damarl/mpe_speaker_listener``,
@@ -16,11 +18,12 @@ Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` a
 
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG, DAMADDPGConfig, JointReplayBuffer
 from rllib_damarl.callbacks import EpisodeMetrics
+from rllib_damarl.delay_models import ConstantDelay, DelayModel, RandomDelay
 from rllib_damarl.delayed_env import DelayedMultiAgentEnv
 from rllib_damarl.delays import AgentDelay, DelayConfig
-from rllib_damarl.envs import MPEEnv, register_envs
+from rllib_damarl.envs import MPEEnv
 from rllib_damarl.pending_actions import PendingActions
-from rllib_damarl.registration import register
+from rllib_damarl.registration import register, register_envs
 from rllib_damarl.with_delays import with_delays
 
 __version__ = "0.1.0"
@@ -32,6 +35,9 @@ __all__ = [
     "DAMADDPGConfig",
     "JointReplayBuffer",
     "AgentDelay",
+    "ConstantDelay",
+    "DelayModel",
+    "RandomDelay",
     "DelayConfig",
     "DelayedMultiAgentEnv",
     "EpisodeMetrics",

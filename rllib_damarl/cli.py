@@ -3,6 +3,7 @@
     damarl train FILE.yaml [--stop KEY=VAL] [--set KEY=VAL ...] [--num-samples N] [--address ADDR] [--storage DIR]
     damarl evaluate CHECKPOINT [--episodes N] [--action-delay D] [--observation-delay D] [--render OUT.gif] [--json OUT]
     damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
+    damarl robustness CKPT [CKPT ...] --action-delay 0..8 [--action-delay random:0-4] [--episodes N] [--out DIR]
     damarl plot RESULTS_DIR [--out DIR]
     damarl campaign run NAME [--jobs N] [--address ADDR] [--only GLOB] [--limit N]
     damarl campaign status NAME
@@ -174,6 +175,35 @@ def cmd_crossplay(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    from rllib_damarl import robustness
+
+    try:
+        delays = robustness.parse_delays(args.action_delay or ["0..8"])
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    labels = args.labels.split(",") if args.labels else None
+    if labels is not None and len(labels) != len(args.checkpoints):
+        raise CLIError(f"--labels has {len(labels)} names for {len(args.checkpoints)} checkpoints")
+    import torch
+
+    torch.set_num_threads(1)
+    try:
+        result = robustness.robustness(args.checkpoints, delays, episodes=args.episodes, seed=args.seed, labels=labels)
+    except ValueError as e:
+        from rllib_damarl.evaluation import CheckpointError
+
+        if isinstance(e, CheckpointError):
+            raise
+        raise CLIError(str(e)) from None
+    paths = robustness.write(result, args.out)
+    print(paths["markdown"].read_text(), end="")
+    print("written: " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
 def cmd_plot(args) -> int:
     from rllib_damarl import plotting
 
@@ -244,6 +274,15 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--out", default="results/crossplay")
     c.set_defaults(func=cmd_crossplay)
+    rb = sub.add_parser("robustness", help="greedy return of checkpoints under test delays (robustness curves)")
+    rb.add_argument("checkpoints", nargs="+")
+    rb.add_argument("--action-delay", action="append", metavar="DELAYS",
+                    help="test delays: 3, 0..8, 0,2,4, random:0-4 (per step), episode:0-4 (default 0..8)")
+    rb.add_argument("--episodes", type=int, default=100)
+    rb.add_argument("--seed", type=int, default=0)
+    rb.add_argument("--labels", help="comma-separated names for the checkpoints")
+    rb.add_argument("--out", default="results/robustness")
+    rb.set_defaults(func=cmd_robustness)
     pl = sub.add_parser("plot", help="learning curves and delay sensitivity from Tune results")
     pl.add_argument("results_dir")
     pl.add_argument("--out", default=None, help="output directory (default: RESULTS_DIR)")

@@ -15,13 +15,17 @@ What executes when (agent i, action delay ``k`` steps, observation delay ``d`` s
   ignored, and gets its termination / truncation flag with the last of them. So the delivered
   rewards always sum to the true return, and no delayed observation is lost.
 * Audits: ``infos[agent]["executed_action"]`` is the action executed for the agent in this step;
+  ``infos[agent]["action_delay"]`` the delay of the action chosen in this step (its steps);
   ``infos[agent]["pending_actions"]`` is the tuple of the agent's last ``ceil(k) + d`` chosen actions,
   oldest first (the initial action where none was chosen yet), exactly as the env executes them. It
   is what :class:`~rllib_damarl.PendingActions` appends to the observation.
 * Agents that finish early drop out (their queues are discarded with them); agents that appear
   later start with a fresh queue. Delays count each agent's own steps.
 * With every delay 0 the wrapper is the identity (same observations, rewards, flags; infos gain the
-  two audit keys).
+  three audit keys).
+* Random delays (:class:`~rllib_damarl.RandomDelay`, per episode or per step, conservative,
+  shared) and their executed-action rule: see :mod:`rllib_damarl.delay_models`. Each agent's draws
+  come from its own stream seeded by ``reset(seed=...)``; observation delays are constant.
 
 Actions are copied on arrival; stored copies are read-only and the wrapped env gets a fresh copy.
 """
@@ -35,10 +39,21 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
-from rllib_damarl.delays import AgentDelay, AgentID, DelayConfig, DelayValue, PolicyID, Rounding
+from rllib_damarl.delays import (
+    AgentDelay,
+    AgentID,
+    DelayConfig,
+    DelaySpec,
+    DelayValue,
+    PolicyID,
+    Rounding,
+    resolve_awareness,
+)
+from rllib_damarl.spaces import seed_action_spaces
 
 EXECUTED_ACTION = "executed_action"
 PENDING_ACTIONS = "pending_actions"
+ACTION_DELAY = "action_delay"
 
 
 def _frozen_copy(action: Any) -> Any:
@@ -57,12 +72,6 @@ def _fresh(action: Any) -> Any:
     return action.copy() if type(action) is np.ndarray else action
 
 
-def seed_action_spaces(spaces: Mapping[AgentID, gym.Space], agents: list, seed: int) -> None:
-    """Seeds each agent's action space from ``seed`` (agent i in ``agents`` order gets seed + i)."""
-    for i, aid in enumerate(agents):
-        spaces[aid].seed(int(seed) + i)
-
-
 class _Delivery:
     """One world step's output for one agent, waiting out the observation delay."""
 
@@ -73,13 +82,34 @@ class _Delivery:
         self.terminated, self.truncated = terminated, truncated
 
 
+class _Draws:
+    """The delays a random model draws for one agent, or for every agent sharing the model
+    (``shared=True``): one per episode, or one per step index (the same for all who share it)."""
+
+    __slots__ = ("model", "rng", "episode", "by_step")
+
+    def __init__(self, model, rng: np.random.Generator):
+        self.model, self.rng, self.episode, self.by_step = model, rng, None, {}
+
+    def new_episode(self) -> None:
+        self.episode, self.by_step = (self.model.draw(self.rng) if self.model.per == "episode" else None), {}
+
+    def at(self, t: int) -> int:
+        if self.episode is not None:
+            return self.episode
+        if t not in self.by_step:
+            self.by_step = {k: v for k, v in self.by_step.items() if k >= t - 1}  # keep it short
+            self.by_step[t] = self.model.draw(self.rng)
+        return self.by_step[t]
+
+
 class _AgentChannel:
     """An agent's link to the world: its chosen-action history and its observation inbox."""
 
     __slots__ = ("whole", "fraction", "d", "dtype", "history", "inbox", "first_obs", "carry_reward",
-                 "steps", "received", "ended")
+                 "steps", "received", "ended", "draws", "delay", "chosen", "in_flight", "latched")
 
-    def __init__(self, delay: AgentDelay, space: gym.Space, first_obs: Any):
+    def __init__(self, delay: AgentDelay, space: gym.Space, first_obs: Any, draws: _Draws | None = None):
         self.whole, self.fraction, self.d = delay.whole_steps, delay.fraction, delay.observation_steps
         self.dtype = space.dtype
         self.history: deque = deque([_frozen_copy(delay.initial_action)] * delay.pending_length,
@@ -90,9 +120,19 @@ class _AgentChannel:
         self.steps = 0  # wrapper steps this agent has taken
         self.received = 0  # world steps this agent has taken
         self.ended = False  # the wrapped env is done with this agent (it may still be flushing)
+        k = delay.action_steps  # the delay of the latest chosen action (infos["action_delay"])
+        self.delay = int(k) if float(k).is_integer() else k
+        self.draws = draws  # a random delay model's draws (None: constant)
+        self.chosen = 0  # actions chosen so far
+        self.in_flight: list = []  # per-step random delays: (chosen at, arrives at, action)
+        self.latched = (-1, _frozen_copy(delay.initial_action))  # (chosen at, action) executing now
+        if draws is not None and draws.model.per == "episode":
+            self.whole = self.delay = draws.at(0)
 
     def choose(self, u: Any) -> Any:
         """Records chosen action ``u`` and returns the action to execute now."""
+        if self.draws is not None and self.draws.model.per == "step":
+            return self._choose_per_step(u)
         whole, f, history = self.whole, self.fraction, self.history
         newest = u if whole == 0 else history[-whole]
         if f > 0.0:
@@ -100,7 +140,24 @@ class _AgentChannel:
             newest = (f * np.asarray(older) + (1.0 - f) * np.asarray(newest)).astype(self.dtype)
         if history.maxlen:
             history.append(u)
+        self.chosen += 1
         return newest
+
+    def _choose_per_step(self, u: Any) -> Any:
+        """Per-step random delays: ``u`` arrives ``delay`` steps from now; the executed action is the
+        most recently chosen one among those that have arrived (older late arrivals are dropped)."""
+        t = self.chosen
+        self.delay = self.draws.at(t)
+        self.in_flight.append((t, t + self.delay, u))
+        arrived = [a for a in self.in_flight if a[1] <= t]
+        if arrived:
+            newest = max(arrived, key=lambda a: a[0])
+            if newest[0] > self.latched[0]:
+                self.latched = (newest[0], newest[2])
+            self.in_flight = [a for a in self.in_flight if a[1] > t]
+        self.history.append(u)
+        self.chosen += 1
+        return self.latched[1]
 
     def receive(self, obs, reward, terminated, truncated, info) -> None:
         """Queues the world's output of the agent's next step, due ``d`` steps later."""
@@ -132,7 +189,8 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         rounding: "ceil" | "floor" | "nearest" for fractional delays that cannot be blended.
         policy_of: agent id -> policy id, to key delays by policy.
         aware: which agents (or policies) see their pending actions. The world does not use it; it
-            is recorded here, with the delays, for the :class:`PendingActions` built from this env.
+            is resolved here, with the delays, into :attr:`delay_spec` (a :class:`DelaySpec`), which the
+            :class:`PendingActions` built from this env takes as it is.
 
     Raises:
         ValueError: see :meth:`DelayConfig.resolve`.
@@ -173,19 +231,39 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         self.delays: dict[AgentID, AgentDelay] = self.delay_config.resolve(
             self.possible_agents, self.action_spaces, self.policy_of
         )
+        # (not ``spec``: gymnasium's make() sets that to its EnvSpec)
+        self.delay_spec = DelaySpec(self.delays, resolve_awareness(aware, self.possible_agents, self.policy_of))
         self.agents = []
         self._channels: dict[AgentID, _AgentChannel] = {}
         self._env_done = False
         self._all_flags = (False, False)
+        self._draws: dict[AgentID, _Draws] = {}
+        self._seed_draws(None)
 
     @property
     def dt(self) -> float | None:
         return self.delay_config.dt
 
+    def _seed_draws(self, seed: int | None) -> None:
+        """One random stream per agent with a random delay model, or per shared model; seeded from
+        the reset seed (and the agent's index), so that draws do not depend on the order agents act."""
+        shared: dict = {}
+        for i, aid in enumerate(self.possible_agents):
+            model = self.delays[aid].model
+            if not self.delays[aid].random:
+                continue
+            if model.shared:
+                if model not in shared:
+                    key = [int(seed), 0x5EED, len(shared)] if seed is not None else None
+                    shared[model] = _Draws(model, np.random.default_rng(key))
+                self._draws[aid] = shared[model]
+            else:
+                self._draws[aid] = _Draws(model, np.random.default_rng(None if seed is None else [int(seed), i]))
+
     def _open_channel(self, aid: AgentID, first_obs: Any) -> _AgentChannel:
         if aid not in self.delays:
             raise ValueError(f"the wrapped env produced agent {aid!r}, which is not in possible_agents")
-        ch = _AgentChannel(self.delays[aid], self.action_spaces[aid], first_obs)
+        ch = _AgentChannel(self.delays[aid], self.action_spaces[aid], first_obs, self._draws.get(aid))
         self._channels[aid] = ch
         return ch
 
@@ -194,6 +272,9 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         random (warm-up) actions are reproducible."""
         if seed is not None:
             seed_action_spaces(self.action_spaces, self.possible_agents, seed)
+            self._seed_draws(seed)
+        for draws in set(self._draws.values()):
+            draws.new_episode()
         obs, infos = self.env.reset(seed=seed, options=options)
         self._channels = {}
         self._env_done = False
@@ -240,6 +321,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                     info = out_info[aid] = dict(infos.get(aid) or {})
                     if aid in executed:
                         info[EXECUTED_ACTION] = executed[aid]
+                    info[ACTION_DELAY] = ch.delay
                     info[PENDING_ACTIONS] = tuple(ch.history)
                     out_term[aid], out_trunc[aid] = te, tr
                     if te or tr:
@@ -264,6 +346,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
             info = out_info[aid] = dict(due.info)
             if aid in executed:
                 info[EXECUTED_ACTION] = executed[aid]
+            info[ACTION_DELAY] = ch.delay
             info[PENDING_ACTIONS] = tuple(ch.history)
             if ch.ended and not ch.inbox:
                 out_term[aid], out_trunc[aid] = due.terminated, due.truncated
@@ -316,12 +399,9 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
     @classmethod
     def from_env_config(cls, env_config: Mapping[str, Any]) -> "DelayedMultiAgentEnv":
         """The env creator behind the registered name ``"damarl/delayed"`` (used by
-        :func:`~rllib_damarl.with_delays`): ``env_config = {"env": <registered name or
-        MultiAgentEnv class>, "env_config": {...}, "delays": {...DelayConfig keywords},
-        "policy_of": {agent: policy}, "aware": bool or {policy: bool}}``."""
-        from rllib_damarl.env_factory import make_env
+        :func:`~rllib_damarl.with_delays`); ``env_config`` is laid out as
+        :class:`~rllib_damarl.delayed_env_config.DelayedEnvConfig` says."""
+        from rllib_damarl.delayed_env_config import DelayedEnvConfig
 
-        cfg = dict(env_config)
-        base = make_env(cfg["env"], cfg.get("env_config", {}), env_config)
-        delays = DelayConfig.from_dict(cfg.get("delays", {}))
-        return cls(base, **delays.to_dict(), policy_of=cfg.get("policy_of"), aware=cfg.get("aware", True))
+        spec = DelayedEnvConfig.from_env_config(env_config)
+        return cls(spec.make_base_env(env_config), **spec.delays.to_dict(), policy_of=spec.policy_of, aware=spec.aware)

@@ -3,7 +3,8 @@
 (:class:`~rllib_damarl.PendingActions`).
 
 Units. ``action_delay`` / ``observation_delay`` are in env steps (an int, or for action delays a
-float such as 1.5); ``action_delay_s`` / ``observation_delay_s`` are in seconds and need ``dt``
+float such as 1.5, or a delay model: :class:`~rllib_damarl.ConstantDelay`,
+:class:`~rllib_damarl.RandomDelay`, see :mod:`rllib_damarl.delay_models`); ``action_delay_s`` / ``observation_delay_s`` are in seconds and need ``dt``
 (seconds per env step) to resolve to steps. A value is either one number for every agent or a
 mapping whose keys are agent ids or policy ids (policy ids resolve through the agent-to-policy
 mapping; agents that share a policy must then share its delay). Agents not named get delay 0.
@@ -24,9 +25,11 @@ from typing import Any, Callable, Hashable, Literal, Mapping, Sequence, Union
 import gymnasium as gym
 import numpy as np
 
+from rllib_damarl.delay_models import ConstantDelay, DelayModel, RandomDelay, parse_model
+
 AgentID = Hashable
 PolicyID = str
-DelayValue = Union[int, float, Mapping[Hashable, Union[int, float]]]
+DelayValue = Union[int, float, DelayModel, Mapping[Hashable, Union[int, float, DelayModel]]]
 Rounding = Literal["ceil", "floor", "nearest"]
 
 ROUNDING_MODES = ("ceil", "floor", "nearest")
@@ -48,6 +51,7 @@ class AgentDelay:
     action_steps: float
     observation_steps: int
     initial_action: Any
+    model: DelayModel | None = None  # a RandomDelay (then action_steps is its maximum), else constant
 
     @property
     def whole_steps(self) -> int:
@@ -68,6 +72,26 @@ class AgentDelay:
     @property
     def pending_length(self) -> int:
         return self.queue_length + self.observation_steps
+
+    @property
+    def random(self) -> bool:
+        """Whether the executed delay varies (a RandomDelay that is not conservative)."""
+        return isinstance(self.model, RandomDelay) and self.model.random
+
+
+@dataclass(frozen=True)
+class DelaySpec:
+    """The delays of a game, resolved once: per agent its :class:`AgentDelay` (delay, pending
+    length, initial action) and whether it is delay-aware (sees its pending actions), checked per
+    policy. The delayed world builds it from the user's keywords; the delay-aware observation
+    (:class:`~rllib_damarl.PendingActions`) and DAMA-DDPG's lean sampling path take it as it is."""
+
+    delays: Mapping[Hashable, AgentDelay]
+    aware: Mapping[Hashable, bool]
+
+    def augmented_length(self, agent_id) -> int:
+        """How many pending actions the agent's observation carries (0 if it is delay-unaware)."""
+        return self.delays[agent_id].pending_length if self.aware.get(agent_id, True) else 0
 
 
 def default_initial_action(space: gym.Space) -> Any:
@@ -214,7 +238,9 @@ class DelayConfig:
         resolved: dict[AgentID, AgentDelay] = {}
         for aid in agents:
             space = action_spaces[aid]
-            k = act_steps[aid]
+            k, model = act_steps[aid], None
+            if isinstance(k, RandomDelay):
+                model, k = k, float(k.high)
             if not _is_whole(k) and not isinstance(space, gym.spaces.Box):
                 k = self._round(k, f"agent {aid!r}: action delay of {k:g} steps is not a whole number "
                                    f"of steps and {type(space).__name__} actions cannot be blended")
@@ -234,11 +260,12 @@ class DelayConfig:
                 action_steps=float(round(k)) if _is_whole(k) else float(k),
                 observation_steps=int(round(d)),
                 initial_action=a0,
+                model=model,
             )
         _check_shared_policies(resolved, policies)
         return resolved
 
-    def _per_agent_steps(self, kind: str, agents: list, policies: dict) -> dict[AgentID, float]:
+    def _per_agent_steps(self, kind: str, agents: list, policies: dict) -> dict[AgentID, float | RandomDelay]:
         steps_value = getattr(self, f"{kind}_delay")
         seconds_value = getattr(self, f"{kind}_delay_s")
         if seconds_value is not None:
@@ -250,10 +277,22 @@ class DelayConfig:
             name, raw, scale = f"{kind}_delay_s", seconds_value, 1.0 / self.dt
         else:
             name, raw, scale = f"{kind}_delay", 0 if steps_value is None else steps_value, 1.0
-        values = _per_agent_values(raw, name, agents, policies, scalar_types=(int, float, np.number))
+        raw = parse_model(raw)
+        if isinstance(raw, Mapping):
+            raw = {key: parse_model(v) for key, v in raw.items()}
+        values = _per_agent_values(raw, name, agents, policies, scalar_types=(int, float, np.number, DelayModel))
         out = {}
         for aid in agents:
             v = values.get(aid, 0)
+            if isinstance(v, ConstantDelay):
+                v = v.steps
+            if isinstance(v, RandomDelay):
+                if kind == "observation":
+                    raise ValueError(f"agent {aid!r}: {name}={v!r}: observation delays are constant (a number of steps)")
+                if seconds_value is not None:
+                    raise ValueError(f"agent {aid!r}: {name}={v!r}: random delays are given in steps (action_delay)")
+                out[aid] = v
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float, np.number)):
                 raise ValueError(f"agent {aid!r}: {name} must be a number, got {v!r}")
             if not math.isfinite(v) or v < 0:
@@ -323,6 +362,9 @@ def _check_shared_policies(resolved: dict[AgentID, AgentDelay], policies: dict) 
             first[pid] = aid
             continue
         ref, mine = resolved[first[pid]], resolved[aid]
+        if ref.model != mine.model:
+            raise ValueError(f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but have different delay "
+                             f"models ({ref.model!r} vs {mine.model!r}); a policy has one delay")
         if (ref.action_steps, ref.observation_steps) != (mine.action_steps, mine.observation_steps):
             raise ValueError(
                 f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but have different delays "

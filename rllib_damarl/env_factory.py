@@ -22,7 +22,7 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
         ctx = EnvContext(cfg, worker_index=0)
     if isinstance(env, str):
         if env.startswith("damarl/") and not _global_registry.contains(ENV_CREATOR, env):
-            from rllib_damarl.envs import register_envs  # Ray's registry is emptied by ray.shutdown()
+            from rllib_damarl.registration import register_envs  # Ray's registry is emptied by ray.shutdown()
 
             register_envs()
         if not _global_registry.contains(ENV_CREATOR, env):

@@ -24,8 +24,9 @@ from ray.rllib.core.columns import Columns
 from rllib_damarl.delayed_env import PENDING_ACTIONS, DelayedMultiAgentEnv
 from rllib_damarl.delays import resolve_awareness
 from rllib_damarl.env_factory import find_env, make_env
-from rllib_damarl.pending_actions import PendingActions, action_encoder
-from rllib_damarl.with_delays import DELAYED_ENV
+from rllib_damarl.pending_actions import PendingActions
+from rllib_damarl.spaces import action_encoder
+from rllib_damarl.delayed_env_config import DelayedEnvConfig
 
 
 class CheckpointError(ValueError):
@@ -44,7 +45,8 @@ class Trained:
         return self.config.policy_mapping_fn(agent_id, None)
 
     def aware(self) -> bool | Mapping:
-        return (self.config.env_config or {}).get("aware", True) if self.config.env == DELAYED_ENV else True
+        spec = DelayedEnvConfig.of(self.config)
+        return True if spec is None else spec.aware
 
 
 def find_checkpoint(path: str | Path) -> Path:
@@ -74,13 +76,11 @@ def load(path: str | Path) -> Trained:
 def make_world(trained: Trained, delay_overrides: Mapping[str, Any] | None = None, render: bool = False):
     """The checkpoint's env (with its delays, or ``delay_overrides`` replacing them)."""
     cfg = trained.config
-    env_config = dict(cfg.env_config or {})
-    if cfg.env == DELAYED_ENV:
-        base_spec, base_cfg = env_config["env"], dict(env_config.get("env_config", {}))
-        delays = dict(env_config.get("delays", {}))
-        policy_of = env_config.get("policy_of")
+    spec = DelayedEnvConfig.of(cfg)
+    if spec is not None:
+        base_spec, base_cfg, delays, policy_of = spec.env, dict(spec.env_config), spec.delays.to_dict(), spec.policy_of
     else:
-        base_spec, base_cfg, delays, policy_of = cfg.env, env_config, {}, None
+        base_spec, base_cfg, delays, policy_of = cfg.env, dict(cfg.env_config or {}), {}, None
     if render:
         base_cfg["render_mode"] = "rgb_array"
     if delay_overrides:

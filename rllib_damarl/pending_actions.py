@@ -25,45 +25,16 @@ from ray.rllib.connectors.connector_v2 import ConnectorV2
 
 from rllib_damarl.delayed_env import PENDING_ACTIONS, DelayedMultiAgentEnv
 from rllib_damarl.env_factory import find_env
+from rllib_damarl.spaces import action_encoder
 from rllib_damarl.delays import (
     AgentID,
     DelayConfig,
+    DelaySpec,
     DelayValue,
     PolicyID,
     Rounding,
     resolve_awareness,
 )
-
-
-def action_encoder(space: gym.Space) -> tuple[int, np.ndarray, np.ndarray, Callable[[Any, np.ndarray], None]]:
-    """(width, low, high, write) for encoding one action of ``space`` into a float32 slice."""
-    if isinstance(space, gym.spaces.Box):
-        width = int(np.prod(space.shape))
-
-        def write(a, out):
-            out[:] = np.asarray(a, np.float32).reshape(-1)
-
-        return width, space.low.reshape(-1).astype(np.float32), space.high.reshape(-1).astype(np.float32), write
-    if isinstance(space, gym.spaces.Discrete):
-        n, start = int(space.n), int(space.start)
-
-        def write(a, out):
-            out[:] = 0.0
-            out[int(a) - start] = 1.0
-
-        return n, np.zeros(n, np.float32), np.ones(n, np.float32), write
-    if isinstance(space, gym.spaces.MultiDiscrete):
-        nvec = space.nvec.reshape(-1).astype(int)
-        starts = np.asarray(space.start).reshape(-1).astype(int)
-        offsets = np.concatenate([[0], np.cumsum(nvec)[:-1]])
-        width = int(nvec.sum())
-
-        def write(a, out):
-            out[:] = 0.0
-            out[offsets + np.asarray(a).reshape(-1).astype(int) - starts] = 1.0
-
-        return width, np.zeros(width, np.float32), np.ones(width, np.float32), write
-    raise ValueError(f"unsupported action space {space!r}")
 
 
 class _Augmentation:
@@ -101,7 +72,9 @@ class PendingActions(ConnectorV2):
 
     Takes the same delay keywords as :class:`~rllib_damarl.DelayedMultiAgentEnv` (so one delay
     configuration drives both), plus ``aware``: a bool, or a mapping from policy (or agent) ids to
-    bools; delay-unaware agents keep their raw observation. Use it as::
+    bools; delay-unaware agents keep their raw observation. Or ``spec``: the delays already
+    resolved (a :class:`~rllib_damarl.delays.DelaySpec`, as :meth:`for_env` takes it from the
+    delayed env; the keywords are then not read). Use it as::
 
         config.env_runners(env_to_module_connector=lambda env, spaces, device: PendingActions(action_delay=2))
 
@@ -124,9 +97,11 @@ class PendingActions(ConnectorV2):
         rounding: Rounding | None = None,
         aware: bool | Mapping[Any, bool] = True,
         policy_of: Mapping[AgentID, PolicyID] | None = None,
+        spec: DelaySpec | None = None,
         **kwargs,
     ):
         # Attributes first: the base class recomputes the output spaces as soon as it has input spaces.
+        self.spec = spec
         self.delay_config = DelayConfig(
             action_delay=action_delay,
             observation_delay=observation_delay,
@@ -145,8 +120,7 @@ class PendingActions(ConnectorV2):
     def for_env(cls, env: Any) -> "PendingActions":
         """A connector configured from the delays and delay awareness recorded in the
         :class:`DelayedMultiAgentEnv` inside ``env`` (an env runner's vector env, or the delayed env)."""
-        delayed = find_delayed_env(env)
-        return cls(**delayed.delay_config.to_dict(), aware=delayed.aware, policy_of=delayed.policy_of)
+        return cls(spec=find_delayed_env(env).delay_spec)
 
     @property
     def augmented_agents(self) -> dict[AgentID, int]:
@@ -160,12 +134,13 @@ class PendingActions(ConnectorV2):
     def recompute_output_observation_space(self, input_observation_space, input_action_space):
         agents = list(input_action_space.spaces)
         act_spaces = dict(input_action_space.spaces)
-        delays = self.delay_config.resolve(agents, act_spaces, self.policy_of)
-        aware = resolve_awareness(self.aware, agents, self.policy_of)
+        spec = self.spec or DelaySpec(self.delay_config.resolve(agents, act_spaces, self.policy_of),
+                                      resolve_awareness(self.aware, agents, self.policy_of))
+        delays = spec.delays
         self._augmentations = {}
         out = {}
         for aid, obs_space in input_observation_space.spaces.items():
-            n = delays[aid].pending_length if aware.get(aid, True) else 0
+            n = spec.augmented_length(aid)
             if n == 0:
                 out[aid] = obs_space
                 continue

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rllib_damarl.delayed_env_config import DelayedEnvConfig
+
 EVAL_KEY = ("evaluation", "env_runners", "episode_return_mean")
 TRAIN_KEY = ("env_runners", "episode_return_mean")
 STEPS_KEY = ("env_runners", "num_env_steps_sampled_lifetime")
@@ -30,7 +32,8 @@ def _get(d: dict, path: tuple):
 
 
 def _delay_label(params: dict) -> str:
-    delays = (params.get("env_config") or {}).get("delays") or {}
+    spec = DelayedEnvConfig.of(params)
+    delays = {} if spec is None else spec.delays.to_dict()
     for key, unit in (("action_delay", ""), ("action_delay_s", " s")):
         if key in delays:
             v = delays[key]
@@ -42,7 +45,8 @@ def _variant(params: dict, trial_dir: Path) -> str:
     centralized = params.get("centralized_critic")
     if centralized is None:  # not DAMA-DDPG: the trainable's name
         return trial_dir.name.split("_")[0]
-    aware = (params.get("env_config") or {}).get("aware", True)
+    spec = DelayedEnvConfig.of(params)
+    aware = True if spec is None else spec.aware
     if isinstance(aware, dict):
         return "mixed"
     return {(True, True): "DAMA", (True, False): "MA", (False, True): "DA", (False, False): "DDPG"}[(bool(centralized), bool(aware))]

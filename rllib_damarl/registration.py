@@ -1,6 +1,34 @@
-"""Registration with Ray Tune's registry, so plain RLlib scripts can name our pieces."""
+"""Registration with Ray Tune's registry, so plain RLlib scripts can name our pieces: the one place
+that knows every registered name."""
 
 from __future__ import annotations
+
+INTERSECTION = "damarl/intersection"
+STOP_ON_TARGET = "damarl/stop_on_target"
+
+
+def make_intersection(env_config=None):
+    """The creator of ``damarl/intersection`` (imports highway-env only now)."""
+    from rllib_damarl.envs.intersection import IntersectionEnv
+
+    return IntersectionEnv(env_config)
+
+
+def register_envs() -> list[str]:
+    """Registers every env name with Ray Tune's registry (idempotent); returns the names."""
+    from ray.tune.registry import register_env
+
+    from rllib_damarl.delayed_env import DelayedMultiAgentEnv
+    from rllib_damarl.delayed_env_config import DELAYED_ENV
+    from rllib_damarl.envs import MPE_ENVS, StopOnTargetEnv
+    from rllib_damarl.envs.mpe import make_creator
+
+    for name, scenario in MPE_ENVS.items():
+        register_env(name, make_creator(scenario))
+    register_env(STOP_ON_TARGET, StopOnTargetEnv)
+    register_env(INTERSECTION, make_intersection)
+    register_env(DELAYED_ENV, DelayedMultiAgentEnv.from_env_config)
+    return [*MPE_ENVS, STOP_ON_TARGET, INTERSECTION, DELAYED_ENV]
 
 
 def register() -> dict[str, list[str]]:
@@ -10,7 +38,6 @@ def register() -> dict[str, list[str]]:
     from ray.tune.registry import register_trainable
 
     from rllib_damarl.algorithms.dama_ddpg import DAMADDPG
-    from rllib_damarl.envs import register_envs
 
     register_trainable("DAMADDPG", DAMADDPG)
     return {"trainables": ["DAMADDPG"], "envs": register_envs()}

@@ -25,10 +25,9 @@ from rllib_damarl.delays import (
     has_search_space,
     resolve_awareness,
 )
+from rllib_damarl.delayed_env_config import DELAYED_ENV, DelayedEnvConfig
 from rllib_damarl.env_factory import make_env
 from rllib_damarl.pending_actions import PendingActions
-
-DELAYED_ENV = "damarl/delayed"
 
 
 class DelayAwareConnectorFactory:
@@ -127,11 +126,9 @@ def with_delays(
     if not has_search_space(aware):
         resolve_awareness(aware, agents, policy_of)
 
-    config.environment(
-        env=DELAYED_ENV,
-        env_config={"env": base_env, "env_config": base_cfg, "delays": delays.to_dict(), "policy_of": policy_of,
-                    "aware": aware},
-    )
+    config.environment(env=DELAYED_ENV)
+    # Replaced, not merged (RLlib's environment() merges): later env_config changes land beside it.
+    config.env_config = DelayedEnvConfig(base_env, base_cfg, delays, policy_of, aware).to_env_config()
     config.env_runners(
         env_to_module_connector=DelayAwareConnectorFactory(previous=config._env_to_module_connector)
     )

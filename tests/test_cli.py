@@ -182,3 +182,28 @@ def test_examples_run_shortened(ray_session, tmp_path):
     assert result["env_runners"]["num_env_steps_sampled"] > 0
     results = load("tune_delay_sweep").main(["--env-steps", "300", "--delays", "0,1", "--storage", str(tmp_path)])
     assert len(results) == 4 and not results.errors
+
+
+@pytest.mark.ray
+def test_robustness_curves_under_constant_and_random_test_delays(ray_session, tmp_path, capsys):
+    dama = tag_checkpoint(tmp_path, "dama", True, True)  # trained at 2 steps (0.4 s at dt 0.2)
+    ma = tag_checkpoint(tmp_path, "ma", True, False)
+    code = cli.main(["robustness", dama, ma, "--labels", "DAMA,MA", "--action-delay", "0..3",
+                     "--action-delay", "random:0-4", "--episodes", "2", "--out", str(tmp_path / "r")])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "| checkpoint | 0 | 1 | 2 | 3 | random:0-4 |" in out and "| DAMA |" in out and "| MA |" in out
+    rows = (tmp_path / "r" / "robustness.csv").read_text().splitlines()
+    assert rows[0] == "checkpoint,test_delay,mean,ci_low,ci_high,std" and len(rows) == 1 + 2 * 5
+    assert (tmp_path / "r" / "robustness.png").is_file()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--action-delay", "abc"], "bad test delay 'abc'"),
+    (["--action-delay", "4..2"], "4..2"),
+    (["--episodes", "0"], "--episodes must be >= 1"),
+    (["--labels", "A,B"], "--labels has 2 names for 1 checkpoints"),
+])
+def test_robustness_errors(tmp_path, capsys, args, message):
+    assert cli.main(["robustness", str(tmp_path), *args]) == 2
+    assert message in capsys.readouterr().err

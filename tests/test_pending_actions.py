@@ -12,7 +12,7 @@ from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
 from rllib_damarl import DelayedMultiAgentEnv, PendingActions, with_delays
 from rllib_damarl.delays import default_initial_action
-from rllib_damarl.pending_actions import action_encoder
+from rllib_damarl.spaces import action_encoder
 from tests.probe_env import ProbeEnv, encode
 
 KINDS = {"a": ("box", 2), "b": ("discrete", 3), "c": ("box", 1)}

@@ -83,3 +83,27 @@ def test_tune_grid_search_over_delays(ray_session, tmp_path):
     assert not results.errors
     ks = sorted(r.config["env_config"]["delays"]["action_delay"] for r in results)
     assert ks == [0, 2]
+
+
+def test_env_config_changes_after_with_delays_take_effect():
+    """RLlib's environment(env_config=...) merges; with_delays keeps the user's later changes."""
+    from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
+
+    from rllib_damarl.delayed_env_config import DelayedEnvConfig
+
+    config = with_delays(
+        PPOConfig().environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 25})
+        .multi_agent(policies={"p"}, policy_mapping_fn=lambda aid, *a, **kw: "p")
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1),
+        action_delay=1,
+    )
+    config.environment(env_config={"max_cycles": 10})
+    spec = DelayedEnvConfig.of(config)
+    assert spec.env == "damarl/mpe_spread" and spec.env_config == {"N": 2, "max_cycles": 10}
+    runner = MultiAgentEnvRunner(config=config)
+    try:
+        episodes = runner.sample(num_episodes=2, random_actions=True)
+    finally:
+        runner.stop()
+    assert [len(e) for e in episodes] == [10, 10]
+    assert len(next(iter(episodes[0].agent_episodes.values())).get_observations(0)) == 12 + 5  # N=2: 12 raw, still delay-aware

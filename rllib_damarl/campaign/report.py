@@ -17,6 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from rllib_damarl.campaign.trials import CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, trials
+from rllib_damarl.stats import bootstrap_ci
 
 ROOT = Path(__file__).resolve().parents[2]
 MIN_SEEDS = 2  # fewer finished seeds in a cell: no verdict yet
@@ -29,19 +30,6 @@ VERDICT_RULE = (
     f"other side, and is inconclusive otherwise. A cell with fewer than {MIN_SEEDS} finished seeds gets "
     "**pending**. Intervals: mean over seeds, 95% percentile bootstrap over seeds (10,000 resamples)."
 )
-
-
-def bootstrap_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
-    """(mean, low, high): the mean of ``values`` and the percentile bootstrap interval of the mean."""
-    v = np.asarray(values, float)
-    if v.size == 0:
-        raise ValueError("bootstrap_ci of no values")
-    if not np.isfinite(v).all():
-        raise ValueError(f"bootstrap_ci of non-finite values {v.tolist()}")
-    rng = np.random.default_rng(seed)
-    means = v[rng.integers(0, v.size, size=(resamples, v.size))].mean(axis=1)
-    alpha = (1.0 - level) / 2.0
-    return float(v.mean()), float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
 
 
 def verdict(a: tuple[float, float, float] | None, b: tuple[float, float, float] | float | None,

@@ -212,6 +212,22 @@ def _unpack_modules(trial: Trial, packed: bytes, root: Path) -> None:
     tmp.rmdir()
 
 
+def _next_trial(queue: list[Trial], running: dict, root: Path, log) -> tuple[Trial | None, int]:
+    """The next queued trial whose needs are met (taken off ``queue``), and how many were skipped:
+    when none is ready and nothing is running that could finish what they need, the rest."""
+    trial = next((t for t in queue if _ready(t, root)), None)
+    if trial is not None:
+        queue.remove(trial)
+        return trial, 0
+    if not queue or running:
+        return None, 0
+    for t in queue:
+        log(f"SKIPPED {t.name}: it needs {t.needs} to finish first")
+    skipped = len(queue)
+    queue.clear()
+    return None, skipped
+
+
 def _ready(trial: Trial, root: Path) -> bool:
     """Whether every trial this one needs has its result file."""
     by_name = {t.name: t for t in trials(trial.campaign)}
@@ -304,15 +320,10 @@ def _run_local(todo: list[Trial], jobs: int, root: Path, log) -> int:
     try:
         while queue or running:
             while len(running) < jobs:
-                trial = next((t for t in queue if _ready(t, root)), None)
+                trial, skipped = _next_trial(queue, running, root, log)
+                failed += skipped
                 if trial is None:
-                    if queue and not running:  # what they wait for failed or is not in this run
-                        for t in queue:
-                            log(f"SKIPPED {t.name}: it needs {t.needs} to finish first")
-                        failed += len(queue)
-                        queue.clear()
                     break
-                queue.remove(trial)
                 if result_path(trial, root).exists() or is_running(trial, root):
                     continue  # another `run` of this campaign took it meanwhile
                 wd = work_dir(trial, root)
@@ -379,15 +390,10 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
         queue, running = list(todo), {}
         while queue or running:
             while len(running) < jobs:
-                trial = next((t for t in queue if _ready(t, root)), None)
+                trial, skipped = _next_trial(queue, running, root, log)
+                failed += skipped
                 if trial is None:
-                    if queue and not running:
-                        for t in queue:
-                            log(f"SKIPPED {t.name}: it needs {t.needs} to finish first")
-                        failed += len(queue)
-                        queue.clear()
                     break
-                queue.remove(trial)
                 running[remote_trial.remote(trial.spec(), experiment_of(trial, root))] = trial
                 log(f"submitted {trial.name}")
             done, _ = ray.wait(list(running), num_returns=1)

@@ -243,8 +243,8 @@ class DAMADDPGConfig(AlgorithmConfig):
             self._validate_game()
 
     def _validate_game(self) -> None:
-        from rllib_damarl.delays import DelayConfig, has_search_space
-        from rllib_damarl.with_delays import DELAYED_ENV
+        from rllib_damarl.delayed_env_config import DelayedEnvConfig
+        from rllib_damarl.delays import has_search_space
 
         game = self.game_agents()
         for aid, pid in game:
@@ -255,13 +255,12 @@ class DAMADDPGConfig(AlgorithmConfig):
         if unused:
             raise ValueError(f"DAMADDPGConfig: policies {sorted(unused)} have no agents in the env; every policy "
                              "needs at least one agent")
-        if self.env == DELAYED_ENV:  # re-check the delays (Tune may have sampled them) per policy
-            cfg = dict(self.env_config)
-            delays = DelayConfig.from_dict(cfg.get("delays", {}))
-            if not has_search_space(cfg):
-                base = make_env(cfg["env"], cfg.get("env_config", {}))
+        spec = DelayedEnvConfig.of(self)
+        if spec is not None:  # re-check the delays (Tune may have sampled them) per policy
+            if not has_search_space(spec.to_env_config()):
+                base = spec.make_base_env()
                 try:
-                    delays = delays.with_dt(getattr(base, "dt", None))
+                    delays = spec.delays.with_dt(getattr(base, "dt", None))
                     delays.resolve([a for a, _ in game], {a: base.get_action_space(a) for a, _ in game}, dict(game))
                 finally:
                     base.close()

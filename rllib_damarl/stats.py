@@ -1,0 +1,19 @@
+"""Confidence intervals (a leaf module): the campaign report's intervals over seeds and the
+robustness curves' intervals over episodes are the same percentile bootstrap."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def bootstrap_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+    """(mean, low, high): the mean of ``values`` and the percentile bootstrap interval of the mean."""
+    v = np.asarray(values, float)
+    if v.size == 0:
+        raise ValueError("bootstrap_ci of no values")
+    if not np.isfinite(v).all():
+        raise ValueError(f"bootstrap_ci of non-finite values {v.tolist()}")
+    rng = np.random.default_rng(seed)
+    means = v[rng.integers(0, v.size, size=(resamples, v.size))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    return float(v.mean()), float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
