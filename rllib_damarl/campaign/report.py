@@ -320,7 +320,7 @@ def _plot_fig4(cells: Cells, out: Path) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    tasks = sorted({r["trial"]["labels"]["task"] for r in cells.records})
+    tasks = sorted({r["trial"]["labels"]["task"] for r in cells.records if "k" in r["trial"]["labels"]})  # not the prey source
     if not tasks:
         return None
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
