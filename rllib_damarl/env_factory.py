@@ -22,9 +22,9 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
         ctx = EnvContext(cfg, worker_index=0)
     if isinstance(env, str):
         if env.startswith("damarl/") and not _global_registry.contains(ENV_CREATOR, env):
-            from rllib_damarl.registration import register_envs  # Ray's registry is emptied by ray.shutdown()
+            from rllib_damarl.registration import ensure_registered  # ray.shutdown() empties Tune's registry
 
-            register_envs()
+            ensure_registered()
         if not _global_registry.contains(ENV_CREATOR, env):
             raise ValueError(
                 f"env {env!r} is not registered; register it with ray.tune.registry.register_env "

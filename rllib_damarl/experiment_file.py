@@ -119,10 +119,11 @@ def algorithm_class(run: str):
     from ray.rllib.algorithms.algorithm import Algorithm
     from ray.tune.registry import TRAINABLE_CLASS, _global_registry
 
-    import rllib_damarl  # noqa: F401  (registers DAMADDPG)
-
     from ray.rllib.algorithms.registry import ALGORITHMS
 
+    from rllib_damarl.registration import ensure_registered
+
+    ensure_registered()  # ray.shutdown() may have emptied Tune's registry since the import
     if isinstance(run, str) and _global_registry.contains(TRAINABLE_CLASS, run):
         cls = _global_registry.get(TRAINABLE_CLASS, run)
     elif isinstance(run, str) and run in ALGORITHMS:
@@ -144,6 +145,9 @@ def build_config(name: str, exp: Mapping[str, Any]):
     from rllib_damarl.env_factory import make_env
     from rllib_damarl.with_delays import with_delays
 
+    from rllib_damarl.registration import ensure_registered
+
+    ensure_registered()  # ray.shutdown() may have emptied Tune's registry since the import
     cfg = copy.deepcopy(dict(exp.get("config") or {}))
     env = cfg.pop("env", None) or exp.get("env")
     if not isinstance(env, str) or not _global_registry.contains(ENV_CREATOR, env):

@@ -41,3 +41,12 @@ def register() -> dict[str, list[str]]:
 
     register_trainable("DAMADDPG", DAMADDPG)
     return {"trainables": ["DAMADDPG"], "envs": register_envs()}
+
+
+def ensure_registered() -> None:
+    """Registers again if Tune's registry lost our names (``ray.shutdown()`` empties it)."""
+    from ray.tune.registry import ENV_CREATOR, TRAINABLE_CLASS, _global_registry
+
+    if not (_global_registry.contains(TRAINABLE_CLASS, "DAMADDPG")
+            and _global_registry.contains(ENV_CREATOR, "damarl/mpe_spread")):
+        register()

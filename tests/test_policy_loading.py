@@ -114,3 +114,13 @@ def test_yaml_keys(tmp_path):
         bad = {**YAML_EXP, "config": {**YAML_EXP["config"], key: value}}
         with pytest.raises(ef.ExperimentFileError, match=message):
             ef.build_config("x", bad)
+
+
+def test_yaml_configs_build_after_ray_shutdown_emptied_the_registry():
+    import ray
+    from ray.tune.registry import TRAINABLE_CLASS, _global_registry
+
+    ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
+    ray.shutdown()  # Ray empties Tune's registry here
+    assert not _global_registry.contains(TRAINABLE_CLASS, "DAMADDPG")
+    assert ef.build_config("x", YAML_EXP).policies
