@@ -28,7 +28,7 @@ def register_envs() -> list[str]:
     register_env(STOP_ON_TARGET, StopOnTargetEnv)
     register_env(INTERSECTION, make_intersection)
     register_env(DELAYED_ENV, DelayedMultiAgentEnv.from_env_config)
-    return [*MPE_ENVS, STOP_ON_TARGET, INTERSECTION, DELAYED_ENV]
+    return env_names()
 
 
 def register() -> dict[str, list[str]]:
@@ -48,5 +48,13 @@ def ensure_registered() -> None:
     from ray.tune.registry import ENV_CREATOR, TRAINABLE_CLASS, _global_registry
 
     if not (_global_registry.contains(TRAINABLE_CLASS, "DAMADDPG")
-            and _global_registry.contains(ENV_CREATOR, "damarl/mpe_spread")):
+            and all(_global_registry.contains(ENV_CREATOR, name) for name in env_names())):
         register()
+
+
+def env_names() -> list[str]:
+    """Every env name :func:`register_envs` registers."""
+    from rllib_damarl.delayed_env_config import DELAYED_ENV
+    from rllib_damarl.envs import MPE_ENVS
+
+    return [*MPE_ENVS, STOP_ON_TARGET, INTERSECTION, DELAYED_ENV]

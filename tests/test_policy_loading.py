@@ -117,10 +117,11 @@ def test_yaml_keys(tmp_path):
 
 
 def test_yaml_configs_build_after_ray_shutdown_emptied_the_registry():
-    import ray
-    from ray.tune.registry import TRAINABLE_CLASS, _global_registry
+    from ray.tune.registry import ENV_CREATOR, TRAINABLE_CLASS, _global_registry
 
-    ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
-    ray.shutdown()  # Ray empties Tune's registry here
-    assert not _global_registry.contains(TRAINABLE_CLASS, "DAMADDPG")
+    from rllib_damarl.registration import env_names
+
+    for name in env_names():  # what ray.shutdown() does to Tune's registry
+        _global_registry.unregister(ENV_CREATOR, name)
+    _global_registry.unregister(TRAINABLE_CLASS, "DAMADDPG")
     assert ef.build_config("x", YAML_EXP).policies
