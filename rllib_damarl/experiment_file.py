@@ -36,7 +36,6 @@ import yaml
 
 DELAY_KEYS = ("action_delay", "observation_delay", "action_delay_s", "observation_delay_s",
               "initial_action", "rounding", "dt", "aware")
-MULTI_AGENT_KEYS = ("policies", "policy_mapping", "policy_overrides", "policies_to_train", "load_policies")
 EXPERIMENT_KEYS = {"env", "run", "stop", "config", "num_samples", "storage_path", "checkpoint_freq",
                    "checkpoint_at_end", "max_failures"}
 

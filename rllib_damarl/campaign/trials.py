@@ -19,7 +19,6 @@ table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task,
 from __future__ import annotations
 
 import dataclasses
-import json
 from typing import Any
 
 # The ablations as (centralized_critic, aware): the paper's four algorithms.
@@ -163,8 +162,3 @@ def trials(campaign: str) -> list[Trial]:
     names = [t.name for t in out]
     assert len(set(names)) == len(names), f"duplicate trial names in {campaign}"
     return out
-
-
-def canonical(value: Any) -> str:
-    """A stable text of a JSON value (for comparing a result's trial with the definition)."""
-    return json.dumps(value, sort_keys=True)
