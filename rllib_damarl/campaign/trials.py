@@ -14,6 +14,9 @@ table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task,
     table2        predator-prey at 0.2 / 0.4 / 0.6 s x the four variants, 3 seeds, 30,000 episodes
     intersection  DAMA vs MA at 0.4 s and 0.8 s, 5 seeds: the paper's algorithm (single critics),
                   the TD3 extension, and MA with twin critics and no target smoothing (the control)
+    delay-models  navigation trained under delay models (DAMA at k=2, per-episode random k in [0, 4]
+                  without and with observe_delay, conservative, MA at k=2), 3 seeds, then every run
+                  tested under the delays 0..6 and a per-step random delay in [0, 4] (not in the paper)
 """
 
 from __future__ import annotations
@@ -151,7 +154,33 @@ def intersection() -> list[Trial]:
     return out
 
 
-CAMPAIGNS = {"fig4": fig4, "fig5": fig5, "table2": table2, "intersection": intersection}
+# The training delays of the delay-models campaign: label -> (trial name, config overrides).
+TRAINING_DELAYS = {
+    "DAMA k=2": ("DAMA-k2", {"action_delay": 2, "aware": True}),
+    "DAMA random k in [0, 4]": ("DAMA-random", {"action_delay": {"uniform": [0, 4]}, "aware": True}),
+    "DAMA random k in [0, 4], observe_delay": ("DAMA-random-observed", {
+        "action_delay": {"uniform": [0, 4]}, "aware": True, "observe_delay": True}),
+    "DAMA conservative [0, 4]": ("DAMA-conservative", {
+        "action_delay": {"uniform": [0, 4], "per": "step", "conservative": True}, "aware": True}),
+    "MA k=2": ("MA-k2", {"action_delay": 2, "aware": False}),
+}
+# The test delays of the delay-models campaign (``damarl robustness`` syntax).
+TEST_DELAYS = ["0..6", "random:0-4"]
+
+
+def delay_models() -> list[Trial]:
+    file = "tuned_examples/delay_models.yaml"
+    out = []  # by seed, observe_delay's runs last (the other four are the regimes to compare first)
+    for label, (short, overrides) in TRAINING_DELAYS.items():
+        for seed in range(3):
+            out.append(Trial("delay-models", f"navigation-{short}-s{seed}", file, "navigation-delay-models",
+                             {"task": "navigation", "training delay": label},
+                             {**overrides, "seed": seed}, keep_modules=["agent_0", "agent_1", "agent_2"]))
+    return sorted(out, key=lambda t: ("observe_delay" in t.labels["training delay"], t.seed))
+
+
+CAMPAIGNS = {"fig4": fig4, "fig5": fig5, "table2": table2, "intersection": intersection,
+             "delay-models": delay_models}
 
 
 def trials(campaign: str) -> list[Trial]:

@@ -1,0 +1,28 @@
+# Delay models in training: what training under a random delay buys when the test delay differs.
+# Cooperative navigation (3 agents, dt 0.2 s): the MPE task whose return falls most with the action
+#   delay (Fig. 5), so a mismatch between the training and the test delay shows.
+# The campaign (`damarl campaign run delay-models`) trains, seeds 0..2:
+#   DAMA at a constant k=2; DAMA with a per-episode random k in [0, 4] (`{uniform: [0, 4]}`), without
+#   and with `observe_delay` (the episode's delay in the observation); DAMA with the conservative
+#   actuator buffer (`{uniform: [0, 4], per: step, conservative: true}`: the world runs k=4 always);
+#   MA at a constant k=2. Then it evaluates every run greedily (100 episodes from seed 10000) under the
+#   test delays 0..6 and a per-step random delay in [0, 4] (`damarl robustness` on each run).
+# Settings: the paper preset (gamma 0.95, 2x64, lr 0.01, tau 0.01, batch 1024, one update per 100 env
+#   steps); 8,000 episodes of 25 steps (200k env steps, a third of the paper's budget, so that the
+#   campaign's 15 runs fit in a few hours on 2 CPUs; docs/results.md gives the returns reached).
+# Expected result: each run is best near its training delay; the randomized run trades a little at
+#   k=2 for less loss at k in {0, 4}; the conservative run is flat up to 4 and then falls like the rest.
+# Run time on 2 CPUs: about 15 minutes per trial.
+navigation-delay-models:
+  env: damarl/mpe_spread
+  run: DAMADDPG
+  stop: {num_env_steps_sampled_lifetime: 200000}
+  config:
+    env_config: {N: 3, dt: 0.2}
+    action_delay: {grid_search: [2, {uniform: [0, 4]}, {uniform: [0, 4], per: step, conservative: true}]}
+    aware: true
+    num_envs_per_env_runner: 8
+    evaluation_interval: 20
+    evaluation_duration: 100
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
