@@ -11,6 +11,7 @@ Public API:
 * :class:`ConstantDelay` / :class:`RandomDelay` - delay models (per episode, per step, conservative),
   accepted wherever a delay is.
 * :class:`EpisodeMetrics` - task metrics (e.g. predator-prey touches) in RLlib's results.
+* :func:`trial_name` - Tune trial names after the user's env (not ``damarl/delayed``).
 
 Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` and the env names ``damarl/mpe_speaker_listener``,
 ``damarl/mpe_spread``, ``damarl/mpe_tag``, ``damarl/stop_on_target`` and ``damarl/delayed``.
@@ -20,6 +21,7 @@ from rllib_damarl.algorithms.dama_ddpg import DAMADDPG, DAMADDPGConfig, JointRep
 from rllib_damarl.callbacks import EpisodeMetrics
 from rllib_damarl.delay_models import ConstantDelay, DelayModel, RandomDelay
 from rllib_damarl.delayed_env import DelayedMultiAgentEnv
+from rllib_damarl.delayed_env_config import trial_name
 from rllib_damarl.delays import AgentDelay, DelayConfig
 from rllib_damarl.envs import MPEEnv
 from rllib_damarl.pending_actions import PendingActions
@@ -45,5 +47,6 @@ __all__ = [
     "PendingActions",
     "register",
     "register_envs",
+    "trial_name",
     "with_delays",
 ]

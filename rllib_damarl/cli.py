@@ -75,6 +75,8 @@ def cmd_train(args) -> int:
     import torch
     from ray import tune
 
+    from rllib_damarl.delayed_env_config import trial_name
+
     torch.set_num_threads(1)
     owns_ray = not ray.is_initialized()
     if owns_ray and args.address:
@@ -88,7 +90,8 @@ def cmd_train(args) -> int:
             tuner = tune.Tuner(
                 exp["run"],
                 param_space=config,
-                tune_config=tune.TuneConfig(num_samples=args.num_samples or exp.get("num_samples", 1)),
+                tune_config=tune.TuneConfig(num_samples=args.num_samples or exp.get("num_samples", 1),
+                                            trial_name_creator=trial_name),
                 run_config=tune.RunConfig(
                     name=name, stop=exp["stop"], storage_path=storage, verbose=args.verbose,
                     checkpoint_config=tune.CheckpointConfig(

@@ -19,10 +19,13 @@ What executes when (agent i, action delay ``k`` steps, observation delay ``d`` s
   ``infos[agent]["pending_actions"]`` is the tuple of the agent's last ``ceil(k) + d`` chosen actions,
   oldest first (the initial action where none was chosen yet), exactly as the env executes them. It
   is what :class:`~rllib_damarl.PendingActions` appends to the observation.
+  ``infos[agent]["pending_delays"]`` is, slot by slot, the delay each of those actions was sent with
+  (its steps; 0 for the initial actions, which are at the actuator from the start): what
+  ``observe_delay`` appends.
 * Agents that finish early drop out (their queues are discarded with them); agents that appear
   later start with a fresh queue. Delays count each agent's own steps.
 * With every delay 0 the wrapper is the identity (same observations, rewards, flags; infos gain the
-  three audit keys).
+  four audit keys).
 * Random delays (:class:`~rllib_damarl.RandomDelay`, per episode or per step, conservative,
   shared) and their executed-action rule: see :mod:`rllib_damarl.delay_models`. Each agent's draws
   come from its own stream seeded by ``reset(seed=...)``; observation delays are constant.
@@ -43,16 +46,16 @@ from rllib_damarl.delays import (
     AgentDelay,
     AgentID,
     DelayConfig,
-    DelaySpec,
     DelayValue,
     PolicyID,
     Rounding,
-    resolve_awareness,
+    resolve_spec,
 )
 from rllib_damarl.spaces import seed_action_spaces
 
 EXECUTED_ACTION = "executed_action"
 PENDING_ACTIONS = "pending_actions"
+PENDING_DELAYS = "pending_delays"
 ACTION_DELAY = "action_delay"
 
 
@@ -107,13 +110,14 @@ class _AgentChannel:
     """An agent's link to the world: its chosen-action history and its observation inbox."""
 
     __slots__ = ("whole", "fraction", "d", "dtype", "history", "inbox", "first_obs", "carry_reward",
-                 "steps", "received", "ended", "draws", "delay", "chosen", "in_flight", "latched")
+                 "steps", "received", "ended", "draws", "delay", "chosen", "in_flight", "latched", "sent_delays")
 
     def __init__(self, delay: AgentDelay, space: gym.Space, first_obs: Any, draws: _Draws | None = None):
         self.whole, self.fraction, self.d = delay.whole_steps, delay.fraction, delay.observation_steps
         self.dtype = space.dtype
         self.history: deque = deque([_frozen_copy(delay.initial_action)] * delay.pending_length,
                                     maxlen=delay.pending_length)
+        self.sent_delays: deque = deque([0] * delay.pending_length, maxlen=delay.pending_length)  # per history slot
         self.inbox: deque[_Delivery] = deque()
         self.first_obs = first_obs
         self.carry_reward = 0.0
@@ -140,6 +144,7 @@ class _AgentChannel:
             newest = (f * np.asarray(older) + (1.0 - f) * np.asarray(newest)).astype(self.dtype)
         if history.maxlen:
             history.append(u)
+            self.sent_delays.append(self.delay)
         self.chosen += 1
         return newest
 
@@ -156,6 +161,7 @@ class _AgentChannel:
                 self.latched = (newest[0], newest[2])
             self.in_flight = [a for a in self.in_flight if a[1] > t]
         self.history.append(u)
+        self.sent_delays.append(self.delay)
         self.chosen += 1
         return self.latched[1]
 
@@ -191,6 +197,8 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         aware: which agents (or policies) see their pending actions. The world does not use it; it
             is resolved here, with the delays, into :attr:`delay_spec` (a :class:`DelaySpec`), which the
             :class:`PendingActions` built from this env takes as it is.
+        observe_delay: which delay-aware agents (or policies) also see the delay each pending
+            action was sent with (``infos[agent]["pending_delays"]``); resolved like ``aware``.
 
     Raises:
         ValueError: see :meth:`DelayConfig.resolve`.
@@ -209,6 +217,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         rounding: Rounding | None = None,
         policy_of: Mapping[AgentID, PolicyID] | None = None,
         aware: bool | Mapping[Any, bool] = True,
+        observe_delay: bool | Mapping[Any, bool] = False,
     ):
         super().__init__()
         if not isinstance(env, MultiAgentEnv):
@@ -227,12 +236,11 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
             rounding=rounding,
         ).with_dt(getattr(env, "dt", None))
         self.policy_of = dict(policy_of) if policy_of else None
-        self.aware = aware
         self.delays: dict[AgentID, AgentDelay] = self.delay_config.resolve(
             self.possible_agents, self.action_spaces, self.policy_of
         )
         # (not ``spec``: gymnasium's make() sets that to its EnvSpec)
-        self.delay_spec = DelaySpec(self.delays, resolve_awareness(aware, self.possible_agents, self.policy_of))
+        self.delay_spec = resolve_spec(self.delays, aware, observe_delay, self.possible_agents, self.policy_of)
         self.agents = []
         self._channels: dict[AgentID, _AgentChannel] = {}
         self._env_done = False
@@ -282,7 +290,8 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         out_infos = {k: v for k, v in infos.items() if k not in obs}
         for aid, o in obs.items():
             ch = self._open_channel(aid, o)
-            out_infos[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history)}
+            out_infos[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history),
+                              PENDING_DELAYS: tuple(ch.sent_delays)}
         self.agents = list(self._channels)
         return dict(obs), out_infos
 
@@ -310,7 +319,8 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 if ch is None:  # an agent that appears later: a fresh queue, its first obs now
                     ch = self._open_channel(aid, o)
                     out_obs[aid], out_rew[aid] = o, rew.get(aid, 0.0)
-                    out_info[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history)}
+                    out_info[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history),
+                                     PENDING_DELAYS: tuple(ch.sent_delays)}
                     continue
                 n_seen += 1
                 te, tr = bool(term.get(aid, False)), bool(trunc.get(aid, False))
@@ -323,6 +333,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                         info[EXECUTED_ACTION] = executed[aid]
                     info[ACTION_DELAY] = ch.delay
                     info[PENDING_ACTIONS] = tuple(ch.history)
+                    info[PENDING_DELAYS] = tuple(ch.sent_delays)
                     out_term[aid], out_trunc[aid] = te, tr
                     if te or tr:
                         del channels[aid]
@@ -348,6 +359,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 info[EXECUTED_ACTION] = executed[aid]
             info[ACTION_DELAY] = ch.delay
             info[PENDING_ACTIONS] = tuple(ch.history)
+            info[PENDING_DELAYS] = tuple(ch.sent_delays)
             if ch.ended and not ch.inbox:
                 out_term[aid], out_trunc[aid] = due.terminated, due.truncated
                 del channels[aid]
@@ -404,4 +416,5 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         from rllib_damarl.delayed_env_config import DelayedEnvConfig
 
         spec = DelayedEnvConfig.from_env_config(env_config)
-        return cls(spec.make_base_env(env_config), **spec.delays.to_dict(), policy_of=spec.policy_of, aware=spec.aware)
+        return cls(spec.make_base_env(env_config), **spec.delays.to_dict(), policy_of=spec.policy_of, aware=spec.aware,
+                   observe_delay=spec.observe_delay)

@@ -10,13 +10,14 @@ inside it)::
      "delays": {<DelayConfig keywords: action_delay, observation_delay, ...>},
      "policy_of": {agent id: policy id},
      "aware": bool or {policy or agent id: bool},
+     "observe_delay": bool or {policy or agent id: bool},
      <any other key>: <a later change to the user's env_config>}
 
 Changes after ``with_delays`` take effect: RLlib's ``config.environment(env_config={...})`` merges
-its keys into the top level of this dict, so every key other than the five above is read as the
+its keys into the top level of this dict, so every key other than the six above is read as the
 user's env_config, over the one ``with_delays`` stored (and so does a Tune search space placed
-there). The five names are taken: a user env option named ``env``, ``env_config``, ``delays``,
-``policy_of`` or ``aware`` must be set before ``with_delays``.
+there). The six names are taken: a user env option named ``env``, ``env_config``, ``delays``,
+``policy_of``, ``aware`` or ``observe_delay`` must be set before ``with_delays``.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from typing import Any, Mapping
 from rllib_damarl.delays import AgentID, DelayConfig, PolicyID
 
 DELAYED_ENV = "damarl/delayed"
-KEYS = ("env", "env_config", "delays", "policy_of", "aware")
+KEYS = ("env", "env_config", "delays", "policy_of", "aware", "observe_delay")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,10 +40,12 @@ class DelayedEnvConfig:
     delays: DelayConfig
     policy_of: Mapping[AgentID, PolicyID] | None = None
     aware: bool | Mapping[Any, bool] = True
+    observe_delay: bool | Mapping[Any, bool] = False
 
     def to_env_config(self) -> dict:
         return {"env": self.env, "env_config": dict(self.env_config), "delays": self.delays.to_dict(),
-                "policy_of": None if self.policy_of is None else dict(self.policy_of), "aware": self.aware}
+                "policy_of": None if self.policy_of is None else dict(self.policy_of), "aware": self.aware,
+                "observe_delay": self.observe_delay}
 
     @classmethod
     def from_env_config(cls, env_config: Mapping[str, Any]) -> "DelayedEnvConfig":
@@ -52,7 +55,8 @@ class DelayedEnvConfig:
         later = {k: v for k, v in env_config.items() if k not in KEYS}  # changes made after with_delays
         return cls(env=env_config["env"], env_config={**dict(env_config.get("env_config") or {}), **later},
                    delays=DelayConfig.from_dict(env_config.get("delays") or {}),
-                   policy_of=env_config.get("policy_of"), aware=env_config.get("aware", True))
+                   policy_of=env_config.get("policy_of"), aware=env_config.get("aware", True),
+                   observe_delay=env_config.get("observe_delay", False))
 
     @classmethod
     def of(cls, config: Any) -> "DelayedEnvConfig | None":
@@ -67,3 +71,18 @@ class DelayedEnvConfig:
         from rllib_damarl.env_factory import make_env
 
         return make_env(self.env, self.env_config, parent)
+
+
+def trial_name(trial: Any) -> str:
+    """Ray Tune's default trial name (``<trainable>_<env>_<trial id>``) with the user's env in place
+    of ``"damarl/delayed"``; the trial's directory takes it too. Pass it as
+    ``tune.TuneConfig(trial_name_creator=rllib_damarl.trial_name)`` (``damarl train`` does)."""
+    config = trial.config
+    env = config.get("env")
+    spec = DelayedEnvConfig.of(config) if isinstance(config, Mapping) else None
+    if spec is not None:
+        env = spec.env
+    if isinstance(env, type):
+        env = env.__name__
+    name = trial.trainable_name if env is None else f"{trial.trainable_name}_{env}"
+    return f"{name}_{trial.trial_id}".replace("/", "_")

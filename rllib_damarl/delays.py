@@ -19,7 +19,7 @@ whole steps (rounded with ``rounding`` if given, an error otherwise).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Hashable, Literal, Mapping, Sequence, Union
 
 import gymnasium as gym
@@ -88,10 +88,21 @@ class DelaySpec:
 
     delays: Mapping[Hashable, AgentDelay]
     aware: Mapping[Hashable, bool]
+    observe_delay: Mapping[Hashable, bool] = field(default_factory=dict)
+
+    def __post_init__(self):
+        for aid, observed in self.observe_delay.items():
+            if observed and not self.aware.get(aid, True):
+                raise ValueError(f"agent {aid!r}: observe_delay=True needs a delay-aware agent (its aware is False): "
+                                 "the delays are read beside the pending actions")
 
     def augmented_length(self, agent_id) -> int:
         """How many pending actions the agent's observation carries (0 if it is delay-unaware)."""
         return self.delays[agent_id].pending_length if self.aware.get(agent_id, True) else 0
+
+    def observes_delay(self, agent_id) -> bool:
+        """Whether the agent's observation also carries the delay of each pending action."""
+        return bool(self.observe_delay.get(agent_id, False)) and self.augmented_length(agent_id) > 0
 
 
 def default_initial_action(space: gym.Space) -> Any:
@@ -377,23 +388,36 @@ def resolve_awareness(
     aware: bool | Mapping[Hashable, bool],
     agents: Sequence[AgentID],
     policy_of: Mapping[AgentID, PolicyID] | None = None,
+    *,
+    name: str = "aware",
+    default: bool = True,
 ) -> dict[AgentID, bool]:
     """Per agent: does it see its pending actions? ``aware`` is one bool or a mapping keyed by
-    policy or agent ids (unnamed agents are aware); agents sharing a policy share its awareness."""
+    policy or agent ids (unnamed agents get ``default``); agents sharing a policy share its value.
+    With ``name="observe_delay", default=False`` the same for ``observe_delay``."""
     agents = list(agents)
     policies = _policy_lookup(agents, policy_of)
-    values = _per_agent_values(aware, "aware", agents, policies, scalar_types=(bool, np.bool_))
+    values = _per_agent_values(aware, name, agents, policies, scalar_types=(bool, np.bool_))
+    what = "delay awareness" if name == "aware" else name
     out = {}
     for aid in agents:
-        v = values.get(aid, True)
+        v = values.get(aid, default)
         if not isinstance(v, (bool, np.bool_)):
-            raise ValueError(f"agent {aid!r}: aware must be True or False, got {v!r}")
+            raise ValueError(f"agent {aid!r}: {name} must be True or False, got {v!r}")
         out[aid] = bool(v)
     first: dict = {}
     for aid, pid in policies.items():
         if pid in first and out[first[pid]] != out[aid]:
             raise ValueError(
-                f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but differ in delay awareness"
+                f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but differ in {what}"
             )
         first.setdefault(pid, aid)
     return out
+
+
+def resolve_spec(delays: Mapping[AgentID, AgentDelay], aware: bool | Mapping[Hashable, bool],
+                 observe_delay: bool | Mapping[Hashable, bool], agents: Sequence[AgentID],
+                 policy_of: Mapping[AgentID, PolicyID] | None = None) -> DelaySpec:
+    """The :class:`DelaySpec` of resolved ``delays`` with ``aware`` and ``observe_delay`` resolved per agent."""
+    return DelaySpec(delays, resolve_awareness(aware, agents, policy_of),
+                     resolve_awareness(observe_delay, agents, policy_of, name="observe_delay", default=False))

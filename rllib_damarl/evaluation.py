@@ -6,7 +6,9 @@ RLModules; episodes are played here, in-process, with each policy's greedy actio
 
 Under a delay different from training, a delay-aware policy still gets the number of pending actions
 it was trained with: the newest ones if the world now holds more, padded at the front with the
-initial action if it holds fewer. That is the mismatch (robustness) evaluation.
+initial action if it holds fewer (with ``observe_delay``, their delays likewise: the newest ones, or
+0 for the padding, divided by the trained maximum delay, so a longer test delay reads above 1).
+That is the mismatch (robustness) evaluation.
 """
 
 from __future__ import annotations
@@ -21,10 +23,10 @@ import numpy as np
 import torch
 from ray.rllib.core.columns import Columns
 
-from rllib_damarl.delayed_env import PENDING_ACTIONS, DelayedMultiAgentEnv
+from rllib_damarl.delayed_env import PENDING_ACTIONS, PENDING_DELAYS, DelayedMultiAgentEnv
 from rllib_damarl.delays import resolve_awareness
 from rllib_damarl.env_factory import find_env, make_env
-from rllib_damarl.pending_actions import PendingActions
+from rllib_damarl.pending_actions import Augmentation
 from rllib_damarl.spaces import action_encoder
 from rllib_damarl.delayed_env_config import DelayedEnvConfig
 
@@ -47,6 +49,16 @@ class Trained:
     def aware(self) -> bool | Mapping:
         spec = DelayedEnvConfig.of(self.config)
         return True if spec is None else spec.aware
+
+    def observe_delay(self) -> bool | Mapping:
+        spec = DelayedEnvConfig.of(self.config)
+        return False if spec is None else spec.observe_delay
+
+    def flags(self, agents) -> tuple[dict, dict]:
+        """Per agent of ``agents``: (aware, observe_delay) as trained."""
+        policy_of = {a: self.policy_of(a) for a in agents}
+        return (resolve_awareness(self.aware(), agents, policy_of),
+                resolve_awareness(self.observe_delay(), agents, policy_of, name="observe_delay", default=False))
 
 
 def find_checkpoint(path: str | Path) -> Path:
@@ -96,40 +108,64 @@ def make_world(trained: Trained, delay_overrides: Mapping[str, Any] | None = Non
 class GreedyAgents:
     """Acts for every agent with its policy's greedy action on its (augmented) observation."""
 
-    def __init__(self, world: DelayedMultiAgentEnv, modules_of: Mapping[Any, Any], aware: Mapping[Any, bool]):
+    def __init__(self, world: DelayedMultiAgentEnv, modules_of: Mapping[Any, Any], aware: Mapping[Any, bool],
+                 observe_delay: Mapping[Any, tuple[bool, float]] | None = None):
+        """``observe_delay``: agent -> (whether its policy observes the delays, the maximum delay it
+        was trained with, by which they are divided)."""
         self.world = world
         self.modules_of = dict(modules_of)
         self.aug = {}
+        observe_delay = observe_delay or {}
         for aid in world.possible_agents:
             module = self.modules_of[aid]
             trained_dim = int(np.prod(module.observation_space.shape))
             raw_dim = int(np.prod(world.observation_spaces[aid].shape))
+            observed, max_delay = observe_delay.get(aid, (False, 0.0))
             width = action_encoder(world.action_spaces[aid])[0] if aware.get(aid, True) else 0
-            n = (trained_dim - raw_dim) // width if width else 0
-            if raw_dim + n * width != trained_dim:
+            slot = width + (1 if observed and width else 0)  # an action and, observed, its delay
+            n = (trained_dim - raw_dim) // slot if slot else 0
+            if raw_dim + n * slot != trained_dim:
                 raise ValueError(f"agent {aid!r}: the policy expects {trained_dim} inputs, the world gives "
-                                 f"{raw_dim} + pending actions of width {width}")
+                                 f"{raw_dim} + pending actions of width {width}"
+                                 + (" and their delays" if observed else ""))
             if n:
-                conn = PendingActions(gym.spaces.Dict({aid: world.observation_spaces[aid]}),
-                                      gym.spaces.Dict({aid: world.action_spaces[aid]}), action_delay=n)
-                self.aug[aid] = (conn, n, world.delays[aid].initial_action)
+                initial = world.delays[aid].initial_action
+                self.aug[aid] = Augmentation(world.observation_spaces[aid], world.action_spaces[aid], n, initial, aid,
+                                             max(1.0, max_delay) if observed else None)
 
     @classmethod
     def of(cls, trained: Trained, world: DelayedMultiAgentEnv) -> "GreedyAgents":
         """Every agent of ``world`` played by its policy in one checkpoint, aware as trained."""
+        return cls.of_runs({a: trained for a in world.possible_agents}, world)
+
+    @classmethod
+    def of_runs(cls, owner: Mapping[Any, Trained], world: DelayedMultiAgentEnv) -> "GreedyAgents":
+        """Each agent of ``world`` played by its policy in the run ``owner[agent]``, as trained."""
         agents = world.possible_agents
-        policy_of = {a: trained.policy_of(a) for a in agents}
-        aware = resolve_awareness(trained.aware(), agents, policy_of)
-        return cls(world, {a: trained.modules[policy_of[a]] for a in agents}, aware)
+        aware, observed = {}, {}
+        for a in agents:
+            run = owner[a]
+            flags = run.flags(agents)
+            aware[a] = flags[0][a]
+            if flags[1][a]:
+                observed[a] = (True, DelayedEnvConfig.of(run.config).delays.with_dt(world.dt).resolve(
+                    agents, world.action_spaces, {b: run.policy_of(b) for b in agents})[a].action_steps)
+        return cls(world, {a: owner[a].modules[owner[a].policy_of(a)] for a in agents}, aware, observed)
 
     def observe(self, aid, obs, info) -> np.ndarray:
         if aid not in self.aug:
             return np.asarray(obs, np.float32).reshape(-1)
-        conn, n, initial = self.aug[aid]
-        world_pending = tuple(info[PENDING_ACTIONS])
-        # The trained number of pending actions: the newest ones, or initial-padded at the front.
-        pending = world_pending[-n:] if n <= len(world_pending) else (initial,) * (n - len(world_pending)) + world_pending
-        return conn.augment(aid, obs, pending)
+        aug = self.aug[aid]
+        n, world_pending = aug.length, tuple(info[PENDING_ACTIONS])
+        # The trained number of pending actions: the newest ones, or initial-padded at the front
+        # (with delay 0: an initial action is at the actuator from the start).
+        pad = n - len(world_pending)
+        pending = world_pending[-n:] if pad <= 0 else (aug.initial,) * pad + world_pending
+        delays = None
+        if aug.delay_scale is not None:
+            world_delays = tuple(info[PENDING_DELAYS])
+            delays = world_delays[-n:] if pad <= 0 else (0,) * pad + world_delays
+        return aug.augment(obs, pending, delays)
 
     def act(self, obs: Mapping, infos: Mapping) -> dict:
         actions = {}
@@ -220,14 +256,7 @@ def crossplay_runs(runs: list[Trained], episodes: int = 50, seed: int = 0, preda
             is_pred = {a: str(a).startswith(predator_prefix) for a in world.possible_agents}
             if not any(is_pred.values()) or all(is_pred.values()):
                 raise ValueError(f"crossplay needs predators (agents named {predator_prefix}*) and prey")
-            owner = {a: pred if is_pred[a] else prey for a in world.possible_agents}
-            aware = {}
-            for a in world.possible_agents:
-                run = owner[a]
-                aware[a] = resolve_awareness(run.aware(), world.possible_agents,
-                                             {b: run.policy_of(b) for b in world.possible_agents})[a]
-            agents = GreedyAgents(world, {a: owner[a].modules[owner[a].policy_of(a)] for a in world.possible_agents},
-                                  aware)
+            agents = GreedyAgents.of_runs({a: pred if is_pred[a] else prey for a in world.possible_agents}, world)
             eps = play(world, agents, episodes, seed=seed)
             key = "touches_per_episode" if "touches_per_episode" in eps[0] else "team_return"
             v = np.array([e[key] for e in eps], float)

@@ -10,7 +10,7 @@ A file holds one or more experiments::
       config:
         env_config: {N: 3}
         # delays (as in with_delays): action_delay, observation_delay, action_delay_s,
-        # observation_delay_s, initial_action, rounding, dt, aware
+        # observation_delay_s, initial_action, rounding, dt, aware, observe_delay
         action_delay: {grid_search: [0, 1, 2]}
         # policies and the agent-to-policy mapping, without code:
         policies: [predator, prey]                  # default: one policy per agent, named after it
@@ -35,7 +35,7 @@ from typing import Any, Mapping
 import yaml
 
 DELAY_KEYS = ("action_delay", "observation_delay", "action_delay_s", "observation_delay_s",
-              "initial_action", "rounding", "dt", "aware")
+              "initial_action", "rounding", "dt", "aware", "observe_delay")
 EXPERIMENT_KEYS = {"env", "run", "stop", "config", "num_samples", "storage_path", "checkpoint_freq",
                    "checkpoint_at_end", "max_failures"}
 

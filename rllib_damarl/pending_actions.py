@@ -10,6 +10,17 @@ start (initial actions), across episode-chunk boundaries (no lookback horizon ne
 random-action warm-up (whose actions bypass the module-to-env pipeline) and whatever units the
 RLModule emits (the queue holds the actions in the env's units, after unsquashing and clipping).
 
+With ``observe_delay`` the observation also carries, after the pending actions, the delay each of
+them was sent with (``infos[agent]["pending_delays"]``, divided by the agent's maximum delay, so
+in [0, 1]; 0 for the initial actions of the episode start). For a delay that varies this is what
+the pending actions alone do not say: which of them have reached the actuator. Per-episode random
+delays: the episode's delay, so the state is Markov again. Per-step random delays: with each
+action's delay and its age (its slot) the agent knows which one executes at every coming step (the
+most recently chosen among those with delay <= age), so it is Markov too, given the delays of the
+actions still to be chosen are drawn independently. The delays are the world's: a real system learns
+an action's delay from a timestamped acknowledgement, so treat it as information the agent may not
+have before the action arrives.
+
 Discrete actions are one-hot encoded, MultiDiscrete as concatenated one-hots, Box actions flattened.
 The augmented observation is written back into the episode, so OBS and NEXT_OBS in any replay buffer
 are the augmented ones, and the observation spaces the RLModules see are updated.
@@ -23,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.connectors.connector_v2 import ConnectorV2
 
-from rllib_damarl.delayed_env import PENDING_ACTIONS, DelayedMultiAgentEnv
+from rllib_damarl.delayed_env import PENDING_ACTIONS, PENDING_DELAYS, DelayedMultiAgentEnv
 from rllib_damarl.env_factory import find_env
 from rllib_damarl.spaces import action_encoder
 from rllib_damarl.delays import (
@@ -33,16 +44,18 @@ from rllib_damarl.delays import (
     DelayValue,
     PolicyID,
     Rounding,
-    resolve_awareness,
+    resolve_spec,
 )
 
 
-class _Augmentation:
-    """How one agent's observation is augmented."""
+class Augmentation:
+    """How one agent's observation is augmented: ``length`` pending actions (and with a
+    ``delay_scale``, their delays divided by it) after the flattened observation."""
 
-    __slots__ = ("length", "obs_dim", "width", "write", "space", "initial")
+    __slots__ = ("length", "obs_dim", "width", "write", "space", "initial", "delay_scale")
 
-    def __init__(self, obs_space: gym.Space, act_space: gym.Space, length: int, initial: Any, aid: AgentID):
+    def __init__(self, obs_space: gym.Space, act_space: gym.Space, length: int, initial: Any, aid: AgentID,
+                 delay_scale: float | None = None):
         if not isinstance(obs_space, gym.spaces.Box):
             raise ValueError(
                 f"agent {aid!r}: PendingActions needs a Box observation space, got {obs_space!r} "
@@ -52,18 +65,24 @@ class _Augmentation:
         self.obs_dim = int(np.prod(obs_space.shape))
         self.width, low, high, self.write = action_encoder(act_space)
         self.initial = initial
+        self.delay_scale = delay_scale  # None: the delays are not observed
+        n_delays = 0 if delay_scale is None else length
         self.space = gym.spaces.Box(
-            low=np.concatenate([obs_space.low.reshape(-1).astype(np.float32), np.tile(low, length)]),
-            high=np.concatenate([obs_space.high.reshape(-1).astype(np.float32), np.tile(high, length)]),
+            low=np.concatenate([obs_space.low.reshape(-1).astype(np.float32), np.tile(low, length),
+                                np.zeros(n_delays, np.float32)]),
+            high=np.concatenate([obs_space.high.reshape(-1).astype(np.float32), np.tile(high, length),
+                                 np.ones(n_delays, np.float32)]),
             dtype=np.float32,
         )
 
-    def augment(self, obs: Any, pending: tuple) -> np.ndarray:
+    def augment(self, obs: Any, pending: tuple, delays: tuple | None = None) -> np.ndarray:
         out = np.empty(self.space.shape, np.float32)
         out[: self.obs_dim] = np.asarray(obs, np.float32).reshape(-1)
         for j, a in enumerate(pending):
             lo = self.obs_dim + j * self.width
             self.write(a, out[lo : lo + self.width])
+        if self.delay_scale is not None:
+            out[self.obs_dim + self.length * self.width:] = np.asarray(delays, np.float32) / self.delay_scale
         return out
 
 
@@ -72,7 +91,8 @@ class PendingActions(ConnectorV2):
 
     Takes the same delay keywords as :class:`~rllib_damarl.DelayedMultiAgentEnv` (so one delay
     configuration drives both), plus ``aware``: a bool, or a mapping from policy (or agent) ids to
-    bools; delay-unaware agents keep their raw observation. Or ``spec``: the delays already
+    bools; delay-unaware agents keep their raw observation; and ``observe_delay`` (the same form,
+    for delay-aware agents): the delays of the pending actions too (see the module docstring). Or ``spec``: the delays already
     resolved (a :class:`~rllib_damarl.delays.DelaySpec`, as :meth:`for_env` takes it from the
     delayed env; the keywords are then not read). Use it as::
 
@@ -96,6 +116,7 @@ class PendingActions(ConnectorV2):
         dt: float | None = None,
         rounding: Rounding | None = None,
         aware: bool | Mapping[Any, bool] = True,
+        observe_delay: bool | Mapping[Any, bool] = False,
         policy_of: Mapping[AgentID, PolicyID] | None = None,
         spec: DelaySpec | None = None,
         **kwargs,
@@ -112,8 +133,9 @@ class PendingActions(ConnectorV2):
             rounding=rounding,
         )
         self.aware = aware
+        self.observe_delay = observe_delay
         self.policy_of = dict(policy_of) if policy_of else None
-        self._augmentations: dict[AgentID, _Augmentation] = {}
+        self._augmentations: dict[AgentID, Augmentation] = {}
         super().__init__(input_observation_space, input_action_space, **kwargs)
 
     @classmethod
@@ -127,15 +149,17 @@ class PendingActions(ConnectorV2):
         """Agent id -> number of pending actions appended to its observation."""
         return {aid: aug.length for aid, aug in self._augmentations.items()}
 
-    def augment(self, agent_id: AgentID, obs: Any, pending: tuple) -> np.ndarray:
-        """``obs`` with ``pending`` (oldest first) appended, as this connector writes it."""
-        return self._augmentations[agent_id].augment(obs, pending)
+    def augment(self, agent_id: AgentID, obs: Any, pending: tuple, delays: tuple | None = None) -> np.ndarray:
+        """``obs`` with ``pending`` (oldest first) appended, and with ``observe_delay`` their
+        ``delays``, as this connector writes it."""
+        return self._augmentations[agent_id].augment(obs, pending, delays)
+
 
     def recompute_output_observation_space(self, input_observation_space, input_action_space):
         agents = list(input_action_space.spaces)
         act_spaces = dict(input_action_space.spaces)
-        spec = self.spec or DelaySpec(self.delay_config.resolve(agents, act_spaces, self.policy_of),
-                                      resolve_awareness(self.aware, agents, self.policy_of))
+        spec = self.spec or resolve_spec(self.delay_config.resolve(agents, act_spaces, self.policy_of),
+                                         self.aware, self.observe_delay, agents, self.policy_of)
         delays = spec.delays
         self._augmentations = {}
         out = {}
@@ -144,7 +168,8 @@ class PendingActions(ConnectorV2):
             if n == 0:
                 out[aid] = obs_space
                 continue
-            aug = _Augmentation(obs_space, act_spaces[aid], n, delays[aid].initial_action, aid)
+            scale = max(1.0, delays[aid].action_steps) if spec.observes_delay(aid) else None
+            aug = Augmentation(obs_space, act_spaces[aid], n, delays[aid].initial_action, aid, scale)
             self._augmentations[aid] = aug
             out[aid] = aug.space
         return gym.spaces.Dict(out)
@@ -179,7 +204,13 @@ class PendingActions(ConnectorV2):
                 f"agent {agent_id!r}: the env's initial actions {list(pending)} differ from the "
                 f"connector's initial action {aug.initial!r}"
             )
-        return aug.augment(obs, pending)
+        delays = None
+        if aug.delay_scale is not None:
+            delays = info.get(PENDING_DELAYS)
+            if delays is None or len(delays) != aug.length:
+                raise ValueError(f"agent {agent_id!r}: observe_delay needs infos['{PENDING_DELAYS}'] with "
+                                 f"{aug.length} delays from the DelayedMultiAgentEnv, got {delays!r}")
+        return aug.augment(obs, pending, delays)
 
     def __call__(self, *, rl_module, batch, episodes, explore=None, shared_data=None, **kwargs):
         for sa in self.single_agent_episode_iterator(episodes, agents_that_stepped_only=True):

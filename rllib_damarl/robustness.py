@@ -6,8 +6,11 @@ action delay: a number of steps (constant) or a :class:`~rllib_damarl.RandomDela
 else about the world (observation delays, initial actions, the env) stays as trained. A
 delay-aware policy keeps its trained observation width: it sees the newest of the world's pending
 actions when the world holds more (a longer test delay), padded at the front with the initial
-action when it holds fewer (see :mod:`rllib_damarl.evaluation`). The result per (checkpoint,
-test delay) is the mean team return with a 95% bootstrap interval over the episodes.
+action when it holds fewer (see :mod:`rllib_damarl.evaluation`). An agent trained with the
+conservative actuator buffer (``RandomDelay(..., conservative=True)``, maximum ``H``) keeps its
+buffer under test: every action is held until ``H`` steps after it was chosen, so a test delay
+``d`` executes at ``max(d, H)`` (:func:`held`). The result per (checkpoint, test delay) is the mean
+team return with a 95% bootstrap interval over the episodes.
 """
 
 from __future__ import annotations
@@ -57,23 +60,55 @@ def label(delay: Any) -> str:
     return str(delay)
 
 
-def robustness(checkpoints: Sequence[str | Path], delays: Sequence[Any], episodes: int = 100, seed: int = 0,
+def held(delay: Any, hold: int) -> Any:
+    """``delay`` (steps or a RandomDelay) as it executes behind a conservative buffer that holds
+    every action until ``hold`` steps after it was chosen: ``max(d, hold)`` for every draw ``d``."""
+    if not isinstance(delay, RandomDelay):
+        return max(delay, hold)
+    if delay.conservative:  # the test's own buffer already makes it the constant ``high``
+        return max(delay.high, hold)
+    if delay.high <= hold:
+        return hold
+    if delay.low >= hold:
+        return delay
+    n = delay.high - delay.low + 1
+    probs = np.full(n, 1.0 / n) if delay.probs is None else np.asarray(delay.probs)
+    cut = hold - delay.low  # draws low..hold all execute at hold
+    return RandomDelay(hold, delay.high, per=delay.per, probs=[float(probs[: cut + 1].sum()), *probs[cut + 1:]],
+                       shared=delay.shared)
+
+
+def delays_as_met(world: Any, delay: Any) -> dict:
+    """Per agent of the trained ``world``: the test ``delay`` as its agent meets it (held by the
+    agent's conservative buffer, if it was trained with one)."""
+    out = {}
+    for aid, d in world.delays.items():
+        model = d.model
+        out[aid] = held(delay, model.high) if isinstance(model, RandomDelay) and model.conservative else delay
+    return out
+
+
+def robustness(checkpoints: Sequence[Any], delays: Sequence[Any], episodes: int = 100, seed: int = 0,
                labels: Sequence[str] | None = None) -> dict:
     """``{"labels", "delays", "rows"}``: rows[i][j] = {mean, low, high, std} of checkpoint i's greedy
-    team return under test delay j."""
-    from rllib_damarl.evaluation import GreedyAgents, load, make_world, play
+    team return under test delay j. A checkpoint is a path or a loaded
+    :class:`~rllib_damarl.evaluation.Trained`."""
+    from rllib_damarl.evaluation import GreedyAgents, Trained, load, make_world, play
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    labels = list(labels) if labels else [Path(c).resolve().name for c in checkpoints]
+    labels = list(labels) if labels else [Path(c.path if isinstance(c, Trained) else c).resolve().name
+                                          for c in checkpoints]
     if len(labels) != len(checkpoints):
         raise ValueError(f"{len(labels)} labels for {len(checkpoints)} checkpoints")
     rows = []
     for ckpt in checkpoints:
-        trained = load(ckpt)
+        trained = ckpt if isinstance(ckpt, Trained) else load(ckpt)
+        as_trained = make_world(trained)
+        as_trained.close()
         row = []
         for delay in delays:
-            world = make_world(trained, {"action_delay": delay})
+            world = make_world(trained, {"action_delay": delays_as_met(as_trained, delay)})
             try:
                 returns = [e["team_return"] for e in play(world, GreedyAgents.of(trained, world), episodes, seed=seed)]
             finally:

@@ -24,6 +24,7 @@ from rllib_damarl.delays import (
     first_choice,
     has_search_space,
     resolve_awareness,
+    resolve_spec,
 )
 from rllib_damarl.delayed_env_config import DELAYED_ENV, DelayedEnvConfig
 from rllib_damarl.env_factory import make_env
@@ -80,6 +81,7 @@ def with_delays(
     observation_delay: DelayValue | None = None,
     initial_action: Any = None,
     aware: bool | Mapping[Any, bool] = True,
+    observe_delay: bool | Mapping[Any, bool] = False,
     dt: float | None = None,
     action_delay_s: DelayValue | None = None,
     observation_delay_s: DelayValue | None = None,
@@ -90,7 +92,9 @@ def with_delays(
 
     Delays are keyed as in :class:`DelayedMultiAgentEnv` (one number, or per agent or per policy
     id); ``aware`` is a bool or per policy/agent: a delay-unaware policy sees the raw observation
-    while its agents are still delayed. Delays and ``aware`` may be Tune search spaces. Concrete values are validated now (one probe env is built
+    while its agents are still delayed. ``observe_delay`` (bool or per policy/agent, for
+    delay-aware ones) adds the delay each pending action was sent with, for delays that vary (see
+    :class:`~rllib_damarl.PendingActions`). Delays, ``aware`` and ``observe_delay`` may be Tune search spaces. Concrete values are validated now (one probe env is built
     to learn the agents and action spaces); Tune search spaces are validated when Tune has sampled
     them, in each trial's envs.
 
@@ -120,15 +124,19 @@ def with_delays(
     finally:
         probe.close()
     policy_of = policy_mapping(config, agents)
-    if not delays.has_search_space() and not has_search_space(base_cfg):
+    if not delays.has_search_space() and not has_search_space(base_cfg) and not has_search_space(aware) \
+            and not has_search_space(observe_delay):
         # Validate now; the env's own dt is applied again by each env (it may be swept by Tune).
-        delays.with_dt(probe_dt).resolve(agents, action_spaces, policy_of)
-    if not has_search_space(aware):
-        resolve_awareness(aware, agents, policy_of)
+        resolve_spec(delays.with_dt(probe_dt).resolve(agents, action_spaces, policy_of), aware, observe_delay,
+                     agents, policy_of)
+    else:
+        for name, flag, default in (("aware", aware, True), ("observe_delay", observe_delay, False)):
+            if not has_search_space(flag):
+                resolve_awareness(flag, agents, policy_of, name=name, default=default)
 
     config.environment(env=DELAYED_ENV)
     # Replaced, not merged (RLlib's environment() merges): later env_config changes land beside it.
-    config.env_config = DelayedEnvConfig(base_env, base_cfg, delays, policy_of, aware).to_env_config()
+    config.env_config = DelayedEnvConfig(base_env, base_cfg, delays, policy_of, aware, observe_delay).to_env_config()
     config.env_runners(
         env_to_module_connector=DelayAwareConnectorFactory(previous=config._env_to_module_connector)
     )

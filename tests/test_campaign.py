@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # -- definitions ------------------------------------------------------------------------------------
 def test_campaigns_define_the_issues_trials():
     assert {c: len(trials.trials(c)) for c in trials.CAMPAIGNS} == {
-        "fig4": 1 + 5 * 12 + 12, "fig5": 132, "table2": 36, "intersection": 50}
+        "fig4": 1 + 5 * 12 + 12, "fig5": 132, "table2": 36, "intersection": 50, "delay-models": 5 * 3}
     for campaign in trials.CAMPAIGNS:
         for t in trials.trials(campaign):
             assert isinstance(t.seed, int) and t.seed >= 0  # explicit seeds, never unseeded
@@ -59,7 +59,7 @@ def test_every_kind_of_trial_builds_from_its_tuned_example(campaign):
         config = ef.build_config(t.experiment, exp)
         assert config.seed == t.seed
         for key, value in t.overrides.items():
-            if "." not in key and key not in ("aware", "action_delay", "action_delay_s", "seed"):
+            if "." not in key and key not in ("aware", "observe_delay", "action_delay", "action_delay_s", "seed"):
                 assert getattr(config, key) == value, key
 
 
@@ -284,3 +284,36 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     assert len(pairs.values("touches_per_episode", delay_s=0.2)) == 4
     lines = report.table2_tables(pairs)
     assert any(line.startswith("| DDPG | ") and "/ 9.1 ± 1.9" in line for line in lines)
+
+
+def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(tmp_path, monkeypatch):
+    """`run delay-models` tests every finished run under the test delays (a conservative run keeps
+    its buffer; an observe_delay run reads the delays); the report tabulates training x test delay."""
+    from rllib_damarl.campaign import delay_tests
+
+    (tmp_path / "tuned_examples").mkdir()
+    (tmp_path / "tuned_examples" / "tiny.yaml").write_text(TINY_YAML)
+    agents = ["agent_0", "agent_1"]
+    defined = [
+        Trial("delay-models", "tiny-observed-s0", "tuned_examples/tiny.yaml", "tiny",
+              {"task": "navigation", "training delay": report.DM_OBS},
+              {"action_delay": {"uniform": [0, 2]}, "observe_delay": True, "seed": 0}, keep_modules=agents),
+        Trial("delay-models", "tiny-conservative-s0", "tuned_examples/tiny.yaml", "tiny",
+              {"task": "navigation", "training delay": report.DM_CONS},
+              {"action_delay": {"uniform": [0, 2], "per": "step", "conservative": True}, "seed": 0},
+              keep_modules=agents)]
+    monkeypatch.setitem(trials.CAMPAIGNS, "delay-models", lambda: list(defined))
+    monkeypatch.setattr(delay_tests, "TEST_DELAYS", ["0,3", "random:0-2"])
+    monkeypatch.setattr(delay_tests, "FINAL_EVAL_EPISODES", 2)
+    assert runner.run("delay-models", jobs=2, root=tmp_path, log=lambda line: None) == 0
+    shutil.rmtree(tmp_path / "results")  # the checkpoints are gone: the committed modules suffice
+    for t in defined:
+        data = json.loads(delay_tests.delay_tests_path(t, tmp_path).read_text())
+        assert data["test_delays"] == ["0", "3", "random:0-2"] and len(data["returns"]) == 3
+        assert data["episodes"] == 2 and all(np.isfinite(c["mean"]) for c in data["returns"])
+    assert delay_tests.run_delay_tests(tmp_path, log=lambda line: None, defined=defined) == []  # done once
+    tested = report.Cells(delay_tests.delay_test_records(tmp_path))
+    assert len(tested.values("team_return", **{"test delay": "3"})) == 2
+    page = report.report(root=tmp_path).read_text()
+    assert f"| {report.DM_CONS} | " in page and "| training delay | 0 | 3 | random:0-2 |" in page
+    assert (tmp_path / "docs" / "img" / "reproduction" / "delay-models.png").is_file()

@@ -80,6 +80,7 @@ def test_train_sweep_then_evaluate_then_plot(ray_session, tmp_path, capsys):
     assert cli.main(["train", write(tmp_path, TINY), "--storage", str(storage), "--verbose", "0"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     assert len(rows) == 2 and all(r["error"] is None and r["checkpoint"] for r in rows)
+    assert all(r["trial"].startswith("DAMADDPG_damarl_stop_on_target_") for r in rows)  # the user's env, not damarl/delayed
     relative = os.path.relpath(rows[0]["checkpoint"])  # relative paths work too
     assert cli.main(["evaluate", relative, "--episodes", "3", "--json", str(tmp_path / "e.json")]) == 0
     result = json.loads((tmp_path / "e.json").read_text())

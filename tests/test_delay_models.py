@@ -96,7 +96,11 @@ def test_per_episode_random_delays_are_constant_within_an_episode(models, seed):
             initial = default_initial_action(world.action_spaces[a])
             expected = reference_executed(r["chosen"], [k] * len(r["chosen"]), initial)
             assert all(same(e, x) for e, x in zip(expected, r["executed"]))
-    for a, model in models.items():  # over 6 episodes a range of 2+ values shows more than one
+    for episode in range(30):  # over 36 episodes a range of 2+ values shows more than one (1 - 3^-35)
+        rec = play(world, 1, seed=seed + 100 + episode)
+        for a in models:
+            seen[a].add(rec[a]["delays"][0])
+    for a, model in models.items():
         if model.high - model.low >= 2:
             assert len(seen[a]) > 1
 

@@ -192,7 +192,8 @@ def test_zero_delay_is_the_identity_on_mpe():
             assert o1.keys() == o2.keys()
             for a in o1:
                 np.testing.assert_array_equal(o1[a], o2[a])
-            assert all({k: v for k, v in i2[a].items() if k not in ("pending_actions", "executed_action", "action_delay")} == i1[a]
+            assert all({k: v for k, v in i2[a].items() if k not in ("pending_actions", "executed_action", "action_delay",
+                                                                  "pending_delays")} == i1[a]
                        for a in i1)
             acts = {a: rng.uniform(0, 1, raw.action_spaces[a].shape).astype(np.float32) for a in o1}
             o1, r1, t1, tr1, i1 = raw.step(acts)

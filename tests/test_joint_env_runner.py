@@ -13,7 +13,7 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-from rllib_damarl import EpisodeMetrics, with_delays
+from rllib_damarl import EpisodeMetrics, RandomDelay, with_delays
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig, JointEnvRunner, JointReplayBuffer
 from tests.probe_env import ProbeEnv
 from tests.test_dama_ddpg import PROBE_KINDS, probe_config, tag_mixed_config
@@ -26,14 +26,19 @@ EPISODE_METRICS = ("episode_return_mean", "episode_len_mean", "episode_return_mi
                    "module_episode_returns_mean", "num_agent_steps_sampled", "num_module_steps_sampled")
 
 
-def probe_game(ends: dict | None = None) -> DAMADDPGConfig:
+def probe_game(ends: dict | None = None, observed: bool = False) -> DAMADDPGConfig:
     """Three agents (Box, Discrete, Box) on three policies, per-agent delays 2 / 1 / 0, 7-step
-    episodes (truncated, or terminated at ``ends``), 3 envs, fragments that cut episodes."""
+    episodes (truncated, or terminated at ``ends``), 3 envs, fragments that cut episodes.
+    ``observed``: a per-step random delay in [0, 2] for the first agent and a per-episode one in
+    [0, 3] for the second, both with ``observe_delay``."""
     env_config = {"kinds": PROBE_KINDS, "horizon": 7, **({"ends": ends} if ends else {})}
     cfg = (probe_config(exploration_initial_scale=0.5)
            .environment(ProbeEnv, env_config=env_config)
            .env_runners(num_envs_per_env_runner=3, rollout_fragment_length=5)
            .debugging(seed=3))
+    if observed:
+        return with_delays(cfg, action_delay={"pa": RandomDelay(0, 2, per="step"), "pb": RandomDelay(0, 3), "pc": 0},
+                           observe_delay={"pa": True, "pb": True})
     return with_delays(cfg, action_delay={"pa": 2, "pb": 1, "pc": 0})
 
 
@@ -74,14 +79,15 @@ def reduced(metrics: dict, key: str):
     return {k: v.peek() for k, v in value.items()} if isinstance(value, dict) else value.peek()
 
 
-@pytest.mark.parametrize("game", ["truncated", "terminated", "shared_policy"])
+@pytest.mark.parametrize("game", ["truncated", "terminated", "shared_policy", "observed_random_delays"])
 def test_lean_and_standard_paths_sample_the_same_joint_transitions_and_metrics(ray_session, game):
     """Per-agent delays, a Discrete agent, episodes cut by fragments, truncation or termination,
     random warm-up, then exploration. With a shared policy the standard path orders the agents of
     one forward batch by a set's (per-process hash) order, so which agent gets which exploration
     noise draw differs between processes there; that game explores without noise here."""
     config = {"truncated": lambda: probe_game(), "terminated": lambda: probe_game(ends={"a": 5, "b": 5, "c": 5}),
-              "shared_policy": lambda: tag_game(exploration=0.0)}[game]()
+              "shared_policy": lambda: tag_game(exploration=0.0),
+              "observed_random_delays": lambda: probe_game(observed=True)}[game]()
     (lean, m_lean, e_lean, n_lean), (std, m_std, e_std, n_std) = (sampled(config, cls) for cls in RUNNERS)
     assert_same_rows(lean, std)
     done = std.data[next(iter(std.data))][Columns.TERMINATEDS][: len(std)]
@@ -89,6 +95,9 @@ def test_lean_and_standard_paths_sample_the_same_joint_transitions_and_metrics(r
     if game == "shared_policy":
         assert std.data["predator"][Columns.OBS].shape[1:] == (3, 16 + 2 * 5)
         assert "touches_per_episode" in m_std
+    if game == "observed_random_delays":  # the pending actions of the maximum delay, and their delays
+        width = {pid: std.data[pid][Columns.OBS].shape[-1] for pid in std.data}
+        assert width == {"pa": 3 + 2 * (2 + 1), "pb": 4 + 3 * (3 + 1), "pc": 2}  # obs + k x (action, delay)
     keys = EPISODE_METRICS + (("touches_per_episode",) if game == "shared_policy" else ())
     for key in keys:
         assert reduced(m_lean, key) == pytest.approx(reduced(m_std, key), rel=1e-9), key

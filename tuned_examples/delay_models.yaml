@@ -6,7 +6,7 @@
 #   and with `observe_delay` (the episode's delay in the observation); DAMA with the conservative
 #   actuator buffer (`{uniform: [0, 4], per: step, conservative: true}`: the world runs k=4 always);
 #   MA at a constant k=2. Then it evaluates every run greedily (100 episodes from seed 10000) under the
-#   test delays 0..6 and a per-step random delay in [0, 4] (`damarl robustness` on each run).
+#   test delays 0..6 and random delays in [0, 4], per episode and per step (`damarl robustness`).
 # Settings: the paper preset (gamma 0.95, 2x64, lr 0.01, tau 0.01, batch 1024, one update per 100 env
 #   steps); 8,000 episodes of 25 steps (200k env steps, a third of the paper's budget, so that the
 #   campaign's 15 runs fit in a few hours on 2 CPUs; docs/results.md gives the returns reached).

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from rllib_damarl.campaign.trials import FINAL_EVAL_SEED, Trial, kept_module, trials
+from rllib_damarl.campaign.trials import FINAL_EVAL_SEED, Trial, trials
 
 CROSSPLAY_EPISODES = 50
 
@@ -25,26 +25,12 @@ def crossplay_path(delay_s: float, root: Path) -> Path:
     return root / "docs" / "data" / "reproduction" / "table2" / f"crossplay-{delay_s}s.json"
 
 
-def trained_from_record(trial: Trial, record: dict, root: Path):
-    """A finished trial as :class:`~rllib_damarl.evaluation.Trained`: its config rebuilt from the
-    result file's experiment, its modules from the committed module directories."""
-    from ray.rllib.core.rl_module.rl_module import RLModule
-
-    from rllib_damarl import experiment_file as ef
-    from rllib_damarl.evaluation import Trained
-
-    config = ef.build_config(trial.experiment, record["experiment"])
-    modules = {pid: RLModule.from_checkpoint(str(root / kept_module(trial.campaign, trial.name, pid)))
-               for pid in trial.keep_modules}
-    return Trained(config=config, modules=modules, path=root / kept_module(trial.campaign, trial.name, ""))
-
-
 def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int | None = None,
                   defined: list[Trial] | None = None) -> list[Path]:
     """Writes the cross-play file of every delay whose trials have all finished (and that has none)."""
     import torch
 
-    from rllib_damarl.campaign.runner import git_state, result_path
+    from rllib_damarl.campaign.runner import git_state, result_path, trained_from_record
     from rllib_damarl.evaluation import crossplay_runs
 
     torch.set_num_threads(1)

@@ -122,8 +122,8 @@ def _label(d: dict) -> str:
     return " ".join(str(v) for v in d.values())
 
 
-def claims_table(cells: Cells, claims: list[Claim]) -> list[str]:
-    lines = ["| paper's claim | where | metric | A | A: mean [95% CI] | B | B: mean [95% CI] | verdict |",
+def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim") -> list[str]:
+    lines = [f"| {whose} | where | metric | A | A: mean [95% CI] | B | B: mean [95% CI] | verdict |",
              "|---|---|---|---|---|---|---|---|"]
     for c in claims:
         a_ci = cells.ci(c.metric, **c.a)
@@ -301,16 +301,63 @@ def table2_tables(pairs: Cells) -> list[str]:
     return lines
 
 
+DM_RANDOM, DM_K2, DM_CONS, DM_OBS, DM_MA = ("DAMA random k in [0, 4]", "DAMA k=2", "DAMA conservative [0, 4]",
+                                            "DAMA random k in [0, 4], observe_delay", "MA k=2")
+DM_ROBUST = "training under random delays buys robustness to test delays other than the training delay"
+DM_COST = "the price: at the constant delay it was trained for, the constant run is better"
+DM_CONS_Q = "the conservative buffer makes per-step jitter harmless (it runs k=4 whatever is drawn)"
+DM_OBS_Q = "observe_delay helps where the delay varies by episode (the state is Markov again)"
+DM_AWARE = "delay awareness pays at the training delay (Fig. 4's claim, at k=2)"
+
+
+def delay_model_claims() -> list[Claim]:
+    """Our hypotheses for the delay-models campaign (not the paper's)."""
+    def cell(training, test):
+        return {"training delay": training, "test delay": test}
+
+    out = [Claim(DM_ROBUST, f"test delay {d}", "team_return", cell(DM_RANDOM, d), cell(DM_K2, d))
+           for d in ("0", "4", "episode:0-4", "random:0-4")]
+    out.append(Claim(DM_COST, "test delay 2", "team_return", cell(DM_K2, "2"), cell(DM_RANDOM, "2")))
+    out.append(Claim(DM_CONS_Q, "test delay random:0-4", "team_return", cell(DM_CONS, "random:0-4"),
+                     cell(DM_K2, "random:0-4")))
+    out += [Claim(DM_OBS_Q, f"test delay {d}", "team_return", cell(DM_OBS, d), cell(DM_RANDOM, d))
+            for d in ("episode:0-4", "random:0-4")]
+    out.append(Claim(DM_AWARE, "test delay 2", "team_return", cell(DM_K2, "2"), cell(DM_MA, "2")))
+    return out
+
+
+def delay_model_table(tested: Cells) -> list[str]:
+    """Training delay x test delay: the greedy team return, mean [95% CI] over the seeds."""
+    tests = list(dict.fromkeys(r["trial"]["labels"]["test delay"] for r in tested.records))
+    if not tests:
+        return []
+    trained = list(dict.fromkeys(r["trial"]["labels"]["training delay"] for r in tested.records))
+    lines = ["", f"Greedy team return under each test delay (rows: how the run was trained; mean [95% CI] over "
+                 f"the seeds, each seed's value its mean over {FINAL_EVAL_EPISODES} episodes from seed "
+                 f"{FINAL_EVAL_SEED}; 'episode:0-4' is a per-episode random delay, 'random:0-4' per step):", "",
+             "| training delay | " + " | ".join(tests) + " |", "|---|" + "---|" * len(tests)]
+    for label in trained:
+        row = []
+        for d in tests:
+            v = tested.values("team_return", **{"training delay": label, "test delay": d})
+            row.append(_fmt(bootstrap_ci(v), len(v)) if v else "–")
+        lines.append(f"| {label} | " + " | ".join(row) + " |")
+    return lines
+
+
 CLAIMS: dict[str, Callable[[], list[Claim]]] = {"fig4": fig4_claims, "fig5": fig5_claims,
-                                                "intersection": intersection_claims, "table2": table2_claims}
+                                                "intersection": intersection_claims, "table2": table2_claims,
+                                                "delay-models": delay_model_claims}
 GROUPS = {"fig4": (["task", "variant"], ["team_return", "predator_return", "touches_per_episode"]),
           "fig5": (["task", "dt", "k", "variant"], ["team_return"]),
           "table2": (["delay_s", "variant"], ["touches_per_episode", "team_return"]),
-          "intersection": (["algorithm", "delay_s", "variant"], ["success_rate", "crash_rate", "stuck_rate"])}
+          "intersection": (["algorithm", "delay_s", "variant"], ["success_rate", "crash_rate", "stuck_rate"]),
+          "delay-models": (["training delay"], ["team_return"])}
 TITLES = {"fig4": "Fig. 4: the effect of delay awareness (k=1)",
           "fig5": "Fig. 5: delay sensitivity, DAMA vs MA",
           "table2": "Table II: predator-prey cross-play",
-          "intersection": "The unsignalized intersection"}
+          "intersection": "The unsignalized intersection",
+          "delay-models": "Beyond the paper: training under random delays, tested under others"}
 
 
 # -- plots ------------------------------------------------------------------------------------------
@@ -387,6 +434,33 @@ def _plot_fig5(cells: Cells, out: Path) -> Path | None:
     return out
 
 
+def _plot_delay_models(tested: Cells, out: Path) -> Path | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tests = list(dict.fromkeys(r["trial"]["labels"]["test delay"] for r in tested.records))
+    if not tests:
+        return None
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x = np.arange(len(tests))
+    for label in dict.fromkeys(r["trial"]["labels"]["training delay"] for r in tested.records):
+        cis = [bootstrap_ci(v) if v else (np.nan,) * 3 for v in
+               (tested.values("team_return", **{"training delay": label, "test delay": d}) for d in tests)]
+        ax.plot(x, [c[0] for c in cis], marker="o", label=label)
+        ax.fill_between(x, [c[1] for c in cis], [c[2] for c in cis], alpha=0.15)
+    ax.set_xticks(x, tests, rotation=30)
+    ax.set_xlabel("test action delay (steps)")
+    ax.set_ylabel("greedy team return")
+    ax.set_title("cooperative navigation, dt 0.2 s", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 PLOTS = {"fig4": _plot_fig4, "fig5": _plot_fig5}
 
 
@@ -437,10 +511,24 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
             if not claim_cells.records:
                 sec += ["", "The cross-play runs once all 12 trials of a delay have finished "
                             "(`damarl campaign run table2`)."]
+        if campaign == "delay-models":
+            from rllib_damarl.campaign.delay_tests import delay_test_records
+
+            claim_cells = Cells(delay_test_records(root))
+            sec += ["", "Not a claim of the paper: what the delay models of this plugin are for (see "
+                        "`tuned_examples/delay_models.yaml`: 200k env steps per run, a third of the paper's "
+                        "budget). The claims below are our hypotheses, judged by the same rule."]
         if claims and claim_cells.records:
-            sec += ["", "### What the paper claims, and what we measure", ""] + claims_table(claim_cells, claims)
+            title = "Our hypotheses" if campaign == "delay-models" else "What the paper claims"
+            sec += ["", f"### {title}, and what we measure", ""] + claims_table(
+                claim_cells, claims, "hypothesis" if campaign == "delay-models" else "paper's claim")
         if campaign == "table2":
             sec += table2_tables(claim_cells)
+        if campaign == "delay-models":
+            sec += delay_model_table(claim_cells)
+            img_dir.mkdir(parents=True, exist_ok=True)
+            if _plot_delay_models(claim_cells, img_dir / "delay-models.png") is not None:
+                sec += ["", "![delay-models](img/reproduction/delay-models.png)"]
         keys, metrics = GROUPS[campaign]
         sec += ["", "### Every cell (each trial's own final evaluation)", ""] + cells_table(cells, keys, metrics)
         if campaign in PLOTS:

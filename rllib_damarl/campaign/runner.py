@@ -194,6 +194,20 @@ def keep_modules(trial: Trial, checkpoint: str | Path, root: Path = ROOT) -> Non
         shutil.copytree(module_dir(checkpoint, pid), dest)
 
 
+def trained_from_record(trial: Trial, record: dict, root: Path):
+    """A finished trial as :class:`~rllib_damarl.evaluation.Trained`: its config rebuilt from the
+    result file's experiment, its modules from the committed module directories."""
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    from rllib_damarl import experiment_file as ef
+    from rllib_damarl.evaluation import Trained
+
+    config = ef.build_config(trial.experiment, record["experiment"])
+    modules = {pid: RLModule.from_checkpoint(str(root / kept_module(trial.campaign, trial.name, pid)))
+               for pid in trial.keep_modules}
+    return Trained(config=config, modules=modules, path=root / kept_module(trial.campaign, trial.name, ""))
+
+
 def _unpack_modules(trial: Trial, packed: bytes, root: Path) -> None:
     """The kept modules a cluster worker sent (a tar of ``<policy>/`` directories), committed."""
     import io
@@ -302,6 +316,10 @@ def run(campaign: str, *, jobs: int | None = None, address: str | None = None, o
         from rllib_damarl.campaign.crossplay import run_crossplay
 
         run_crossplay(root, log)
+    if campaign == "delay-models":  # every finished run under the test delays
+        from rllib_damarl.campaign.delay_tests import run_delay_tests
+
+        run_delay_tests(root, log)
     return failed
 
 

@@ -16,7 +16,8 @@ table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task,
                   the TD3 extension, and MA with twin critics and no target smoothing (the control)
     delay-models  navigation trained under delay models (DAMA at k=2, per-episode random k in [0, 4]
                   without and with observe_delay, conservative, MA at k=2), 3 seeds, then every run
-                  tested under the delays 0..6 and a per-step random delay in [0, 4] (not in the paper)
+                  tested under the delays 0..6 and random delays in [0, 4] per episode and per step
+                  (not in the paper)
 """
 
 from __future__ import annotations
@@ -164,8 +165,9 @@ TRAINING_DELAYS = {
         "action_delay": {"uniform": [0, 4], "per": "step", "conservative": True}, "aware": True}),
     "MA k=2": ("MA-k2", {"action_delay": 2, "aware": False}),
 }
-# The test delays of the delay-models campaign (``damarl robustness`` syntax).
-TEST_DELAYS = ["0..6", "random:0-4"]
+# The test delays of the delay-models campaign (``damarl robustness`` syntax): constant 0..6, the
+# randomized runs' training distribution (per episode), and per-step jitter in the same range.
+TEST_DELAYS = ["0..6", "episode:0-4", "random:0-4"]
 
 
 def delay_models() -> list[Trial]:
