@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -50,8 +51,24 @@ def _delay_value(text: str) -> Any:
     return one(text)
 
 
+def _check_reachable(address: str) -> None:
+    """For ``host:port``, that something listens there (Ray itself retries for minutes)."""
+    import socket
+
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit() or address.startswith("ray://"):
+        return  # "auto", "local", a ray:// client address: Ray's own check is quick
+    try:
+        socket.create_connection((host, int(port)), timeout=3).close()
+    except OSError as e:
+        raise CLIError(f"--address {address}: no Ray cluster there ({e}); start one with `ray start --head`, "
+                       "or leave --address out for a local Ray") from None
+
+
 def cmd_train(args) -> int:
     from rllib_damarl import experiment_file as ef
+    from rllib_damarl.delays import first_choice
+    from rllib_damarl.stop_conditions import check_stop
 
     experiments = ef.load(args.file)
     stop_overrides = dict(ef.parse_assignment(s) for s in args.stop)
@@ -69,36 +86,57 @@ def cmd_train(args) -> int:
         exp["stop"] = {**(exp.get("stop") or {}), **stop_overrides}
         if not exp["stop"]:
             raise CLIError(f"experiment {name!r} has no stop condition; give one in the file or with --stop KEY=VAL")
-        plans.append((name, exp, ef.build_config(name, exp)))
+        try:
+            exp["stop"] = check_stop(exp["stop"])
+        except ValueError as e:
+            raise CLIError(f"experiment {name!r}: {e}") from None
+        config = ef.build_config(name, exp)
+        try:  # the config Tune's first trial gets (grid searches at their first value), checked now
+            ef.build_config(name, first_choice(exp)).validate()
+        except ValueError as e:
+            raise CLIError(f"experiment {name!r}: {e}") from None
+        plans.append((name, exp, config))
+    num_samples = args.num_samples
+    if num_samples is not None and num_samples < 1:
+        raise CLIError(f"--num-samples must be >= 1, got {num_samples}")
 
     import ray
     import torch
     from ray import tune
 
     from rllib_damarl.delayed_env_config import trial_name
+    from rllib_damarl.stop_conditions import StopOn
 
     torch.set_num_threads(1)
     owns_ray = not ray.is_initialized()
     if owns_ray and args.address:
-        ray.init(address=args.address)
+        _check_reachable(args.address)
+        try:
+            ray.init(address=args.address)
+        except ConnectionError as e:
+            raise CLIError(f"--address {args.address}: no Ray cluster to connect to ({e}); start one with "
+                           "`ray start --head`, or leave --address out for a local Ray") from None
     elif owns_ray:
         ray.init(num_cpus=args.num_cpus, include_dashboard=False, configure_logging=False)
     storage = str(Path(args.storage).resolve())
     summary = []
     try:
         for name, exp, config in plans:
+            stopper = StopOn(exp["stop"])
             tuner = tune.Tuner(
                 exp["run"],
                 param_space=config,
-                tune_config=tune.TuneConfig(num_samples=args.num_samples or exp.get("num_samples", 1),
+                tune_config=tune.TuneConfig(num_samples=num_samples or exp.get("num_samples", 1),
                                             trial_name_creator=trial_name),
                 run_config=tune.RunConfig(
-                    name=name, stop=exp["stop"], storage_path=storage, verbose=args.verbose,
+                    name=name, stop=stopper, storage_path=storage, verbose=args.verbose,
                     checkpoint_config=tune.CheckpointConfig(
                         checkpoint_at_end=True, checkpoint_frequency=int(exp.get("checkpoint_freq", 0))),
                 ),
             )
             results = tuner.fit()
+            if stopper.error is not None:
+                raise CLIError(f"experiment {name!r}: {stopper.error}")
             for r in results:
                 env_runners = (r.metrics or {}).get("env_runners", {})
                 summary.append({
@@ -134,6 +172,11 @@ def cmd_evaluate(args) -> int:
                 raise CLIError(f"bad delay {flag!r}") from None
         else:
             overrides[key] = value
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    for flag, path in (("--json", args.json), ("--render", args.render)):
+        if path:  # its directory now, not after the episodes
+            Path(path).resolve().parent.mkdir(parents=True, exist_ok=True)
     import torch
 
     torch.set_num_threads(1)
@@ -160,7 +203,14 @@ def cmd_crossplay(args) -> int:
     labels = args.labels.split(",") if args.labels else [Path(c).resolve().name for c in args.checkpoints]
     if len(labels) != len(args.checkpoints):
         raise CLIError(f"--labels has {len(labels)} names for {len(args.checkpoints)} checkpoints")
-    result = evaluation.crossplay(args.checkpoints, episodes=args.episodes, seed=args.seed)
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    try:
+        result = evaluation.crossplay(args.checkpoints, episodes=args.episodes, seed=args.seed)
+    except evaluation.CheckpointError:
+        raise
+    except ValueError as e:
+        raise CLIError(str(e)) from None
     metric = result["matrix"][0][0]["metric"]
     header = "| predators \\ prey | " + " | ".join(labels) + " |"
     md = [f"{metric} (mean ± std over {args.episodes} greedy episodes)", "", header,
@@ -306,13 +356,15 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rllib_damarl.evaluation import CheckpointError
+    from rllib_damarl.evaluation import CheckpointError, WorldError
     from rllib_damarl.experiment_file import ExperimentFileError
 
     args = parser().parse_args(argv)
+    if "" not in sys.path and os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())  # as `python -m` has it: a user's env module in the current directory
     try:
         return args.func(args)
-    except (CLIError, ExperimentFileError, CheckpointError) as e:
+    except (CLIError, ExperimentFileError, CheckpointError, WorldError) as e:
         print(f"damarl {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
 

@@ -49,6 +49,7 @@ from rllib_damarl.delays import (
     DelayValue,
     PolicyID,
     Rounding,
+    check_episode_length,
     resolve_spec,
 )
 from rllib_damarl.spaces import seed_action_spaces
@@ -239,6 +240,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         self.delays: dict[AgentID, AgentDelay] = self.delay_config.resolve(
             self.possible_agents, self.action_spaces, self.policy_of
         )
+        check_episode_length(self.delays, getattr(env, "max_episode_steps", None))
         # (not ``spec``: gymnasium's make() sets that to its EnvSpec)
         self.delay_spec = resolve_spec(self.delays, aware, observe_delay, self.possible_agents, self.policy_of)
         self.agents = []

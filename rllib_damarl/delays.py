@@ -384,6 +384,27 @@ def _check_shared_policies(resolved: dict[AgentID, AgentDelay], policies: dict) 
             )
 
 
+def check_episode_length(delays: Mapping[AgentID, AgentDelay], max_episode_steps: Any) -> None:
+    """Rejects delays no shorter than the episode (an env's ``max_episode_steps``, if it declares
+    one): an agent none of whose chosen actions would ever execute, or that would never see an
+    observation after the first, would learn nothing.
+
+    Raises:
+        ValueError: naming the agent, its delay and the episode length.
+    """
+    if not isinstance(max_episode_steps, (int, np.integer)) or isinstance(max_episode_steps, bool):
+        return
+    for aid, d in delays.items():
+        shortest = d.action_steps if d.model is None or d.model.conservative else d.model.low
+        if shortest >= max_episode_steps:
+            raise ValueError(f"agent {aid!r}: an action delay of {shortest:g} steps is not shorter than the episode "
+                             f"({max_episode_steps} steps): none of its chosen actions would ever execute")
+        if d.observation_steps >= max_episode_steps:
+            raise ValueError(f"agent {aid!r}: an observation delay of {d.observation_steps} steps is not shorter than "
+                             f"the episode ({max_episode_steps} steps): it would never see an observation after "
+                             "the first")
+
+
 def resolve_awareness(
     aware: bool | Mapping[Hashable, bool],
     agents: Sequence[AgentID],

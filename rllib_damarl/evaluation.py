@@ -35,6 +35,10 @@ class CheckpointError(ValueError):
     """A path that is not a usable checkpoint."""
 
 
+class WorldError(ValueError):
+    """A checkpoint's world that cannot be built as asked (bad test delays, no rendering)."""
+
+
 @dataclass
 class Trained:
     """What a checkpoint holds: the algorithm config and the learner's RLModules."""
@@ -44,7 +48,9 @@ class Trained:
     path: Path
 
     def policy_of(self, agent_id) -> str:
-        return self.config.policy_mapping_fn(agent_id, None)
+        from rllib_damarl.with_delays import policy_id_of
+
+        return policy_id_of(self.config, agent_id)
 
     def aware(self) -> bool | Mapping:
         spec = DelayedEnvConfig.of(self.config)
@@ -77,9 +83,18 @@ def load(path: str | Path) -> Trained:
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModule
 
     ckpt = find_checkpoint(path)
-    with open(ckpt / "class_and_ctor_args.pkl", "rb") as f:
-        saved = pickle.load(f)
+    try:
+        with open(ckpt / "class_and_ctor_args.pkl", "rb") as f:
+            saved = pickle.load(f)
+    except ModuleNotFoundError as e:  # e.g. the user's own env class
+        raise CheckpointError(f"{ckpt}: its config needs the module {e.name!r}, which cannot be imported here; run "
+                              "from the directory that holds it, or put it on PYTHONPATH") from None
     algo_cls = saved["class"]
+    from rllib_damarl.algorithms.dama_ddpg import DAMADDPG
+
+    if not issubclass(algo_cls, DAMADDPG):
+        raise CheckpointError(f"{ckpt} is a {algo_cls.__name__} checkpoint; greedy evaluation here plays DAMA-DDPG "
+                              "checkpoints only (their actors' forward_inference returns actions)")
     config = algo_cls.get_default_config().update_from_dict(saved["ctor_args_and_kwargs"][0][0])
     modules = MultiRLModule.from_checkpoint(str(ckpt / "learner_group" / "learner" / "rl_module"))
     return Trained(config=config, modules=modules, path=ckpt)
@@ -101,8 +116,15 @@ def make_world(trained: Trained, delay_overrides: Mapping[str, Any] | None = Non
                 delays.pop(f"{kind}_delay", None)
                 delays.pop(f"{kind}_delay_s", None)
         delays.update(delay_overrides)
-    base = make_env(base_spec, base_cfg)
-    return DelayedMultiAgentEnv(base, **delays, policy_of=policy_of)
+    try:
+        base = make_env(base_spec, base_cfg)
+    except (ValueError, TypeError) as e:
+        raise WorldError(f"cannot render {base_spec!r} ({e})" if render else f"cannot build {base_spec!r}: {e}") from None
+    try:
+        return DelayedMultiAgentEnv(base, **delays, policy_of=policy_of)
+    except ValueError as e:
+        base.close()
+        raise WorldError(f"the delays {delay_overrides}: {e}" if delay_overrides else str(e)) from None
 
 
 class GreedyAgents:
@@ -242,12 +264,27 @@ def evaluate(checkpoint: str | Path, episodes: int = 100, delay_overrides: Mappi
 def crossplay(checkpoints: list[str | Path], episodes: int = 50, seed: int = 0,
               predator_prefix: str = "adversary") -> dict:
     """Predators from checkpoint i against prey from checkpoint j (the paper's Table II), in the world
-    (env and delays) of the predators' checkpoint. Returns the matrix of touches per episode."""
+    (env and delays) of the predators' checkpoint. Returns the matrix of touches per episode.
+
+    Raises:
+        ValueError: for checkpoints of different tasks (envs, env settings or agents) or a task
+            without predators and prey.
+    """
     return crossplay_runs([load(c) for c in checkpoints], episodes, seed, predator_prefix)
+
+
+def _task_of(run: Trained) -> tuple:
+    spec = DelayedEnvConfig.of(run.config)
+    env, env_config = (spec.env, dict(spec.env_config)) if spec is not None else (run.config.env, run.config.env_config)
+    return str(env), repr(sorted((str(k), repr(v)) for k, v in (env_config or {}).items()))
 
 
 def crossplay_runs(runs: list[Trained], episodes: int = 50, seed: int = 0, predator_prefix: str = "adversary") -> dict:
     """:func:`crossplay` of runs already loaded."""
+    tasks = {_task_of(r) for r in runs}
+    if len(tasks) > 1:
+        raise ValueError("crossplay needs checkpoints of one task (same env and env_config); got "
+                         + "; ".join(f"{r.path.name}: {_task_of(r)[0]} {_task_of(r)[1]}" for r in runs))
     matrix = []
     for pred in runs:
         row = []
@@ -255,7 +292,9 @@ def crossplay_runs(runs: list[Trained], episodes: int = 50, seed: int = 0, preda
             world = make_world(pred)
             is_pred = {a: str(a).startswith(predator_prefix) for a in world.possible_agents}
             if not any(is_pred.values()) or all(is_pred.values()):
-                raise ValueError(f"crossplay needs predators (agents named {predator_prefix}*) and prey")
+                world.close()
+                raise ValueError(f"crossplay needs a task with predators (agents named {predator_prefix}*) and prey "
+                                 f"(predator-prey: damarl/mpe_tag); {_task_of(pred)[0]} has {world.possible_agents}")
             agents = GreedyAgents.of_runs({a: pred if is_pred[a] else prey for a in world.possible_agents}, world)
             eps = play(world, agents, episodes, seed=seed)
             key = "touches_per_episode" if "touches_per_episode" in eps[0] else "team_return"

@@ -166,7 +166,10 @@ def build_config(name: str, exp: Mapping[str, Any]):
 
     config.environment(env, env_config=env_config)
     if mapping is None:  # one policy per agent, named after it (the paper's setting)
-        probe = make_env(env, first_choice(env_config))
+        try:
+            probe = make_env(env, first_choice(env_config))
+        except (ValueError, TypeError) as e:
+            raise ExperimentFileError(f"experiment {name!r}: env {env!r} with env_config {env_config!r}: {e}") from None
         agents = [str(a) for a in (probe.possible_agents or probe.agents)]
         probe.close()
         mapping = {a: a for a in agents}

@@ -23,6 +23,7 @@ from rllib_damarl.delays import (
     Rounding,
     first_choice,
     has_search_space,
+    check_episode_length,
     resolve_awareness,
     resolve_spec,
 )
@@ -54,12 +55,19 @@ class DelayAwareConnectorFactory:
         return pieces
 
 
+def policy_id_of(config: AlgorithmConfig, agent_id: AgentID) -> PolicyID:
+    """``config.policy_mapping_fn(agent_id, None)``: the agent's policy before any episode exists
+    (RLlib's default mapping takes a third argument, ``worker``, unlike the ones users write)."""
+    fn = config.policy_mapping_fn
+    return fn(agent_id, None, None) if fn is AlgorithmConfig.DEFAULT_POLICY_MAPPING_FN else fn(agent_id, None)
+
+
 def policy_mapping(config: AlgorithmConfig, agents: list) -> dict[AgentID, PolicyID]:
     """Agent id -> policy id through ``config.policy_mapping_fn``, checked against ``config.policies``."""
     out = {}
     for aid in agents:
         try:
-            pid = config.policy_mapping_fn(aid, None)
+            pid = policy_id_of(config, aid)
         except Exception as e:  # noqa: BLE001 - report which agent and why
             raise ValueError(
                 f"policy_mapping_fn failed for agent {aid!r} with episode=None ({e!r}); delays are resolved "
@@ -121,14 +129,16 @@ def with_delays(
         agents = list(probe.possible_agents or probe.agents)
         action_spaces = {a: probe.get_action_space(a) for a in agents}
         probe_dt = getattr(probe, "dt", None)
+        probe_length = getattr(probe, "max_episode_steps", None)
     finally:
         probe.close()
     policy_of = policy_mapping(config, agents)
     if not delays.has_search_space() and not has_search_space(base_cfg) and not has_search_space(aware) \
             and not has_search_space(observe_delay):
         # Validate now; the env's own dt is applied again by each env (it may be swept by Tune).
-        resolve_spec(delays.with_dt(probe_dt).resolve(agents, action_spaces, policy_of), aware, observe_delay,
-                     agents, policy_of)
+        resolved = delays.with_dt(probe_dt).resolve(agents, action_spaces, policy_of)
+        check_episode_length(resolved, probe_length)
+        resolve_spec(resolved, aware, observe_delay, agents, policy_of)
     else:
         for name, flag, default in (("aware", aware, True), ("observe_delay", observe_delay, False)):
             if not has_search_space(flag):

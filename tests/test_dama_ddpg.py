@@ -465,7 +465,7 @@ def test_validation_errors():
     with pytest.raises(ValueError, match=r"policies \['ghost'\] have no agents"):
         DAMADDPGConfig().environment("damarl/mpe_spread").multi_agent(
             policies={"agent_0", "agent_1", "agent_2", "ghost"}, policy_mapping_fn=lambda aid, *a, **k: aid).validate()
-    with pytest.raises(ValueError, match="tau must be in"):
+    with pytest.raises(ValueError, match=r"tau must be a number > 0 and <= 1, got 0"):
         base.copy(copy_frozen=False).training(tau=0).validate()
     with pytest.raises(ValueError, match="minibatch_size"):
         base.copy(copy_frozen=False).training(minibatch_size=32).validate()
@@ -473,9 +473,9 @@ def test_validation_errors():
         base.copy(copy_frozen=False).training(replay_buffer_capacity=10).validate()
     with pytest.raises(ValueError, match="twin_q must be True or False"):
         base.copy(copy_frozen=False).training(twin_q="yes").validate()
-    with pytest.raises(ValueError, match="target_action_noise must be >= 0"):
+    with pytest.raises(ValueError, match=r"target_action_noise must be a number >= 0, got -0.1"):
         base.copy(copy_frozen=False).training(target_action_noise=-0.1).validate()
-    with pytest.raises(ValueError, match="target_action_noise_clip must be > 0"):
+    with pytest.raises(ValueError, match=r"target_action_noise_clip must be a number > 0, got 0"):
         base.copy(copy_frozen=False).training(target_action_noise_clip=0).validate()
     team = (DAMADDPGConfig().environment("damarl/mpe_tag")
             .multi_agent(policies={"predator", "prey"},

@@ -79,13 +79,13 @@ def test_optional_clock_and_terminal_time_out():
     env = IntersectionEnv({"observe_time": True, "timeout_reward": -1.0, "policy_frequency": 5, "duration": 2})
     obs, _ = env.reset(seed=0)
     assert env.observation_spaces["veh_0"].shape == obs["veh_0"].shape == (17,) and obs["veh_2"][-1] == 1.0
-    for t in range(1, env.max_steps + 1):
+    for t in range(1, env.max_episode_steps + 1):
         obs, rew, term, trunc, _ = env.step(brake)
-        assert obs["veh_0"][-1] == pytest.approx(1.0 - t / env.max_steps)
+        assert obs["veh_0"][-1] == pytest.approx(1.0 - t / env.max_episode_steps)
     assert term["__all__"] and not trunc["__all__"] and rew["veh_3"] == -1.0 and env.outcome == "stuck"
     clock_only = IntersectionEnv({"observe_time": True, "policy_frequency": 5, "duration": 2})
     clock_only.reset(seed=0)
-    for _ in range(clock_only.max_steps):
+    for _ in range(clock_only.max_episode_steps):
         _, rew, term, trunc, _ = clock_only.step(brake)
     assert trunc["__all__"] and not term["__all__"] and rew["veh_0"] == 0.0
     with pytest.raises(ValueError, match="timeout_reward .* needs observe_time=True"):
@@ -113,7 +113,7 @@ def test_observation_layout_own_vehicle_first():
 
 def test_policy_frequency_sets_dt_and_the_step_limit():
     env = IntersectionEnv({"policy_frequency": 5, "simulation_frequency": 10, "duration": 4})
-    assert env.dt == 0.2 and env.max_steps == 20
+    assert env.dt == 0.2 and env.max_episode_steps == 20
     env.reset(seed=1)
     steps = 0
     while True:

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rllib_damarl.campaign.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, Trial, kept_module, trials
+from rllib_damarl.stop_conditions import reached
 
 SCHEMA = 1
 ROOT = Path(__file__).resolve().parents[2]
@@ -60,29 +61,6 @@ def experiment_of(trial: Trial, root: Path = ROOT) -> dict:
     if exp["config"]["load_policies"] is None:
         del exp["config"]["load_policies"]
     return exp
-
-
-def _lookup(result: dict, key: str):
-    """A result value by Tune's flattened key (``a/b``), or by a top-level / env_runners key."""
-    node: Any = result
-    for part in key.split("/"):
-        if not isinstance(node, dict) or part not in node:
-            node = None
-            break
-        node = node[part]
-    if node is None and "/" not in key:
-        node = result.get("env_runners", {}).get(key)
-    return node
-
-
-def _stopped(result: dict, stop: dict) -> bool:
-    for key, bound in stop.items():
-        value = _lookup(result, key)
-        if value is None:
-            raise KeyError(f"stop condition {key!r} is not in the training results")
-        if value >= bound:
-            return True
-    return False
 
 
 def _number(v) -> float | None:
@@ -142,7 +120,7 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
                 row.update({f"eval_{k}": v for k, v in _task_metrics(evaluated).items()})
                 log(json.dumps(row))
             curve.append(row)
-            if _stopped(result, experiment["stop"]):
+            if reached(result, experiment["stop"]):
                 break
         checkpoint = algo.save_to_path(str(workdir / "checkpoint"))
         algo.stop()

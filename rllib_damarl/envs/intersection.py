@@ -109,7 +109,7 @@ class IntersectionEnv(MultiAgentEnv):
             raise ValueError("timeout_reward makes the time-out a terminal failure, which needs "
                              "observe_time=True (without the clock the agents cannot see it coming)")
         self.dt = 1.0 / self.cfg["policy_frequency"]
-        self.max_steps = int(round(self.cfg["duration"] * self.cfg["policy_frequency"]))
+        self.max_episode_steps = int(round(self.cfg["duration"] * self.cfg["policy_frequency"]))
         self.frames = self.cfg["simulation_frequency"] // self.cfg["policy_frequency"]
         self.scene = _Scene(render_mode=self.cfg["render_mode"], config={
             "simulation_frequency": self.cfg["simulation_frequency"],
@@ -154,7 +154,7 @@ class IntersectionEnv(MultiAgentEnv):
                 rows[i] = self._arrival_rows[i]
         obs = {a: np.roll(rows, -i, axis=0).reshape(-1) for i, a in enumerate(self.possible_agents)}
         if self.cfg["observe_time"]:
-            left = np.float32(1.0 - self.t / self.max_steps)
+            left = np.float32(1.0 - self.t / self.max_episode_steps)
             obs = {a: np.append(o, left) for a, o in obs.items()}
         return obs
 
@@ -204,7 +204,7 @@ class IntersectionEnv(MultiAgentEnv):
         reward = self.cfg["crash_reward"] if crashed else (self.cfg["success_reward"] if success else 0.0)
         if shaping:
             reward += shaping * (self._progress() - progress_before)
-        timed_out = not (crashed or success) and self.t >= self.max_steps
+        timed_out = not (crashed or success) and self.t >= self.max_episode_steps
         terminal_timeout = timed_out and self.cfg["timeout_reward"] is not None
         if terminal_timeout:
             reward += self.cfg["timeout_reward"]

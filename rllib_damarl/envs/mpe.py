@@ -98,6 +98,7 @@ class MPEEnv(MultiAgentEnv):
                 raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
             self.world.dt = float(dt)
         self.dt = float(self.world.dt)
+        self.max_episode_steps = max_cycles  # the delayed world checks delays against it
         self.paper_dynamics = bool(paper_dynamics)
         if self.paper_dynamics:
             self.world.integrate_state = types.MethodType(_paper_integrate_state, self.world)

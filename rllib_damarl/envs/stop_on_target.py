@@ -33,9 +33,9 @@ class StopOnTargetEnv(MultiAgentEnv):
             raise ValueError(f"unknown env_config keys {sorted(unknown)} for damarl/stop_on_target; "
                              "it takes num_agents, max_steps, step_size")
         self.num_agents_ = int(config.get("num_agents", 2))
-        self.max_steps = int(config.get("max_steps", 16))
+        self.max_episode_steps = int(config.get("max_steps", 16))
         self.step_size = float(config.get("step_size", 0.5))
-        if self.num_agents_ < 1 or self.max_steps < 1 or self.step_size <= 0:
+        if self.num_agents_ < 1 or self.max_episode_steps < 1 or self.step_size <= 0:
             raise ValueError("num_agents and max_steps must be >= 1 and step_size > 0")
         self.possible_agents = [f"agent_{i}" for i in range(self.num_agents_)]
         self.agents = []
@@ -60,7 +60,7 @@ class StopOnTargetEnv(MultiAgentEnv):
             u = float(np.clip(np.asarray(action_dict[a]).reshape(-1)[0], -1.0, 1.0))
             self.offset[i] -= self.step_size * u
         self.t += 1
-        done = self.t >= self.max_steps
+        done = self.t >= self.max_episode_steps
         rewards = {a: -abs(float(self.offset[i])) for i, a in enumerate(self.possible_agents)}
         flags = {a: False for a in self.possible_agents}
         truncs = {a: done for a in self.possible_agents}

@@ -24,7 +24,11 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 from typing import Any
+
+import gymnasium as gym
+import numpy as np
 
 from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
@@ -51,15 +55,85 @@ REPLAY_BUFFER_SIZE = "replay_buffer_size"
 NUM_JOINT_UPDATES_LIFETIME = "num_joint_updates_lifetime"
 
 
-@functools.lru_cache(maxsize=64)
-def _probe_agents(env_key: str) -> tuple:
-    """The sorted agent ids of an env (built once per env + env_config)."""
-    env_spec, env_config = json.loads(env_key)
+def _probe(env_spec: Any, env_config: dict) -> tuple:
+    """(agent id, its action space) for every agent of an env, in sorted agent order."""
     env = make_env(env_spec, env_config)
     try:
-        return tuple(sorted(env.possible_agents or env.agents, key=str))
+        return tuple((aid, env.get_action_space(aid)) for aid in sorted(env.possible_agents or env.agents, key=str))
     finally:
         env.close()
+
+
+@functools.lru_cache(maxsize=64)
+def _probe_cached(env_key: str) -> tuple:
+    """:func:`_probe`, built once per env + env_config (given as JSON)."""
+    return _probe(*json.loads(env_key))
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def _setting_errors(c: Any) -> list[str]:
+    """What is wrong with DAMA-DDPG's settings on ``c`` (a config, or one with a policy's overrides)."""
+    errors = []
+
+    def number(name, low=None, high=None, *, low_open=False, integer=False, optional=False):
+        v = getattr(c, name)
+        if optional and v is None:
+            return
+        ok = _is_int(v) if integer else _is_number(v)
+        if ok and low is not None:
+            ok = v > low if low_open else v >= low
+        if ok and high is not None:
+            ok = v <= high
+        if not ok:
+            kind = "a whole number" if integer else "a number"
+            bounds = (f" {'>' if low_open else '>='} {low}" if low is not None else "") + \
+                     (f" and <= {high}" if high is not None else "")
+            errors.append(f"{name} must be {kind}{bounds}, got {v!r}")
+
+    for name in ("actor_lr", "critic_lr"):
+        v = getattr(c, name)
+        if isinstance(v, (list, tuple)):  # a schedule: [[timestep, value], ...] from timestep 0
+            ok = len(v) > 0 and all(isinstance(p, (list, tuple)) and len(p) == 2 and _is_int(p[0]) and p[0] >= 0
+                                    and _is_number(p[1]) and p[1] > 0 for p in v)
+            ok = ok and v[0][0] == 0 and all(a[0] < b[0] for a, b in zip(v, v[1:]))
+            if not ok:
+                errors.append(f"{name} schedule must be [[timestep, lr], ...] starting at timestep 0, timesteps "
+                              f"increasing, every lr > 0; got {v!r}")
+        elif not _is_number(v) or v <= 0:
+            errors.append(f"{name} must be a positive number or a schedule, got {v!r}")
+    if c.seed is not None and not _is_int(c.seed):
+        errors.append(f"seed must be a whole number or None, got {c.seed!r}")
+    number("gamma", 0, 1)
+    number("tau", 0, 1, low_open=True)
+    number("train_batch_size_per_learner", 1, integer=True)
+    number("replay_buffer_capacity", 1, integer=True)
+    number("env_steps_per_update", 1, integer=True)
+    number("num_steps_sampled_before_learning_starts", 0, integer=True)
+    number("exploration_initial_scale", 0)
+    number("exploration_final_scale", 0)
+    number("exploration_anneal_timesteps", 0, integer=True)
+    number("gumbel_tau", 0, low_open=True)  # the Gumbel-softmax divides by it
+    number("actor_regularization", 0)
+    number("grad_clip", 0, low_open=True, optional=True)
+    number("target_action_noise", 0)
+    number("target_action_noise_clip", 0, low_open=True)
+    if c.grad_clip_by not in ("value", "norm", "global_norm"):
+        errors.append(f"grad_clip_by must be 'value', 'norm' or 'global_norm', got {c.grad_clip_by!r}")
+    for name in ("centralized_critic", "twin_q", "store_buffer_in_checkpoints"):
+        if not isinstance(getattr(c, name), (bool, np.bool_)):
+            errors.append(f"{name} must be True or False, got {getattr(c, name)!r}")
+    for name in ("actor_hiddens", "critic_hiddens"):
+        v = getattr(c, name)
+        if not isinstance(v, (list, tuple)) or not all(_is_int(n) and n > 0 for n in v):
+            errors.append(f"{name} must be a list of positive layer sizes, got {v!r}")
+    return errors
 
 
 class DAMADDPGConfig(AlgorithmConfig):
@@ -189,16 +263,18 @@ class DAMADDPGConfig(AlgorithmConfig):
         return self
 
     # -- the game: agents and their policies ----------------------------------------------------
-    def game_agents(self) -> list[tuple[Any, str]]:
-        """(agent id, policy id) for every agent of the env, in sorted agent order."""
+    def _probed(self) -> tuple:
         env_config = first_choice(dict(self.env_config or {}))  # Tune may still have to sample it
         try:
-            agents = _probe_agents(json.dumps([self.env, env_config], sort_keys=True))
+            return _probe_cached(json.dumps([self.env, env_config], sort_keys=True))
         except TypeError:  # an env class, or a config that is not JSON: probe without the cache
-            env = make_env(self.env, env_config)
-            agents = tuple(sorted(env.possible_agents or env.agents, key=str))
-            env.close()
-        return [(aid, self.policy_mapping_fn(aid, None)) for aid in agents]
+            return _probe(self.env, env_config)
+
+    def game_agents(self) -> list[tuple[Any, str]]:
+        """(agent id, policy id) for every agent of the env, in sorted agent order."""
+        from rllib_damarl.with_delays import policy_id_of
+
+        return [(aid, policy_id_of(self, aid)) for aid, _ in self._probed()]
 
     def agents_of_policy(self) -> dict[str, list]:
         out: dict[str, list] = {pid: [] for pid in sorted(self.policies)}
@@ -211,32 +287,24 @@ class DAMADDPGConfig(AlgorithmConfig):
         errors = []
         if not self.enable_rl_module_and_learner or not self.enable_env_runner_and_connector_v2:
             errors.append("DAMA-DDPG runs on the new API stack only")
-        for name in ("actor_lr", "critic_lr"):
-            v = getattr(self, name)
-            if not isinstance(v, (list, tuple)) and (not isinstance(v, (int, float)) or v <= 0):
-                errors.append(f"{name} must be a positive number or a schedule, got {v!r}")
-        if not 0 < self.tau <= 1:
-            errors.append(f"tau must be in (0, 1], got {self.tau!r}")
-        if not 0 <= self.gamma <= 1:
-            errors.append(f"gamma must be in [0, 1], got {self.gamma!r}")
-        if self.replay_buffer_capacity < self.train_batch_size_per_learner:
+        errors += _setting_errors(self)
+        if not errors and self.replay_buffer_capacity < self.train_batch_size_per_learner:
             errors.append(f"replay_buffer_capacity ({self.replay_buffer_capacity}) is smaller than the batch "
                           f"size ({self.train_batch_size_per_learner})")
-        if self.env_steps_per_update < 1:
-            errors.append(f"env_steps_per_update must be >= 1, got {self.env_steps_per_update!r}")
-        if self.exploration_initial_scale < 0 or self.exploration_final_scale < 0:
-            errors.append("exploration scales must be >= 0")
-        if not isinstance(self.twin_q, bool):
-            errors.append(f"twin_q must be True or False, got {self.twin_q!r}")
-        if not isinstance(self.target_action_noise, (int, float)) or self.target_action_noise < 0:
-            errors.append(f"target_action_noise must be >= 0, got {self.target_action_noise!r}")
-        if not isinstance(self.target_action_noise_clip, (int, float)) or self.target_action_noise_clip <= 0:
-            errors.append(f"target_action_noise_clip must be > 0, got {self.target_action_noise_clip!r}")
         if self.minibatch_size is not None and self.minibatch_size != self.train_batch_size_per_learner:
             errors.append("minibatch_size: DAMA-DDPG updates on whole joint batches (per-module shuffling "
                           "would break their time alignment); leave it unset")
         if self.num_learners > 1:
             errors.append("num_learners > 1 is not supported yet (one local or remote learner)")
+        overrides = self.algorithm_config_overrides_per_module or {}
+        if self.policies and overrides:
+            unknown = sorted(map(str, set(overrides) - set(self.policies)))
+            if unknown:
+                errors.append(f"algorithm_config_overrides_per_module names unknown policies {unknown}; "
+                              f"policies: {sorted(map(str, self.policies))}")
+        for pid, values in overrides.items():
+            with_overrides = self.copy(copy_frozen=False).update_from_dict(dict(values))
+            errors += [f"policy {pid!r}: {e}" for e in _setting_errors(with_overrides)]
         if errors:
             raise ValueError("DAMADDPGConfig: " + "; ".join(errors))
         if self.env is not None and self.policies:
@@ -246,7 +314,15 @@ class DAMADDPGConfig(AlgorithmConfig):
         from rllib_damarl.delayed_env_config import DelayedEnvConfig
         from rllib_damarl.delays import has_search_space
 
+        if not self.is_multi_agent:
+            raise ValueError("DAMADDPGConfig: DAMA-DDPG is multi-agent: give config.multi_agent(policies=..., "
+                             "policy_mapping_fn=...), e.g. one policy per agent")
         game = self.game_agents()
+        for aid, space in self._probed():
+            if not isinstance(space, (gym.spaces.Box, gym.spaces.Discrete)):
+                raise ValueError(f"DAMADDPGConfig: agent {aid!r} has action space {space!r}; DAMA-DDPG's actors "
+                                 "emit Box (continuous) or Discrete actions (flatten others, e.g. MultiDiscrete "
+                                 "into one Discrete)")
         for aid, pid in game:
             if pid not in self.policies:
                 raise ValueError(f"DAMADDPGConfig: policy_mapping_fn maps agent {aid!r} to {pid!r}, which is not "

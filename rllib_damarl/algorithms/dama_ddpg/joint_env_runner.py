@@ -65,7 +65,7 @@ from ray.rllib.utils.metrics import (
 
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import COLUMNS, JointSamples
 from rllib_damarl.pending_actions import PendingActions
-from rllib_damarl.with_delays import DelayAwareConnectorFactory
+from rllib_damarl.with_delays import DelayAwareConnectorFactory, policy_id_of
 
 logger = logging.getLogger(__name__)
 
@@ -136,7 +136,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
             (c for c in self._env_to_module.connectors if isinstance(c, PendingActions)), None)
         possible = sorted(self.env.envs[0].unwrapped.possible_agents, key=str)
         self._agents = possible
-        policy_of = {aid: self.config.policy_mapping_fn(aid, None) for aid in possible}
+        policy_of = {aid: policy_id_of(self.config, aid) for aid in possible}
         self._policies = [
             _Policy(pid, [a for a in possible if policy_of[a] == pid],
                     self.env.envs[0].unwrapped.get_action_space(next(a for a in possible if policy_of[a] == pid)),

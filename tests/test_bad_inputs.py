@@ -1,0 +1,230 @@
+"""The catalogue of bad inputs and their one-line errors: ``DAMADDPGConfig.validate()`` rejects what
+cannot be right, and every user error of the ``damarl`` command prints one line and exits 2 before
+any Tune run starts or any results directory is created. (Delay keywords: ``test_errors.py``.)"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import sys
+
+import gymnasium as gym
+import pytest
+
+from rllib_damarl import DAMADDPGConfig, cli, with_delays
+from tests.probe_env import ProbeEnv
+
+
+# -- validate() -------------------------------------------------------------------------------------
+def game() -> DAMADDPGConfig:
+    return (DAMADDPGConfig().environment("damarl/stop_on_target", env_config={"num_agents": 2})
+            .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+
+
+OVERRIDE = DAMADDPGConfig.overrides
+
+CONFIG_CASES = [
+    ({"gamma": 7}, r"gamma must be a number >= 0 and <= 1, got 7"),
+    ({"gamma": -1}, r"gamma must be a number >= 0 and <= 1, got -1"),
+    ({"gamma": "0.9"}, r"gamma must be a number >= 0 and <= 1, got '0.9'"),
+    ({"gamma": {"x": 1}}, r"gamma must be a number >= 0 and <= 1, got \{'x': 1\}"),
+    ({"tau": 0}, r"tau must be a number > 0 and <= 1, got 0"),
+    ({"train_batch_size_per_learner": 0}, r"train_batch_size_per_learner must be a whole number >= 1, got 0"),
+    ({"actor_lr": 0}, r"actor_lr must be a positive number or a schedule, got 0"),
+    ({"critic_lr": [[0, 0.01], [1000, -0.001]]}, r"critic_lr schedule must be .* every lr > 0"),
+    ({"actor_lr": [[100, 0.01]]}, r"actor_lr schedule must be \[\[timestep, lr\], \.\.\.\] starting at timestep 0"),
+    ({"centralized_critic": 1}, r"centralized_critic must be True or False, got 1"),
+    ({"twin_q": "yes"}, r"twin_q must be True or False, got 'yes'"),
+    ({"exploration_anneal_timesteps": -1}, r"exploration_anneal_timesteps must be a whole number >= 0"),
+    ({"grad_clip": -1.0}, r"grad_clip must be a number > 0, got -1.0"),
+    ({"actor_regularization": -0.1}, r"actor_regularization must be a number >= 0"),
+    ({"num_steps_sampled_before_learning_starts": -5}, r"num_steps_sampled_before_learning_starts must be a whole"),
+    ({"gumbel_tau": 0}, r"gumbel_tau must be a number > 0, got 0"),
+    ({"gumbel_tau": -1}, r"gumbel_tau must be a number > 0, got -1"),
+    ({"exploration_initial_scale": -0.1}, r"exploration_initial_scale must be a number >= 0"),
+    ({"actor_hiddens": [64, 0]}, r"actor_hiddens must be a list of positive layer sizes"),
+    ({"target_action_noise": -0.1}, r"target_action_noise must be a number >= 0"),
+]
+
+
+@pytest.mark.parametrize("settings, message", CONFIG_CASES, ids=[str(c[0]) for c in CONFIG_CASES])
+def test_validate_rejects_settings_that_cannot_be_right(settings, message):
+    with pytest.raises(ValueError, match=message):
+        game().training(**settings).validate()
+
+
+def test_validate_rejects_a_bad_seed_and_bad_per_policy_overrides():
+    with pytest.raises(ValueError, match=r"seed must be a whole number or None, got 'notanint'"):
+        game().debugging(seed="notanint").validate()
+    with pytest.raises(ValueError, match=r"overrides_per_module names unknown policies \['nobody'\]"):
+        game().rl_module(algorithm_config_overrides_per_module={"nobody": OVERRIDE(gamma=0.9)}).validate()
+    with pytest.raises(ValueError, match=r"policy 'agent_0': tau must be a number > 0 and <= 1, got 0"):
+        game().rl_module(algorithm_config_overrides_per_module={"agent_0": OVERRIDE(tau=0)}).validate()
+    game().rl_module(algorithm_config_overrides_per_module={"agent_0": OVERRIDE(tau=0.5)}).validate()  # fine
+
+
+def test_validate_rejects_action_spaces_the_actors_cannot_emit():
+    class MultiDiscreteEnv(ProbeEnv):
+        def __init__(self, config=None):
+            super().__init__(config)
+            self.action_spaces["a"] = gym.spaces.MultiDiscrete([2, 3])
+
+    config = (DAMADDPGConfig().environment(MultiDiscreteEnv, env_config={"kinds": {"a": ("box", 2), "b": ("box", 1)}})
+              .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    with pytest.raises(ValueError, match=r"agent 'a' has action space MultiDiscrete\(\[2 3\]\); DAMA-DDPG's actors"):
+        config.validate()
+
+
+def test_delays_no_shorter_than_the_episode():
+    with pytest.raises(ValueError, match=r"agent 'agent_0': an action delay of 8 steps is not shorter than the "
+                                         r"episode \(8 steps\): none of its chosen actions would ever execute"):
+        with_delays(game().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}),
+                    action_delay=8)
+    with pytest.raises(ValueError, match=r"an observation delay of 30 steps is not shorter than the episode \(25"):
+        with_delays(DAMADDPGConfig().environment("damarl/mpe_spread", env_config={"N": 2}), observation_delay=30)
+
+
+# -- the command line: train --------------------------------------------------------------------------
+BASE = """\
+tiny:
+  env: damarl/stop_on_target
+  run: DAMADDPG
+  stop: {training_iteration: 1}
+  config:
+    env_config: {num_agents: 2, max_steps: 8}
+    action_delay: 1
+    num_envs_per_env_runner: 1
+    rollout_fragment_length: 8
+    min_sample_timesteps_per_iteration: 16
+    num_steps_sampled_before_learning_starts: 8
+    train_batch_size_per_learner: 8
+    env_steps_per_update: 8
+"""
+
+TRAIN_CASES = [
+    (["--set", "env_config.bogus=3"], "unknown env_config keys ['bogus'] for damarl/stop_on_target"),
+    (["--set", "gamma=7"], "gamma must be a number >= 0 and <= 1, got 7"),
+    (["--set", "gamma=-1"], "gamma must be a number >= 0 and <= 1, got -1"),
+    (["--set", "seed=notanint"], "seed must be a whole number or None, got 'notanint'"),
+    (["--set", "gamma.x=1"], "gamma must be a number >= 0 and <= 1, got {'x': 1}"),
+    (["--set", "gumbel_tau=0"], "gumbel_tau must be a number > 0, got 0"),
+    (["--stop", "training_iteration=abc"], "stop condition training_iteration='abc': the bound must be a number"),
+    (["--stop", "training_iteration=-1"], "stop condition training_iteration=-1: the bound must be > 0"),
+    (["--num-samples", "0"], "--num-samples must be >= 1, got 0"),
+    (["--set", "action_delay=100"], "an action delay of 100 steps is not shorter than the episode (8 steps)"),
+    (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster there"),
+]
+
+
+def one_line_error(capsys, argv: list[str], needle: str) -> None:
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("extra, needle", TRAIN_CASES, ids=[" ".join(c[0]) for c in TRAIN_CASES])
+def test_train_errors_come_before_any_run(tmp_path, capsys, extra, needle):
+    (tmp_path / "tiny.yaml").write_text(BASE)
+    storage = tmp_path / "results"
+    one_line_error(capsys, ["train", str(tmp_path / "tiny.yaml"), "--storage", str(storage), *extra], needle)
+    assert not storage.exists()
+
+
+@pytest.mark.ray
+def test_a_stop_condition_on_an_unknown_metric_stops_with_an_error(ray_session, tmp_path, capsys):
+    (tmp_path / "tiny.yaml").write_text(BASE)
+    one_line_error(capsys, ["train", str(tmp_path / "tiny.yaml"), "--storage", str(tmp_path / "r"), "--verbose", "0",
+                            "--stop", "bogus_metric=3"],
+                   "stop condition 'bogus_metric' is not in the training results")
+
+
+# -- the command line: evaluate, crossplay, robustness -----------------------------------------------
+@pytest.fixture(scope="module")
+def checkpoints(ray_session, tmp_path_factory):
+    """A stop_on_target run (Box actions, 8-step episodes) and a speaker-listener run (a Discrete
+    speaker), one iteration each."""
+    out = {}
+    root = tmp_path_factory.mktemp("ckpts")
+    settings = dict(train_batch_size_per_learner=8, num_steps_sampled_before_learning_starts=8, env_steps_per_update=8)
+    games = {
+        "target": (DAMADDPGConfig().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}),
+                   ["agent_0", "agent_1"]),
+        "speaker": (DAMADDPGConfig().environment("damarl/mpe_speaker_listener", env_config={
+            "max_cycles": 8, "continuous_actions": {"speaker_0": False, "listener_0": True}}), ["listener_0", "speaker_0"]),
+    }
+    for name, (config, agents) in games.items():
+        config = config.multi_agent(policies=set(agents), policy_mapping_fn=lambda aid, *a, **k: aid)
+        config = with_delays(config.training(**settings).reporting(min_sample_timesteps_per_iteration=16)
+                             .env_runners(num_envs_per_env_runner=1, rollout_fragment_length=8), action_delay=1)
+        algo = config.build_algo()
+        algo.train()
+        out[name] = algo.save_to_path(str(root / name))
+        algo.stop()
+    return out
+
+
+EVALUATE_CASES = [
+    ("target", ["--episodes", "0"], "--episodes must be >= 1, got 0"),
+    ("target", ["--episodes", "-5"], "--episodes must be >= 1, got -5"),
+    ("target", ["--action-delay", "abc"], "action_delay must be a number or a mapping, got 'abc'"),
+    ("target", ["--action-delay", "-1"], "agent 'agent_0': action_delay must be a finite number >= 0, got -1"),
+    ("target", ["--action-delay", "nan"], "action_delay must be a number or a mapping, got 'nan'"),
+    ("target", ["--action-delay", "nobody=2"], "action_delay names unknown agent or policy 'nobody'"),
+    ("target", ["--action-delay", "0.4s"], "is in seconds but no dt (seconds per env step) was given"),
+    ("target", ["--action-delay", "100"], "an action delay of 100 steps is not shorter than the episode"),
+    ("target", ["--observation-delay", "abc"], "observation_delay must be a number or a mapping, got 'abc'"),
+    ("speaker", ["--action-delay", "1.5"], "agent 'speaker_0': action delay of 1.5 steps is not a whole number"),
+    ("target", ["--render", "x.gif"], "cannot render 'damarl/stop_on_target'"),
+]
+
+
+@pytest.mark.ray
+@pytest.mark.parametrize("run, extra, needle", EVALUATE_CASES, ids=[" ".join(c[1]) for c in EVALUATE_CASES])
+def test_evaluate_errors(checkpoints, capsys, tmp_path, monkeypatch, run, extra, needle):
+    monkeypatch.chdir(tmp_path)
+    one_line_error(capsys, ["evaluate", checkpoints[run], *extra], needle)
+
+
+@pytest.mark.ray
+def test_evaluate_json_into_a_new_directory_and_crossplay_errors(checkpoints, capsys, tmp_path):
+    out = tmp_path / "new" / "dir" / "e.json"
+    assert cli.main(["evaluate", checkpoints["target"], "--episodes", "1", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["episodes"] == 1
+    one_line_error(capsys, ["crossplay", checkpoints["target"], checkpoints["speaker"]],
+                   "crossplay needs checkpoints of one task (same env and env_config)")
+    one_line_error(capsys, ["crossplay", checkpoints["target"], checkpoints["target"]],
+                   "crossplay needs a task with predators (agents named adversary*) and prey")
+    one_line_error(capsys, ["robustness", checkpoints["target"], "--action-delay", "abc"], "bad test delay 'abc'")
+
+
+@pytest.mark.ray
+def test_checkpoints_that_cannot_be_evaluated(ray_session, tmp_path, capsys, monkeypatch):
+    from ray.rllib.algorithms.ppo import PPOConfig
+
+    monkeypatch.setattr(sys, "path", list(sys.path))  # cli.main may add the current directory
+
+    ppo_config = (PPOConfig().environment("damarl/stop_on_target", env_config={"num_agents": 2})
+                  .multi_agent(policies={"shared"}, policy_mapping_fn=lambda aid, *a, **k: "shared"))
+    algo = (with_delays(ppo_config, action_delay=1)
+            .env_runners(num_env_runners=0).training(train_batch_size_per_learner=32, minibatch_size=16, num_epochs=1)
+            .build_algo())
+    ppo = algo.save_to_path(str(tmp_path / "ppo"))
+    algo.stop()
+    one_line_error(capsys, ["evaluate", ppo], "is a PPO checkpoint; greedy evaluation here plays DAMA-DDPG checkpoints")
+    # A checkpoint whose config needs a module that is not importable (a user's env elsewhere).
+    (tmp_path / "gone" / "learner_group").mkdir(parents=True)
+    (tmp_path / "gone" / "rllib_checkpoint.json").write_text("{}")
+    (tmp_path / "mod").mkdir()
+    (tmp_path / "mod" / "user_env_mod.py").write_text("class UserEnv:\n    pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path / "mod"))
+    import user_env_mod
+
+    (tmp_path / "gone" / "class_and_ctor_args.pkl").write_bytes(pickle.dumps({"class": user_env_mod.UserEnv}))
+    monkeypatch.delitem(sys.modules, "user_env_mod")
+    sys.path.remove(str(tmp_path / "mod"))
+    one_line_error(capsys, ["evaluate", str(tmp_path / "gone")], "needs the module 'user_env_mod'")
+    # From the directory that holds it, it imports (as `python -m` would): the next error is the checkpoint's own.
+    monkeypatch.chdir(tmp_path / "mod")
+    assert cli.main(["evaluate", str(tmp_path / "gone")]) == 2
+    assert "user_env_mod" not in capsys.readouterr().err
+    monkeypatch.delitem(sys.modules, "user_env_mod", raising=False)
