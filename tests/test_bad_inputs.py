@@ -228,3 +228,48 @@ def test_checkpoints_that_cannot_be_evaluated(ray_session, tmp_path, capsys, mon
     assert cli.main(["evaluate", str(tmp_path / "gone")]) == 2
     assert "user_env_mod" not in capsys.readouterr().err
     monkeypatch.delitem(sys.modules, "user_env_mod", raising=False)
+
+
+# -- no silent NaN ------------------------------------------------------------------------------------
+def test_a_non_finite_transition_never_enters_the_joint_buffer():
+    import numpy as np
+    from ray.rllib.core.columns import Columns
+
+    from rllib_damarl.algorithms.dama_ddpg import JointReplayBuffer
+    from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointSamples
+
+    def samples(field=None, value=np.nan):
+        cols = {Columns.OBS: np.zeros((3, 2, 4), np.float32), Columns.NEXT_OBS: np.zeros((3, 2, 4), np.float32),
+                Columns.ACTIONS: np.zeros((3, 2, 1), np.float32), Columns.REWARDS: np.zeros((3, 2), np.float32),
+                Columns.TERMINATEDS: np.zeros((3, 2), bool)}
+        if field is not None:
+            cols[field][1, 1] = value
+        return JointSamples({"p": cols}, 3, 6)
+
+    buffer = JointReplayBuffer(10, {"p": ["a", "b"]})
+    assert buffer.add([samples()]) == 3
+    with pytest.raises(ValueError, match=r"agent 'b' \(policy 'p'\): a non-finite rewards \(nan\) at env step 1"):
+        buffer.add([samples(Columns.REWARDS)])
+    with pytest.raises(ValueError, match=r"agent 'b' \(policy 'p'\): a non-finite new_obs .* at env step 1"):
+        buffer.add([samples(Columns.NEXT_OBS, np.inf)])
+    assert len(buffer) == 3  # nothing of the refused chunks was written
+
+
+@pytest.mark.ray
+def test_non_finite_gradients_stop_the_run(ray_session):
+    import torch
+
+    config = (with_delays(game().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}),
+                          action_delay=1)
+              .env_runners(num_envs_per_env_runner=1, rollout_fragment_length=8))
+    algo = config.build_algo()
+    try:
+        learner = algo.learner_group._learner
+        grads = {ref: torch.zeros_like(p) for ref, p in learner._params.items()}
+        learner.apply_gradients(grads)  # finite: fine
+        ref = next(iter(learner.filter_param_dict_for_optimizer(grads, learner.get_optimizers_for_module("agent_1")[0][1])))
+        grads[ref] = torch.full_like(grads[ref], float("nan"))
+        with pytest.raises(FloatingPointError, match=r"non-finite gradients .* for agent_1 \((actor|critic)\)"):
+            learner.apply_gradients(grads)
+    finally:
+        algo.stop()

@@ -74,16 +74,32 @@ class JointReplayBuffer:
 
         Raises:
             ValueError: if an agent of the game is missing from an episode chunk or did not act at
-                every env step of it (the joint transition would be incomplete).
+                every env step of it (the joint transition would be incomplete), or if an
+                observation, next observation, action or reward is not finite (NaN or inf: the
+                losses would turn NaN); the message names the agent, the step and the field.
         """
         added = 0
         for sample in samples:
             columns = sample.columns if isinstance(sample, JointSamples) else self._episode_columns(sample)
             n = len(sample)
             if n:
+                self._check_finite(columns)
                 self._write(columns, n)
                 added += n
         return added
+
+    def _check_finite(self, columns: dict[str, dict[str, np.ndarray]]) -> None:
+        for pid, cols in columns.items():
+            for col in (Columns.OBS, Columns.NEXT_OBS, Columns.ACTIONS, Columns.REWARDS):
+                values = cols[col]
+                if values.dtype.kind != "f" or np.isfinite(values).all():
+                    continue
+                bad = ~np.isfinite(values.reshape(values.shape[0], values.shape[1], -1)).all(axis=2)
+                row, slot = (int(i[0]) for i in np.nonzero(bad))
+                raise ValueError(
+                    f"agent {self.agents_of_policy[pid][slot]!r} (policy {pid!r}): a non-finite {col} "
+                    f"({np.asarray(values[row, slot]).tolist()}) at env step {row} of a sampled chunk; the joint replay buffer "
+                    "refuses it (the losses would turn NaN): check the env's rewards and observations")
 
     def _episode_columns(self, ep: Any) -> dict[str, dict[str, np.ndarray]]:
         """A MultiAgentEpisode chunk as joint columns ``(L, agents of the policy, ...)``."""

@@ -192,10 +192,24 @@ class DAMADDPGTorchLearner(TorchLearner):
         return gradients_dict
 
     def apply_gradients(self, gradients_dict) -> None:
-        """RLlib's, with one finiteness check for all gradients (RLlib checks each tensor and sets
-        non-finite entries to zero; that path runs only when some gradient is not finite)."""
+        """RLlib's, with one finiteness check for all gradients. A non-finite gradient (its loss
+        turned NaN or inf) is an error naming the policies and optimizers: RLlib would set it to
+        zero and go on counting updates that change nothing.
+
+        Raises:
+            FloatingPointError: if a gradient is not finite.
+        """
         grads = list(gradients_dict.values())
-        if self._lr_scheduler_classes is not None or not bool(torch.isfinite(torch.stack(torch._foreach_norm(grads))).all()):
+        finite = torch.isfinite(torch.stack(torch._foreach_norm(grads)))
+        if not bool(finite.all()):
+            bad = {ref for ref, ok in zip(gradients_dict, finite.tolist()) if not ok}
+            where = sorted(f"{pid} ({name})" for pid in self.module.keys()
+                           for name, optim in self.get_optimizers_for_module(pid)
+                           if bad & set(self.filter_param_dict_for_optimizer(gradients_dict, optim)))
+            raise FloatingPointError(
+                f"DAMA-DDPG: non-finite gradients (the loss turned NaN or inf) for {', '.join(where)}; the run "
+                "stops rather than train on them: check learning rates, reward scale and gumbel_tau")
+        if self._lr_scheduler_classes is not None:
             return super().apply_gradients(gradients_dict)
         for ref, g in gradients_dict.items():
             self._params[ref].grad = g
