@@ -297,7 +297,10 @@ def cmd_campaign(args) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
+    from rllib_damarl import __version__
+
     p = argparse.ArgumentParser(prog="damarl", description="Delay-aware multi-agent RL on Ray RLlib")
+    p.add_argument("--version", action="version", version=f"rllib-damarl {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="run the experiments of a tuned-example YAML file with Ray Tune")
     t.add_argument("file")

@@ -26,6 +26,10 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
 
             ensure_registered()
         if not _global_registry.contains(ENV_CREATOR, env):
+            if _is_gymnasium_id(env):
+                raise ValueError(f"env {env!r} is a single-agent gymnasium env; the delayed world needs a "
+                                 f"MultiAgentEnv: wrap it with ray.rllib.env.multi_agent_env.make_multi_agent({env!r}) "
+                                 "(one agent per copy) and give that class")
             raise ValueError(
                 f"env {env!r} is not registered; register it with ray.tune.registry.register_env "
                 "or pass a MultiAgentEnv class"
@@ -36,8 +40,19 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
     else:
         raise ValueError(f"cannot build an env from {env!r}: give a registered name, a class or a creator")
     if not isinstance(instance, MultiAgentEnv):
-        raise ValueError(f"env {env!r} built a {type(instance).__name__}, not a ray.rllib.env.MultiAgentEnv")
+        raise ValueError(f"env {env!r} built a {type(instance).__name__}, not a ray.rllib.env.MultiAgentEnv "
+                         "(for a single-agent env: ray.rllib.env.multi_agent_env.make_multi_agent)")
     return instance
+
+
+def _is_gymnasium_id(name: str) -> bool:
+    import gymnasium as gym
+
+    try:
+        gym.spec(name)
+    except gym.error.Error:
+        return False
+    return True
 
 
 def find_env(env: Any, predicate: Callable[[Any], bool]) -> Any | None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Any, Callable, Mapping
 
+import gymnasium as gym
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
 
 from rllib_damarl.delays import (
@@ -128,6 +129,7 @@ def with_delays(
     try:
         agents = list(probe.possible_agents or probe.agents)
         action_spaces = {a: probe.get_action_space(a) for a in agents}
+        observation_spaces = {a: probe.get_observation_space(a) for a in agents}
         probe_dt = getattr(probe, "dt", None)
         probe_length = getattr(probe, "max_episode_steps", None)
     finally:
@@ -144,6 +146,17 @@ def with_delays(
             if not has_search_space(flag):
                 resolve_awareness(flag, agents, policy_of, name=name, default=default)
 
+    if not has_search_space(aware) and config._env_to_module_connector is None:
+        # (pieces of the user's own may flatten observations before PendingActions sees them)
+        awareness = resolve_awareness(aware, agents, policy_of)
+        for aid in agents:
+            space = observation_spaces[aid]
+            if awareness[aid] and not isinstance(space, gym.spaces.Box):
+                raise ValueError(
+                    f"agent {aid!r}: its observation space is {space!r}; a delay-aware agent's pending actions are "
+                    "appended to a Box observation: flatten it in the env (gymnasium.spaces.flatten_space / "
+                    "flatten), put a flattening env-to-module connector before with_delays, or set aware=False "
+                    "for it")
     config.environment(env=DELAYED_ENV)
     # Replaced, not merged (RLlib's environment() merges): later env_config changes land beside it.
     config.env_config = DelayedEnvConfig(base_env, base_cfg, delays, policy_of, aware, observe_delay).to_env_config()
