@@ -30,7 +30,7 @@ def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int 
     """Writes the cross-play file of every delay whose trials have all finished (and that has none)."""
     import torch
 
-    from rllib_damarl.campaign.runner import git_state, result_path, trained_from_record
+    from rllib_damarl.campaign.runner import git_state, result_path, trained_from_record, write_json
     from rllib_damarl.evaluation import crossplay_runs
 
     torch.set_num_threads(1)
@@ -52,11 +52,7 @@ def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int 
             "matrix": result["matrix"],  # [predators' run][prey's run] -> {mean, std, metric}
             "wall_s": round(time.time() - t0, 1), "git": git_state(root),
         }
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(record, indent=1) + "\n")
-        tmp.replace(out)
-        written.append(out)
+        written.append(write_json(out, record))
         log(f"written: {out}")
     return written
 

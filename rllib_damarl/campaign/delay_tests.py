@@ -27,7 +27,7 @@ def run_delay_tests(root: Path, log: Callable[[str], None] = print, episodes: in
     """Writes the test file of every finished run that has none."""
     import torch
 
-    from rllib_damarl.campaign.runner import git_state, result_path, trained_from_record
+    from rllib_damarl.campaign.runner import git_state, result_path, trained_from_record, write_json
     from rllib_damarl.robustness import parse_delays, robustness
 
     torch.set_num_threads(1)
@@ -45,11 +45,7 @@ def run_delay_tests(root: Path, log: Callable[[str], None] = print, episodes: in
         record = {"trial": trial.name, "labels": trial.labels, "seed": trial.seed, "episodes": episodes,
                   "test_seed": FINAL_EVAL_SEED, "test_delays": result["delays"], "returns": result["rows"][0],
                   "wall_s": round(time.time() - t0, 1), "git": git_state(root)}
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(record, indent=1) + "\n")
-        tmp.replace(out)
-        written.append(out)
+        written.append(write_json(out, record))
         log(f"written: {out}")
     return written
 

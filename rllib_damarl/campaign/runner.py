@@ -148,14 +148,17 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
     }
 
 
-def write_result(trial: Trial, record: dict, root: Path = ROOT) -> Path:
-    """Writes the result file atomically (a reader never sees half a file)."""
-    path = result_path(trial, root)
+def write_json(path: Path, record: dict) -> Path:
+    """Writes a result file atomically (a reader never sees half a file)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(record, indent=1) + "\n")
     tmp.replace(path)
     return path
+
+
+def write_result(trial: Trial, record: dict, root: Path = ROOT) -> Path:
+    return write_json(result_path(trial, root), record)
 
 
 def keep_modules(trial: Trial, checkpoint: str | Path, root: Path = ROOT) -> None:
