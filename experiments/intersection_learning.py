@@ -1,5 +1,5 @@
 """Learning runs on the unsignalized intersection (damarl/intersection, the paper's Section V-B):
-one trial of ``tuned_examples/intersection.yaml`` at one delay, variant and seed, then the greedy
+one trial of ``rllib_damarl/tuned_examples/intersection.yaml`` at one delay, variant and seed, then the greedy
 evaluation of its final checkpoint (the same as ``damarl evaluate``).
 
     .venv/bin/python experiments/intersection_learning.py --variant DAMA --delay-s 0.8 --seed 0
@@ -20,8 +20,10 @@ import json
 import time
 from pathlib import Path
 
+from rllib_damarl import tuned_examples
+
 VARIANTS = {"DAMA": True, "MA": False}  # centralized critics in both; aware or not
-YAML = Path(__file__).resolve().parents[1] / "tuned_examples" / "intersection.yaml"
+YAML = tuned_examples.path_of("intersection")
 OUTCOMES = ("success", "crash", "stuck")
 VALIDATION_SEED, TEST_SEED = 20_000, 10_000  # episode seeds: validation 20000+, test 10000+
 

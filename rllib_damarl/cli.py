@@ -1,6 +1,7 @@
 """The ``damarl`` command (also ``python -m rllib_damarl``).
 
-    damarl train FILE.yaml [--stop KEY=VAL] [--set KEY=VAL ...] [--num-samples N] [--address ADDR] [--storage DIR]
+    damarl examples
+    damarl train FILE.yaml|EXAMPLE [--stop KEY=VAL] [--set KEY=VAL ...] [--num-samples N] [--address ADDR] [--storage DIR]
     damarl evaluate CHECKPOINT [--episodes N] [--action-delay D] [--observation-delay D] [--render OUT.gif] [--json OUT]
     damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
     damarl robustness CKPT [CKPT ...] --action-delay 0..8 [--action-delay random:0-4] [--episodes N] [--out DIR]
@@ -157,6 +158,18 @@ def cmd_train(args) -> int:
     return 1 if any(row["error"] for row in summary) else 0
 
 
+def cmd_examples(args) -> int:
+    from rllib_damarl import experiment_file as ef
+    from rllib_damarl import tuned_examples
+
+    width = max(len(n) for n in tuned_examples.names())
+    for name in tuned_examples.names():
+        experiments = ", ".join(ef.load(tuned_examples.path_of(name)))
+        print(f"{name:<{width}}  {tuned_examples.summary(name)}\n{'':<{width}}  experiments: {experiments}")
+    print(f"\nrun one with `damarl train NAME` (files in {tuned_examples.DIRECTORY})")
+    return 0
+
+
 def cmd_evaluate(args) -> int:
     from rllib_damarl import evaluation
 
@@ -302,8 +315,8 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="damarl", description="Delay-aware multi-agent RL on Ray RLlib")
     p.add_argument("--version", action="version", version=f"rllib-damarl {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
-    t = sub.add_parser("train", help="run the experiments of a tuned-example YAML file with Ray Tune")
-    t.add_argument("file")
+    t = sub.add_parser("train", help="run the experiments of a YAML file or tuned example with Ray Tune")
+    t.add_argument("file", help="a YAML file, or the name of a tuned example (damarl examples lists them)")
     t.add_argument("--stop", action="append", default=[], metavar="KEY=VAL", help="override a stop condition")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VAL",
                    help="override a config key (dotted for nesting, e.g. env_config.N=4)")
@@ -314,6 +327,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--storage", default="results", help="Tune storage directory (default: results)")
     t.add_argument("--verbose", type=int, default=1, help="Tune verbosity 0-3 (default 1: progress table)")
     t.set_defaults(func=cmd_train)
+    ex = sub.add_parser("examples", help="list the tuned examples that ship with the package")
+    ex.set_defaults(func=cmd_examples)
+
     e = sub.add_parser("evaluate", help="greedy episodes of a checkpoint")
     e.add_argument("checkpoint")
     e.add_argument("--episodes", type=int, default=100)

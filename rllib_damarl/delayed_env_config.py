@@ -82,7 +82,7 @@ def trial_name(trial: Any) -> str:
     spec = DelayedEnvConfig.of(config) if isinstance(config, Mapping) else None
     if spec is not None:
         env = spec.env
-    if isinstance(env, type):
-        env = env.__name__
+    if callable(env):  # a class or creator given instead of a registered name
+        env = getattr(env, "__name__", type(env).__name__)
     name = trial.trainable_name if env is None else f"{trial.trainable_name}_{env}"
-    return f"{name}_{trial.trial_id}".replace("/", "_")
+    return f"{name}_{trial.trial_id}".replace("/", "_").replace(":", "_")

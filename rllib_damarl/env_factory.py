@@ -25,6 +25,8 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
             from rllib_damarl.registration import ensure_registered  # ray.shutdown() empties Tune's registry
 
             ensure_registered()
+        if ":" in env:
+            register_import(env)
         if not _global_registry.contains(ENV_CREATOR, env):
             if _is_gymnasium_id(env):
                 raise ValueError(f"env {env!r} is a single-agent gymnasium env; the delayed world needs a "
@@ -43,6 +45,33 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
         raise ValueError(f"env {env!r} built a {type(instance).__name__}, not a ray.rllib.env.MultiAgentEnv "
                          "(for a single-agent env: ray.rllib.env.multi_agent_env.make_multi_agent)")
     return instance
+
+
+def register_import(name: str) -> str:
+    """Registers ``module:Class`` (a MultiAgentEnv class or an env creator) with Tune's env registry
+    under that very name, importing the module as ``python -m`` would (the current directory on the
+    path); idempotent. The env then travels as a name: in trial names, configs and checkpoints."""
+    import importlib
+
+    from ray.tune.registry import register_env
+
+    if _global_registry.contains(ENV_CREATOR, name):
+        return name
+    module_name, _, attr = name.partition(":")
+    if not module_name or not attr:
+        raise ValueError(f"env {name!r}: expected module:Class")
+    try:
+        target = importlib.import_module(module_name)
+    except ImportError as e:
+        raise ValueError(f"env {name!r}: cannot import {module_name!r} ({e})") from None
+    for part in attr.split("."):
+        if not hasattr(target, part):
+            raise ValueError(f"env {name!r}: {module_name!r} has no {attr!r}")
+        target = getattr(target, part)
+    if not callable(target):
+        raise ValueError(f"env {name!r} is not a class or env creator")
+    register_env(name, target)
+    return name
 
 
 def _is_gymnasium_id(name: str) -> bool:

@@ -3,7 +3,7 @@
 A file holds one or more experiments::
 
     experiment-name:
-      env: damarl/mpe_spread          # a registered env name
+      env: damarl/mpe_spread          # a registered env name, or module:Class (a MultiAgentEnv)
       run: DAMADDPG                   # a registered trainable (DAMADDPG, PPO, SAC, ...)
       stop: {num_env_steps_sampled_lifetime: 625000}
       num_samples: 3                  # optional Tune keys: num_samples, storage_path, checkpoint_freq
@@ -63,11 +63,24 @@ class PolicyMapping:
         return f"PolicyMapping({self.table!r})"
 
 
-def load(path: str | Path) -> dict[str, dict]:
-    """Reads the experiments of a YAML file (``{name: {env, run, stop, config, ...}}``)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ExperimentFileError(f"no such file: {path}")
+def locate(file: str | Path) -> Path:
+    """The YAML file ``file`` names: a path, else a shipped tuned example (``quickstart``)."""
+    from rllib_damarl import tuned_examples
+
+    path = Path(file)
+    if path.is_file():
+        return path
+    try:
+        return tuned_examples.path_of(str(file))
+    except KeyError:
+        raise ExperimentFileError(f"no such file or tuned example: {file}; the tuned examples are "
+                                  f"{', '.join(tuned_examples.names())} (damarl examples)") from None
+
+
+def load(file: str | Path) -> dict[str, dict]:
+    """Reads the experiments of a YAML file or shipped tuned example
+    (``{name: {env, run, stop, config, ...}}``)."""
+    path = locate(file)
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as e:
@@ -135,10 +148,28 @@ def algorithm_class(run: str):
     return cls
 
 
-def build_config(name: str, exp: Mapping[str, Any]):
-    """The AlgorithmConfig of one experiment (search spaces left for Tune to resolve)."""
+def resolve_env(name: str, env: Any) -> str:
+    """The env of experiment ``name``: a name in Tune's env registry (``damarl/...`` or the user's
+    ``register_env``) or ``module:Class`` (a MultiAgentEnv class or env creator, registered under
+    that name: see :func:`rllib_damarl.env_factory.register_import`)."""
     from ray.tune.registry import ENV_CREATOR, _global_registry
 
+    from rllib_damarl.env_factory import register_import
+    from rllib_damarl.registration import registered_env_names
+
+    if isinstance(env, str) and ":" in env:
+        try:
+            return register_import(env)
+        except ValueError as e:
+            raise ExperimentFileError(f"experiment {name!r}: {e}") from None
+    if isinstance(env, str) and _global_registry.contains(ENV_CREATOR, env):
+        return env
+    raise ExperimentFileError(f"experiment {name!r}: unknown env {env!r}: give a registered env name "
+                              f"({', '.join(registered_env_names())}) or module:Class")
+
+
+def build_config(name: str, exp: Mapping[str, Any]):
+    """The AlgorithmConfig of one experiment (search spaces left for Tune to resolve)."""
     from rllib_damarl.callbacks import EpisodeMetrics
     from rllib_damarl.delays import first_choice
     from rllib_damarl.env_factory import make_env
@@ -148,10 +179,7 @@ def build_config(name: str, exp: Mapping[str, Any]):
 
     ensure_registered()  # ray.shutdown() may have emptied Tune's registry since the import
     cfg = copy.deepcopy(dict(exp.get("config") or {}))
-    env = cfg.pop("env", None) or exp.get("env")
-    if not isinstance(env, str) or not _global_registry.contains(ENV_CREATOR, env):
-        raise ExperimentFileError(f"experiment {name!r}: unknown env {env!r}; registered damarl envs: "
-                                  "damarl/mpe_speaker_listener, damarl/mpe_spread, damarl/mpe_tag, damarl/stop_on_target")
+    env = resolve_env(name, cfg.pop("env", None) or exp.get("env"))
     config = algorithm_class(exp["run"]).get_default_config()
     env_config = cfg.pop("env_config", {}) or {}
     delays = {k: cfg.pop(k) for k in DELAY_KEYS if k in cfg}

@@ -58,3 +58,13 @@ def env_names() -> list[str]:
     from rllib_damarl.envs import MPE_ENVS
 
     return [*MPE_ENVS, STOP_ON_TARGET, INTERSECTION, DELAYED_ENV]
+
+
+def registered_env_names() -> list[str]:
+    """Every env name in Tune's registry now (ours and the user's ``register_env`` names), sorted."""
+    from ray.tune.registry import ENV_CREATOR, _global_registry
+
+    ensure_registered()
+    pending = {key for category, key in _global_registry._to_flush if category == ENV_CREATOR}
+    flushed = {key for category, key in _global_registry._registered if category == ENV_CREATOR}
+    return sorted(pending | flushed)

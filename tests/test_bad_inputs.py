@@ -131,6 +131,26 @@ def test_train_errors_come_before_any_run(tmp_path, capsys, extra, needle):
     assert not storage.exists()
 
 
+ENV_CASES = [
+    ("damarl/nope", "unknown env 'damarl/nope': give a registered env name (damarl/intersection, "),
+    ("no_such_module:Env", "env 'no_such_module:Env': cannot import 'no_such_module'"),
+    ("rllib_damarl.envs:NoSuchEnv", "env 'rllib_damarl.envs:NoSuchEnv': 'rllib_damarl.envs' has no 'NoSuchEnv'"),
+    ("rllib_damarl.envs:MPE_ENVS", "env 'rllib_damarl.envs:MPE_ENVS' is not a class or env creator"),
+]
+
+
+@pytest.mark.parametrize("env, needle", ENV_CASES, ids=[c[0] for c in ENV_CASES])
+def test_an_env_that_is_neither_registered_nor_importable(tmp_path, capsys, env, needle):
+    (tmp_path / "tiny.yaml").write_text(BASE.replace("damarl/stop_on_target", env))
+    one_line_error(capsys, ["train", str(tmp_path / "tiny.yaml"), "--storage", str(tmp_path / "r")], needle)
+    assert not (tmp_path / "r").exists()
+
+
+def test_train_names_the_tuned_examples_when_the_file_is_missing(tmp_path, capsys):
+    one_line_error(capsys, ["train", "quickstrat"], "no such file or tuned example: quickstrat; the tuned examples "
+                                                    "are delay_models, fig4_cooperative_tasks, ")
+
+
 @pytest.mark.ray
 def test_a_stop_condition_on_an_unknown_metric_stops_with_an_error(ray_session, tmp_path, capsys):
     (tmp_path / "tiny.yaml").write_text(BASE)

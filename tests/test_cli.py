@@ -13,9 +13,10 @@ import pytest
 
 from rllib_damarl import DAMADDPGConfig, cli, with_delays
 from rllib_damarl import experiment_file as ef
+from rllib_damarl import tuned_examples
 
 ROOT = Path(__file__).resolve().parents[1]
-TUNED = sorted((ROOT / "tuned_examples").glob("*.yaml"))
+TUNED = sorted(tuned_examples.DIRECTORY.glob("*.yaml"))
 
 
 def test_there_are_tuned_examples():
@@ -35,7 +36,7 @@ def test_every_tuned_example_loads_and_builds_its_config(path):
 
 
 def test_pattern_policy_mapping_and_overrides_without_code():
-    exp = ef.load(ROOT / "tuned_examples" / "predator_dama_vs_prey_ddpg.yaml")["predator-dama-vs-prey-ddpg"]
+    exp = ef.load(tuned_examples.path_of("predator_dama_vs_prey_ddpg"))["predator-dama-vs-prey-ddpg"]
     config = ef.build_config("x", exp)
     assert config.policy_mapping_fn("adversary_2", None) == "predator"
     assert config.policy_mapping_fn("agent_0", None) == "prey"
@@ -96,12 +97,47 @@ def test_train_sweep_then_evaluate_then_plot(ray_session, tmp_path, capsys):
 
 @pytest.mark.ray
 def test_quickstart_trains_through_the_cli(ray_session, tmp_path):
-    args = ["train", str(ROOT / "tuned_examples" / "quickstart.yaml"), "--storage", str(tmp_path), "--verbose", "0",
+    args = ["train", "quickstart", "--storage", str(tmp_path), "--verbose", "0",
             "--stop", "training_iteration=1", "--set", "min_sample_timesteps_per_iteration=500",
             "--set", "evaluation_interval=1", "--set", "evaluation_duration=2", "--set", "train_batch_size_per_learner=64",
             "--set", "num_steps_sampled_before_learning_starts=200"]
     assert cli.main(args) == 0
     assert list(tmp_path.glob("spread-dama-quickstart/*/checkpoint_*"))
+
+
+MODULE_ENV_YAML = """\
+mine:
+  env: rllib_damarl.envs.stop_on_target:StopOnTargetEnv
+  run: DAMADDPG
+  stop: {training_iteration: 1}
+  config:
+    action_delay: 1
+    num_steps_sampled_before_learning_starts: 100
+    train_batch_size_per_learner: 32
+    min_sample_timesteps_per_iteration: 200
+"""
+
+
+@pytest.mark.ray
+def test_a_yaml_names_its_env_as_module_and_class(ray_session, tmp_path, capsys):
+    code = cli.main(["train", write(tmp_path, MODULE_ENV_YAML), "--storage", str(tmp_path / "out"), "--verbose", "0"])
+    assert code == 0
+    trial = json.loads(capsys.readouterr().out.splitlines()[-2])
+    assert trial["trial"].startswith("DAMADDPG_rllib_damarl.envs.stop_on_target_StopOnTargetEnv_")
+    assert cli.main(["evaluate", trial["checkpoint"], "--episodes", "1"]) == 0
+
+
+def test_examples_lists_every_shipped_tuned_example(capsys):
+    assert cli.main(["examples"]) == 0
+    out = capsys.readouterr().out
+    for name in tuned_examples.names():
+        assert name in out and ef.load(name)  # loadable by name, as `damarl train NAME` does
+    assert "spread-dama-quickstart" in out and tuned_examples.summary("quickstart").startswith("Quickstart")
+
+
+def test_tuned_examples_ship_as_package_data():
+    text = (ROOT / "pyproject.toml").read_text()
+    assert '"tuned_examples/*.yaml"' in text and tuned_examples.DIRECTORY.parent.name == "rllib_damarl"
 
 
 def tag_checkpoint(tmp_path, name, centralized, aware):
@@ -154,7 +190,7 @@ def test_train_errors_are_one_line_and_exit_2(tmp_path, yaml_text, needle):
 
 
 def test_bad_override_missing_file_and_missing_checkpoint(tmp_path):
-    quick = str(ROOT / "tuned_examples" / "quickstart.yaml")
+    quick = "quickstart"
     for args, needle in (
         (["train", quick, "--set", "no_equals_sign"], "bad override 'no_equals_sign'"),
         (["train", str(tmp_path / "missing.yaml")], "no such file"),

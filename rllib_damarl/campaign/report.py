@@ -478,7 +478,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         "",
         "**Verdict rule.** " + VERDICT_RULE,
         "",
-        f"**Settings** (the YAML headers in `tuned_examples/` hold the rest): the paper preset of the authors' "
+        f"**Settings** (the YAML headers in `rllib_damarl/tuned_examples/` hold the rest): the paper preset of the authors' "
         "code (gamma 0.95, 2x64 actor and critic, Adam lr 0.01, tau 0.01, batch 1024, one update of every "
         "policy per 100 env steps, Gaussian exploration annealed to 0 over the run); 25,000 episodes of 25 "
         "steps (625k env steps; Table II 30,000; the intersection: its YAML's 150k env steps); every trial's "
@@ -516,7 +516,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
 
             claim_cells = Cells(delay_test_records(root))
             sec += ["", "Not a claim of the paper: what the delay models of this plugin are for (see "
-                        "`tuned_examples/delay_models.yaml`: 200k env steps per run, a third of the paper's "
+                        "`rllib_damarl/tuned_examples/delay_models.yaml`: 200k env steps per run, a third of the paper's "
                         "budget). The claims below are our hypotheses, judged by the same rule."]
         if claims and claim_cells.records:
             title = "Our hypotheses" if campaign == "delay-models" else "What the paper claims"

@@ -50,7 +50,7 @@ def experiment_of(trial: Trial, root: Path = ROOT) -> dict:
 
     path = root / trial.file
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: campaigns run from a source checkout (tuned_examples/, docs/)")
+        raise FileNotFoundError(f"{path}: campaigns run from a source checkout (rllib_damarl/tuned_examples/, docs/)")
     exp = copy.deepcopy(ef.load(path)[trial.experiment])
     exp.setdefault("config", {})
     for key, value in trial.overrides.items():
@@ -83,7 +83,7 @@ def git_state(root: Path = ROOT) -> dict:
         except (OSError, subprocess.CalledProcessError):
             return ""
 
-    dirty = git("status", "--porcelain", "--untracked-files=no", "--", "rllib_damarl", "tuned_examples")
+    dirty = git("status", "--porcelain", "--untracked-files=no", "--", "rllib_damarl")
     return {"commit": git("rev-parse", "HEAD") or None, "dirty": bool(dirty)}
 
 

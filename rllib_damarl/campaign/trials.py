@@ -1,6 +1,6 @@
 """The reproduction campaigns: which trials reproduce which figure or table of the paper.
 
-A trial is one training run of a tuned example (``tuned_examples/*.yaml``) at one point of its
+A trial is one training run of a tuned example (``rllib_damarl/tuned_examples/*.yaml``) at one point of its
 grid, with an explicit seed: the YAML holds the settings (the paper preset, dt, budget, evaluation),
 the trial only fixes the grid values and the seed, plus the campaign's overrides (e.g. the paper
 table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task, variant, delay, ...) say which cell of the report it belongs to.
@@ -76,7 +76,7 @@ def kept_module(campaign: str, trial: str, policy: str) -> str:
 
 
 def fig4() -> list[Trial]:
-    file = "tuned_examples/fig4_cooperative_tasks.yaml"
+    file = "rllib_damarl/tuned_examples/fig4_cooperative_tasks.yaml"
     tasks = {"communication": "cooperative-communication", "navigation": "cooperative-navigation"}
     # The fixed prey of Fig. 4c: the prey of a DDPG run (predators and prey trained together).
     out = [Trial("fig4", PREY_SOURCE, file, "predator-prey", {"task": "predator-prey (prey source)", "variant": "DDPG"},
@@ -106,7 +106,7 @@ def fig4() -> list[Trial]:
 
 
 def fig5() -> list[Trial]:
-    file = "tuned_examples/fig5_delay_sensitivity.yaml"
+    file = "rllib_damarl/tuned_examples/fig5_delay_sensitivity.yaml"
     tasks = {"communication": "communication-delay-sweep", "navigation": "navigation-delay-sweep"}
     out = []
     for seed in range(3):
@@ -122,7 +122,7 @@ def fig5() -> list[Trial]:
 
 
 def table2() -> list[Trial]:
-    file = "tuned_examples/table2_predator_prey.yaml"
+    file = "rllib_damarl/tuned_examples/table2_predator_prey.yaml"
     out = []
     for seed in range(3):
         for delay_s in (0.2, 0.4, 0.6):
@@ -135,7 +135,7 @@ def table2() -> list[Trial]:
 
 
 def intersection() -> list[Trial]:
-    file = "tuned_examples/intersection.yaml"
+    file = "rllib_damarl/tuned_examples/intersection.yaml"
     algorithms = {  # label -> (variants, overrides of the tuned example, which uses TD3's additions)
         "paper (single critics)": (("DAMA", "MA"), {"twin_q": False, "target_action_noise": 0.0}),
         "TD3 extension": (("DAMA", "MA"), {}),
@@ -171,7 +171,7 @@ TEST_DELAYS = ["0..6", "episode:0-4", "random:0-4"]
 
 
 def delay_models() -> list[Trial]:
-    file = "tuned_examples/delay_models.yaml"
+    file = "rllib_damarl/tuned_examples/delay_models.yaml"
     out = []  # by seed, observe_delay's runs last (the other four are the regimes to compare first)
     for label, (short, overrides) in TRAINING_DELAYS.items():
         for seed in range(3):

@@ -3,7 +3,7 @@
 # Expected result: the greedy team return rises from about -88 to about -70 by 40k env steps (random
 #   policy: -79; measured -69.6); the full 625k-step run reaches about -44 (docs/results.md).
 # Run time on 2 CPUs: about 1 minute.
-#   damarl train tuned_examples/quickstart.yaml
+#   damarl train quickstart
 #   damarl evaluate results/spread-dama-quickstart --episodes 50
 #   damarl plot results/spread-dama-quickstart
 spread-dama-quickstart:

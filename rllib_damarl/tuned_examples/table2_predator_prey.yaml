@@ -2,7 +2,7 @@
 # trial trains three predators (one shared policy) and the prey with one variant (DAMA, MA, DA, DDPG:
 # the grid over centralized_critic x aware); then `damarl crossplay` puts the predators of each run
 # against the prey of every run of the same delay and prints the touches-per-episode matrix.
-#   damarl train tuned_examples/table2_predator_prey.yaml
+#   damarl train table2_predator_prey
 #   damarl crossplay results/table2-predator-prey/<trial DAMA>/... <trial MA>/... --labels DAMA,MA,...
 # Expected result: per delay, the DAMA predators score the most touches against the DDPG prey and the
 #   DDPG predators the fewest against the DAMA prey; awareness matters more as the delay grows.
