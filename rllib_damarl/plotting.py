@@ -2,9 +2,10 @@
 
 Every trial directory below RESULTS_DIR (one with ``params.json`` and ``result.json``) is one run.
 Runs are grouped by variant (DAMA / MA / DA / DDPG, from ``centralized_critic`` and the delay
-awareness; other algorithms by their name) and action delay; seeds are averaged. The y value is the
-greedy-evaluation team return when the run evaluated (its evaluation points only), else the
-training return.
+awareness; other algorithms by their name) and delay; seeds are averaged. The y value is the
+greedy-evaluation team return where the run evaluated (at the iterations that evaluated, nowhere
+else), else the training return (with exploration); the axis says which. Curves span only the env
+steps every run of the group measured: none is drawn back to step 0.
 """
 
 from __future__ import annotations
@@ -16,29 +17,31 @@ from pathlib import Path
 
 import numpy as np
 
+from rllib_damarl import result_rows
 from rllib_damarl.delayed_env_config import DelayedEnvConfig
 
-EVAL_KEY = ("evaluation", "env_runners", "episode_return_mean")
-TRAIN_KEY = ("env_runners", "episode_return_mean")
-STEPS_KEY = ("env_runners", "num_env_steps_sampled_lifetime")
+MEASURES = {"greedy": "greedy team return per episode", "training": "training team return per episode (exploring)"}
 
 
-def _get(d: dict, path: tuple):
-    for p in path:
-        if not isinstance(d, dict) or p not in d:
-            return None
-        d = d[p]
-    return d
+def _readable(value) -> str:
+    """A delay as a person writes it: ``2``, ``0.4 s``, ``agent_0=1, agent_1=2``, ``uniform=[0, 4]``."""
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_readable(v)}" for k, v in sorted(value.items(), key=lambda kv: str(kv[0])))
+    return json.dumps(value) if isinstance(value, (list, tuple)) else str(value)
 
 
 def _delay_label(params: dict) -> str:
     spec = DelayedEnvConfig.of(params)
     delays = {} if spec is None else spec.delays.to_dict()
-    for key, unit in (("action_delay", ""), ("action_delay_s", " s")):
-        if key in delays:
-            v = delays[key]
-            return f"{v}{unit}" if not isinstance(v, dict) else json.dumps(v, sort_keys=True)
-    return "0"
+    parts = []
+    for kind in ("action", "observation"):
+        for key, unit in ((f"{kind}_delay", ""), (f"{kind}_delay_s", " s")):
+            if key in delays and delays[key] not in (0, 0.0):
+                v = delays[key]
+                text = f"{v}{unit}" if not isinstance(v, dict) else (
+                    _readable(v) if not unit else _readable({k: f"{x} s" for k, x in v.items()}))
+                parts.append(text if kind == "action" else f"observation {text}")
+    return "; ".join(parts) or "0"
 
 
 def _variant(params: dict, trial_dir: Path) -> str:
@@ -53,7 +56,7 @@ def _variant(params: dict, trial_dir: Path) -> str:
 
 
 def read_runs(results_dir: str | Path) -> list[dict]:
-    """Every trial below ``results_dir``: its variant, delay, seed and (steps, return) curve."""
+    """Every trial below ``results_dir``: its variant, delay, seed, measure and (steps, return) curve."""
     runs = []
     for params_file in sorted(Path(results_dir).glob("**/params.json")):
         trial = params_file.parent
@@ -61,38 +64,40 @@ def read_runs(results_dir: str | Path) -> list[dict]:
         if not result_file.is_file():
             continue
         params = json.loads(params_file.read_text())
-        rows = [json.loads(line) for line in result_file.read_text().splitlines() if line.strip()]
-        key = EVAL_KEY if any(_get(r, EVAL_KEY) is not None for r in rows) else TRAIN_KEY
-        steps, values = [], []
-        for r in rows:
-            v, s = _get(r, key), _get(r, STEPS_KEY) or r.get("num_env_steps_sampled_lifetime")
-            if v is not None and s is not None and math.isfinite(v):
-                steps.append(float(s))
-                values.append(float(v))
-        if steps:
+        rows = result_rows.read(result_file)
+        points, measure = result_rows.greedy_points(rows), "greedy"
+        if not points:
+            points, measure = result_rows.training_points(rows), "training"
+        if points:
             runs.append({"trial": str(trial), "variant": _variant(params, trial), "delay": _delay_label(params),
-                         "seed": params.get("seed"), "steps": steps, "returns": values})
+                         "seed": params.get("seed"), "measure": measure,
+                         "steps": [p[0] for p in points], "returns": [p[1] for p in points]})
     return runs
 
 
+def _delay_order(label: str) -> tuple:
+    """Constant delays by value first, then the others (per-agent, random) by name."""
+    try:
+        return 0, float(label.split()[0]), ""
+    except ValueError:
+        return 1, 0.0, label
+
+
 def summarize(runs: list[dict]) -> list[dict]:
-    """Per (variant, delay): final return mean, std and count over runs."""
+    """Per (variant, delay, measure): final return mean, std and count over runs."""
     groups = defaultdict(list)
     for r in runs:
-        groups[(r["variant"], r["delay"])].append(r["returns"][-1])
-    def order(item):
-        (variant, delay), _ = item
-        try:
-            return variant, 0, float(str(delay).split()[0]), ""
-        except ValueError:
-            return variant, 1, 0.0, str(delay)
-
+        groups[(r["variant"], r["delay"], r["measure"])].append(r["returns"][-1])
     rows = []
-    for (variant, delay), finals in sorted(groups.items(), key=order):
+    for (variant, delay, measure), finals in sorted(groups.items(), key=lambda g: (g[0][0], _delay_order(g[0][1]), g[0][2])):
         v = np.array(finals)
-        rows.append({"variant": variant, "delay": delay, "runs": len(v), "final_return_mean": float(v.mean()),
-                     "final_return_std": float(v.std())})
+        rows.append({"variant": variant, "delay": delay, "measure": measure, "runs": len(v),
+                     "final_return_mean": float(v.mean()), "final_return_std": float(v.std())})
     return rows
+
+
+def _y_label(measures: set[str]) -> str:
+    return MEASURES[next(iter(measures))] if len(measures) == 1 else "team return per episode (greedy or training: see legend)"
 
 
 def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
@@ -107,20 +112,23 @@ def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
         raise FileNotFoundError(f"no Tune trial results (params.json + result.json) under {results_dir}")
     out = Path(out_dir or results_dir)
     out.mkdir(parents=True, exist_ok=True)
+    measures = {r["measure"] for r in runs}
 
     groups = defaultdict(list)
     for r in runs:
-        groups[(r["variant"], r["delay"])].append(r)
+        groups[(r["variant"], r["delay"], r["measure"])].append(r)
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for (variant, delay), members in sorted(groups.items()):
-        grid = np.linspace(0, min(m["steps"][-1] for m in members), 50)
+    for (variant, delay, measure), members in sorted(groups.items(), key=lambda g: (g[0][0], _delay_order(g[0][1]))):
+        lo, hi = max(m["steps"][0] for m in members), min(m["steps"][-1] for m in members)
+        grid = np.linspace(lo, hi, 50) if hi > lo else np.array([hi])  # only where every run measured
         ys = np.array([np.interp(grid, m["steps"], m["returns"]) for m in members])
         mean = ys.mean(0)
         half = 1.96 * ys.std(0, ddof=1) / math.sqrt(len(ys)) if len(ys) > 1 else np.zeros_like(mean)
-        ax.plot(grid, mean, label=f"{variant}, delay {delay} (n={len(ys)})")
+        label = f"{variant}, delay {delay} (n={len(ys)})" + (f", {measure}" if len(measures) > 1 else "")
+        ax.plot(grid, mean, marker="o" if len(grid) == 1 else None, label=label)
         ax.fill_between(grid, mean - half, mean + half, alpha=0.2)
     ax.set_xlabel("env steps")
-    ax.set_ylabel("team return per episode")
+    ax.set_ylabel(_y_label(measures))
     ax.set_title("learning curves (mean, 95% CI over seeds)")
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -129,23 +137,22 @@ def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
     plt.close(fig)
 
     rows = summarize(runs)
-    fig, ax = plt.subplots(figsize=(6, 4))
+    labels = sorted({r["delay"] for r in rows}, key=_delay_order)
+    numeric = all(_delay_order(label)[0] == 0 for label in labels)
+    position = {label: (_delay_order(label)[1] if numeric else i) for i, label in enumerate(labels)}
+    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(labels)), 4))
     by_variant = defaultdict(list)
     for row in rows:
-        by_variant[row["variant"]].append(row)
-    for variant, vrows in sorted(by_variant.items()):
-        def key(row):
-            try:
-                return float(str(row["delay"]).split()[0])
-            except ValueError:
-                return math.inf
-        vrows = sorted(vrows, key=key)
-        x = [key(r) for r in vrows]
-        ax.errorbar(x, [r["final_return_mean"] for r in vrows], yerr=[r["final_return_std"] for r in vrows],
-                    marker="o", capsize=3, label=variant)
-    ax.set_xlabel("action delay")
-    ax.set_ylabel("final team return")
-    ax.set_title("delay sensitivity")
+        by_variant[(row["variant"], row["measure"])].append(row)
+    for (variant, measure), vrows in sorted(by_variant.items()):
+        ax.errorbar([position[r["delay"]] for r in vrows], [r["final_return_mean"] for r in vrows],
+                    yerr=[r["final_return_std"] for r in vrows], marker="o", capsize=3,
+                    label=variant + (f", {measure}" if len(measures) > 1 else ""))
+    if not numeric:  # per-agent or random delays: one labelled point each
+        ax.set_xticks(range(len(labels)), labels, rotation=20, ha="right", fontsize=8)
+    ax.set_xlabel("action delay (steps, or as labelled)")
+    ax.set_ylabel("final " + _y_label(measures))
+    ax.set_title("delay sensitivity (mean ± std over seeds)")
     ax.legend()
     fig.tight_layout()
     sensitivity = out / "delay_sensitivity.png"
@@ -153,11 +160,12 @@ def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
     plt.close(fig)
 
     csv = out / "summary.csv"
-    csv.write_text("variant,delay,runs,final_return_mean,final_return_std\n" + "".join(
-        f"{r['variant']},{r['delay']},{r['runs']},{r['final_return_mean']:.3f},{r['final_return_std']:.3f}\n" for r in rows))
+    csv.write_text("variant,delay,measure,runs,final_return_mean,final_return_std\n" + "".join(
+        f"{r['variant']},\"{r['delay']}\",{r['measure']},{r['runs']},{r['final_return_mean']:.3f},{r['final_return_std']:.3f}\n"
+        for r in rows))
     md = out / "summary.md"
-    md.write_text("| variant | delay | runs | final return (mean ± std) |\n|---|---|---|---|\n" + "".join(
-        f"| {r['variant']} | {r['delay']} | {r['runs']} | {r['final_return_mean']:.2f} ± {r['final_return_std']:.2f} |\n"
+    md.write_text("| variant | delay | return | runs | final return (mean ± std) |\n|---|---|---|---|---|\n" + "".join(
+        f"| {r['variant']} | {r['delay']} | {r['measure']} | {r['runs']} | {r['final_return_mean']:.2f} ± {r['final_return_std']:.2f} |\n"
         for r in rows))
     return {"learning_curves": str(curves), "delay_sensitivity": str(sensitivity), "csv": str(csv), "markdown": str(md),
             "rows": rows}

@@ -92,7 +92,7 @@ def test_train_sweep_then_evaluate_then_plot(ray_session, tmp_path, capsys):
     out = capsys.readouterr().out
     assert (tmp_path / "plots" / "learning_curves.png").stat().st_size > 1000
     assert (tmp_path / "plots" / "delay_sensitivity.png").is_file()
-    assert "| DAMA | 0 | 1 |" in out and "| DAMA | 2 | 1 |" in out
+    assert "| DAMA | 0 | greedy | 1 |" in out and "| DAMA | 2 | greedy | 1 |" in out
 
 
 @pytest.mark.ray

@@ -1,0 +1,91 @@
+"""Ray Tune's result rows (``result.json``, one JSON object per training iteration) as we read them:
+one row per iteration, and a greedy evaluation only in the iteration that ran it.
+
+A trial resumed from a checkpoint logs again the iterations after that checkpoint: the later row of
+an iteration wins. RLlib repeats the last evaluation's results in every row until the next
+evaluation: a value counts as new only where the evaluation's episode count grew.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Iterable
+
+GREEDY_RETURN = ("evaluation", "env_runners", "episode_return_mean")
+GREEDY_EPISODES = ("evaluation", "env_runners", "num_episodes_lifetime")
+TRAINING_RETURN = ("env_runners", "episode_return_mean")
+ENV_STEPS = ("env_runners", "num_env_steps_sampled_lifetime")
+
+
+def get(row: Any, path: tuple[str, ...]) -> Any:
+    """``row[path[0]][path[1]]...``, or None where a key is missing."""
+    for key in path:
+        if not isinstance(row, dict) or key not in row:
+            return None
+        row = row[key]
+    return row
+
+
+def one_per_iteration(rows: Iterable[dict]) -> list[dict]:
+    """The rows in iteration order, the last one logged of each ``training_iteration``."""
+    latest: dict[Any, dict] = {}
+    for i, row in enumerate(rows):
+        latest[row.get("training_iteration", f"row {i}")] = row
+    return sorted(latest.values(), key=lambda r: r.get("training_iteration") or 0)
+
+
+def read(result_file: str | Path) -> list[dict]:
+    """The rows of a trial's ``result.json``, one per iteration (a torn last line is skipped)."""
+    rows = []
+    for line in Path(result_file).read_text().splitlines():
+        if line.strip():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # a line the trial was writing when it was killed
+    return one_per_iteration(rows)
+
+
+def env_steps(row: dict) -> float | None:
+    steps = get(row, ENV_STEPS) or row.get("num_env_steps_sampled_lifetime")
+    return None if steps is None else float(steps)
+
+
+def training_return(row: dict) -> float | None:
+    value = get(row, TRAINING_RETURN)
+    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
+
+
+def fresh_greedy_return(row: dict, previous: dict | None) -> float | None:
+    """The greedy-evaluation return of ``row`` if that evaluation ran in its iteration, else None."""
+    value = get(row, GREEDY_RETURN)
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
+    episodes = get(row, GREEDY_EPISODES)
+    before = None if previous is None else get(previous, GREEDY_EPISODES)
+    if episodes is not None:
+        return float(value) if before is None or episodes > before else None
+    return float(value) if previous is None or get(previous, GREEDY_RETURN) != value else None
+
+
+def greedy_points(rows: list[dict]) -> list[tuple[float, float]]:
+    """(env steps, greedy return) of every evaluation that ran, in order."""
+    points, previous = [], None
+    for row in rows:
+        value, steps = fresh_greedy_return(row, previous), env_steps(row)
+        if value is not None and steps is not None:
+            points.append((steps, value))
+        previous = row
+    return points
+
+
+def training_points(rows: list[dict]) -> list[tuple[float, float]]:
+    """(env steps, training return) of every iteration that reported one."""
+    points = []
+    for row in rows:
+        value, steps = training_return(row), env_steps(row)
+        if value is not None and steps is not None:
+            points.append((steps, value))
+    return points
