@@ -2,6 +2,7 @@
 
     damarl examples
     damarl train FILE.yaml|EXAMPLE [--stop KEY=VAL] [--set KEY=VAL ...] [--num-samples N] [--address ADDR] [--storage DIR]
+                 [--resume] [--show-config] [--verbose 0-3]
     damarl evaluate CHECKPOINT [--episodes N] [--action-delay D] [--observation-delay D] [--render OUT.gif] [--json OUT]
     damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
     damarl robustness CKPT [CKPT ...] --action-delay 0..8 [--action-delay random:0-4] [--episodes N] [--out DIR]
@@ -11,7 +12,8 @@
     damarl campaign report
 
 Errors (unknown env or algorithm, unknown config key, malformed YAML, bad override, missing
-checkpoint, ...) print one line naming the problem and exit with status 2.
+checkpoint, ...) print one line naming the problem and exit with status 2. Ctrl-C on ``damarl train``
+checkpoints every running trial, then exits with status 130; ``--resume`` continues the run.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # as a shell reports a process ended by Ctrl-C (128 + SIGINT)
 
 
 class CLIError(Exception):
@@ -103,12 +106,15 @@ def cmd_train(args) -> int:
 
     import ray
     import torch
-    from ray import tune
 
-    from rllib_damarl.delayed_env_config import trial_name
-    from rllib_damarl.stop_conditions import StopOn
+    from rllib_damarl.tune_callbacks import Interruption
 
     torch.set_num_threads(1)
+    if args.show_config:
+        for name, _, config in plans:
+            print(f"{name}: settings other than {type(config).__name__}'s defaults")
+            for key, value in _changed_settings(config).items():
+                print(f"  {key}: {value}")
     owns_ray = not ray.is_initialized()
     if owns_ray and args.address:
         _check_reachable(args.address)
@@ -119,43 +125,92 @@ def cmd_train(args) -> int:
                            "`ray start --head`, or leave --address out for a local Ray") from None
     elif owns_ray:
         ray.init(num_cpus=args.num_cpus, include_dashboard=False, configure_logging=False)
-    storage = str(Path(args.storage).resolve())
+    storage = Path(args.storage).resolve()
+    interruption = Interruption()
     summary = []
     try:
-        for name, exp, config in plans:
-            stopper = StopOn(exp["stop"])
+        with interruption.handling_ctrl_c():
+            summary = _run_plans(plans, args, storage, num_samples, interruption)
+    except KeyboardInterrupt:  # the second Ctrl-C
+        print(f"damarl train: stopped at once; `damarl train {args.file} --resume` continues from the last "
+              "checkpoints", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        if owns_ray:
+            ray.shutdown()
+    for row in summary:
+        print(json.dumps(row))
+    if interruption.requested:
+        print(f"damarl train: interrupted; every running trial saved a checkpoint. Continue with "
+              f"`damarl train {args.file} --resume{'' if args.storage == 'results' else ' --storage ' + args.storage}`",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"results: {storage}  (damarl plot {storage}/{plans[-1][0]})")
+    return 1 if any(row["error"] for row in summary) else 0
+
+
+def _run_plans(plans, args, storage: Path, num_samples, interruption) -> list[dict]:
+    """Runs (or with ``--resume`` restores and continues) each experiment with Tune; the trial summaries."""
+    from ray import tune
+
+    from rllib_damarl.delayed_env_config import trial_name
+    from rllib_damarl.stop_conditions import StopOn
+    from rllib_damarl.tune_callbacks import ProgressTable
+
+    summary = []
+    for name, exp, config in plans:
+        stopper = StopOn(exp["stop"])
+        callbacks = [interruption] + ([ProgressTable()] if args.verbose >= 1 else [])
+        tune_verbose = max(0, args.verbose - 1)
+        path = storage / name
+        if args.resume and tune.Tuner.can_restore(str(path)):
+            tuner = tune.Tuner.restore(str(path), trainable=exp["run"], param_space=config, resume_errored=True)
+            run_config = tuner._local_tuner.get_run_config()  # restored from the experiment state; these are live
+            run_config.stop, run_config.callbacks, run_config.verbose = stopper, callbacks, tune_verbose
+        else:
             tuner = tune.Tuner(
                 exp["run"],
                 param_space=config,
                 tune_config=tune.TuneConfig(num_samples=num_samples or exp.get("num_samples", 1),
                                             trial_name_creator=trial_name),
                 run_config=tune.RunConfig(
-                    name=name, stop=stopper, storage_path=storage, verbose=args.verbose,
+                    name=name, stop=stopper, storage_path=str(storage), verbose=tune_verbose, callbacks=callbacks,
                     checkpoint_config=tune.CheckpointConfig(
                         checkpoint_at_end=True, checkpoint_frequency=int(exp.get("checkpoint_freq", 0))),
                 ),
             )
-            results = tuner.fit()
-            if stopper.error is not None:
-                raise CLIError(f"experiment {name!r}: {stopper.error}")
-            for r in results:
-                env_runners = (r.metrics or {}).get("env_runners", {})
-                summary.append({
-                    "experiment": name, "trial": Path(r.path).name if r.path else None,
-                    "error": str(r.error).splitlines()[0] if r.error else None,
-                    "iterations": (r.metrics or {}).get("training_iteration"),
-                    "env_steps": env_runners.get("num_env_steps_sampled_lifetime"),
-                    "return": (r.metrics or {}).get("evaluation", {}).get("env_runners", {}).get(
-                        "episode_return_mean", env_runners.get("episode_return_mean")),
-                    "checkpoint": r.checkpoint.path if r.checkpoint else None,
-                })
-    finally:
-        if owns_ray:
-            ray.shutdown()
-    for row in summary:
-        print(json.dumps(row))
-    print(f"results: {storage}  (damarl plot {storage}/{plans[-1][0]})")
-    return 1 if any(row["error"] for row in summary) else 0
+        results = tuner.fit()
+        if stopper.error is not None:
+            raise CLIError(f"experiment {name!r}: {stopper.error}")
+        summary.extend(_trial_summary(name, r) for r in results)
+        if interruption.requested:
+            break
+    return summary
+
+
+def _trial_summary(experiment: str, result) -> dict:
+    """One trial's line of the final summary: its last iteration, env steps, return, checkpoint."""
+    metrics = result.metrics or {}
+    env_runners = metrics.get("env_runners", {})
+    return {
+        "experiment": experiment, "trial": Path(result.path).name if result.path else None,
+        "error": str(result.error).splitlines()[0] if result.error else None,
+        "iterations": metrics.get("training_iteration"),
+        "env_steps": env_runners.get("num_env_steps_sampled_lifetime"),
+        "return": metrics.get("evaluation", {}).get("env_runners", {}).get(
+            "episode_return_mean", env_runners.get("episode_return_mean")),
+        "checkpoint": result.checkpoint.path if result.checkpoint else None,
+    }
+
+
+def _changed_settings(config) -> dict[str, Any]:
+    """The config's settings that differ from its class's defaults (what ``--show-config`` prints)."""
+    defaults = type(config)().to_dict()
+    out = {}
+    for key, value in sorted(config.to_dict().items()):
+        if key not in defaults or repr(defaults[key]) != repr(value):
+            out[key] = value
+    return out
 
 
 def cmd_examples(args) -> int:
@@ -325,7 +380,13 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--address", default=None, help="an existing Ray cluster, e.g. auto (default: local Ray)")
     t.add_argument("--num-cpus", type=int, default=2, help="CPUs of the local Ray (default 2)")
     t.add_argument("--storage", default="results", help="Tune storage directory (default: results)")
-    t.add_argument("--verbose", type=int, default=1, help="Tune verbosity 0-3 (default 1: progress table)")
+    t.add_argument("--verbose", type=int, default=1, choices=range(4),
+                   help="0: the final summary only; 1 (default): a line per trial iteration (env steps, training "
+                        "and greedy return, s/iter); 2: and Tune's status table; 3: and each trial's config")
+    t.add_argument("--show-config", action="store_true", help="print each experiment's non-default settings first")
+    t.add_argument("--resume", action="store_true",
+                   help="continue the experiments of a run that was interrupted (Ctrl-C) or failed, from the trials' "
+                        "last checkpoints; experiments with nothing to resume start afresh")
     t.set_defaults(func=cmd_train)
     ex = sub.add_parser("examples", help="list the tuned examples that ship with the package")
     ex.set_defaults(func=cmd_examples)

@@ -65,7 +65,7 @@ def read_runs(results_dir: str | Path) -> list[dict]:
             continue
         params = json.loads(params_file.read_text())
         rows = result_rows.read(result_file)
-        points, measure = result_rows.greedy_points(rows), "greedy"
+        points, measure = result_rows.greedy_points(rows, params.get("evaluation_interval")), "greedy"
         if not points:
             points, measure = result_rows.training_points(rows), "training"
         if points:

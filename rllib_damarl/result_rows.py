@@ -3,7 +3,8 @@ one row per iteration, and a greedy evaluation only in the iteration that ran it
 
 A trial resumed from a checkpoint logs again the iterations after that checkpoint: the later row of
 an iteration wins. RLlib repeats the last evaluation's results in every row until the next
-evaluation: a value counts as new only where the evaluation's episode count grew.
+evaluation (and its lifetime episode counts do not survive a restore): a value counts only in the
+iterations that evaluated.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from pathlib import Path
 from typing import Any, Iterable
 
 GREEDY_RETURN = ("evaluation", "env_runners", "episode_return_mean")
-GREEDY_EPISODES = ("evaluation", "env_runners", "num_episodes_lifetime")
 TRAINING_RETURN = ("env_runners", "episode_return_mean")
 ENV_STEPS = ("env_runners", "num_env_steps_sampled_lifetime")
 
@@ -58,26 +58,28 @@ def training_return(row: dict) -> float | None:
     return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
 
 
-def fresh_greedy_return(row: dict, previous: dict | None) -> float | None:
-    """The greedy-evaluation return of ``row`` if that evaluation ran in its iteration, else None."""
+def fresh_greedy_return(row: dict, evaluation_interval: int | None) -> float | None:
+    """The greedy-evaluation return of ``row`` if that evaluation ran in its iteration, else None.
+
+    RLlib evaluates in iterations ``training_iteration % evaluation_interval == 0``; where the interval
+    is unknown, an evaluation that ran is told by its runner-health entries (absent from repeats)."""
     value = get(row, GREEDY_RETURN)
     if not isinstance(value, (int, float)) or not math.isfinite(value):
         return None
-    episodes = get(row, GREEDY_EPISODES)
-    before = None if previous is None else get(previous, GREEDY_EPISODES)
-    if episodes is not None:
-        return float(value) if before is None or episodes > before else None
-    return float(value) if previous is None or get(previous, GREEDY_RETURN) != value else None
+    if evaluation_interval:
+        ran = row.get("training_iteration", 0) % int(evaluation_interval) == 0
+    else:
+        ran = "num_healthy_workers" in (row.get("evaluation") or {})
+    return float(value) if ran else None
 
 
-def greedy_points(rows: list[dict]) -> list[tuple[float, float]]:
+def greedy_points(rows: list[dict], evaluation_interval: int | None) -> list[tuple[float, float]]:
     """(env steps, greedy return) of every evaluation that ran, in order."""
-    points, previous = [], None
+    points = []
     for row in rows:
-        value, steps = fresh_greedy_return(row, previous), env_steps(row)
+        value, steps = fresh_greedy_return(row, evaluation_interval), env_steps(row)
         if value is not None and steps is not None:
             points.append((steps, value))
-        previous = row
     return points
 
 

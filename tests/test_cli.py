@@ -244,3 +244,45 @@ def test_robustness_curves_under_constant_and_random_test_delays(ray_session, tm
 def test_robustness_errors(tmp_path, capsys, args, message):
     assert cli.main(["robustness", str(tmp_path), *args]) == 2
     assert message in capsys.readouterr().err
+
+
+INTERRUPTIBLE = TINY.replace("stop: {training_iteration: 2}", "stop: {training_iteration: 5}").replace(
+    "action_delay: {grid_search: [0, 2]}", "action_delay: 1").replace("evaluation_interval: 1", "evaluation_interval: 2").replace(
+    "min_sample_timesteps_per_iteration: 128", "min_sample_timesteps_per_iteration: 1024")  # seconds per iteration
+
+
+@pytest.mark.ray
+def test_ctrl_c_checkpoints_and_resume_continues_without_duplicated_iterations(tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) saves a checkpoint of the running
+    trial and exits 130; --resume continues it from there to the stop condition."""
+    import signal
+    import time
+
+    yaml_file, storage = write(tmp_path, INTERRUPTIBLE), tmp_path / "results"
+    args = [sys.executable, "-m", "rllib_damarl", "train", yaml_file, "--storage", str(storage)]
+    with open(tmp_path / "out1.txt", "w") as out:
+        proc = subprocess.Popen(args, stdout=out, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            lines = (tmp_path / "out1.txt").read_text().splitlines()
+            if any(line.split()[1:2] == ["2"] for line in lines if line.endswith(tuple("0123456789"))):
+                break
+            time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 130, err
+    assert "--resume" in err.splitlines()[-1]
+    table = [line.split() for line in (tmp_path / "out1.txt").read_text().splitlines() if line[:5].isalnum()]
+    iterations = {int(cols[1]): cols for cols in table if len(cols) == 6}
+    stopped_at = max(iterations)
+    assert 2 <= stopped_at < 5
+    assert iterations[1][4] == "-" and iterations[2][4] != "-"  # greedy return only where it evaluated (every 2nd)
+    trial_dir = next((storage / "tiny").glob("DAMADDPG_*"))
+    assert list(trial_dir.glob("checkpoint_*"))  # the checkpoint taken on Ctrl-C
+
+    proc = subprocess.run(args + ["--resume", "--verbose", "0"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.splitlines()[-2])
+    assert summary["iterations"] == 5 and summary["trial"] == trial_dir.name
+    logged = [json.loads(line)["training_iteration"] for line in (trial_dir / "result.json").read_text().splitlines()]
+    assert logged == [1, 2, 3, 4, 5]  # continued after the checkpoint: no iteration logged twice
