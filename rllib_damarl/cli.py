@@ -209,7 +209,7 @@ def _changed_settings(config) -> dict[str, Any]:
     out = {}
     for key, value in sorted(config.to_dict().items()):
         if key not in defaults or repr(defaults[key]) != repr(value):
-            out[key] = value
+            out[key.lstrip("_")] = value  # e.g. _train_batch_size_per_learner: RLlib's storage of a public setting
     return out
 
 

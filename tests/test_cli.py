@@ -286,3 +286,12 @@ def test_ctrl_c_checkpoints_and_resume_continues_without_duplicated_iterations(t
     assert summary["iterations"] == 5 and summary["trial"] == trial_dir.name
     logged = [json.loads(line)["training_iteration"] for line in (trial_dir / "result.json").read_text().splitlines()]
     assert logged == [1, 2, 3, 4, 5]  # continued after the checkpoint: no iteration logged twice
+
+
+def test_show_config_prints_the_settings_that_differ_from_the_defaults(tmp_path, capsys):
+    # An unreachable --address ends the command right after the settings are printed, before any run.
+    assert cli.main(["train", write(tmp_path, TINY), "--show-config", "--address", "127.0.0.1:1"]) == 2
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "tiny: settings other than DAMADDPGConfig's defaults"
+    assert "  train_batch_size_per_learner: 32" in out and "  seed: 0" in out
+    assert not any(line.startswith("  gamma:") for line in out)  # a default, not printed
