@@ -4,8 +4,9 @@ Trains the paper's algorithm (paper preset) on ``damarl/mpe_spread`` (3 agents, 
 every action delayed by ``--action-delay`` steps, delay-aware unless ``--no-aware``) for
 ``--env-steps`` env steps on a local embedded Ray (or ``--address``), printing one line per
 iteration with a greedy evaluation every ``--eval-every`` env steps. At the end it saves a checkpoint
-(``<out>/checkpoint``), the learning curve (``<out>/learning_curve.png`` and ``.json``) and prints a
-summary. A random policy scores about -79, doing nothing about -76.
+(``<out>/checkpoint``), the learning curve (``<out>/learning_curve.png`` and ``.json``) and the
+summary (``<out>/summary.json``), and prints the summary. A random policy scores about -79, doing
+nothing about -76 (``RANDOM_POLICY_RETURN``, ``IDLE_POLICY_RETURN``).
 
     python -m rllib_damarl.demo [--env-steps 150000] [--action-delay 1] [--no-aware] [--out results/demo]
 """
@@ -18,6 +19,8 @@ import time
 from pathlib import Path
 
 AGENTS = ["agent_0", "agent_1", "agent_2"]
+RANDOM_POLICY_RETURN = -79  # team return per episode of uniform random actions (tests/test_readme.py measures it)
+IDLE_POLICY_RETURN = -76  # ... and of the no-op action in every step
 
 
 def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners: int, seed: int):
@@ -47,7 +50,7 @@ def plot_curve(curve: list[dict], title: str, path: Path) -> None:
     ax.plot([c["env_steps"] for c in curve], [c["train_return"] for c in curve], label="training (exploring)", alpha=0.6)
     ev = [c for c in curve if c.get("eval_return") is not None]
     ax.plot([c["env_steps"] for c in ev], [c["eval_return"] for c in ev], "o-", label="greedy evaluation")
-    ax.axhline(-79, color="grey", ls=":", label="random policy")
+    ax.axhline(RANDOM_POLICY_RETURN, color="grey", ls=":", label="random policy")
     ax.set_xlabel("env steps")
     ax.set_ylabel("team return per episode")
     ax.set_title(title)
@@ -105,10 +108,12 @@ def main(argv: list[str] | None = None) -> dict:
         (out / "learning_curve.json").write_text(json.dumps(curve, indent=1))
         plot_curve(curve, f"{variant}-DDPG, cooperative navigation, k={args.action_delay}", out / "learning_curve.png")
         evals = [c["eval_return"] for c in curve if c["eval_return"] is not None]
-        summary = {"variant": variant, "env_steps": steps, "final_eval_return": evals[-1], "best_eval_return": max(evals),
+        summary = {"variant": variant, "action_delay": args.action_delay, "seed": args.seed, "env_steps": steps,
+                   "first_eval_return": evals[0], "final_eval_return": evals[-1], "best_eval_return": max(evals),
                    "wall_s": round(wall, 1), "checkpoint": str(checkpoint), "plot": str(out / "learning_curve.png")}
+        (out / "summary.json").write_text(json.dumps(summary, indent=1))
         print(f"summary: {steps} env steps in {wall:.0f} s ({steps / wall:.0f} steps/s); greedy team return "
-              f"{evals[0]:.2f} -> {evals[-1]:.2f} (best {max(evals):.2f}; random policy about -79)\n"
+              f"{evals[0]:.2f} -> {evals[-1]:.2f} (best {max(evals):.2f}; random policy about {RANDOM_POLICY_RETURN})\n"
               f"checkpoint: {checkpoint}\nlearning curve: {out / 'learning_curve.png'}", flush=True)
         return summary
     finally:

@@ -20,3 +20,35 @@ def test_readme_has_examples():
 @pytest.mark.parametrize("index", range(len(python_blocks())))
 def test_readme_example_runs(ray_session, index):
     exec(compile(python_blocks()[index], f"README.md[python block {index}]", "exec"), {})
+
+
+def team_return(policy, episodes: int = 200) -> float:
+    """Mean team return on the demo's task (cooperative navigation, 3 agents, 25 steps), seeded."""
+    import numpy as np
+
+    from rllib_damarl.env_factory import make_env
+
+    env = make_env("damarl/mpe_spread", {"N": 3, "max_cycles": 25})
+    rng, returns = np.random.default_rng(0), []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=episode)
+        total, done = 0.0, False
+        while not done:
+            obs, rewards, terminateds, truncateds, _ = env.step({a: policy(env.action_spaces[a], rng) for a in obs})
+            total += sum(rewards.values())
+            done = terminateds.get("__all__") or truncateds.get("__all__")
+        returns.append(total)
+    env.close()
+    return float(np.mean(returns))
+
+
+def test_the_random_and_idle_policy_returns_the_readme_quotes():
+    import numpy as np
+
+    from rllib_damarl.demo import IDLE_POLICY_RETURN, RANDOM_POLICY_RETURN
+
+    assert f"random policy scores about\n{RANDOM_POLICY_RETURN}" in README.read_text() or \
+        f"random policy scores about {RANDOM_POLICY_RETURN}" in README.read_text().replace("\n", " ")
+    random = team_return(lambda space, rng: rng.uniform(space.low, space.high).astype(np.float32))
+    idle = team_return(lambda space, rng: np.zeros(space.shape, np.float32))
+    assert abs(random - RANDOM_POLICY_RETURN) < 1.5 and abs(idle - IDLE_POLICY_RETURN) < 1.5, (random, idle)
