@@ -13,7 +13,12 @@ What executes when (agent i, action delay ``k`` steps, observation delay ``d`` s
   observation again with reward 0. Episode end (flush): when the wrapped env ends for the agent, the
   agent keeps receiving its ``d`` outstanding observations and rewards, one per step, with its actions
   ignored, and gets its termination / truncation flag with the last of them. So the delivered
-  rewards always sum to the true return, and no delayed observation is lost.
+  rewards always sum to the true return, and no delayed observation is lost. End alignment: when
+  the wrapped env ends (``__all__``), every agent still in the episode gets its flag in the same
+  step, the one in which the last of them receives its last output; an agent through its outputs
+  before then receives its final observation again, reward 0, actions ignored (end padding, the
+  mirror of the start padding). So with different observation delays the agents' episodes still
+  end together, as a joint transition needs; with equal ones nothing changes.
 * Audits: ``infos[agent]["executed_action"]`` is the action executed for the agent in this step;
   ``infos[agent]["action_delay"]`` the delay of the action chosen in this step (its steps);
   ``infos[agent]["pending_actions"]`` is the tuple of the agent's last ``ceil(k) + d`` chosen actions,
@@ -111,7 +116,8 @@ class _AgentChannel:
     """An agent's link to the world: its chosen-action history and its observation inbox."""
 
     __slots__ = ("whole", "fraction", "d", "dtype", "history", "inbox", "first_obs", "carry_reward",
-                 "steps", "received", "ended", "draws", "delay", "chosen", "in_flight", "latched", "sent_delays")
+                 "steps", "received", "ended", "draws", "delay", "chosen", "in_flight", "latched", "sent_delays",
+                 "final")
 
     def __init__(self, delay: AgentDelay, space: gym.Space, first_obs: Any, draws: _Draws | None = None):
         self.whole, self.fraction, self.d = delay.whole_steps, delay.fraction, delay.observation_steps
@@ -125,6 +131,7 @@ class _AgentChannel:
         self.steps = 0  # wrapper steps this agent has taken
         self.received = 0  # world steps this agent has taken
         self.ended = False  # the wrapped env is done with this agent (it may still be flushing)
+        self.final: _Delivery | None = None  # its last output, held while others flush (end padding)
         k = delay.action_steps  # the delay of the latest chosen action (infos["action_delay"])
         self.delay = int(k) if float(k).is_integer() else k
         self.draws = draws  # a random delay model's draws (None: constant)
@@ -175,10 +182,13 @@ class _AgentChannel:
 
     def deliver(self) -> _Delivery:
         """Takes one wrapper step and returns its output: the oldest queued output if it is due,
-        else the start padding (first observation, reward 0)."""
+        else the end padding (its final output again, reward 0) once it has one, else the start
+        padding (first observation, reward 0)."""
         self.steps += 1
         if self.inbox and self.inbox[0].due <= self.steps:
             return self.inbox.popleft()
+        if self.final is not None:
+            return _Delivery(self.final.obs, 0.0, self.final.terminated, self.final.truncated, {}, self.steps)
         return _Delivery(self.first_obs, 0.0, False, False, {}, self.steps)
 
 
@@ -310,6 +320,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
 
         out_obs, out_rew, out_term, out_trunc, out_info = {}, {}, {}, {}, {}
         stepped: list = []  # agents whose output goes through the observation-delay inbox
+        closing: list = []  # agents whose final output (with its done flag) is in this step's output
         n_open, n_seen = len(channels), 0
         if not self._env_done:
             obs, rew, term, trunc, infos = self.env.step({aid: _fresh(a) for aid, a in executed.items()})
@@ -338,7 +349,8 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                     info[PENDING_DELAYS] = tuple(ch.sent_delays)
                     out_term[aid], out_trunc[aid] = te, tr
                     if te or tr:
-                        del channels[aid]
+                        ch.ended = True
+                        closing.append(aid)
                     continue
                 ch.receive(o, rew.get(aid, 0.0), te, tr, infos.get(aid) or {})
                 ch.ended = te or tr
@@ -350,7 +362,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 self._env_done = True
                 self._all_flags = (all_term, all_trunc)
         if self._env_done or n_seen != n_open:  # agents flushing their observation delay deliver too
-            stepped.extend(aid for aid, ch in channels.items() if ch.ended and aid not in stepped)
+            stepped.extend(aid for aid, ch in channels.items() if ch.ended and aid not in stepped and aid not in closing)
 
         for aid in stepped:
             ch = channels[aid]
@@ -364,9 +376,20 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
             info[PENDING_DELAYS] = tuple(ch.sent_delays)
             if ch.ended and not ch.inbox:
                 out_term[aid], out_trunc[aid] = due.terminated, due.truncated
-                del channels[aid]
+                closing.append(aid)
             else:
                 out_term[aid] = out_trunc[aid] = False
+
+        # End alignment: once the env has ended, agents through their outputs wait (end padding)
+        # with their done flags until the last agent still flushing its observation delay is through.
+        flushing = self._env_done and any(ch.inbox for ch in channels.values())
+        for aid in closing:
+            if flushing:
+                ch = channels[aid]
+                ch.final = _Delivery(out_obs[aid], 0.0, out_term[aid], out_trunc[aid], {}, ch.steps)
+                out_term[aid] = out_trunc[aid] = False
+            else:
+                del channels[aid]
 
         finished = self._env_done and not channels
         out_term["__all__"] = finished and self._all_flags[0]

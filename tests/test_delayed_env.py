@@ -92,7 +92,19 @@ def expected_executed(delay, chosen, j):
     return f * np.asarray(older, np.float64) + (1 - f) * np.asarray(newest, np.float64)
 
 
-def check_agent(env, probe, out, a):
+def end_padding(env, probe) -> dict:
+    """Per agent, the end-padding steps the reference expects: once the env ends (wall step E),
+    every agent still in the episode waits until the last of them is through its delayed outputs."""
+    through = {}  # wall step of each ended agent's last delayed output
+    for a, log in probe.log.items():
+        if log["flags"] and any(log["flags"][-1]):
+            through[a] = probe.appears.get(a, 0) + len(log["executed"]) + env.delays[a].observation_steps
+    aligned = {a: t for a, t in through.items() if t >= probe.t}
+    last = max(aligned.values(), default=0)
+    return {a: last - t for a, t in aligned.items()}
+
+
+def check_agent(env, probe, out, a, pad: int = 0):
     delay = env.delays[a]
     log, got = probe.log[a], out[a]
     if not log["obs"]:
@@ -106,14 +118,15 @@ def check_agent(env, probe, out, a):
         np.testing.assert_allclose(np.asarray(log["executed"][j], np.float64), np.asarray(want, np.float64),
                                    rtol=1e-6, atol=1e-6)
     ended = bool(log["flags"]) and any(log["flags"][-1])
-    n_delivered = L + dd if ended else L
+    n_delivered = L + dd + pad if ended else L
     # 2. Observation s (after s of the agent's steps) is the raw observation from s - d steps ago,
-    #    padded with the first observation; rewards likewise (0 while padding).
-    assert len(got["obs"]) == n_delivered + 1, (len(got["obs"]), L, dd, ended)
+    #    padded with the first observation at the start and the final one at the end; rewards
+    #    likewise (0 while padding).
+    assert len(got["obs"]) == n_delivered + 1, (len(got["obs"]), L, dd, pad, ended)
     for s, o in enumerate(got["obs"]):
-        np.testing.assert_array_equal(o, log["obs"][max(s - dd, 0)])
+        np.testing.assert_array_equal(o, log["obs"][min(max(s - dd, 0), L)])
     for s, r in enumerate(got["rew"], start=1):
-        assert r == (log["rew"][s - dd - 1] if s - dd >= 1 else 0.0)
+        assert r == (log["rew"][s - dd - 1] if 1 <= s - dd <= L else 0.0)
     if ended:
         assert math.isclose(sum(got["rew"]), sum(log["rew"]), rel_tol=1e-9)
         # 3. The final flags arrive with the last delivered observation, nothing before it.
@@ -143,8 +156,9 @@ def check_agent(env, probe, out, a):
 def test_delayed_world_matches_reference(game):
     env_cfg, k, d, init, seed = game
     env, probe, out = run_episode(env_cfg, k, d, init, seed)
+    pads = end_padding(env, probe)
     for a in probe.possible_agents:
-        check_agent(env, probe, out, a)
+        check_agent(env, probe, out, a, pads.get(a, 0))
     assert env.agents == []
 
 
@@ -153,10 +167,11 @@ def test_delayed_world_matches_reference(game):
 def test_fractional_delays_blend_the_two_straddling_actions(game):
     env_cfg, k, d, init, seed = game
     env, probe, out = run_episode(env_cfg, k, d, init, seed)
+    pads = end_padding(env, probe)
     for a in probe.possible_agents:
         delay = env.delays[a]
         assert delay.queue_length == math.ceil(k[a] - 1e-9)
-        check_agent(env, probe, out, a)
+        check_agent(env, probe, out, a, pads.get(a, 0))
 
 
 def test_fraction_zero_reproduces_the_integer_path():

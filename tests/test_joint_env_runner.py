@@ -26,7 +26,10 @@ EPISODE_METRICS = ("episode_return_mean", "episode_len_mean", "episode_return_mi
                    "module_episode_returns_mean", "num_agent_steps_sampled", "num_module_steps_sampled")
 
 
-def probe_game(ends: dict | None = None, observed: bool = False) -> DAMADDPGConfig:
+OBSERVATION_DELAYS = {"pa": 0, "pb": 2, "pc": 1}
+
+
+def probe_game(ends: dict | None = None, observed: bool = False, observation_delay: dict | None = None) -> DAMADDPGConfig:
     """Three agents (Box, Discrete, Box) on three policies, per-agent delays 2 / 1 / 0, 7-step
     episodes (truncated, or terminated at ``ends``), 3 envs, fragments that cut episodes.
     ``observed``: a per-step random delay in [0, 2] for the first agent and a per-episode one in
@@ -39,7 +42,30 @@ def probe_game(ends: dict | None = None, observed: bool = False) -> DAMADDPGConf
     if observed:
         return with_delays(cfg, action_delay={"pa": RandomDelay(0, 2, per="step"), "pb": RandomDelay(0, 3), "pc": 0},
                            observe_delay={"pa": True, "pb": True})
-    return with_delays(cfg, action_delay={"pa": 2, "pb": 1, "pc": 0})
+    return with_delays(cfg, action_delay={"pa": 2, "pb": 1, "pc": 0}, observation_delay=observation_delay)
+
+
+def assert_rows_are_one_wall_step(buffer: JointReplayBuffer, observation_delay: dict, horizon: int = 7) -> None:
+    """The reference for different observation delays: row b holds, for every agent, the world's
+    output of one wall step s. A probe observation starts with the env step it shows, so agent a's
+    x shows clip(s - d_a, 0, horizon) and x' clip(s + 1 - d_a, 0, horizon) (start and end padding),
+    and its reward is that of env step s + 1 - d_a (10 x the step + the executed action's code), or 0
+    while padding."""
+    d = {pid: observation_delay[pid] for pid in buffer.data}
+    for row in range(len(buffer)):
+        cols = {pid: {c: buffer.data[pid][c][row, 0] for c in (Columns.OBS, Columns.NEXT_OBS, Columns.REWARDS)}
+                for pid in buffer.data}
+
+        def fits(s: int) -> bool:
+            for pid, c in cols.items():
+                step = s + 1 - d[pid]
+                if c[Columns.OBS][0] != np.clip(s - d[pid], 0, horizon) or c[Columns.NEXT_OBS][0] != np.clip(step, 0, horizon):
+                    return False
+                if not (abs(c[Columns.REWARDS] - 10 * step) <= 3.5 if 1 <= step <= horizon else c[Columns.REWARDS] == 0):
+                    return False
+            return True
+
+        assert any(fits(s) for s in range(horizon + max(d.values()))), {pid: c[Columns.OBS][:1] for pid, c in cols.items()}
 
 
 def tag_game(exploration: float = 0.2) -> DAMADDPGConfig:
@@ -79,7 +105,8 @@ def reduced(metrics: dict, key: str):
     return {k: v.peek() for k, v in value.items()} if isinstance(value, dict) else value.peek()
 
 
-@pytest.mark.parametrize("game", ["truncated", "terminated", "shared_policy", "observed_random_delays"])
+@pytest.mark.parametrize("game", ["truncated", "terminated", "shared_policy", "observed_random_delays",
+                                  "observation_delays"])
 def test_lean_and_standard_paths_sample_the_same_joint_transitions_and_metrics(ray_session, game):
     """Per-agent delays, a Discrete agent, episodes cut by fragments, truncation or termination,
     random warm-up, then exploration. With a shared policy the standard path orders the agents of
@@ -87,7 +114,8 @@ def test_lean_and_standard_paths_sample_the_same_joint_transitions_and_metrics(r
     noise draw differs between processes there; that game explores without noise here."""
     config = {"truncated": lambda: probe_game(), "terminated": lambda: probe_game(ends={"a": 5, "b": 5, "c": 5}),
               "shared_policy": lambda: tag_game(exploration=0.0),
-              "observed_random_delays": lambda: probe_game(observed=True)}[game]()
+              "observed_random_delays": lambda: probe_game(observed=True),
+              "observation_delays": lambda: probe_game(observation_delay=OBSERVATION_DELAYS)}[game]()
     (lean, m_lean, e_lean, n_lean), (std, m_std, e_std, n_std) = (sampled(config, cls) for cls in RUNNERS)
     assert_same_rows(lean, std)
     done = std.data[next(iter(std.data))][Columns.TERMINATEDS][: len(std)]
@@ -95,6 +123,9 @@ def test_lean_and_standard_paths_sample_the_same_joint_transitions_and_metrics(r
     if game == "shared_policy":
         assert std.data["predator"][Columns.OBS].shape[1:] == (3, 16 + 2 * 5)
         assert "touches_per_episode" in m_std
+    if game == "observation_delays":  # different per agent: the episodes still end together
+        assert_rows_are_one_wall_step(std, OBSERVATION_DELAYS)
+        assert reduced(m_std, "episode_len_mean") == 7 + max(OBSERVATION_DELAYS.values())
     if game == "observed_random_delays":  # the pending actions of the maximum delay, and their delays
         width = {pid: std.data[pid][Columns.OBS].shape[-1] for pid in std.data}
         assert width == {"pa": 3 + 2 * (2 + 1), "pb": 4 + 3 * (3 + 1), "pc": 2}  # obs + k x (action, delay)

@@ -52,3 +52,20 @@ def test_the_random_and_idle_policy_returns_the_readme_quotes():
     random = team_return(lambda space, rng: rng.uniform(space.low, space.high).astype(np.float32))
     idle = team_return(lambda space, rng: np.zeros(space.shape, np.float32))
     assert abs(random - RANDOM_POLICY_RETURN) < 1.5 and abs(idle - IDLE_POLICY_RETURN) < 1.5, (random, idle)
+
+
+def test_the_readme_quotes_the_demo_summary_as_measured():
+    """The demo's numbers in the README are those of its last measured run (docs/data/demo), which
+    is rerun whenever the code changes them (its returns are deterministic: seeded, one process)."""
+    import json
+
+    summary = json.loads((README.parent / "docs" / "data" / "demo" / "summary.json").read_text())
+    text = " ".join(README.read_text().split())
+    found = re.search(r"summary: (\d+) env steps in (\d+) s \((\d+) steps/s\); greedy team return "
+                      r"(-?[\d.]+) -> (-?[\d.]+)", text)
+    assert found, "the README quotes no demo summary line"
+    steps, wall, rate, first, final = found.groups()
+    assert int(steps) == summary["env_steps"] == 150_000 and abs(int(wall) - summary["wall_s"]) <= 1
+    assert abs(int(rate) - summary["env_steps"] / summary["wall_s"]) <= 1
+    assert (first, final) == (f"{summary['first_eval_return']:.2f}", f"{summary['final_eval_return']:.2f}")
+    assert (summary["action_delay"], summary["seed"], summary["variant"]) == (1, 0, "DAMA")  # the demo's defaults
