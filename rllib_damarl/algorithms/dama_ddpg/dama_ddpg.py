@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
 import math
 from typing import Any
 
@@ -54,6 +55,8 @@ from rllib_damarl.env_factory import make_env
 REPLAY_BUFFER_SIZE = "replay_buffer_size"
 NUM_JOINT_UPDATES_LIFETIME = "num_joint_updates_lifetime"
 
+
+logger = logging.getLogger(__name__)
 
 def _probe(env_spec: Any, env_config: dict) -> tuple:
     """(agent id, its action space) for every agent of an env, in sorted agent order."""
@@ -397,6 +400,23 @@ class DAMADDPGConfig(AlgorithmConfig):
         return spec
 
 
+def _exploration_stream_states(runner) -> tuple[int, dict]:
+    """(the env runner's index, its modules' exploration noise generator states)."""
+    module = runner.module
+    return runner.worker_index, {mid: module[mid].noise_rng.get_state().numpy() for mid in module.keys()
+                                 if hasattr(module[mid], "noise_rng")}
+
+
+def _set_exploration_stream_states(runner, streams: dict) -> bool:
+    """Restores the env runner's saved streams; whether it had any."""
+    import torch
+
+    for mid, state in streams.get(runner.worker_index, {}).items():
+        if mid in runner.module.keys():
+            runner.module[mid].noise_rng.set_state(torch.as_tensor(np.asarray(state), dtype=torch.uint8))
+    return runner.worker_index in streams
+
+
 class DAMADDPG(Algorithm):
     """DAMA-DDPG: sample (uniform random actions during warm-up) -> joint replay -> one joint
     update of every policy per ``env_steps_per_update`` sampled env steps -> weight sync."""
@@ -418,11 +438,20 @@ class DAMADDPG(Algorithm):
             self.config.replay_buffer_capacity, self.config.agents_of_policy(), seed=self.config.seed
         )
         self._env_steps_not_trained = 0  # sampled env steps not yet paid for by an update
+        self._refilling = False  # restored without the buffer: warm up again until it is refilled
+
+    def _warming_up(self, sampled: int) -> bool:
+        """Uniform random actions and no updates: until ``num_steps_sampled_before_learning_starts``
+        env steps were sampled, and after a restore without the buffer until it holds that many."""
+        start = self.config.num_steps_sampled_before_learning_starts
+        if self._refilling and len(self.replay_buffer) >= start:
+            self._refilling = False
+        return sampled < start or self._refilling
 
     def training_step(self) -> None:
         cfg = self.config
         sampled = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
-        warm_up = sampled < cfg.num_steps_sampled_before_learning_starts
+        warm_up = self._warming_up(sampled)
         with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
             episodes, env_runner_results = synchronous_parallel_sample(
                 worker_set=self.env_runner_group, concat=True, sample_timeout_s=cfg.sample_timeout_s,
@@ -432,7 +461,7 @@ class DAMADDPG(Algorithm):
         added = self.replay_buffer.add(episodes)
         self.metrics.log_value(REPLAY_BUFFER_SIZE, len(self.replay_buffer), reduce="max", window=1)
         sampled = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
-        if sampled < cfg.num_steps_sampled_before_learning_starts or len(self.replay_buffer) < cfg.total_train_batch_size:
+        if self._warming_up(sampled) or len(self.replay_buffer) < cfg.total_train_batch_size:
             return
         self._env_steps_not_trained += added
         n_updates, self._env_steps_not_trained = divmod(self._env_steps_not_trained, cfg.env_steps_per_update)
@@ -462,10 +491,13 @@ class DAMADDPG(Algorithm):
             out.append(r.get())
         return out
 
-    # The joint buffer (optionally) and the update cadence travel with checkpoints.
+    # The joint buffer (optionally, with its sampling generator) and the update cadence travel with
+    # checkpoints; RLlib's own state holds the weights, target nets, optimizers, counters, schedules,
+    # and (through the modules' get_state) the exploration and learner noise generators.
     def get_state(self, *args, **kwargs):
         state = super().get_state(*args, **kwargs)
         state["env_steps_not_trained"] = self._env_steps_not_trained
+        state["exploration_noise"] = dict(self.env_runner_group.foreach_env_runner(_exploration_stream_states))
         if self.config.store_buffer_in_checkpoints:
             state["joint_replay_buffer"] = self.replay_buffer.get_state()
         return state
@@ -473,5 +505,18 @@ class DAMADDPG(Algorithm):
     def set_state(self, state) -> None:
         super().set_state(state)
         self._env_steps_not_trained = state.get("env_steps_not_trained", 0)
+        if "exploration_noise" in state:
+            found = self.env_runner_group.foreach_env_runner(
+                functools.partial(_set_exploration_stream_states, streams=state["exploration_noise"]))
+            if not all(found):
+                logger.warning("DAMA-DDPG restored into more env runners than it saved: runners without a saved "
+                               "exploration noise stream start theirs from their seed")
         if "joint_replay_buffer" in state:
             self.replay_buffer.set_state(state["joint_replay_buffer"])
+        elif "env_steps_not_trained" in state and len(self.replay_buffer) == 0 \
+                and self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0) > 0:
+            self._refilling = True
+            logger.warning("DAMA-DDPG restored without its replay buffer (training(store_buffer_in_checkpoints=True) "
+                           "keeps it): warming up again with uniform random actions until the buffer holds "
+                           f"num_steps_sampled_before_learning_starts={self.config.num_steps_sampled_before_learning_starts} "
+                           "env steps, then training resumes")

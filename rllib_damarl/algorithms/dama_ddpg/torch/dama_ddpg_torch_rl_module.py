@@ -34,6 +34,7 @@ from ray.rllib.core.rl_module.torch.torch_rl_module import TorchRLModule
 ACTOR_PRE = "actor_pre"  # actor pre-activations (logits for Discrete), for the regularizer
 PI_ACTION = "pi_action"  # mu(x) as the critic sees it (differentiable; straight-through one-hot)
 TARGET_NEXT_ACTION = "target_next_action"  # mu'(x') as the critic sees it
+LEARNER_NOISE_RNG_STATE = "learner_noise_rng_state"  # in get_state(): the learner's noise stream
 
 
 def action_width(space: gym.Space) -> int:
@@ -106,7 +107,8 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         self.target_critic = make_target_network(self.critic)
         if self.twin_q:
             self.target_critic_2 = make_target_network(self.critic_2)
-        # The learner's own stream for target policy smoothing (seeded like the exploration noise).
+        # The learner's own stream for target policy smoothing and the actor loss's Gumbel-softmax
+        # samples (seeded like the exploration noise).
         self.target_noise_rng = torch.Generator().manual_seed(
             (torch.initial_seed() + 7_000_003 * (1 + int(self.model_config.get("noise_stream", 0)))) % 2**63)
 
@@ -131,6 +133,24 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
             action = torch.max(torch.min(action, self.action_high), self.action_low)
         return {TARGET_NEXT_ACTION: action}
 
+    # -- state: the learner's random stream travels with checkpoints, not with weight syncs ------
+    def get_state(self, components=None, *, not_components=None, inference_only: bool = False, **kwargs):
+        """The weights; unless ``inference_only`` (a weight sync to env runners), also the state of
+        the learner's noise stream (target smoothing, Gumbel samples), so that a restored run draws
+        what the uninterrupted one would. (The env runners' exploration streams travel with the
+        algorithm's state: RLlib leaves env-runner modules out of checkpoints.)"""
+        state = super().get_state(components, not_components=not_components, inference_only=inference_only, **kwargs)
+        if not inference_only and hasattr(self, "target_noise_rng"):
+            state[LEARNER_NOISE_RNG_STATE] = self.target_noise_rng.get_state().numpy()
+        return state
+
+    def set_state(self, state) -> None:
+        state = dict(state)
+        stream = state.pop(LEARNER_NOISE_RNG_STATE, None)
+        super().set_state(state)
+        if stream is not None and hasattr(self, "target_noise_rng"):
+            self.target_noise_rng.set_state(torch.as_tensor(np.asarray(stream), dtype=torch.uint8))
+
     # -- InferenceOnlyAPI: what env runners do not get ------------------------------------------
     def get_non_inference_attributes(self) -> list[str]:
         return ["critic", "critic_2", "target_critic", "target_critic_2", "target_actor"]
@@ -145,7 +165,11 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
             return self.squash(pre)
         if target:
             return F.one_hot(pre.argmax(-1), self.act_width).float()
-        return F.gumbel_softmax(pre, tau=self.model_config["gumbel_tau"], hard=True)
+        # Hard Gumbel-softmax (straight-through), as F.gumbel_softmax, with this module's stream:
+        gumbel = -torch.empty_like(pre).exponential_(generator=self.target_noise_rng).log()
+        soft = F.softmax((pre + gumbel) / self.model_config["gumbel_tau"], dim=-1)
+        hard = F.one_hot(soft.argmax(-1), self.act_width).to(soft.dtype)
+        return hard - soft.detach() + soft
 
     def actions_to_critic_input(self, actions: torch.Tensor) -> torch.Tensor:
         """Replay-buffer actions -> critic inputs (one-hot for Discrete)."""
