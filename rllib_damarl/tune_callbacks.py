@@ -27,7 +27,7 @@ from rllib_damarl import result_rows
 class ProgressTable(Callback):
     """One line per trial iteration: trial, iteration, env steps, returns, seconds per iteration."""
 
-    HEADER = f"{'trial':<28} {'iter':>5} {'env steps':>10} {'train return':>13} {'greedy return':>14} {'s/iter':>7}"
+    HEADER = f"{'trial':<36} {'iter':>5} {'env steps':>10} {'train return':>13} {'greedy return':>14} {'s/iter':>7}"
 
     def __init__(self, out: TextIO | None = None, header_every: int = 25):
         self.out = out
@@ -47,7 +47,7 @@ class ProgressTable(Callback):
         def number(value, width: int, digits: int = 2) -> str:
             return f"{value:>{width}.{digits}f}" if value is not None else f"{'-':>{width}}"
 
-        self._print(f"{_short(trial):<28} {result.get('training_iteration', 0):>5} "
+        self._print(f"{_short(trial):<36} {result.get('training_iteration', 0):>5} "
                     f"{int(steps) if steps is not None else '-':>10} {number(train, 13)} {number(greedy, 14)} "
                     f"{number(result.get('time_this_iter_s'), 7, 1)}")
 
@@ -63,7 +63,7 @@ def _short(trial) -> str:
     """The trial's id and its variant values, e.g. ``5c6b9_00001 action_delay=2``."""
     tag = getattr(trial, "experiment_tag", "") or ""
     text = f"{trial.trial_id} {tag.split('_', 1)[1] if '_' in tag else ''}".strip()
-    return text if len(text) <= 28 else text[:27] + "…"
+    return text if len(text) <= 36 else text[:35] + "…"
 
 
 class Interruption(Callback):

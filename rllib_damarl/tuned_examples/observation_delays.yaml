@@ -5,7 +5,7 @@
 # episode ends (end padding), so the joint transitions of the centralized critics stay one env step.
 # Settings: those of the CI learning test (tests/test_learning.py), 16k env steps.
 # Expected result: DAMA's greedy return clearly above MA's (docs/results.md has the measured numbers).
-# Run time on 2 CPUs: about 4 minutes per trial, two at a time.
+# Run time on 2 CPUs: about 3 minutes per trial, two at a time (measured: DAMA -0.72, MA -6.38).
 #   damarl train observation_delays        (2 variants x seeds 0, 1, 2)
 observation-delays:
   env: damarl/stop_on_target
