@@ -26,7 +26,7 @@ from ray.rllib.core.columns import Columns
 from rllib_damarl.delayed_env import PENDING_ACTIONS, PENDING_DELAYS, DelayedMultiAgentEnv
 from rllib_damarl.delays import resolve_awareness
 from rllib_damarl.env_factory import find_env, make_env
-from rllib_damarl.pending_actions import Augmentation
+from rllib_damarl.pending_actions import Augmentation, flat_observation_space
 from rllib_damarl.spaces import action_encoder
 from rllib_damarl.delayed_env_config import DelayedEnvConfig
 
@@ -141,7 +141,7 @@ class GreedyAgents:
         for aid in world.possible_agents:
             module = self.modules_of[aid]
             trained_dim = int(np.prod(module.observation_space.shape))
-            raw_dim = int(np.prod(world.observation_spaces[aid].shape))
+            raw_dim = int(np.prod(flat_observation_space(world.observation_spaces[aid], aid).shape))
             observed, max_delay = observe_delay.get(aid, (False, 0.0))
             width = action_encoder(world.action_spaces[aid])[0] if aware.get(aid, True) else 0
             slot = width + (1 if observed and width else 0)  # an action and, observed, its delay
@@ -150,7 +150,7 @@ class GreedyAgents:
                 raise ValueError(f"agent {aid!r}: the policy expects {trained_dim} inputs, the world gives "
                                  f"{raw_dim} + pending actions of width {width}"
                                  + (" and their delays" if observed else ""))
-            if n:
+            if n or not isinstance(world.observation_spaces[aid], gym.spaces.Box):  # augment, or flatten only
                 initial = world.delays[aid].initial_action
                 self.aug[aid] = Augmentation(world.observation_spaces[aid], world.action_spaces[aid], n, initial, aid,
                                              max(1.0, max_delay) if observed else None)
@@ -178,6 +178,8 @@ class GreedyAgents:
         if aid not in self.aug:
             return np.asarray(obs, np.float32).reshape(-1)
         aug = self.aug[aid]
+        if aug.length == 0:  # a non-Box observation, flattened only
+            return aug.augment(obs, ())
         n, world_pending = aug.length, tuple(info[PENDING_ACTIONS])
         # The trained number of pending actions: the newest ones, or initial-padded at the front
         # (with delay 0: an initial action is at the actuator from the start).

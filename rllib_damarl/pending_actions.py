@@ -22,6 +22,8 @@ an action's delay from a timestamped acknowledgement, so treat it as information
 have before the action arrives.
 
 Discrete actions are one-hot encoded, MultiDiscrete as concatenated one-hots, Box actions flattened.
+A non-Box observation (Discrete, Dict, Tuple, ...) is flattened first, as RLlib's
+FlattenObservations does, for every agent (delay-aware or not), so the modules see Box observations.
 The augmented observation is written back into the episode, so OBS and NEXT_OBS in any replay buffer
 are the augmented ones, and the observation spaces the RLModules see are updated.
 """
@@ -48,19 +50,39 @@ from rllib_damarl.delays import (
 )
 
 
+def flat_observation_space(obs_space: gym.Space, aid: AgentID) -> gym.spaces.Box:
+    """The Box an observation of ``obs_space`` is flattened into (as gymnasium's ``flatten_space``
+    and RLlib's FlattenObservations do it: Discrete one-hot, Dict and Tuple concatenated in the
+    space's order); a Box is kept as is (flattened).
+
+    Raises:
+        ValueError: for spaces without a fixed-size flat form (Graph, Sequence, Text, ...).
+    """
+    if isinstance(obs_space, gym.spaces.Box):
+        return obs_space
+    try:
+        flat = gym.spaces.flatten_space(obs_space)
+    except NotImplementedError:
+        flat = None
+    if not isinstance(flat, gym.spaces.Box) or not flat.shape:
+        raise ValueError(f"agent {aid!r}: its observation space {obs_space!r} has no fixed-size flat form, so "
+                         "neither pending actions nor a DAMA-DDPG actor can take it; give the env a Box, "
+                         "Discrete, MultiDiscrete, MultiBinary, Dict or Tuple observation space")
+    return flat
+
+
 class Augmentation:
     """How one agent's observation is augmented: ``length`` pending actions (and with a
-    ``delay_scale``, their delays divided by it) after the flattened observation."""
+    ``delay_scale``, their delays divided by it) after the flattened observation (a non-Box
+    observation is flattened: see :func:`flat_observation_space`; ``length`` 0 only flattens)."""
 
-    __slots__ = ("length", "obs_dim", "width", "write", "space", "initial", "delay_scale")
+    __slots__ = ("length", "obs_space", "flatten", "obs_dim", "width", "write", "space", "initial", "delay_scale")
 
     def __init__(self, obs_space: gym.Space, act_space: gym.Space, length: int, initial: Any, aid: AgentID,
                  delay_scale: float | None = None):
-        if not isinstance(obs_space, gym.spaces.Box):
-            raise ValueError(
-                f"agent {aid!r}: PendingActions needs a Box observation space, got {obs_space!r} "
-                "(flatten the observation first)"
-            )
+        flat = flat_observation_space(obs_space, aid)
+        self.obs_space, self.flatten = obs_space, flat is not obs_space
+        obs_space = flat
         self.length = length
         self.obs_dim = int(np.prod(obs_space.shape))
         self.width, low, high, self.write = action_encoder(act_space)
@@ -77,7 +99,7 @@ class Augmentation:
 
     def augment(self, obs: Any, pending: tuple, delays: tuple | None = None) -> np.ndarray:
         out = np.empty(self.space.shape, np.float32)
-        out[: self.obs_dim] = np.asarray(obs, np.float32).reshape(-1)
+        out[: self.obs_dim] = (gym.spaces.flatten(self.obs_space, obs) if self.flatten else np.asarray(obs)).reshape(-1)
         for j, a in enumerate(pending):
             lo = self.obs_dim + j * self.width
             self.write(a, out[lo : lo + self.width])
@@ -147,7 +169,7 @@ class PendingActions(ConnectorV2):
     @property
     def augmented_agents(self) -> dict[AgentID, int]:
         """Agent id -> number of pending actions appended to its observation."""
-        return {aid: aug.length for aid, aug in self._augmentations.items()}
+        return {aid: aug.length for aid, aug in self._augmentations.items() if aug.length}
 
     def augment(self, agent_id: AgentID, obs: Any, pending: tuple, delays: tuple | None = None) -> np.ndarray:
         """``obs`` with ``pending`` (oldest first) appended, and with ``observe_delay`` their
@@ -165,9 +187,9 @@ class PendingActions(ConnectorV2):
         out = {}
         for aid, obs_space in input_observation_space.spaces.items():
             n = spec.augmented_length(aid)
-            if n == 0:
+            if n == 0 and isinstance(obs_space, gym.spaces.Box):
                 out[aid] = obs_space
-                continue
+                continue  # nothing to append or flatten
             scale = max(1.0, delays[aid].action_steps) if spec.observes_delay(aid) else None
             aug = Augmentation(obs_space, act_spaces[aid], n, delays[aid].initial_action, aid, scale)
             self._augmentations[aid] = aug
@@ -188,6 +210,8 @@ class PendingActions(ConnectorV2):
         aug = self._augmentations.get(agent_id)
         if aug is None:
             return obs
+        if aug.length == 0:  # a delay-unaware (or undelayed) agent's non-Box observation: flattened only
+            return aug.augment(obs, ())
         pending = info.get(PENDING_ACTIONS)
         if pending is None:
             raise ValueError(

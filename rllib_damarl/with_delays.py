@@ -6,14 +6,14 @@ It wires both halves from the same :class:`~rllib_damarl.delays.DelayConfig`:
   original env, with the delays in ``env_config["delays"]`` (so Ray Tune can sweep them, e.g.
   ``action_delay=tune.grid_search([0, 1, 3])``);
 * the agent: a :class:`PendingActions` env-to-module connector built on every env runner from the
-  delays of that runner's own env (after any connector pieces the config already had).
+  delays of that runner's own env (after any connector pieces the config already had). It also
+  flattens non-Box observations (Discrete one-hot, Dict and Tuple concatenated), for every agent.
 """
 
 from __future__ import annotations
 
 from typing import Any, Callable, Mapping
 
-import gymnasium as gym
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
 
 from rllib_damarl.delays import (
@@ -30,7 +30,7 @@ from rllib_damarl.delays import (
 )
 from rllib_damarl.delayed_env_config import DELAYED_ENV, DelayedEnvConfig
 from rllib_damarl.env_factory import make_env
-from rllib_damarl.pending_actions import PendingActions
+from rllib_damarl.pending_actions import PendingActions, flat_observation_space
 
 
 class DelayAwareConnectorFactory:
@@ -146,17 +146,11 @@ def with_delays(
             if not has_search_space(flag):
                 resolve_awareness(flag, agents, policy_of, name=name, default=default)
 
-    if not has_search_space(aware) and config._env_to_module_connector is None:
-        # (pieces of the user's own may flatten observations before PendingActions sees them)
-        awareness = resolve_awareness(aware, agents, policy_of)
+    if config._env_to_module_connector is None:
+        # PendingActions flattens non-Box observations; one without a flat form fails here, in the
+        # driver (pieces of the user's own connector may turn it into something flat first).
         for aid in agents:
-            space = observation_spaces[aid]
-            if awareness[aid] and not isinstance(space, gym.spaces.Box):
-                raise ValueError(
-                    f"agent {aid!r}: its observation space is {space!r}; a delay-aware agent's pending actions are "
-                    "appended to a Box observation: flatten it in the env (gymnasium.spaces.flatten_space / "
-                    "flatten), put a flattening env-to-module connector before with_delays, or set aware=False "
-                    "for it")
+            flat_observation_space(observation_spaces[aid], aid)
     config.environment(env=DELAYED_ENV)
     # Replaced, not merged (RLlib's environment() merges): later env_config changes land beside it.
     config.env_config = DelayedEnvConfig(base_env, base_cfg, delays, policy_of, aware, observe_delay).to_env_config()

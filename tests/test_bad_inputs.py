@@ -297,22 +297,11 @@ def test_non_finite_gradients_stop_the_run(ray_session):
 
 
 # -- envs with_delays cannot delay as they are ----------------------------------------------------------
-def test_with_delays_names_what_to_do_with_single_agent_and_non_box_observation_envs():
+def test_with_delays_names_what_to_do_with_single_agent_envs():
     from ray.rllib.algorithms.ppo import PPOConfig
 
     with pytest.raises(ValueError, match=r"'Pendulum-v1' is a single-agent gymnasium env; .*make_multi_agent"):
         with_delays(PPOConfig().environment("Pendulum-v1"), action_delay=1)
-
-    class DictObsEnv(ProbeEnv):
-        def __init__(self, config=None):
-            super().__init__(config)
-            self.observation_spaces["b"] = gym.spaces.Dict({"x": self.observation_spaces["b"]})
-
-    config = (PPOConfig().environment(DictObsEnv, env_config={"kinds": {"a": ("box", 2), "b": ("discrete", 3)}})
-              .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid))
-    with pytest.raises(ValueError, match=r"agent 'b': its observation space is Dict\(.*appended to a Box observation"):
-        with_delays(config.copy(copy_frozen=False), action_delay=1)
-    with_delays(config.copy(copy_frozen=False), action_delay=1, aware={"b": False})  # unaware: its raw observation
 
 
 def test_version_and_typing_marker(capsys):

@@ -157,10 +157,10 @@ def test_unsupported_action_space():
         DelayedMultiAgentEnv(env, action_delay=1)
 
 
-def test_pending_actions_needs_box_observations():
+def test_pending_actions_needs_observations_with_a_flat_form():
     env = probe()
-    obs = dict(env.observation_spaces, a=gym.spaces.Dict({"x": gym.spaces.Box(0, 1, (2,))}))
-    with pytest.raises(ValueError, match=r"agent 'a'.*Box observation space"):
+    obs = dict(env.observation_spaces, a=gym.spaces.Graph(gym.spaces.Box(0, 1, (2,)), None))
+    with pytest.raises(ValueError, match=r"agent 'a': its observation space Graph\(.*has no fixed-size flat form"):
         PendingActions(gym.spaces.Dict(obs), gym.spaces.Dict(env.action_spaces), action_delay=1)
 
 
