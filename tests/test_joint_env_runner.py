@@ -231,6 +231,62 @@ def test_sub_env_failures_on_the_lean_path(ray_session, restart):
         runner.stop()
 
 
+class FailOnceProbeEnv(ProbeEnv):
+    """A ProbeEnv that raises at its ``fail_at``-th step, once over all processes (a marker file)."""
+
+    def __init__(self, config=None):
+        config = dict(config or {})
+        self.fail_at, self.marker, self.steps = config.pop("fail_at"), config.pop("marker"), 0
+        super().__init__(config)
+
+    def step(self, action_dict):
+        import os
+
+        self.steps += 1
+        if self.steps == self.fail_at and not os.path.exists(self.marker):
+            open(self.marker, "w").close()
+            raise RuntimeError("the simulator lost its connection (sensor 7)")
+        return super().step(action_dict)
+
+
+def failing_game(tmp_path, runner_cls, remote: int, restart: bool) -> DAMADDPGConfig:
+    cfg = (probe_config().environment(FailOnceProbeEnv, env_config={
+                "kinds": PROBE_KINDS, "horizon": 7, "fail_at": 30, "marker": str(tmp_path / "failed")})
+           .env_runners(num_env_runners=remote, num_envs_per_env_runner=2, rollout_fragment_length=10,
+                        env_runner_cls=runner_cls)
+           .fault_tolerance(restart_failed_env_runners=restart, delay_between_env_runner_restarts_s=0.0))
+    return with_delays(cfg, action_delay=1)
+
+
+@pytest.mark.parametrize("path", ["lean local", "standard local", "lean remote"])
+def test_a_crashing_env_s_own_message_reaches_the_user(ray_session, tmp_path, path):
+    runner_cls = MultiAgentEnvRunner if path.startswith("standard") else JointEnvRunner
+    algo = failing_game(tmp_path, runner_cls, remote=int(path.endswith("remote")), restart=False).build_algo()
+    try:
+        with pytest.raises(Exception, match=r"the env failed: RuntimeError: the simulator lost its connection \(sensor 7\)"):
+            for _ in range(5):
+                algo.train()
+    finally:
+        algo.stop()
+
+
+def test_with_restart_failed_env_runners_the_lean_path_survives_a_crash(ray_session, tmp_path):
+    """The remote runner's process ends with the env's error and is restarted; training goes on, and
+    the rows of the interrupted sample are dropped with it: every row is a real transition."""
+    algo = failing_game(tmp_path, JointEnvRunner, remote=1, restart=True).build_algo()
+    try:
+        for _ in range(6):
+            algo.train()
+        assert (tmp_path / "failed").exists()  # it did crash
+        assert algo.env_runner_group.num_healthy_remote_workers() == 1
+        buffer = algo.replay_buffer
+        assert len(buffer) >= 60
+        obs, nxt = (buffer.data["pa"][c][: len(buffer), 0, 0] for c in (Columns.OBS, Columns.NEXT_OBS))
+        np.testing.assert_array_equal(nxt, obs + 1)  # no half-episode rows
+    finally:
+        algo.stop()
+
+
 class PassThrough(ConnectorV2):
     """A user's env-to-module piece (it changes nothing; the lean path cannot know that)."""
 

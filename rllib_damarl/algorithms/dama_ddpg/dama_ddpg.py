@@ -453,10 +453,16 @@ class DAMADDPG(Algorithm):
         sampled = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
         warm_up = self._warming_up(sampled)
         with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
-            episodes, env_runner_results = synchronous_parallel_sample(
-                worker_set=self.env_runner_group, concat=True, sample_timeout_s=cfg.sample_timeout_s,
-                random_actions=warm_up, _uses_new_env_runners=True, _return_metrics=True,
-            )
+            try:
+                episodes, env_runner_results = synchronous_parallel_sample(
+                    worker_set=self.env_runner_group, concat=True, sample_timeout_s=cfg.sample_timeout_s,
+                    random_actions=warm_up, _uses_new_env_runners=True, _return_metrics=True,
+                )
+            except RuntimeError as e:  # RLlib's env runner raises a bare RuntimeError from the env's error
+                cause = e.__cause__
+                if e.args or cause is None:
+                    raise
+                raise RuntimeError(f"the env failed: {type(cause).__name__}: {cause}") from cause
         self.metrics.aggregate(env_runner_results, key=ENV_RUNNER_RESULTS)
         added = self.replay_buffer.add(episodes)
         self.metrics.log_value(REPLAY_BUFFER_SIZE, len(self.replay_buffer), reduce="max", window=1)

@@ -149,6 +149,14 @@ class JointEnvRunner(MultiAgentEnvRunner):
         self._summaries: list[EpisodeSummary | None] = []
         self._autoreset = np.zeros(0, bool)
 
+    def apply(self, func, *args, **kwargs):
+        """RLlib's remote entry point. Without ``restart_failed_env_runners`` an error is raised to
+        the driver, with its message (RLlib's own ``apply`` ends the process, and the driver then
+        sees only an ``ActorDiedError``); with it, RLlib's behavior: the process ends and is restarted."""
+        if self.config.restart_failed_env_runners:
+            return super().apply(func, *args, **kwargs)
+        return func(self, *args, **kwargs)
+
     # -- envs -------------------------------------------------------------------------------------
     def _observe(self, obs: dict, infos: dict, at_reset: bool) -> dict:
         """agent -> the observation its policy sees (float32, flat; augmented by PendingActions)."""
@@ -294,7 +302,8 @@ class JointEnvRunner(MultiAgentEnvRunner):
             self.metrics.log_value(NUM_ENV_STEP_FAILURES_LIFETIME, 1, reduce="lifetime_sum")
             if not self.config.restart_failed_sub_environments:
                 logger.exception("JointEnvRunner: an env step failed and restart_failed_sub_environments is False")
-                raise RuntimeError from e
+                raise RuntimeError(f"the env failed: {type(e).__name__}: {e} (fault_tolerance("
+                                   "restart_failed_sub_environments=True) recreates failed envs)") from e
             logger.exception(f"JointEnvRunner: an env step failed; recreating the envs. The error: {e}")
             self.make_env()
             raise _EnvStepFailure from e
