@@ -64,7 +64,9 @@ class DelayedEnvConfig:
         is not the delayed env."""
         env, env_config = ((config.get("env"), config.get("env_config")) if isinstance(config, Mapping)
                            else (config.env, config.env_config))
-        return cls.from_env_config(env_config or {}) if env == DELAYED_ENV else None
+        from rllib_damarl.single_agent import DELAYED_SINGLE_ENV
+
+        return cls.from_env_config(env_config or {}) if env in (DELAYED_ENV, DELAYED_SINGLE_ENV) else None
 
     def make_base_env(self, parent: Any = None):
         """The user's env, built as RLlib builds it (``parent``: the EnvContext RLlib handed over)."""

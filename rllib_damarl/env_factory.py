@@ -10,7 +10,9 @@ from ray.tune.registry import ENV_CREATOR, _global_registry
 
 
 def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any = None) -> MultiAgentEnv:
-    """Creates the multi-agent env described by ``env`` (as in ``config.environment(env=...)``).
+    """Creates the multi-agent env described by ``env`` (as in ``config.environment(env=...)``): a
+    registered name, a gymnasium id, a class or a creator; a single-agent (gymnasium) env comes back
+    as a one-agent :class:`~rllib_damarl.single_agent.SingleAgentAsMultiAgent`.
 
     ``parent`` is the EnvContext RLlib handed to us, if any: its worker and vector indices are kept
     so that per-worker seeding in the wrapped env's creator still works.
@@ -27,24 +29,31 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
             ensure_registered()
         if ":" in env:
             register_import(env)
-        if not _global_registry.contains(ENV_CREATOR, env):
-            if _is_gymnasium_id(env):
-                raise ValueError(f"env {env!r} is a single-agent gymnasium env; the delayed world needs a "
-                                 f"MultiAgentEnv: wrap it with ray.rllib.env.multi_agent_env.make_multi_agent({env!r}) "
-                                 "(one agent per copy) and give that class")
+        if _global_registry.contains(ENV_CREATOR, env):
+            instance = _global_registry.get(ENV_CREATOR, env)(ctx)
+        elif _is_gymnasium_id(env):
+            import gymnasium as gym
+
+            instance = gym.make(env, **cfg)
+        else:
             raise ValueError(
-                f"env {env!r} is not registered; register it with ray.tune.registry.register_env "
-                "or pass a MultiAgentEnv class"
+                f"env {env!r} is not registered; register it with ray.tune.registry.register_env, "
+                "give a gymnasium id, or pass an env class"
             )
-        instance = _global_registry.get(ENV_CREATOR, env)(ctx)
     elif callable(env):
         instance = env(ctx)
     else:
         raise ValueError(f"cannot build an env from {env!r}: give a registered name, a class or a creator")
-    if not isinstance(instance, MultiAgentEnv):
-        raise ValueError(f"env {env!r} built a {type(instance).__name__}, not a ray.rllib.env.MultiAgentEnv "
-                         "(for a single-agent env: ray.rllib.env.multi_agent_env.make_multi_agent)")
-    return instance
+    if isinstance(instance, MultiAgentEnv):
+        return instance
+    import gymnasium as gym
+
+    if isinstance(instance, gym.Env):  # a single-agent env: a one-agent game
+        from rllib_damarl.single_agent import SingleAgentAsMultiAgent
+
+        return SingleAgentAsMultiAgent(instance)
+    raise ValueError(f"env {env!r} built a {type(instance).__name__}, neither a ray.rllib.env.MultiAgentEnv nor a "
+                     "gymnasium.Env")
 
 
 def register_import(name: str) -> str:

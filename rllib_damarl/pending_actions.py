@@ -38,6 +38,7 @@ from ray.rllib.connectors.connector_v2 import ConnectorV2
 
 from rllib_damarl.delayed_env import PENDING_ACTIONS, PENDING_DELAYS, DelayedMultiAgentEnv
 from rllib_damarl.env_factory import find_env
+from rllib_damarl.single_agent import AGENT
 from rllib_damarl.spaces import action_encoder
 from rllib_damarl.delays import (
     AgentID,
@@ -178,6 +179,9 @@ class PendingActions(ConnectorV2):
 
 
     def recompute_output_observation_space(self, input_observation_space, input_action_space):
+        if not isinstance(input_action_space, gym.spaces.Dict):  # a single-agent env runner: the one agent
+            return self.recompute_output_observation_space(
+                gym.spaces.Dict({AGENT: input_observation_space}), gym.spaces.Dict({AGENT: input_action_space}))[AGENT]
         agents = list(input_action_space.spaces)
         act_spaces = dict(input_action_space.spaces)
         spec = self.spec or resolve_spec(self.delay_config.resolve(agents, act_spaces, self.policy_of),
@@ -238,14 +242,15 @@ class PendingActions(ConnectorV2):
 
     def __call__(self, *, rl_module, batch, episodes, explore=None, shared_data=None, **kwargs):
         for sa in self.single_agent_episode_iterator(episodes, agents_that_stepped_only=True):
-            aug = self._augmentations.get(sa.agent_id)
+            aid = AGENT if sa.agent_id is None else sa.agent_id  # None: a single-agent episode
+            aug = self._augmentations.get(aid)
             if aug is None:
                 continue
             obs = sa.get_observations(-1)
             if np.shape(obs) == aug.space.shape:  # already augmented (final obs of a done episode)
                 continue
             sa.set_observations(at_indices=-1,
-                                new_data=self.augment_from_info(sa.agent_id, obs, sa.get_infos(-1), sa.t == 0))
+                                new_data=self.augment_from_info(aid, obs, sa.get_infos(-1), sa.t == 0))
             sa.observation_space = aug.space
         return batch
 

@@ -22,12 +22,14 @@ def register_envs() -> list[str]:
     from rllib_damarl.delayed_env_config import DELAYED_ENV
     from rllib_damarl.envs import MPE_ENVS, StopOnTargetEnv
     from rllib_damarl.envs.mpe import make_creator
+    from rllib_damarl.single_agent import DELAYED_SINGLE_ENV, DelayedSingleAgentEnv
 
     for name, scenario in MPE_ENVS.items():
         register_env(name, make_creator(scenario))
     register_env(STOP_ON_TARGET, StopOnTargetEnv)
     register_env(INTERSECTION, make_intersection)
     register_env(DELAYED_ENV, DelayedMultiAgentEnv.from_env_config)
+    register_env(DELAYED_SINGLE_ENV, DelayedSingleAgentEnv.from_env_config)
     return env_names()
 
 
@@ -56,8 +58,9 @@ def env_names() -> list[str]:
     """Every env name :func:`register_envs` registers."""
     from rllib_damarl.delayed_env_config import DELAYED_ENV
     from rllib_damarl.envs import MPE_ENVS
+    from rllib_damarl.single_agent import DELAYED_SINGLE_ENV
 
-    return [*MPE_ENVS, STOP_ON_TARGET, INTERSECTION, DELAYED_ENV]
+    return [*MPE_ENVS, STOP_ON_TARGET, INTERSECTION, DELAYED_ENV, DELAYED_SINGLE_ENV]
 
 
 def registered_env_names() -> list[str]:

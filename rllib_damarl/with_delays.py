@@ -31,6 +31,7 @@ from rllib_damarl.delays import (
 from rllib_damarl.delayed_env_config import DELAYED_ENV, DelayedEnvConfig
 from rllib_damarl.env_factory import make_env
 from rllib_damarl.pending_actions import PendingActions, flat_observation_space
+from rllib_damarl.single_agent import DELAYED_SINGLE_ENV, SingleAgentAsMultiAgent
 
 
 class DelayAwareConnectorFactory:
@@ -113,7 +114,7 @@ def with_delays(
     """
     if config.env is None:
         raise ValueError("call config.environment(env=...) before with_delays(config, ...)")
-    if config.env == DELAYED_ENV:
+    if config.env in (DELAYED_ENV, DELAYED_SINGLE_ENV):
         raise ValueError("with_delays was already applied to this config; apply it once, with all delays")
     delays = DelayConfig(
         action_delay=action_delay,
@@ -132,6 +133,7 @@ def with_delays(
         observation_spaces = {a: probe.get_observation_space(a) for a in agents}
         probe_dt = getattr(probe, "dt", None)
         probe_length = getattr(probe, "max_episode_steps", None)
+        single = isinstance(probe, SingleAgentAsMultiAgent) and not config.is_multi_agent
     finally:
         probe.close()
     policy_of = policy_mapping(config, agents)
@@ -151,7 +153,7 @@ def with_delays(
         # driver (pieces of the user's own connector may turn it into something flat first).
         for aid in agents:
             flat_observation_space(observation_spaces[aid], aid)
-    config.environment(env=DELAYED_ENV)
+    config.environment(env=DELAYED_SINGLE_ENV if single else DELAYED_ENV)  # single: a gymnasium env again
     # Replaced, not merged (RLlib's environment() merges): later env_config changes land beside it.
     config.env_config = DelayedEnvConfig(base_env, base_cfg, delays, policy_of, aware, observe_delay).to_env_config()
     config.env_runners(

@@ -296,14 +296,6 @@ def test_non_finite_gradients_stop_the_run(ray_session):
         algo.stop()
 
 
-# -- envs with_delays cannot delay as they are ----------------------------------------------------------
-def test_with_delays_names_what_to_do_with_single_agent_envs():
-    from ray.rllib.algorithms.ppo import PPOConfig
-
-    with pytest.raises(ValueError, match=r"'Pendulum-v1' is a single-agent gymnasium env; .*make_multi_agent"):
-        with_delays(PPOConfig().environment("Pendulum-v1"), action_delay=1)
-
-
 def test_version_and_typing_marker(capsys):
     from rllib_damarl import __version__
 
