@@ -31,7 +31,7 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
             register_import(env)
         if _global_registry.contains(ENV_CREATOR, env):
             instance = _global_registry.get(ENV_CREATOR, env)(ctx)
-        elif _is_gymnasium_id(env):
+        elif is_gymnasium_id(env):
             import gymnasium as gym
 
             instance = gym.make(env, **cfg)
@@ -83,7 +83,7 @@ def register_import(name: str) -> str:
     return name
 
 
-def _is_gymnasium_id(name: str) -> bool:
+def is_gymnasium_id(name: str) -> bool:
     import gymnasium as gym
 
     try:
