@@ -115,9 +115,10 @@ def cmd_train(args) -> int:
             print(f"{name}: settings other than {type(config).__name__}'s defaults")
             for key, value in _changed_settings(config).items():
                 print(f"  {key}: {value}")
+    if args.address:
+        _check_reachable(args.address)  # also when Ray already runs in this process (then it is used)
     owns_ray = not ray.is_initialized()
     if owns_ray and args.address:
-        _check_reachable(args.address)
         try:
             ray.init(address=args.address)
         except ConnectionError as e:

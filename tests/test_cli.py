@@ -288,9 +288,10 @@ def test_ctrl_c_checkpoints_and_resume_continues_without_duplicated_iterations(t
     assert logged == [1, 2, 3, 4, 5]  # continued after the checkpoint: no iteration logged twice
 
 
-def test_show_config_prints_the_settings_that_differ_from_the_defaults(tmp_path, capsys):
-    # An unreachable --address ends the command right after the settings are printed, before any run.
-    assert cli.main(["train", write(tmp_path, TINY), "--show-config", "--address", "127.0.0.1:1"]) == 2
+@pytest.mark.ray
+def test_show_config_prints_the_settings_that_differ_from_the_defaults(ray_session, tmp_path, capsys):
+    assert cli.main(["train", write(tmp_path, TINY), "--show-config", "--verbose", "0", "--storage", str(tmp_path / "r"),
+                     "--set", "action_delay=1", "--stop", "training_iteration=1"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0] == "tiny: settings other than DAMADDPGConfig's defaults"
     assert "  train_batch_size_per_learner: 32" in out and "  seed: 0" in out
