@@ -109,3 +109,68 @@ def test_rllib_env_check_on_the_registered_delayed_env():
                delays={"action_delay_s": {"adversary_0": 0.4}, "observation_delay": 1})
     assert env.delays["adversary_0"].action_steps == 2
     check_multiagent_environments(env)
+
+
+class _ThroughPettingzoo(MPEEnv):
+    """The adapter stepping through pettingzoo's own parallel wrapper chain (the reference)."""
+
+    def _cycle(self, actions):
+        return self.par_env.step(actions)
+
+
+@pytest.mark.parametrize(
+    "scenario, cfg",
+    [
+        ("spread", {}),
+        ("spread", {"N": 2, "local_ratio": 0.3, "terminate_on_success": True, "benchmark_data": True}),
+        ("tag", {"dt": 0.2}),
+        ("tag", {"terminate_on_success": True, "num_adversaries": 3, "num_good": 1}),
+        ("speaker_listener", {"continuous_actions": {"speaker_0": False}}),
+    ],
+)
+def test_direct_cycle_steps_exactly_as_pettingzoos_parallel_wrapper(scenario, cfg):
+    fast, ref = MPEEnv(scenario, max_cycles=12, **cfg), _ThroughPettingzoo(scenario, max_cycles=12, **cfg)
+    rng = np.random.default_rng(0)
+    ended = {"term": 0, "trunc": 0}
+    for episode in range(25):
+        outs = [env.reset(seed=episode) for env in (fast, ref)]
+        assert _same(outs[0], outs[1])
+        while fast.agents:
+            acts = {}
+            for a in fast.agents:
+                space = fast.action_spaces[a]
+                if a in fast._discrete:
+                    acts[a] = int(rng.integers(space.n))
+                else:  # out-of-range values too: both clip them
+                    acts[a] = rng.uniform(-0.5, 1.5, space.shape).astype(np.float32)
+            if cfg.get("terminate_on_success") and episode % 2 == 0:  # head for the goal: episodes end early
+                agents = sorted(fast.world.agents, key=lambda x: x.name)
+                goals = fast.world.landmarks if scenario == "spread" else [fast.world.agents[-1]] * len(agents)
+                for a, agent, goal in zip(fast.possible_agents, agents, goals):
+                    if not a.startswith("agent") or scenario == "spread":
+                        d = goal.state.p_pos - agent.state.p_pos
+                        acts[a] = np.clip(np.array([0, -d[0], d[0], -d[1], d[1]], np.float32) * 5, 0, 1)
+            outs = [env.step(acts) for env in (fast, ref)]
+            assert _same(outs[0], outs[1])
+            assert fast.agents == ref.agents and fast.raw_env.agents == ref.raw_env.agents
+        ended["term" if outs[0][2]["__all__"] else "trunc"] += 1
+        assert fast.episode_metrics() == ref.episode_metrics()
+    if cfg.get("terminate_on_success"):
+        assert ended["term"] > 0 and ended["trunc"] > 0, ended  # both ends were exercised
+    assert fast.step({}) == ref.step({}) == ({}, {}, {"__all__": True}, {"__all__": True}, {})
+
+
+def _same(a, b) -> bool:
+    """Equal nested outputs, arrays bit for bit (dtype and values)."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return type(a) is type(b) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    return type(a) is type(b) and a == b
+
+
+def test_step_before_reset_is_a_clear_error():
+    with pytest.raises(RuntimeError, match="before reset"):
+        MPEEnv("spread").step({})

@@ -142,7 +142,7 @@ class MPEEnv(MultiAgentEnv):
 
     def step(self, action_dict: Mapping[str, Any]):
         actions = {a: self._to_env_action(a, u) for a, u in action_dict.items()}
-        obs, rew, term, trunc, infos = self.par_env.step(actions)
+        obs, rew, term, trunc, infos = self._cycle(actions)
         if self.scenario == "tag":
             self.episode_touches += self.touches()
         order = sorted(obs)
@@ -158,6 +158,30 @@ class MPEEnv(MultiAgentEnv):
             trunc_out,
             {a: dict(infos.get(a, {})) for a in order},
         )
+
+    def _cycle(self, actions: Mapping[str, np.ndarray]):
+        """One step of every agent, as pettingzoo's ``aec_to_parallel`` wrapper steps it.
+
+        The same calls on the same AEC env in the same order (one ``step`` per agent in mpe2's
+        agent order, then ``step(None)`` for each agent the step ended), so mpe2 alone decides
+        physics, rewards, termination and truncation; only the wrapper layers whose work is already
+        done here are skipped: the parallel wrapper's ``last()`` per agent (an observation computed
+        and thrown away), ``OrderEnforcingWrapper``'s attribute forwarding, and
+        ``ClipOutOfBoundsWrapper``'s range check (:meth:`_to_env_action` has clipped every action).
+        ``tests/test_mpe.py`` checks it against ``par_env.step`` bit for bit. About 2x faster.
+        """
+        raw = self.raw_env
+        if not hasattr(raw, "terminations"):
+            raise RuntimeError("step() called before reset()")
+        stepping = list(raw.agents)
+        for aid in stepping:
+            raw.step(actions[aid])  # a KeyError names an agent without an action, as before
+        obs = {aid: raw.observe(aid) for aid in raw.agents}
+        rewards = {aid: raw.rewards[aid] for aid in stepping}
+        term, trunc, infos = dict(raw.terminations), dict(raw.truncations), dict(raw.infos)
+        while raw.agents and (raw.terminations[raw.agent_selection] or raw.truncations[raw.agent_selection]):
+            raw.step(None)
+        return obs, rewards, term, trunc, infos
 
     def touches(self) -> int:
         """Predator-prey contacts in the current state (sum over predator-prey pairs)."""
