@@ -204,8 +204,10 @@ class JointEnvRunner(MultiAgentEnvRunner):
                 continue
             batch = {Columns.OBS: torch.from_numpy(obs[p.pid].reshape(-1, obs[p.pid].shape[-1]))}
             module = self.module[p.pid]
+            if module.training:  # once: TorchRLModule.forward_* would switch to eval and back every call
+                module.eval()
             with self.metrics.log_time(RLMODULE_INFERENCE_TIMER):
-                fwd = module.forward_exploration(batch, t=t) if explore else module.forward_inference(batch)
+                fwd = module._forward_exploration(batch, t=t) if explore else module._forward_inference(batch)
             actions = fwd[Columns.ACTIONS].numpy()
             out[p.pid] = actions.reshape((len(acting), len(p.agents)) + actions.shape[1:])
         return out
@@ -257,7 +259,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
     def _step_envs(self, step: "_Step | None") -> list[int]:
         """Steps every acting sub-env (the others reset) and fills the step's record; returns the
         sub-envs whose episode ended."""
-        ended = []
+        ended, env_step_s = [], 0.0
         sent = {} if step is None else {  # what the env gets: the chosen actions, clipped into the bounds
             p.pid: step.actions[p.pid] if p.low is None else np.clip(step.actions[p.pid], p.low, p.high)
             for p in self._policies}
@@ -268,8 +270,9 @@ class JointEnvRunner(MultiAgentEnvRunner):
                 continue
             k = step.acting.index(i)
             action_dict = {a: sent[p.pid][k, j] for p in self._policies for j, a in enumerate(p.agents)}
-            with self.metrics.log_time(ENV_STEP_TIMER):
-                obs, rewards, terms, truncs, infos = self._try(lambda: env.step(action_dict))
+            start = time.perf_counter()
+            obs, rewards, terms, truncs, infos = self._try(lambda: env.step(action_dict))
+            env_step_s += time.perf_counter() - start
             summary = self._summaries[i]
             summary.length += 1
             term_all, trunc_all = bool(terms.get("__all__", False)), bool(truncs.get("__all__", False))
@@ -291,6 +294,8 @@ class JointEnvRunner(MultiAgentEnvRunner):
                 summary.is_terminated, summary.is_truncated = term_all, trunc_all
                 self._autoreset[i] = True
                 ended.append(i)
+        if step is not None:  # one value per vector step, as RLlib times its vector env's step
+            self.metrics.log_value(ENV_STEP_TIMER, env_step_s, reduce="ema")
         return ended
 
     def _try(self, call):
