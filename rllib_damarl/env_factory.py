@@ -23,23 +23,13 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
     else:
         ctx = EnvContext(cfg, worker_index=0)
     if isinstance(env, str):
-        if env.startswith("damarl/") and not _global_registry.contains(ENV_CREATOR, env):
-            from rllib_damarl.registration import ensure_registered  # ray.shutdown() empties Tune's registry
-
-            ensure_registered()
-        if ":" in env:
-            register_import(env)
+        env = resolve_env_name(env)
         if _global_registry.contains(ENV_CREATOR, env):
             instance = _global_registry.get(ENV_CREATOR, env)(ctx)
-        elif is_gymnasium_id(env):
+        else:
             import gymnasium as gym
 
             instance = gym.make(env, **cfg)
-        else:
-            raise ValueError(
-                f"env {env!r} is not registered; register it with ray.tune.registry.register_env, "
-                "give a gymnasium id, or pass an env class"
-            )
     elif callable(env):
         instance = env(ctx)
     else:
@@ -54,6 +44,29 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
         return SingleAgentAsMultiAgent(instance)
     raise ValueError(f"env {env!r} built a {type(instance).__name__}, neither a ray.rllib.env.MultiAgentEnv nor a "
                      "gymnasium.Env")
+
+
+def resolve_env_name(env: str) -> str:
+    """``env`` as a name Tune's registry or gymnasium builds: a registered name (``damarl/...``, re-registered
+    if ``ray.shutdown()`` emptied the registry, or the user's ``register_env``), ``module:Class``
+    (registered under that name by :func:`register_import`), or a gymnasium id. Raises ValueError
+    naming the registered envs otherwise."""
+    if env.startswith("damarl/") and not _global_registry.contains(ENV_CREATOR, env):
+        from rllib_damarl.registration import ensure_registered  # ray.shutdown() empties Tune's registry
+
+        ensure_registered()
+    if ":" in env:
+        return register_import(env)
+    if _global_registry.contains(ENV_CREATOR, env) or is_gymnasium_id(env):
+        return env
+    from rllib_damarl.delayed_env_config import DELAYED_ENV
+    from rllib_damarl.registration import registered_env_names
+    from rllib_damarl.single_agent import DELAYED_SINGLE_ENV
+
+    names = [n for n in registered_env_names() if n not in (DELAYED_ENV, DELAYED_SINGLE_ENV)]  # not wrappers
+    raise ValueError(f"unknown env {env!r}: give a registered env name ({', '.join(names)}), a gymnasium id, "
+                     "or module:Class (a MultiAgentEnv class or env creator); or register it with "
+                     "ray.tune.registry.register_env")
 
 
 def register_import(name: str) -> str:

@@ -26,7 +26,7 @@ from ray.rllib.core.columns import Columns
 from rllib_damarl.delayed_env import PENDING_ACTIONS, PENDING_DELAYS, DelayedMultiAgentEnv
 from rllib_damarl.delays import resolve_awareness
 from rllib_damarl.env_factory import find_env, make_env
-from rllib_damarl.pending_actions import Augmentation, flat_observation_space
+from rllib_damarl.pending_actions import augmentation_for, flat_observation_space
 from rllib_damarl.spaces import action_encoder
 from rllib_damarl.delayed_env_config import DelayedEnvConfig
 
@@ -150,10 +150,10 @@ class GreedyAgents:
                 raise ValueError(f"agent {aid!r}: the policy expects {trained_dim} inputs, the world gives "
                                  f"{raw_dim} + pending actions of width {width}"
                                  + (" and their delays" if observed else ""))
-            if n or not isinstance(world.observation_spaces[aid], gym.spaces.Box):  # augment, or flatten only
-                initial = world.delays[aid].initial_action
-                self.aug[aid] = Augmentation(world.observation_spaces[aid], world.action_spaces[aid], n, initial, aid,
-                                             max(1.0, max_delay) if observed else None)
+            aug = augmentation_for(world.observation_spaces[aid], world.action_spaces[aid], n,
+                                   world.delays[aid].initial_action, aid, max(1.0, max_delay) if observed else None)
+            if aug is not None:
+                self.aug[aid] = aug
 
     @classmethod
     def of(cls, trained: Trained, world: DelayedMultiAgentEnv) -> "GreedyAgents":

@@ -149,27 +149,17 @@ def algorithm_class(run: str):
 
 
 def resolve_env(name: str, env: Any) -> str:
-    """The env of experiment ``name``: a name in Tune's env registry (``damarl/...`` or the user's
-    ``register_env``), a gymnasium id (a single-agent env), or ``module:Class`` (a MultiAgentEnv class or env creator, registered under
-    that name: see :func:`rllib_damarl.env_factory.register_import`)."""
-    from ray.tune.registry import ENV_CREATOR, _global_registry
+    """The env of experiment ``name`` as :func:`rllib_damarl.env_factory.resolve_env_name` resolves it
+    (a registered name, ``module:Class`` or a gymnasium id)."""
+    from rllib_damarl.env_factory import resolve_env_name
 
-    from rllib_damarl.env_factory import is_gymnasium_id, register_import
-    from rllib_damarl.registration import registered_env_names
-
-    if isinstance(env, str) and ":" in env:
-        try:
-            return register_import(env)
-        except ValueError as e:
-            raise ExperimentFileError(f"experiment {name!r}: {e}") from None
-    if isinstance(env, str) and (_global_registry.contains(ENV_CREATOR, env) or is_gymnasium_id(env)):
-        return env
-    from rllib_damarl.delayed_env_config import DELAYED_ENV
-    from rllib_damarl.single_agent import DELAYED_SINGLE_ENV
-
-    names = [n for n in registered_env_names() if n not in (DELAYED_ENV, DELAYED_SINGLE_ENV)]  # not wrappers
-    raise ExperimentFileError(f"experiment {name!r}: unknown env {env!r}: give a registered env name "
-                              f"({', '.join(names)}), a gymnasium id or module:Class")
+    if not isinstance(env, str):
+        raise ExperimentFileError(f"experiment {name!r}: env must be a name (a registered env, a gymnasium id or "
+                                  f"module:Class), got {env!r}")
+    try:
+        return resolve_env_name(env)
+    except ValueError as e:
+        raise ExperimentFileError(f"experiment {name!r}: {e}") from None
 
 
 def build_config(name: str, exp: Mapping[str, Any]):

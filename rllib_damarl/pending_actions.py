@@ -109,6 +109,15 @@ class Augmentation:
         return out
 
 
+def augmentation_for(obs_space: gym.Space, act_space: gym.Space, length: int, initial: Any, aid: AgentID,
+                     delay_scale: float | None = None) -> Augmentation | None:
+    """The :class:`Augmentation` of an agent with ``length`` pending actions, or None where there is
+    nothing to do (no pending actions and a Box observation: the observation passes as it is)."""
+    if length == 0 and isinstance(obs_space, gym.spaces.Box):
+        return None
+    return Augmentation(obs_space, act_space, length, initial, aid, delay_scale)
+
+
 class PendingActions(ConnectorV2):
     """Appends each delay-aware agent's pending actions (oldest first) to its observation.
 
@@ -190,12 +199,12 @@ class PendingActions(ConnectorV2):
         self._augmentations = {}
         out = {}
         for aid, obs_space in input_observation_space.spaces.items():
-            n = spec.augmented_length(aid)
-            if n == 0 and isinstance(obs_space, gym.spaces.Box):
-                out[aid] = obs_space
-                continue  # nothing to append or flatten
             scale = max(1.0, delays[aid].action_steps) if spec.observes_delay(aid) else None
-            aug = Augmentation(obs_space, act_spaces[aid], n, delays[aid].initial_action, aid, scale)
+            aug = augmentation_for(obs_space, act_spaces[aid], spec.augmented_length(aid),
+                                   delays[aid].initial_action, aid, scale)
+            if aug is None:
+                out[aid] = obs_space
+                continue
             self._augmentations[aid] = aug
             out[aid] = aug.space
         return gym.spaces.Dict(out)

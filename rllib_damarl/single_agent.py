@@ -32,6 +32,7 @@ class SingleAgentAsMultiAgent(MultiAgentEnv):
         spec = getattr(env, "spec", None)
         self.max_episode_steps = getattr(spec, "max_episode_steps", None)  # checked against the delays
         self.dt = getattr(env.unwrapped, "dt", None)
+        self.render_mode = getattr(env, "render_mode", None)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -59,7 +60,7 @@ class DelayedSingleAgentEnv(gym.Env):
         self.env = world  # found by PendingActions.for_env through the wrapper chain
         self.observation_space = world.observation_spaces[AGENT]
         self.action_space = world.action_spaces[AGENT]
-        self.render_mode = getattr(world.env.env, "render_mode", None)
+        self.render_mode = getattr(world.env, "render_mode", None)  # the one-agent game's
 
     @classmethod
     def from_env_config(cls, env_config: Mapping[str, Any]) -> "DelayedSingleAgentEnv":

@@ -122,7 +122,7 @@ def test_with_delays_needs_an_env_and_applies_once():
 
 def test_unregistered_env_name():
     cfg = PPOConfig().environment("no/such_env")
-    with pytest.raises(ValueError, match=r"env 'no/such_env' is not registered"):
+    with pytest.raises(ValueError, match=r"unknown env .no/such_env.: give a registered env name"):
         with_delays(cfg, action_delay=1)
 
 
