@@ -440,5 +440,12 @@ def resolve_spec(delays: Mapping[AgentID, AgentDelay], aware: bool | Mapping[Has
                  observe_delay: bool | Mapping[Hashable, bool], agents: Sequence[AgentID],
                  policy_of: Mapping[AgentID, PolicyID] | None = None) -> DelaySpec:
     """The :class:`DelaySpec` of resolved ``delays`` with ``aware`` and ``observe_delay`` resolved per agent."""
-    return DelaySpec(delays, resolve_awareness(aware, agents, policy_of),
-                     resolve_awareness(observe_delay, agents, policy_of, name="observe_delay", default=False))
+    return DelaySpec(delays, *resolve_flags(aware, observe_delay, agents, policy_of))
+
+
+def resolve_flags(aware: bool | Mapping[Hashable, bool], observe_delay: bool | Mapping[Hashable, bool],
+                  agents: Sequence[AgentID], policy_of: Mapping[AgentID, PolicyID] | None = None
+                  ) -> tuple[dict, dict]:
+    """Per agent: (``aware``, ``observe_delay``) resolved (defaults True and False), checked per policy."""
+    return (resolve_awareness(aware, agents, policy_of),
+            resolve_awareness(observe_delay, agents, policy_of, name="observe_delay", default=False))

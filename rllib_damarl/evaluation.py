@@ -24,7 +24,7 @@ import torch
 from ray.rllib.core.columns import Columns
 
 from rllib_damarl.delayed_env import PENDING_ACTIONS, PENDING_DELAYS, DelayedMultiAgentEnv
-from rllib_damarl.delays import resolve_awareness
+from rllib_damarl.delays import resolve_flags
 from rllib_damarl.env_factory import find_env, make_env
 from rllib_damarl.pending_actions import augmentation_for, flat_observation_space
 from rllib_damarl.spaces import action_encoder
@@ -62,9 +62,7 @@ class Trained:
 
     def flags(self, agents) -> tuple[dict, dict]:
         """Per agent of ``agents``: (aware, observe_delay) as trained."""
-        policy_of = {a: self.policy_of(a) for a in agents}
-        return (resolve_awareness(self.aware(), agents, policy_of),
-                resolve_awareness(self.observe_delay(), agents, policy_of, name="observe_delay", default=False))
+        return resolve_flags(self.aware(), self.observe_delay(), agents, {a: self.policy_of(a) for a in agents})
 
 
 def find_checkpoint(path: str | Path) -> Path:
