@@ -112,6 +112,7 @@ def test_report_verdicts_from_result_files(tmp_path):
     for t in trials.trials("fig4"):
         if t.labels["task"] == "navigation":
             rec = _fake_record(t, level[t.labels["variant"]] + 0.3 * t.seed)
+            rec["git"] = {"commit": "abcdef0123" if t.seed < 2 else "9876543210", "dirty": t.seed == 4}
             (out / f"{t.name}.json").write_text(json.dumps(rec))
     stray = _fake_record(trials.trials("fig4")[1], 0.0)
     stray["trial"]["overrides"] = {"seed": 99}  # a redefined trial: not counted
@@ -124,6 +125,8 @@ def test_report_verdicts_from_result_files(tmp_path):
     assert comm and all("**pending**" in line for line in comm)
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig4.png").is_file()
     assert report.VERDICT_RULE in page
+    assert ("Code: `abcdef0` (8 trials), `9876543` (8 trials), `9876543` with uncommitted changes (4 trials)"
+            in page)
 
 
 # -- running: resume, result files, markers -----------------------------------------------------------

@@ -464,6 +464,17 @@ def _plot_delay_models(tested: Cells, out: Path) -> Path | None:
 PLOTS = {"fig4": _plot_fig4, "fig5": _plot_fig5}
 
 
+def code_line(records: list[dict]) -> str:
+    """The commits the trials ran at, with how many each (first seen first); a trial run from a
+    checkout with uncommitted changes to the package is marked."""
+    counts: dict[str, int] = {}
+    for r in records:
+        git = r.get("git") or {}
+        name = f"`{(git.get('commit') or 'unknown')[:7]}`" + (" with uncommitted changes" if git.get("dirty") else "")
+        counts[name] = counts.get(name, 0) + 1
+    return ", ".join(f"{name} ({n} trial{'s' if n != 1 else ''})" for name, n in counts.items())
+
+
 # -- the page ---------------------------------------------------------------------------------------
 def report(root: Path = ROOT, out: Path | None = None) -> Path:
     """Writes ``docs/reproduction.md`` (and its plots under ``docs/img/reproduction/``)."""
@@ -502,6 +513,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         wall = [r["wall_s"] for r in records]
         sec.append(f"{len(records)} of {len(trials(campaign))} trials finished; wall time per trial "
                    f"{np.mean(wall) / 60:.0f} min on average (min {min(wall) / 60:.0f}, max {max(wall) / 60:.0f}).")
+        sec.append(f"Code: {code_line(records)} (`docs/results.md` says what changed between commits).")
         claims = CLAIMS[campaign]()
         claim_cells = cells
         if campaign == "table2":
