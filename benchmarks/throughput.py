@@ -13,8 +13,10 @@ paper preset, 1 torch thread), the lean and the standard path side by side in on
   before the lean path) against the default (lean path + ``joint_update``);
 * scaling: sampling env-steps/s of the lean path with ``num_env_runners`` = 0, 1, 2.
 
-Writes benchmarks/results/throughput.json and the table in docs/performance.md (between the
-throughput markers). Timings on a shared machine vary; compare rows of one run.
+The rows of each group (raw env and sampling; the three updates; the two training runs) run
+interleaved, a chunk of each in turn, so that the machine's drift slows them alike; the remote
+runners' rows run one after another. Writes benchmarks/results/throughput.json and the table in
+docs/performance.md (between the throughput markers). Compare rows of one run.
 
     .venv/bin/python benchmarks/throughput.py [--sample-steps 10000] [--updates 60] [--train-steps 20000]
     .venv/bin/python benchmarks/throughput.py --render-only   # the table again from throughput.json
@@ -23,6 +25,7 @@ throughput markers). Timings on a shared machine vary; compare rows of one run.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import platform
 import time
@@ -69,31 +72,53 @@ def standard_update_algo():
     return StandardUpdateDAMADDPG
 
 
-def raw_env_steps_per_s(n_steps: int) -> float:
+def interleaved(chunks: dict, n_steps: int) -> dict[str, float]:
+    """name -> env-steps/s of each ``chunks[name]()`` (a callable that runs a chunk and returns its env
+    steps), run in turns until each has done ``n_steps``: a machine whose speed drifts (this one
+    does, by up to 2x within minutes) then slows every row alike, and the ratios hold."""
+    done = dict.fromkeys(chunks, 0)
+    took = dict.fromkeys(chunks, 0.0)
+    while min(done.values()) < n_steps:
+        for name, chunk in chunks.items():
+            if done[name] < n_steps:
+                t0 = time.perf_counter()
+                done[name] += chunk()
+                took[name] += time.perf_counter() - t0
+    return {name: done[name] / took[name] for name in chunks}
+
+
+def raw_env_chunk(steps: int = 200):
+    """A chunk of ``steps`` random-action steps of the registered env, in this process."""
     from rllib_damarl import MPEEnv
 
     env = MPEEnv("spread")
     rng = np.random.default_rng(0)
     env.reset(seed=0)
-    t0 = time.perf_counter()
-    for _ in range(n_steps):
-        _, _, _, trunc, _ = env.step({a: rng.uniform(0, 1, 5).astype(np.float32) for a in AGENTS})
-        if trunc["__all__"]:
-            env.reset()
-    return n_steps / (time.perf_counter() - t0)
+
+    def chunk() -> int:
+        for _ in range(steps):
+            _, _, _, trunc, _ = env.step({a: rng.uniform(0, 1, 5).astype(np.float32) for a in AGENTS})
+            if trunc["__all__"]:
+                env.reset()
+        return steps
+
+    return chunk
 
 
-def sampling_env_steps_per_s(runner: str, num_envs: int, n_steps: int) -> float:
-    cfg = config(num_envs, runner)
-    r = cfg.env_runner_cls(config=cfg)
+def sampling_env_steps_per_s(n_steps: int) -> dict[str, float]:
+    """The raw env and one env runner per (path, envs), exploring with one rollout fragment per env
+    per ``sample()`` call (as in training), interleaved."""
+    runners = {f"{runner}_{n}": config(n, runner).env_runner_cls(config=config(n, runner))
+               for n in (1, 8) for runner in ("standard", "lean")}
     try:
-        r.sample()  # warm up
-        done, t0 = 0, time.perf_counter()
-        while done < n_steps:  # as in training: one rollout fragment per env per call
-            done += sum(len(e) for e in r.sample())
-        return done / (time.perf_counter() - t0)
+        chunks = {"raw": raw_env_chunk()}
+        for name, r in runners.items():
+            r.sample()  # warm up
+            chunks[name] = lambda r=r: sum(len(e) for e in r.sample())
+        return interleaved(chunks, n_steps)
     finally:
-        r.stop()
+        for r in runners.values():
+            r.stop()
 
 
 def ms_per_update(n_updates: int) -> dict[str, float]:
@@ -105,26 +130,31 @@ def ms_per_update(n_updates: int) -> dict[str, float]:
         algo.train()  # fills the joint replay buffer (random actions, no updates)
         learner = algo.learner_group._learner
         batches = [algo.replay_buffer.sample_columns(1024) for _ in range(n_updates)]
-        times = {"Learner.update": [], "joint_update": []}
-        for k, b in enumerate(batches):  # interleaved, so that both see the same machine
+        plain = plain_torch_update()
+        times = {"Learner.update": [], "joint_update": [], "plain PyTorch": []}
+        for k, b in enumerate(batches):  # interleaved, so that all three see the same machine
             ma_batch = MultiAgentBatch({pid: SampleBatch(cols) for pid, cols in b.items()}, env_steps=1024)
             t0 = time.perf_counter()
             algo.learner_group.update(batch=ma_batch)
             t1 = time.perf_counter()
             learner.joint_update([b], timesteps={})
             t2 = time.perf_counter()
+            plain(k)
+            t3 = time.perf_counter()
             if k >= 5:  # warm-up
                 times["Learner.update"].append(t1 - t0)
                 times["joint_update"].append(t2 - t1)
+                times["plain PyTorch"].append(t3 - t2)
         return {k: 1000 * float(np.median(v)) for k, v in times.items()}
     finally:
         algo.stop()
 
 
-def bare_torch_update_ms(n_updates: int, batch: int = 1024) -> float:
-    """ms per update of the same losses hand-written in plain PyTorch, CleanRL style (3 agents,
-    x_i of width 23, Box(5) actions, 2x64 nets, centralized critics, fused Adam, global-norm
-    clipping 0.5, soft target updates): what these tensor ops cost here without any framework."""
+def plain_torch_update(batch: int = 1024):
+    """The same losses hand-written in plain PyTorch, CleanRL style (3 agents, x_i of width 23,
+    Box(5) actions, 2x64 nets, centralized critics, fused Adam, global-norm clipping 0.5, soft
+    target updates): what these tensor ops cost here without any framework. Returns ``update(k)``,
+    one update on the k-th of 8 fixed random batches."""
     import copy
 
     import torch
@@ -171,26 +201,27 @@ def bare_torch_update_ms(n_updates: int, batch: int = 1024) -> float:
             for net, target in zip(actors + critics, t_actors + t_critics):
                 torch._foreach_lerp_(list(target.parameters()), list(net.parameters()), 0.01)
 
-    times = []
-    for k in range(n_updates):
-        t0 = time.perf_counter()
-        update(*data[k % len(data)])
-        if k >= 5:
-            times.append(time.perf_counter() - t0)
-    return 1000 * float(np.median(times))
+    return lambda k: update(*data[k % len(data)])
 
 
-def training_env_steps_per_s(path: str, n_steps: int) -> float:
-    cfg = config(8, "lean" if path == "lean" else "standard").reporting(min_sample_timesteps_per_iteration=1000)
-    algo = (cfg.build_algo() if path == "lean" else standard_update_algo()(config=cfg))
+def training_env_steps_per_s(n_steps: int) -> dict[str, float]:
+    """Both paths' training runs, one iteration (about 1,000 env steps) each in turn."""
+    algos = {}
     try:
-        steps = algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]  # warm-up (1024 random steps)
-        start, t0 = steps, time.perf_counter()
-        while steps - start < n_steps:
-            steps = algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]
-        return (steps - start) / (time.perf_counter() - t0)
+        for path in ("standard", "lean"):
+            cfg = config(8, path).reporting(min_sample_timesteps_per_iteration=1000)
+            algos[path] = cfg.build_algo() if path == "lean" else standard_update_algo()(config=cfg)
+        steps = {path: algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]  # warm-up (random steps)
+                 for path, algo in algos.items()}
+
+        def iteration(path: str) -> int:
+            before, steps[path] = steps[path], algos[path].train()["env_runners"]["num_env_steps_sampled_lifetime"]
+            return steps[path] - before
+
+        return interleaved({path: functools.partial(iteration, path) for path in algos}, n_steps)
     finally:
-        algo.stop()
+        for algo in algos.values():
+            algo.stop()
 
 
 def scaling_env_steps_per_s(num_env_runners: int, n_steps: int) -> float:
@@ -220,19 +251,13 @@ def measure(args) -> dict:
     torch.set_num_threads(1)
     ray.init(num_cpus=2, include_dashboard=False, configure_logging=False, log_to_driver=False)
     try:
-        raw = [raw_env_steps_per_s(args.sample_steps)]
-        sampling = {}
-        for n in (1, 8):
-            for runner in ("standard", "lean"):
-                sampling[f"{runner}_{n}"] = sampling_env_steps_per_s(runner, n, args.sample_steps)
-        raw.append(raw_env_steps_per_s(args.sample_steps))  # before and after: the machine drifts
+        sampling = sampling_env_steps_per_s(args.sample_steps)
+        raw_mean = sampling.pop("raw")
         update_ms = ms_per_update(args.updates)
-        update_ms["plain PyTorch"] = bare_torch_update_ms(args.updates)
-        training = {path: training_env_steps_per_s(path, args.train_steps) for path in ("standard", "lean")}
+        training = training_env_steps_per_s(args.train_steps)
         scaling = {k: scaling_env_steps_per_s(k, args.sample_steps) for k in (0, 1, 2)}
     finally:
         ray.shutdown()
-    raw_mean = float(np.mean(raw))
     # What no sampler can beat on this machine today: the raw env, plus the plain-PyTorch update once
     # per 100 env steps (the paper preset's replay ratio).
     bound = 1.0 / (1.0 / raw_mean + update_ms["plain PyTorch"] / 1000.0 / 100)
