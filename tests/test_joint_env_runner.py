@@ -314,6 +314,19 @@ def test_the_lean_path_needs_every_agent_at_every_step(ray_session):
         runner.stop()
 
 
+
+def test_the_lean_path_samples_with_its_modules_in_eval_mode(ray_session):
+    """Switched once when the runner builds them, and still after it receives new weights."""
+    runner = JointEnvRunner(config=probe_game())
+    try:
+        modules = dict(runner.module.items())
+        assert modules and not any(m.training for m in modules.values())
+        runner.set_state(runner.get_state())
+        runner.sample()
+        assert not any(m.training for m in runner.module._rl_modules.values())
+    finally:
+        runner.stop()
+
 @pytest.fixture
 def two_node_cluster(ray_session):
     """A simulated two-node Ray cluster (one CPU each; the second node offers resource

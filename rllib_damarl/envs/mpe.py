@@ -123,6 +123,7 @@ class MPEEnv(MultiAgentEnv):
         self._adversaries = [a for a in self.world.agents if getattr(a, "adversary", False)]
         self._prey = [a for a in self.world.agents if not getattr(a, "adversary", False)]
         self.episode_touches = 0
+        self._was_reset = False  # step() before the first reset() is a clear error
 
     def _to_env_action(self, aid: str, a: Any) -> np.ndarray:
         space = self._box[aid]
@@ -138,6 +139,7 @@ class MPEEnv(MultiAgentEnv):
         obs, infos = self.par_env.reset(seed=seed, options=options)
         self.agents = sorted(obs)
         self.episode_touches = 0
+        self._was_reset = True
         return {a: obs[a] for a in self.agents}, {a: dict(infos.get(a, {})) for a in self.agents}
 
     def step(self, action_dict: Mapping[str, Any]):
@@ -168,10 +170,10 @@ class MPEEnv(MultiAgentEnv):
         done here are skipped: the parallel wrapper's ``last()`` per agent (an observation computed
         and thrown away), ``OrderEnforcingWrapper``'s attribute forwarding, and
         ``ClipOutOfBoundsWrapper``'s range check (:meth:`_to_env_action` has clipped every action).
-        ``tests/test_mpe.py`` checks it against ``par_env.step`` bit for bit. About 2x faster.
+        ``tests/test_mpe_envs.py`` checks it against ``par_env.step`` bit for bit. About 2x faster.
         """
         raw = self.raw_env
-        if not hasattr(raw, "terminations"):
+        if not self._was_reset:
             raise RuntimeError("step() called before reset()")
         stepping = list(raw.agents)
         for aid in stepping:

@@ -149,6 +149,14 @@ class JointEnvRunner(MultiAgentEnvRunner):
         self._summaries: list[EpisodeSummary | None] = []
         self._autoreset = np.zeros(0, bool)
 
+    def make_module(self):
+        """RLlib's modules, switched to eval mode once: ``_act`` calls their ``_forward_*`` methods
+        directly, where ``TorchRLModule.forward_*`` would switch to eval and back on every call (the
+        actor has no layer that behaves differently in training mode)."""
+        super().make_module()
+        if self.module is not None:
+            self.module.foreach_module(lambda mid, m: m.eval(), return_dict=False)
+
     def apply(self, func, *args, **kwargs):
         """RLlib's remote entry point. Without ``restart_failed_env_runners`` an error is raised to
         the driver, with its message (RLlib's own ``apply`` ends the process, and the driver then
@@ -204,8 +212,6 @@ class JointEnvRunner(MultiAgentEnvRunner):
                 continue
             batch = {Columns.OBS: torch.from_numpy(obs[p.pid].reshape(-1, obs[p.pid].shape[-1]))}
             module = self.module[p.pid]
-            if module.training:  # once: TorchRLModule.forward_* would switch to eval and back every call
-                module.eval()
             with self.metrics.log_time(RLMODULE_INFERENCE_TIMER):
                 fwd = module._forward_exploration(batch, t=t) if explore else module._forward_inference(batch)
             actions = fwd[Columns.ACTIONS].numpy()
