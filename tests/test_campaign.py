@@ -187,14 +187,28 @@ def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
     assert runner.run("tiny", jobs=2, root=root, log=logs.append) == 0
     assert logs == ["campaign tiny: 0 trial(s) to run, 2 at a time"]
     paths[0].unlink()
-    assert runner.status("tiny", root)["pending"] == 1
+    st = runner.status("tiny", root)  # the missing trial will take what the finished one took
+    assert st["pending"] == 1 and st["remaining_trial_s"] == pytest.approx(other["wall_s"], abs=0.1)
     assert runner.run("tiny", jobs=1, root=root, log=logs.append) == 0
     again = json.loads(paths[0].read_text())
     assert again["final_eval"]["team_return"] == rec["final_eval"]["team_return"]  # seeded: reproducible
     assert paths[1].stat().st_mtime == mtime
     assert runner.status("tiny", root) | {"cells": None} == {
         "campaign": "tiny", "cells": None, "finished": 2, "running": 0, "pending": 0,
-        "mean_trial_wall_s": pytest.approx((again["wall_s"] + other["wall_s"]) / 2, abs=0.1)}
+        "mean_trial_wall_s": pytest.approx((again["wall_s"] + other["wall_s"]) / 2, abs=0.1),
+        "remaining_trial_s": 0}
+
+
+def test_status_estimates_the_time_left_from_finished_trials_of_the_same_experiment(tmp_path, monkeypatch):
+    defined = [Trial("est", f"{e}-s{s}", "x.yaml", e, {"task": e}, {"seed": s})
+               for e in ("slow", "fast", "new") for s in (0, 1, 2)]
+    monkeypatch.setitem(trials.CAMPAIGNS, "est", lambda: list(defined))
+    assert runner.status("est", tmp_path)["remaining_trial_s"] is None  # nothing to go by yet
+    for name, wall in {"slow-s0": 300.0, "slow-s1": 500.0, "fast-s0": 100.0}.items():
+        runner.write_result(next(t for t in defined if t.name == name), {"wall_s": wall}, tmp_path)
+    st = runner.status("est", tmp_path)
+    # slow-s2: 400 (its experiment's mean); fast-s1, fast-s2: 100 each; new-*: 300 each (the mean of all).
+    assert st["mean_trial_wall_s"] == 300.0 and st["remaining_trial_s"] == 400 + 2 * 100 + 3 * 300
 
 
 def test_running_markers_of_live_processes_block_stale_ones_do_not(tiny_campaign):
@@ -320,3 +334,34 @@ def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(
     page = report.report(root=tmp_path).read_text()
     assert f"| {report.DM_CONS} | " in page and "| training delay | 0 | 3 | random:0-2 |" in page
     assert (tmp_path / "docs" / "img" / "reproduction" / "delay-models.png").is_file()
+
+
+def test_a_trial_starts_ray_again_when_its_node_times_out_and_fails_on_other_errors(monkeypatch):
+    import ray
+
+    calls, logs = [], []
+
+    def init(**kwargs):
+        calls.append(kwargs)
+        if len(calls) < 3:
+            raise Exception("The current node timed out during startup. This could happen because ...")
+
+    monkeypatch.setattr(ray, "init", init)
+    monkeypatch.setattr(ray, "shutdown", lambda: None)
+    monkeypatch.setattr(time, "sleep", lambda s: None)
+    runner.start_local_ray(attempts=3, log=logs.append)
+    assert len(calls) == 3 and calls[0]["num_cpus"] == 1 and len(logs) == 2
+    calls.clear()
+    with pytest.raises(Exception, match="timed out during startup"):  # attempts used up
+        runner.start_local_ray(attempts=2, log=logs.append)
+    assert len(calls) == 2
+
+    def broken(**kwargs):
+        calls.append(kwargs)
+        raise ValueError("bad argument")
+
+    calls.clear()
+    monkeypatch.setattr(ray, "init", broken)
+    with pytest.raises(ValueError, match="bad argument"):
+        runner.start_local_ray(attempts=3, log=logs.append)
+    assert len(calls) == 1

@@ -87,6 +87,28 @@ def git_state(root: Path = ROOT) -> dict:
     return {"commit": git("rev-parse", "HEAD") or None, "dirty": bool(dirty)}
 
 
+RAY_START_ATTEMPTS = 3
+
+
+def start_local_ray(attempts: int = RAY_START_ATTEMPTS, log: Callable[[str], None] = print) -> None:
+    """Starts the trial's own embedded Ray (one CPU). Ray 2.61 gives a new node a fixed 30 s to
+    register; on a machine busy with other trials (several starting at once) that can pass, and
+    ``ray.init`` raises "The current node timed out during startup": start again, up to
+    ``attempts`` times. Any other error is raised at once."""
+    import ray
+
+    for attempt in range(1, attempts + 1):
+        try:
+            ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
+            return
+        except Exception as e:  # noqa: BLE001 - Ray raises a bare Exception for this
+            if "timed out during startup" not in str(e) or attempt == attempts:
+                raise
+            log(f"Ray did not start ({e}); attempt {attempt + 1} of {attempts}")
+            ray.shutdown()
+            time.sleep(5.0 * attempt)
+
+
 def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = True,
               log: Callable[[str], None] = print) -> dict:
     """Trains and evaluates one trial; returns its result record (see the module docstring)."""
@@ -100,7 +122,7 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
     config = ef.build_config(trial.experiment, experiment)
     workdir.mkdir(parents=True, exist_ok=True)
     if own_ray:
-        ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
+        start_local_ray(log=log)
     started, t0, git = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.time(), git_state()  # the code it starts with
     try:
         algo = config.build_algo()
@@ -416,22 +438,29 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
 
 
 def status(campaign: str, root: Path = ROOT) -> dict:
-    """Per cell: finished, running and pending trials; overall counts and wall time."""
+    """Per cell: finished, running and pending trials; overall counts and wall time, and the wall
+    time the unfinished trials will take by that of the finished ones (``remaining_trial_s``: the
+    mean of the finished trials of the same experiment, else of all; None before the first)."""
     cells: dict[str, dict] = {}
-    wall = []
+    wall: dict[str, list[float]] = {}  # experiment -> wall times of its finished trials
+    unfinished: list[str] = []
     for t in trials(campaign):
         cell = cells.setdefault(" / ".join(f"{k}={v}" for k, v in t.labels.items()),
                                 {"finished": 0, "running": 0, "pending": 0})
         if result_path(t, root).exists():
             cell["finished"] += 1
-            wall.append(json.loads(result_path(t, root).read_text())["wall_s"])
-        elif is_running(t, root):
-            cell["running"] += 1
+            wall.setdefault(t.experiment, []).append(json.loads(result_path(t, root).read_text())["wall_s"])
         else:
-            cell["pending"] += 1
+            cell["running" if is_running(t, root) else "pending"] += 1
+            unfinished.append(t.experiment)
     total = {k: sum(c[k] for c in cells.values()) for k in ("finished", "running", "pending")}
+    every = [w for ws in wall.values() for w in ws]
+    mean = sum(every) / len(every) if every else None
+    by_experiment = {e: sum(ws) / len(ws) for e, ws in wall.items()}
+    remaining = sum(by_experiment.get(e, mean) for e in unfinished) if mean is not None else None
     return {"campaign": campaign, "cells": cells, **total,
-            "mean_trial_wall_s": round(sum(wall) / len(wall), 1) if wall else None}
+            "mean_trial_wall_s": round(mean, 1) if mean is not None else None,
+            "remaining_trial_s": round(remaining, 1) if remaining is not None else None}
 
 
 def main(argv: list[str] | None = None) -> int:
