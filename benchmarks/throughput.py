@@ -248,8 +248,10 @@ def measure(args) -> dict:
     import ray
     import torch
 
+    from rllib_damarl.local_ray import start_local_ray
+
     torch.set_num_threads(1)
-    ray.init(num_cpus=2, include_dashboard=False, configure_logging=False, log_to_driver=False)
+    start_local_ray(2, log_to_driver=False)
     try:
         sampling = sampling_env_steps_per_s(args.sample_steps)
         raw_mean = sampling.pop("raw")

@@ -60,6 +60,8 @@ def main() -> None:
     import ray
     import torch
 
+    from rllib_damarl.local_ray import start_local_ray
+
     from rllib_damarl.evaluation import evaluate
 
     torch.set_num_threads(1)
@@ -67,7 +69,7 @@ def main() -> None:
     tag = f"{args.variant}_{args.delay_s:g}s_s{args.seed}"
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
+    start_local_ray(1, log_to_driver=False)
     algo = config.build_algo()
     curve, t0, next_eval, steps = [], time.time(), args.eval_every, 0
     while steps < args.steps:

@@ -52,8 +52,10 @@ def main() -> None:
     import ray
     import torch
 
+    from rllib_damarl.local_ray import start_local_ray
+
     torch.set_num_threads(1)
-    ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
+    start_local_ray(1, log_to_driver=False)
     algo = build(args.variant, args.delay, args.seed, args.steps, args.eval_episodes).build_algo()
     curve, t0, next_eval, steps = [], time.time(), args.eval_every, 0
     while steps < args.steps:

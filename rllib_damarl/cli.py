@@ -107,6 +107,7 @@ def cmd_train(args) -> int:
     import ray
     import torch
 
+    from rllib_damarl.local_ray import start_local_ray
     from rllib_damarl.tune_callbacks import Interruption
 
     torch.set_num_threads(1)
@@ -125,7 +126,7 @@ def cmd_train(args) -> int:
             raise CLIError(f"--address {args.address}: no Ray cluster to connect to ({e}); start one with "
                            "`ray start --head`, or leave --address out for a local Ray") from None
     elif owns_ray:
-        ray.init(num_cpus=args.num_cpus, include_dashboard=False, configure_logging=False)
+        start_local_ray(args.num_cpus)
     storage = Path(args.storage).resolve()
     interruption = Interruption()
     summary = []

@@ -75,6 +75,8 @@ def main(argv: list[str] | None = None) -> dict:
     import ray
     import torch
 
+    from rllib_damarl.local_ray import start_local_ray
+
     torch.set_num_threads(1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> dict:
     if owns_ray and args.address:
         ray.init(address=args.address)
     elif owns_ray:
-        ray.init(num_cpus=2, include_dashboard=False, configure_logging=False, log_to_driver=False)
+        start_local_ray(2, log_to_driver=False)
     try:
         algo = build_config(args.action_delay, args.aware, args.env_steps, args.num_env_runners, args.seed).build_algo()
         variant = "DAMA" if args.aware else "MA"

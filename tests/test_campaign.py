@@ -334,34 +334,3 @@ def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(
     page = report.report(root=tmp_path).read_text()
     assert f"| {report.DM_CONS} | " in page and "| training delay | 0 | 3 | random:0-2 |" in page
     assert (tmp_path / "docs" / "img" / "reproduction" / "delay-models.png").is_file()
-
-
-def test_a_trial_starts_ray_again_when_its_node_times_out_and_fails_on_other_errors(monkeypatch):
-    import ray
-
-    calls, logs = [], []
-
-    def init(**kwargs):
-        calls.append(kwargs)
-        if len(calls) < 3:
-            raise Exception("The current node timed out during startup. This could happen because ...")
-
-    monkeypatch.setattr(ray, "init", init)
-    monkeypatch.setattr(ray, "shutdown", lambda: None)
-    monkeypatch.setattr(time, "sleep", lambda s: None)
-    runner.start_local_ray(attempts=3, log=logs.append)
-    assert len(calls) == 3 and calls[0]["num_cpus"] == 1 and len(logs) == 2
-    calls.clear()
-    with pytest.raises(Exception, match="timed out during startup"):  # attempts used up
-        runner.start_local_ray(attempts=2, log=logs.append)
-    assert len(calls) == 2
-
-    def broken(**kwargs):
-        calls.append(kwargs)
-        raise ValueError("bad argument")
-
-    calls.clear()
-    monkeypatch.setattr(ray, "init", broken)
-    with pytest.raises(ValueError, match="bad argument"):
-        runner.start_local_ray(attempts=3, log=logs.append)
-    assert len(calls) == 1

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rllib_damarl.campaign.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, Trial, kept_module, trials
+from rllib_damarl.local_ray import start_local_ray
 from rllib_damarl.stop_conditions import reached
 
 SCHEMA = 1
@@ -87,28 +88,6 @@ def git_state(root: Path = ROOT) -> dict:
     return {"commit": git("rev-parse", "HEAD") or None, "dirty": bool(dirty)}
 
 
-RAY_START_ATTEMPTS = 3
-
-
-def start_local_ray(attempts: int = RAY_START_ATTEMPTS, log: Callable[[str], None] = print) -> None:
-    """Starts the trial's own embedded Ray (one CPU). Ray 2.61 gives a new node a fixed 30 s to
-    register; on a machine busy with other trials (several starting at once) that can pass, and
-    ``ray.init`` raises "The current node timed out during startup": start again, up to
-    ``attempts`` times. Any other error is raised at once."""
-    import ray
-
-    for attempt in range(1, attempts + 1):
-        try:
-            ray.init(num_cpus=1, include_dashboard=False, configure_logging=False, log_to_driver=False)
-            return
-        except Exception as e:  # noqa: BLE001 - Ray raises a bare Exception for this
-            if "timed out during startup" not in str(e) or attempt == attempts:
-                raise
-            log(f"Ray did not start ({e}); attempt {attempt + 1} of {attempts}")
-            ray.shutdown()
-            time.sleep(5.0 * attempt)
-
-
 def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = True,
               log: Callable[[str], None] = print) -> dict:
     """Trains and evaluates one trial; returns its result record (see the module docstring)."""
@@ -122,7 +101,7 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
     config = ef.build_config(trial.experiment, experiment)
     workdir.mkdir(parents=True, exist_ok=True)
     if own_ray:
-        start_local_ray(log=log)
+        start_local_ray(1, log=log, log_to_driver=False)
     started, t0, git = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.time(), git_state()  # the code it starts with
     try:
         algo = config.build_algo()
