@@ -102,7 +102,8 @@ CONTINUE = """
 import json, sys, torch
 torch.set_num_threads(1)
 import ray
-ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, configure_logging=False)
+from rllib_damarl.local_ray import start_local_ray
+start_local_ray(1, log_to_driver=False)
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG
 from tests.test_checkpoint_state import fingerprint, returns_of
 algo = DAMADDPG.from_checkpoint(sys.argv[1])

@@ -334,6 +334,8 @@ def two_node_cluster(ray_session):
     import ray
     from ray.cluster_utils import Cluster
 
+    from rllib_damarl.local_ray import start_local_ray
+
     ray.shutdown()
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
     cluster.add_node(num_cpus=1, resources={"second_node": 1})
@@ -343,7 +345,7 @@ def two_node_cluster(ray_session):
     finally:
         ray.shutdown()
         cluster.shutdown()
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        start_local_ray(2, log_to_driver=False)
 
 
 def test_lean_path_with_remote_env_runners_on_a_second_node(two_node_cluster):
