@@ -303,6 +303,56 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     assert any(line.startswith("| DDPG | ") and "/ 9.1 ± 1.9" in line for line in lines)
 
 
+@pytest.mark.ray
+def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_the_kept_ones(
+        ray_session, tmp_path, monkeypatch):
+    """`run --address`: each trial is a Ray task on any node. The driver sends the modules a trial
+    starts from (fig4's frozen prey) and writes the result and the kept modules the worker sends
+    back; the frozen prey plays with the source's weights, bit for bit."""
+    import pickle
+
+    (tmp_path / "tuned_examples").mkdir()
+    (tmp_path / "tuned_examples" / "tag.yaml").write_text(TINY_TAG_YAML)
+    source = Trial("tiny", "prey-source", "tuned_examples/tag.yaml", "tiny-tag", {"variant": "DDPG"},
+                   {**trials._variant("DDPG"), "seed": 0}, keep_modules=["prey"])
+    predators = Trial("tiny", "predators", "tuned_examples/tag.yaml", "tiny-tag", {"variant": "DAMA"},
+                      {"seed": 1, "policies_to_train": ["predator"], "aware": {"predator": True, "prey": False},
+                       "policy_overrides": {"prey": {"centralized_critic": False}},
+                       "load_policies": {"prey": trials.kept_module("tiny", "prey-source", "prey")}},
+                      needs=["prey-source"])
+    broken = Trial("tiny", "broken", "tuned_examples/tag.yaml", "tiny-tag", {}, {"seed": 0, "gamma": 7})
+    monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [predators, source, broken])
+    logs = []
+    assert runner.run("tiny", jobs=2, address="auto", root=tmp_path, log=logs.append) == 1, logs
+    assert logs[0] == "campaign tiny: 3 trial(s) to run, 2 at a time on the Ray cluster at auto"
+    failure = next(line for line in logs if line.startswith("FAILED"))  # the cause, not Ray's task header
+    assert failure.startswith("FAILED broken: ValueError: ") and "gamma" in failure, failure
+    assert not runner.result_path(broken, tmp_path).exists()
+    kept = tmp_path / trials.kept_module("tiny", "prey-source", "prey")
+    assert (kept / "module_state.pkl").is_file() and not (kept.parent / "_").exists()
+    record = json.loads(runner.result_path(predators, tmp_path).read_text())
+    assert record["experiment"] == runner.experiment_of(predators, tmp_path)  # the driver's paths, not the worker's
+    played = Path(record["checkpoint"]) / "learner_group" / "learner" / "rl_module" / "prey" / "module_state.pkl"
+    source_weights, played_weights = (pickle.loads(p.read_bytes()) for p in (kept / "module_state.pkl", played))
+    assert source_weights.keys() == played_weights.keys()
+    for name, value in source_weights.items():
+        np.testing.assert_array_equal(np.asarray(played_weights[name]), np.asarray(value), err_msg=name)
+
+
+def test_a_cluster_worker_loads_the_modules_the_driver_sent_not_the_drivers_paths(tmp_path):
+    module = tmp_path / "driver" / "prey"
+    module.mkdir(parents=True)
+    (module / "module_state.pkl").write_bytes(b"weights")
+    experiment = {"config": {"load_policies": {"prey": str(module)}, "gamma": 0.9}}
+    packed = runner._loaded_modules(experiment)
+    on_worker = runner._with_loaded_modules(experiment, packed, tmp_path / "worker")
+    assert on_worker == {"config": {"load_policies": {"prey": str(tmp_path / "worker" / "prey")}, "gamma": 0.9}}
+    assert (tmp_path / "worker" / "prey" / "module_state.pkl").read_bytes() == b"weights"
+    assert experiment["config"]["load_policies"] == {"prey": str(module)}  # the driver's copy is left as it was
+    assert runner._loaded_modules({"config": {}}) is None
+    assert runner._with_loaded_modules(experiment, None, tmp_path / "w2") is experiment
+
+
 def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(tmp_path, monkeypatch):
     """`run delay-models` tests every finished run under the test delays (a conservative run keeps
     its buffer; an observe_delay run reads the delays); the report tabulates training x test delay."""

@@ -190,22 +190,60 @@ def trained_from_record(trial: Trial, record: dict, root: Path):
     return Trained(config=config, modules=modules, path=root / kept_module(trial.campaign, trial.name, ""))
 
 
-def _unpack_modules(trial: Trial, packed: bytes, root: Path) -> None:
-    """The kept modules a cluster worker sent (a tar of ``<policy>/`` directories), committed."""
+def _pack_dirs(dirs: dict[str, Path]) -> bytes:
+    """Directories as one tar, each under its name (name -> directory): what travels between the
+    driver and a cluster worker, which need not share a disk."""
     import io
-    import shutil
     import tarfile
 
-    for pid in trial.keep_modules:
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w") as tar:
+        for name, path in dirs.items():
+            tar.add(path, arcname=name)
+    return buf.getvalue()
+
+
+def _unpack_dirs(packed: bytes, dest: Path) -> dict[str, Path]:
+    """A tar of :func:`_pack_dirs` extracted into ``dest``: name -> its directory there."""
+    import io
+    import tarfile
+
+    dest.mkdir(parents=True, exist_ok=True)
+    with tarfile.open(fileobj=io.BytesIO(packed)) as tar:
+        names = sorted({Path(m.name).parts[0] for m in tar.getmembers()})
+        tar.extractall(dest, filter="data")
+    return {name: dest / name for name in names}
+
+
+def _unpack_modules(trial: Trial, packed: bytes, root: Path) -> None:
+    """The kept modules a cluster worker sent (a tar of ``<policy>/`` directories), committed."""
+    import shutil
+
+    tmp = root / kept_module(trial.campaign, trial.name, "_")
+    for pid, unpacked in _unpack_dirs(packed, tmp).items():
         dest = root / kept_module(trial.campaign, trial.name, pid)
         if dest.exists():
             shutil.rmtree(dest)
-    with tarfile.open(fileobj=io.BytesIO(packed)) as tar:
-        tar.extractall(root / kept_module(trial.campaign, trial.name, "_"), filter="data")
-    tmp = root / kept_module(trial.campaign, trial.name, "_")
-    for pid in trial.keep_modules:
-        (tmp / pid).rename(root / kept_module(trial.campaign, trial.name, pid))
+        unpacked.rename(dest)
     tmp.rmdir()
+
+
+def _loaded_modules(experiment: dict) -> bytes | None:
+    """The modules the experiment starts from (``load_policies``), packed for a cluster worker."""
+    from rllib_damarl.policy_loading import module_dir
+
+    loads = experiment.get("config", {}).get("load_policies") or {}
+    return _pack_dirs({pid: module_dir(path, pid) for pid, path in loads.items()}) if loads else None
+
+
+def _with_loaded_modules(experiment: dict, packed: bytes | None, dest: Path) -> dict:
+    """The experiment as a cluster worker runs it: ``load_policies`` pointing at the modules the
+    driver sent, unpacked into ``dest`` (the driver's paths may not exist on this node)."""
+    if packed is None:
+        return experiment
+    out = copy.deepcopy(experiment)
+    out["config"]["load_policies"] = {pid: str(path) for pid, path in _unpack_dirs(packed, dest).items()}
+    return out
 
 
 def _next_trial(queue: list[Trial], running: dict, root: Path, log) -> tuple[Trial | None, int]:
@@ -366,23 +404,18 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
         ray.init(address=address)
 
     @ray.remote(num_cpus=1)
-    def remote_trial(spec: dict, experiment: dict) -> dict:
+    def remote_trial(spec: dict, experiment: dict, loaded: bytes | None) -> dict:
         import tempfile
 
+        from rllib_damarl.policy_loading import module_dir
+
         trial = Trial.from_spec(spec)
-        record = run_trial(trial, experiment, Path(tempfile.mkdtemp(prefix=f"damarl-{trial.name}-")), own_ray=False)
-        record["modules_dir"] = None
-        if trial.keep_modules:  # the checkpoint is on the worker's disk: send the kept modules' files
-            import io
-            import tarfile
-
-            from rllib_damarl.policy_loading import module_dir
-
-            buf = io.BytesIO()
-            with tarfile.open(fileobj=buf, mode="w") as tar:
-                for pid in trial.keep_modules:
-                    tar.add(module_dir(record["checkpoint"], pid), arcname=pid)
-            record["modules_dir"] = buf.getvalue()
+        workdir = Path(tempfile.mkdtemp(prefix=f"damarl-{trial.name}-"))
+        record = run_trial(trial, _with_loaded_modules(experiment, loaded, workdir / "loaded"), workdir,
+                           own_ray=False)
+        # The checkpoint is on the worker's disk: send the kept modules' files.
+        record["modules_dir"] = _pack_dirs({pid: module_dir(record["checkpoint"], pid)
+                                            for pid in trial.keep_modules}) if trial.keep_modules else None
         return record
 
     failed, git = 0, git_state(root)
@@ -394,17 +427,20 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
                 failed += skipped
                 if trial is None:
                     break
-                running[remote_trial.remote(trial.spec(), experiment_of(trial, root))] = trial
+                experiment = experiment_of(trial, root)
+                running[remote_trial.remote(trial.spec(), experiment, _loaded_modules(experiment))] = trial, experiment
                 log(f"submitted {trial.name}")
             done, _ = ray.wait(list(running), num_returns=1)
-            trial = running.pop(done[0])
+            trial, experiment = running.pop(done[0])
             try:
                 record = ray.get(done[0])
             except Exception as e:  # noqa: BLE001 - report the trial and go on with the others
                 failed += 1
-                log(f"FAILED {trial.name}: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
+                cause = getattr(e, "cause", None) or e  # a RayTaskError's first line names only the task
+                log(f"FAILED {trial.name}: {type(cause).__name__}: {(str(cause).strip().splitlines() or [''])[0]}")
                 continue
             record["git"] = git  # the driver's checkout, which defined the trial
+            record["experiment"] = experiment  # as the driver defined it (the worker's paths are gone)
             packed = record.pop("modules_dir")
             if packed:
                 _unpack_modules(trial, packed, root)
