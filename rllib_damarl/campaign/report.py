@@ -372,10 +372,13 @@ def _plot_fig4(cells: Cells, out: Path) -> Path | None:
         return None
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
     for ax, task in zip(axes[0], tasks):
+        # Predator-prey's claim is about the predators: their touches (the team return counts the prey too).
+        key, ylabel = (("eval_touches_per_episode", "greedy touches per episode") if task.startswith("predator-prey")
+                       else ("eval_return", "greedy team return"))
         for variant in ("DAMA", "MA", "DA", "DDPG"):
             runs = [r for r in cells.records if r["trial"]["labels"] == {"task": task, "variant": variant, "k": 1}]
-            curves = [[(p["env_steps"], p["eval_return"]) for p in r["curve"]
-                       if p.get("eval_return") is not None and np.isfinite(p["eval_return"])] for r in runs]
+            curves = [[(p["env_steps"], p[key]) for p in r["curve"]
+                       if p.get(key) is not None and np.isfinite(p[key])] for r in runs]
             curves = [c for c in curves if c]
             if not curves:
                 continue
@@ -387,7 +390,7 @@ def _plot_fig4(cells: Cells, out: Path) -> Path | None:
                 ax.fill_between(x, y.min(0), y.max(0), alpha=0.15)
         ax.set_title(task, fontsize=9)
         ax.set_xlabel("env steps")
-        ax.set_ylabel("greedy team return")
+        ax.set_ylabel(ylabel)
         ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
