@@ -322,12 +322,16 @@ def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_t
                       needs=["prey-source"])
     broken = Trial("tiny", "broken", "tuned_examples/tag.yaml", "tiny-tag", {}, {"seed": 0, "gamma": 7})
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [predators, source, broken])
+    held, write_marker = [], runner._write_marker
+    monkeypatch.setattr(runner, "_write_marker", lambda t, r, pid: held.append((t.name, pid)) or write_marker(t, r, pid))
     logs = []
     assert runner.run("tiny", jobs=2, address="auto", root=tmp_path, log=logs.append) == 1, logs
     assert logs[0] == "campaign tiny: 3 trial(s) to run, 2 at a time on the Ray cluster at auto"
     failure = next(line for line in logs if line.startswith("FAILED"))  # the cause, not Ray's task header
     assert failure.startswith("FAILED broken: ValueError: ") and "gamma" in failure, failure
     assert not runner.result_path(broken, tmp_path).exists()
+    assert sorted(held) == [(name, os.getpid()) for name in ("broken", "predators", "prey-source")]
+    assert not list((tmp_path / "results").rglob("running.json"))  # the driver held each trial while it ran
     kept = tmp_path / trials.kept_module("tiny", "prey-source", "prey")
     assert (kept / "module_state.pkl").is_file() and not (kept.parent / "_").exists()
     record = json.loads(runner.result_path(predators, tmp_path).read_text())

@@ -2,7 +2,8 @@
 
 * ``run``: every trial of the campaign without a result file (and not running right now) is
   trained from scratch, ``jobs`` at a time, each in its own process with its own embedded Ray
-  (``address=None``), or as Ray tasks of one CPU each on a running cluster (``address="auto"``).
+  (``address=None``), or as Ray tasks of one CPU each on a running cluster (``address="auto"``;
+  the driver holds each trial's running marker and sends and receives the policy modules).
   A trial writes ``docs/data/reproduction/<campaign>/<trial>.json`` when it ends; stopping a run
   loses only the trials in progress, and the next ``run`` starts them again.
 * ``status``: finished / running / pending trials per cell, and the wall time they took.
@@ -419,17 +420,22 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
         return record
 
     failed, git = 0, git_state(root)
+    queue, running = list(todo), {}
     try:
-        queue, running = list(todo), {}
         while queue or running:
             while len(running) < jobs:
                 trial, skipped = _next_trial(queue, running, root, log)
                 failed += skipped
                 if trial is None:
                     break
+                if result_path(trial, root).exists() or is_running(trial, root):
+                    continue  # another `run` of this campaign took it meanwhile
                 experiment = experiment_of(trial, root)
+                _write_marker(trial, root, os.getpid())  # this driver holds it while its task runs
                 running[remote_trial.remote(trial.spec(), experiment, _loaded_modules(experiment))] = trial, experiment
                 log(f"submitted {trial.name}")
+            if not running:
+                continue
             done, _ = ray.wait(list(running), num_returns=1)
             trial, experiment = running.pop(done[0])
             try:
@@ -438,6 +444,7 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
                 failed += 1
                 cause = getattr(e, "cause", None) or e  # a RayTaskError's first line names only the task
                 log(f"FAILED {trial.name}: {type(cause).__name__}: {(str(cause).strip().splitlines() or [''])[0]}")
+                _running_marker(trial, root).unlink(missing_ok=True)
                 continue
             record["git"] = git  # the driver's checkout, which defined the trial
             record["experiment"] = experiment  # as the driver defined it (the worker's paths are gone)
@@ -445,8 +452,11 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
             if packed:
                 _unpack_modules(trial, packed, root)
             write_result(trial, record, root)
+            _running_marker(trial, root).unlink(missing_ok=True)
             log(f"finished {trial.name} in {record['wall_s']:.0f} s")
     finally:
+        for trial, _ in running.values():  # interrupted: Ray ends the tasks of a driver that goes
+            _running_marker(trial, root).unlink(missing_ok=True)
         if owns:
             ray.shutdown()
     return failed
