@@ -189,7 +189,8 @@ def test_train_errors_are_one_line_and_exit_2(tmp_path, yaml_text, needle):
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_bad_override_missing_file_and_missing_checkpoint(tmp_path):
+def test_bad_override_missing_file_and_missing_checkpoint(tmp_path, capsys):
+    """The same one-line errors in-process (the subprocess test above checks what reaches stderr)."""
     quick = "quickstart"
     for args, needle in (
         (["train", quick, "--set", "no_equals_sign"], "bad override 'no_equals_sign'"),
@@ -198,9 +199,9 @@ def test_bad_override_missing_file_and_missing_checkpoint(tmp_path):
         (["crossplay", str(tmp_path / "a"), str(tmp_path / "b")], "no algorithm checkpoint"),
         (["plot", str(tmp_path / "nothing")], "no such results directory"),
     ):
-        proc = run_cli(*args)
-        assert proc.returncode == 2, (args, proc.stderr)
-        assert needle in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert cli.main(args) == 2, args
+        err = capsys.readouterr().err
+        assert needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
 
 
 @pytest.mark.ray
