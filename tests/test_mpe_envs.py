@@ -129,7 +129,8 @@ class _ThroughPettingzoo(MPEEnv):
     ],
 )
 def test_direct_cycle_steps_exactly_as_pettingzoos_parallel_wrapper(scenario, cfg):
-    fast, ref = MPEEnv(scenario, max_cycles=12, **cfg), _ThroughPettingzoo(scenario, max_cycles=12, **cfg)
+    fast = MPEEnv(scenario, max_cycles=12, fast_step=False, **cfg)
+    ref = _ThroughPettingzoo(scenario, max_cycles=12, fast_step=False, **cfg)
     rng = np.random.default_rng(0)
     ended = {"term": 0, "trunc": 0}
     for episode in range(25):

@@ -20,6 +20,12 @@ Registered names (see :func:`rllib_damarl.registration.register_envs`):
   an agent only one step later - a hidden one-step position lag that the original MPE used by the
   paper does not have. With ``paper_dynamics`` the original order (damp, add force, clip speed,
   then move) is restored on this instance's world.
+* ``fast_step`` (default True): step with :class:`~rllib_damarl.envs.mpe_step.MPEStep`, mpe2's step
+  computed on Python floats (bit-identical observations, rewards and world states, about 10x
+  faster), wherever it supports the configuration (:func:`~rllib_damarl.envs.mpe_step.unsupported`
+  names what it does not: partial observability, curriculum, ``terminate_on_success``,
+  ``benchmark_data``, ``render_mode="human"``); elsewhere, and with False, mpe2 steps itself.
+  ``env.fast_step`` says which one steps.
 
 Agents are always ordered by sorted id (never set order), so joint vectors are deterministic.
 """
@@ -35,6 +41,7 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
+from rllib_damarl.envs.mpe_step import MPEStep, unsupported
 from rllib_damarl.spaces import seed_action_spaces
 
 SCENARIOS = {
@@ -70,6 +77,7 @@ class MPEEnv(MultiAgentEnv):
         continuous_actions: bool | Mapping[str, bool] = True,
         dt: float | None = None,
         paper_dynamics: bool = True,
+        fast_step: bool = True,
         render_mode: str | None = None,
         **scenario_kwargs: Any,
     ):
@@ -83,7 +91,7 @@ class MPEEnv(MultiAgentEnv):
             raise ValueError(
                 f"unknown env_config keys {sorted(unknown)} for damarl/mpe_{scenario}; mpe2 takes "
                 f"{sorted(allowed - {'continuous_actions', 'render_mode', 'max_cycles'})} plus "
-                "max_cycles, continuous_actions, dt, paper_dynamics, render_mode"
+                "max_cycles, continuous_actions, dt, paper_dynamics, fast_step, render_mode"
             )
         if not isinstance(max_cycles, int) or max_cycles < 1:
             raise ValueError(f"max_cycles must be a positive int, got {max_cycles!r}")
@@ -102,6 +110,8 @@ class MPEEnv(MultiAgentEnv):
         self.paper_dynamics = bool(paper_dynamics)
         if self.paper_dynamics:
             self.world.integrate_state = types.MethodType(_paper_integrate_state, self.world)
+        self._mpe_step = MPEStep(self.raw_env, self.paper_dynamics) if fast_step and unsupported(self.raw_env) is None else None
+        self.fast_step = self._mpe_step is not None
 
         self.possible_agents = sorted(self.par_env.possible_agents)
         self.agents = []
@@ -137,6 +147,8 @@ class MPEEnv(MultiAgentEnv):
         if seed is not None:
             seed_action_spaces(self.action_spaces, self.possible_agents, seed)
         obs, infos = self.par_env.reset(seed=seed, options=options)
+        if self._mpe_step is not None:
+            self._mpe_step.load()
         self.agents = sorted(obs)
         self.episode_touches = 0
         self._was_reset = True
@@ -144,7 +156,7 @@ class MPEEnv(MultiAgentEnv):
 
     def step(self, action_dict: Mapping[str, Any]):
         actions = {a: self._to_env_action(a, u) for a, u in action_dict.items()}
-        obs, rew, term, trunc, infos = self._cycle(actions)
+        obs, rew, term, trunc, infos = self._fast_cycle(actions) if self.fast_step else self._cycle(actions)
         if self.scenario == "tag":
             self.episode_touches += self.touches()
         order = sorted(obs)
@@ -185,8 +197,22 @@ class MPEEnv(MultiAgentEnv):
             raw.step(None)
         return obs, rewards, term, trunc, infos
 
+    def _fast_cycle(self, actions: Mapping[str, np.ndarray]):
+        """One step of every agent by :class:`MPEStep` (the outputs of :meth:`_cycle`, bit for bit;
+        after the episode's end, nothing, as mpe2 returns it)."""
+        if not self._was_reset:
+            raise RuntimeError("step() called before reset()")
+        if not self.agents:
+            return {}, {}, {}, {}, {}
+        obs, rewards, truncated = self._mpe_step.step(actions)
+        names = self._mpe_step.names
+        return (obs, rewards, dict.fromkeys(names, False), dict.fromkeys(names, truncated),
+                {aid: {} for aid in names})
+
     def touches(self) -> int:
         """Predator-prey contacts in the current state (sum over predator-prey pairs)."""
+        if self.fast_step:
+            return sum(self._mpe_step.contacts().values())
         count = 0
         for adv in self._adversaries:
             for prey in self._prey:
