@@ -45,6 +45,10 @@ CONFIG_CASES = [
     ({"exploration_initial_scale": -0.1}, r"exploration_initial_scale must be a number >= 0"),
     ({"actor_hiddens": [64, 0]}, r"actor_hiddens must be a list of positive layer sizes"),
     ({"target_action_noise": -0.1}, r"target_action_noise must be a number >= 0"),
+    ({"critic_policies": "agent_0"}, r"critic_policies must be a non-empty list of policy ids or None, got 'agent_0'"),
+    ({"critic_policies": []}, r"critic_policies must be a non-empty list of policy ids or None, got \[\]"),
+    ({"critic_policies": ["agent_0", "prey"]}, r"critic_policies names unknown policies \['prey'\]; policies: "
+                                                r"\['agent_0', 'agent_1'\]"),
 ]
 
 

@@ -102,8 +102,9 @@ def test_joint_replay_buffer_wraps_around_its_capacity():
     np.testing.assert_array_equal(other.sample(8)["p"][Columns.OBS], buf.sample(8)["p"][Columns.OBS])
 
 
-def reference_losses(module_of, batch, agents, gamma, reg):
-    """The paper's losses written out by hand for a 1:1 game with a centralized critic."""
+def reference_losses(module_of, batch, agents, gamma, reg, view=None):
+    """The paper's losses written out by hand for a 1:1 game with a centralized critic (that sees
+    ``view[i]`` besides agent i, if given; every agent otherwise)."""
     out = {}
     x = {a: batch[a][Columns.OBS][:, 0].float() for a in agents}
     x2 = {a: batch[a][Columns.NEXT_OBS][:, 0].float() for a in agents}
@@ -111,7 +112,7 @@ def reference_losses(module_of, batch, agents, gamma, reg):
     with torch.no_grad():
         nxt = {a: module_of[a].squash(module_of[a].target_actor(x2[a])) for a in agents}
     for i in agents:
-        order = [i] + [j for j in agents if j != i]
+        order = [i] + [j for j in agents if j != i and (view is None or j in view[i])]
         m = module_of[i]
         with torch.no_grad():
             y = batch[i][Columns.REWARDS][:, 0] + gamma * (1 - batch[i][Columns.TERMINATEDS][:, 0].float()) * \
@@ -155,6 +156,31 @@ def test_each_optimizer_gets_the_gradient_of_its_own_loss_only(ray_session):
             # The actor loss does reach the critic's weights through Q - so a leak would show above.
             leak = torch.autograd.grad(actor_loss, critic_params, retain_graph=True)
             assert max(float(g.abs().max()) for g in leak) > 1e-6
+    finally:
+        algo.stop()
+
+
+def test_a_critic_over_some_policies_sees_their_agents_only(ray_session):
+    """critic_policies: agent_0's and agent_1's critics see agents 0 and 1, agent_2's (an override
+    back to the default) every agent; the gradients are those of the hand-written losses."""
+    agents = ["agent_0", "agent_1", "agent_2"]
+    cfg = (DAMADDPGConfig().environment("damarl/mpe_spread")
+           .multi_agent(policies=set(agents), policy_mapping_fn=lambda aid, *a, **k: aid)
+           .rl_module(algorithm_config_overrides_per_module={"agent_2": DAMADDPGConfig.overrides(critic_policies=None)}))
+    algo = with_delays(small(cfg, critic_policies=["agent_0", "agent_1"]), action_delay=1).build_algo()
+    try:
+        learner = algo.learner_group._learner
+        modules = {a: learner.module[a].unwrapped() for a in agents}
+        x = 18 + 5
+        assert [modules[a].critic[0].in_features for a in agents] == [2 * (x + 5), 2 * (x + 5), 3 * (x + 5)]
+        learner, batch, grads = trained_gradients(algo)
+        view = {"agent_0": ["agent_1"], "agent_1": ["agent_0"], "agent_2": ["agent_0", "agent_1"]}
+        ref = reference_losses(modules, batch, agents, gamma=0.95, reg=1e-3, view=view)
+        for a in agents:
+            for loss, net in zip(ref[a], (modules[a].critic, modules[a].actor)):
+                params = list(net.parameters())
+                for p, g in zip(params, torch.autograd.grad(loss, params, retain_graph=True)):
+                    torch.testing.assert_close(grads[learner.get_param_ref(p)], g, rtol=1e-4, atol=1e-6)
     finally:
         algo.stop()
 

@@ -16,7 +16,9 @@ DDPG       False                   False
 Delays and delay awareness come from :func:`rllib_damarl.with_delays` (``aware`` per policy), and
 ``centralized_critic`` (like every training field) can be overridden per policy through RLlib's
 ``config.rl_module(algorithm_config_overrides_per_module={...})``, so predators and prey can use
-different variants in one run. Several agents may share a policy (RLlib's many-to-one
+different variants in one run. ``critic_policies`` narrows what a centralized critic sees to the
+agents of some policies (e.g. the predators' critic over the predators only, when the prey is
+fixed); by default it sees every agent, as MADDPG's does. Several agents may share a policy (RLlib's many-to-one
 ``policy_mapping_fn``): its actor and critic then learn from all its agents' rows.
 """
 
@@ -132,6 +134,12 @@ def _setting_errors(c: Any) -> list[str]:
     for name in ("centralized_critic", "twin_q", "store_buffer_in_checkpoints"):
         if not isinstance(getattr(c, name), (bool, np.bool_)):
             errors.append(f"{name} must be True or False, got {getattr(c, name)!r}")
+    v = c.critic_policies
+    if v is not None and (not isinstance(v, (list, tuple)) or not v or not all(isinstance(p, str) for p in v)):
+        errors.append(f"critic_policies must be a non-empty list of policy ids or None, got {v!r}")
+    elif v is not None and c.policies and set(v) - set(c.policies):
+        errors.append(f"critic_policies names unknown policies {sorted(set(v) - set(c.policies))}; "
+                      f"policies: {sorted(map(str, c.policies))}")
     for name in ("actor_hiddens", "critic_hiddens"):
         v = getattr(c, name)
         if not isinstance(v, (list, tuple)) or not all(_is_int(n) and n > 0 for n in v):
@@ -176,6 +184,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.grad_clip = 0.5
         self.grad_clip_by = "global_norm"
         self.centralized_critic = True
+        self.critic_policies = None  # a centralized critic's view: None = every agent (MADDPG)
         # TD3's additions (MATD3), off in the paper's preset.
         self.twin_q = False
         self.target_action_noise = 0.0
@@ -220,6 +229,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         gumbel_tau: float = NotProvided,
         actor_regularization: float = NotProvided,
         centralized_critic: bool = NotProvided,
+        critic_policies: list[str] | None = NotProvided,
         twin_q: bool = NotProvided,
         target_action_noise: float = NotProvided,
         target_action_noise_clip: float = NotProvided,
@@ -241,6 +251,10 @@ class DAMADDPGConfig(AlgorithmConfig):
             gumbel_tau: Gumbel-softmax temperature (Discrete actions).
             actor_regularization: weight of mean(pre-activation^2) in the actor loss.
             centralized_critic: the critic sees all agents (MADDPG) or only its own (DDPG).
+            critic_policies: what a centralized critic sees: the observations and actions of the
+                agents of these policies, its own agent first, then the others in game order (None,
+                the default: every agent). The critic's own agent is always in it. A decentralized
+                critic ignores it (it sees its own agent only).
             twin_q: clipped double-Q learning (TD3; MATD3 with a centralized critic): two critics per
                 policy, the targets take the smaller of the two target critics, the actor ascends the
                 first. Off in the paper's preset.
@@ -258,7 +272,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             exploration_initial_scale=exploration_initial_scale, exploration_final_scale=exploration_final_scale,
             exploration_anneal_timesteps=exploration_anneal_timesteps, gumbel_tau=gumbel_tau,
             actor_regularization=actor_regularization, centralized_critic=centralized_critic,
-            twin_q=twin_q, target_action_noise=target_action_noise, target_action_noise_clip=target_action_noise_clip,
+            critic_policies=critic_policies, twin_q=twin_q, target_action_noise=target_action_noise, target_action_noise_clip=target_action_noise_clip,
             store_buffer_in_checkpoints=store_buffer_in_checkpoints,
         ).items():
             if value is not NotProvided:
@@ -392,12 +406,20 @@ class DAMADDPGConfig(AlgorithmConfig):
             slots[pid] += 1
         obs_w = {pid: int(s.observation_space.shape[0]) for pid, s in specs.items()}
         act_w = {pid: action_width(s.action_space) for pid, s in specs.items()}
-        joint = sum(obs_w[pid] + act_w[pid] for _, pid in game)
         for pid, s in specs.items():
             c = self.get_config_for_module(pid)
             s.model_config["game_agents"] = game_rows
-            s.model_config["critic_input_dim"] = joint if c.centralized_critic else obs_w[pid] + act_w[pid]
+            # every agent j of the policy gets the same width: its own agent plus the others in view
+            seen = critic_view(pid, c)
+            s.model_config["critic_input_dim"] = sum(obs_w[q] + act_w[q] for _, q in game if seen is None or q in seen) \
+                if c.centralized_critic else obs_w[pid] + act_w[pid]
         return spec
+
+
+def critic_view(pid: str, config) -> set | None:
+    """The policies whose agents policy ``pid``'s centralized critic sees (always ``pid``'s own;
+    None: every agent)."""
+    return None if config.critic_policies is None else {*config.critic_policies, pid}
 
 
 def _exploration_stream_states(runner) -> tuple[int, dict]:

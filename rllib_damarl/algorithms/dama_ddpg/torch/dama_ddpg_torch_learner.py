@@ -2,7 +2,9 @@
 
 For every agent j (policy p = policy(j), the game's agents in sorted order, batch of B env steps):
 
-    critic input  z_j(x, a) = [x_j, x_others..., a_j, a_others...]   own agent first (centralized)
+    critic input  z_j(x, a) = [x_j, x_others..., a_j, a_others...]   own agent first (centralized;
+                                                                      others: every other agent, or
+                                                                      those of ``critic_policies``)
                             = [x_j, a_j]                              (decentralized critic)
     target        y_j  = r_j + gamma * (1 - term_j) * Q'_p(z_j(x', a')),  a'_l = mu'_{p(l)}(x'_l)
     critic loss   L_p  = mean over p's agents and the batch of (Q_p(z_j(x, a)) - y_j)^2
@@ -47,6 +49,7 @@ from ray.rllib.utils.metrics import (
     NUM_MODULE_STEPS_TRAINED_LIFETIME,
 )
 
+from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import critic_view
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
     ACTOR_PRE,
     PI_ACTION,
@@ -69,7 +72,8 @@ class DAMADDPGTorchLearner(TorchLearner):
         """(policy, agent index) -> (columns of J that make z_j, (start, width) of a_j in z_j).
 
         ``J = [x_1..x_N, a_1..a_N]`` in game order; ``z_j = [x_j, x_others.., a_j, a_others..]``
-        (own agent first) for a centralized critic, ``[x_j, a_j]`` for a decentralized one."""
+        (own agent first; the others in game order, those of ``critic_policies`` if set) for a
+        centralized critic, ``[x_j, a_j]`` for a decentralized one."""
         specs = {pid: m.unwrapped() for pid, m in self.module._rl_modules.items()}
         obs_w = [specs[pid].obs_dim for _, pid, _ in self._agents]
         act_w = [specs[pid].act_width for _, pid, _ in self._agents]
@@ -77,8 +81,10 @@ class DAMADDPGTorchLearner(TorchLearner):
         act_at = [sum(obs_w) + sum(act_w[:k]) for k in range(len(act_w))]
         out = {}
         for j, (_, pid, _) in enumerate(self._agents):
-            centralized = self.config.get_config_for_module(pid).centralized_critic
-            order = [j] + [k for k in range(len(self._agents)) if k != j] if centralized else [j]
+            config = self.config.get_config_for_module(pid)
+            seen = critic_view(pid, config)
+            others = [k for k, (_, q, _) in enumerate(self._agents) if k != j and (seen is None or q in seen)]
+            order = [j] + others if config.centralized_critic else [j]
             cols = [c for k in order for c in range(obs_at[k], obs_at[k] + obs_w[k])]
             own_at = len(cols)
             cols += [c for k in order for c in range(act_at[k], act_at[k] + act_w[k])]
