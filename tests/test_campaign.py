@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # -- definitions ------------------------------------------------------------------------------------
 def test_campaigns_define_the_issues_trials():
     assert {c: len(trials.trials(c)) for c in trials.CAMPAIGNS} == {
-        "fig4": 1 + 5 * 12 + 12, "fig5": 132, "table2": 36, "intersection": 50, "delay-models": 5 * 3}
+        "fig4": 1 + 5 * 12 + 12 + 6, "fig5": 132, "table2": 36, "intersection": 50, "delay-models": 5 * 3}
     for campaign in trials.CAMPAIGNS:
         for t in trials.trials(campaign):
             assert isinstance(t.seed, int) and t.seed >= 0  # explicit seeds, never unseeded
@@ -38,8 +38,14 @@ def test_fig4_predators_train_against_the_frozen_prey_of_one_ddpg_run():
     source = fig4[trials.PREY_SOURCE]
     assert source.keep_modules == ["prey"] and source.overrides["aware"] is False
     predators = [t for t in fig4.values() if t.labels.get("task") == "predator-prey"]
-    assert len(predators) == 20
-    for t in predators:
+    ablation = [t for t in fig4.values() if t.labels.get("task") == trials.PREDATOR_CRITIC_TASK]
+    assert len(predators) == 20 and len(ablation) == 6
+    assert all(t.overrides["critic_policies"] == ["predator"] for t in ablation)
+    from rllib_damarl import experiment_file as ef
+
+    config = ef.build_config(ablation[0].experiment, runner.experiment_of(ablation[0]))
+    assert config.critic_policies == ["predator"] and config.get_config_for_module("prey").centralized_critic is False
+    for t in predators + ablation:
         assert t.needs == [trials.PREY_SOURCE]
         assert t.overrides["policies_to_train"] == ["predator"]
         assert t.overrides["load_policies"] == {"prey": trials.kept_module("fig4", trials.PREY_SOURCE, "prey")}
@@ -118,7 +124,8 @@ def test_report_verdicts_from_result_files(tmp_path):
     stray["trial"]["overrides"] = {"seed": 99}  # a redefined trial: not counted
     (out / "stray.json").write_text(json.dumps({**stray, "trial": {**stray["trial"], "name": "gone"}}))
     page = report.report(root=tmp_path).read_text()
-    assert "| fig4 | 73 | 20 |" in page
+    assert "| fig4 | 79 | 20 |" in page
+    assert "critics without the prey" not in page  # no ablation runs yet
     nav = [line for line in page.splitlines() if line.startswith("| \"DAMA outperforms") and "| navigation |" in line]
     assert len(nav) == 5 and all("**holds**" in line for line in nav)
     comm = [line for line in page.splitlines() if "| communication |" in line and "outperforms" in line]
@@ -127,6 +134,25 @@ def test_report_verdicts_from_result_files(tmp_path):
     assert report.VERDICT_RULE in page
     assert ("Code: `abcdef0` (8 trials), `9876543` (8 trials), `9876543` with uncommitted changes (4 trials)"
             in page)
+
+
+def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path):
+    """Predators' summed return: the critic without the prey helps DAMA (holds), not MA (does not)."""
+    level = {("predator-prey", "DAMA"): 30.0, ("predator-prey", "MA"): 45.0, ("predator-prey", "DA"): 70.0,
+             (trials.PREDATOR_CRITIC_TASK, "DAMA"): 60.0, (trials.PREDATOR_CRITIC_TASK, "MA"): 40.0}
+    out = tmp_path / "docs" / "data" / "reproduction" / "fig4"
+    out.mkdir(parents=True)
+    for t in trials.trials("fig4"):
+        key = (t.labels["task"], t.labels["variant"])
+        if key in level and t.seed < 3:
+            rec = _fake_record(t, 0.0)
+            rec["final_eval"]["agent_returns"] = {"adversary_0": {"mean": level[key] + t.seed, "std": 1.0}}
+            (out / f"{t.name}.json").write_text(json.dumps(rec))
+    page = report.report(root=tmp_path).read_text()
+    assert "### Why the centralized predators trail: critics without the prey (an ablation)" in page
+    rows = [line for line in page.splitlines() if "| predator_return" in line and trials.PREDATOR_CRITIC_TASK in line]
+    verdicts = [line.rsplit("|", 2)[-2].strip() for line in rows]
+    assert verdicts == ["**holds**", "**does not hold**", "**holds**", "**holds**"], rows
 
 
 # -- running: resume, result files, markers -----------------------------------------------------------

@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rllib_damarl.campaign.trials import CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, trials
+from rllib_damarl.campaign.trials import CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, PREDATOR_CRITIC_TASK, trials
 from rllib_damarl.stats import bootstrap_ci
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -185,6 +185,26 @@ def fig4_claims() -> list[Claim]:
                              {"task": "predator-prey", "variant": other}, {"task": "predator-prey", "variant": "DDPG"}))
     out.append(Claim(FIG4_CENTRAL, "communication", "team_return", {"task": "communication", "variant": "MA"},
                      {"task": "communication", "variant": "DA"}))
+    return out
+
+
+FIG4_ABLATION = (
+    "Not a claim of the paper: a test of why both centralized variants trail the decentralized ones on "
+    "predator-prey. Their critics see the fixed prey's observation and action besides the three predators'; "
+    "these runs train the same DAMA and MA predators with critics over the predators only "
+    "(`critic_policies: [predator]`), against the same frozen prey, at the same settings.")
+
+
+def fig4_ablation_claims() -> list[Claim]:
+    t, out = PREDATOR_CRITIC_TASK, []
+    for metric_name in ("predator_return", "touches_per_episode"):
+        for variant in ("DAMA", "MA"):
+            out.append(Claim("leaving the fixed prey out of the critic helps", t, metric_name,
+                             {"task": t, "variant": variant}, {"task": "predator-prey", "variant": variant}))
+        out.append(Claim("without the prey in the critic, delay awareness pays among centralized variants", t,
+                         metric_name, {"task": t, "variant": "DAMA"}, {"task": t, "variant": "MA"}))
+        out.append(Claim("the decentralized critic still learns more than one over the other predators", t,
+                         metric_name, {"task": "predator-prey", "variant": "DA"}, {"task": t, "variant": "DAMA"}))
     return out
 
 
@@ -537,6 +557,9 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
             title = "Our hypotheses" if campaign == "delay-models" else "What the paper claims"
             sec += ["", f"### {title}, and what we measure", ""] + claims_table(
                 claim_cells, claims, "hypothesis" if campaign == "delay-models" else "paper's claim")
+        if campaign == "fig4" and cells.values("predator_return", task=PREDATOR_CRITIC_TASK):
+            sec += ["", "### Why the centralized predators trail: critics without the prey (an ablation)", "",
+                    FIG4_ABLATION, ""] + claims_table(cells, fig4_ablation_claims(), "hypothesis (ours)")
         if campaign == "table2":
             sec += table2_tables(claim_cells)
         if campaign == "delay-models":

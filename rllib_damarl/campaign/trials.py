@@ -9,6 +9,8 @@ table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task,
                   predator-prey trains the predators against a fixed prey (as the paper's Fig. 4c):
                   the prey of one DDPG run (both sides trained, seed 0), frozen
                   + navigation at the paper table's gamma 0.99 and 2x128 nets, 3 seeds (sensitivity)
+                  + predator-prey DAMA and MA with critics over the predators only (critic_policies),
+                  3 seeds: an ablation that tests why the centralized predators trail (not in the paper)
     fig5          communication and navigation at dt 0.1 s and 0.2 s, DAMA vs MA,
                   k in {0, 1, 2, 4, 7, 10} (k=0 once: no delay, nothing to be aware of), 3 seeds
     table2        predator-prey at 0.2 / 0.4 / 0.6 s x the four variants, 3 seeds, 30,000 episodes
@@ -68,6 +70,7 @@ def _variant(name: str) -> dict:
 
 
 PREY_SOURCE = "predator-prey-prey-source-s0"
+PREDATOR_CRITIC_TASK = "predator-prey, critic over the predators"
 
 
 def kept_module(campaign: str, trial: str, policy: str) -> str:
@@ -102,6 +105,17 @@ def fig4() -> list[Trial]:
                              {"task": "navigation (gamma 0.99, 2x128)", "variant": variant, "k": 1},
                              {**_variant(variant), "seed": seed, "gamma": 0.99,
                               "actor_hiddens": [128, 128], "critic_hiddens": [128, 128]}))
+    for seed in range(3):  # why the centralized predators trail: their critics without the fixed prey
+        for variant in ("DAMA", "MA"):
+            centralized, aware = VARIANTS[variant]
+            out.append(Trial("fig4", f"predator-prey-{variant}-predator-critic-s{seed}", file, "predator-prey",
+                             {"task": PREDATOR_CRITIC_TASK, "variant": variant, "k": 1},
+                             {"centralized_critic": centralized, "critic_policies": ["predator"],
+                              "aware": {"predator": aware, "prey": False},
+                              "policy_overrides": {"prey": {"centralized_critic": False}},
+                              "policies_to_train": ["predator"],
+                              "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
+                             needs=[PREY_SOURCE]))
     return out
 
 
