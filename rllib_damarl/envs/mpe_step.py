@@ -215,7 +215,9 @@ class MPEStep:
             out[agent.name] = shared * (1 - lr) + float(own) * lr
         return out
 
-    def _spread_observation(self, i: int) -> np.ndarray:
+    def _own_and_relative(self, i: int) -> list[float]:
+        """``[v_i, p_i, p_landmark - p_i for each landmark, p_j - p_i for each other agent j]``:
+        where spread's and tag's observations start."""
         px, py = self.px, self.py
         x, y = px[i], py[i]
         n_agents = len(self.agents)
@@ -225,6 +227,10 @@ class MPEStep:
         for j in range(n_agents):
             if j != i:
                 obs += (px[j] - x, py[j] - y)
+        return obs
+
+    def _spread_observation(self, i: int) -> np.ndarray:
+        obs = self._own_and_relative(i)  # then the other agents' messages
         for j, other in enumerate(self.agents):
             if j != i:
                 obs += other.state.c.tolist()
@@ -255,15 +261,7 @@ class MPEStep:
         return out
 
     def _tag_observation(self, i: int) -> np.ndarray:
-        px, py = self.px, self.py
-        x, y = px[i], py[i]
-        n_agents = len(self.agents)
-        obs = [self.vx[i], self.vy[i], x, y]
-        for lm in range(n_agents, len(self.entities)):
-            obs += (px[lm] - x, py[lm] - y)
-        for j in range(n_agents):
-            if j != i:
-                obs += (px[j] - x, py[j] - y)
+        obs = self._own_and_relative(i)  # then the other prey's velocities
         for j, other in enumerate(self.agents):
             if j != i and not other.adversary:
                 obs += (self.vx[j], self.vy[j])
