@@ -147,8 +147,13 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
         if key in level and t.seed < 3:
             rec = _fake_record(t, 0.0)
             rec["final_eval"]["agent_returns"] = {"adversary_0": {"mean": level[key] + t.seed, "std": 1.0}}
+            rec["final_eval"]["touches_per_episode"] = {"mean": level[key] / 10, "std": 0.1}
+            rec["curve"] = [{"env_steps": s, "eval_touches_per_episode": level[key] / 10 * s / 585_000 + t.seed}
+                            for s in (65_000, 130_000, 200_000, 585_000)]
             (out / f"{t.name}.json").write_text(json.dumps(rec))
     page = report.report(root=tmp_path).read_text()
+    # DA: touches 7 * s / 585k + seed (0, 1, 2: +1 on average), the last evaluation at or before each column
+    assert "| predator-prey | DA | 3 | 1.78 | 2.56 | 2.56 | 3.39 | 3.39 | 3.39 | 8.00 | 7.00 |" in page
     assert "### Why the centralized predators trail: critics without the prey (an ablation)" in page
     rows = [line for line in page.splitlines() if "| predator_return" in line and trials.PREDATOR_CRITIC_TASK in line]
     verdicts = [line.rsplit("|", 2)[-2].strip() for line in rows]

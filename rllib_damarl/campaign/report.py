@@ -16,7 +16,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rllib_damarl.campaign.trials import CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, PREDATOR_CRITIC_TASK, trials
+from rllib_damarl.campaign.trials import (CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, PREDATOR_CRITIC_TASK,
+                                          VARIANTS, trials)
 from rllib_damarl.stats import bootstrap_ci
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -289,6 +290,31 @@ def table2_claims() -> list[Claim]:
     return out
 
 
+LEARNING_SPEED_STEPS = (65_000, 130_000, 195_000, 260_000, 390_000, 520_000, 585_000)
+
+
+def learning_speed_table(cells: Cells, tasks: list[str], key: str = "eval_touches_per_episode") -> list[str]:
+    """Seed means of a curve metric along training (the last evaluation at or before each step)
+    per (task, variant), then the final evaluation: how fast each cell learns, not only where it ends."""
+    head = " | ".join(f"{s // 1000}k" for s in LEARNING_SPEED_STEPS)
+    lines = [f"| task | variant | seeds | {head} | final |", "|---" * (len(LEARNING_SPEED_STEPS) + 4) + "|"]
+    for task in tasks:
+        for variant in VARIANTS:
+            runs = [r for r in cells.records if r["trial"]["labels"].get("task") == task
+                    and r["trial"]["labels"].get("variant") == variant]
+            if not runs:
+                continue
+            cols = []
+            for step in LEARNING_SPEED_STEPS:
+                vals = [[p[key] for p in r["curve"] if p.get(key) is not None and p["env_steps"] <= step] for r in runs]
+                vals = [v[-1] for v in vals if v]
+                cols.append(f"{np.mean(vals):.2f}" if len(vals) == len(runs) else "–")
+            final = cells.values(key.removeprefix("eval_"), task=task, variant=variant)
+            cols.append(f"{np.mean(final):.2f}" if final else "–")
+            lines.append(f"| {task} | {variant} | {len(runs)} | " + " | ".join(cols) + " |")
+    return lines
+
+
 def table2_tables(pairs: Cells) -> list[str]:
     """Per delay: ours (mean [95% CI] over seed pairs) beside the paper's (mean ± std), and the
     paper's improvement columns (touches minus the DDPG predators' against the same prey)."""
@@ -557,6 +583,13 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
             title = "Our hypotheses" if campaign == "delay-models" else "What the paper claims"
             sec += ["", f"### {title}, and what we measure", ""] + claims_table(
                 claim_cells, claims, "hypothesis" if campaign == "delay-models" else "paper's claim")
+        if campaign == "fig4" and cells.values("touches_per_episode", task="predator-prey"):
+            sec += ["", "### Predator-prey: how fast each variant's predators learn", "",
+                    "Greedy touches per episode of the predators against the fixed prey along training "
+                    "(the mean over seeds of each run's last evaluation at or before that many env steps; "
+                    "the YAML's evaluation episodes), and each run's final evaluation "
+                    f"({FINAL_EVAL_EPISODES} episodes).", ""] + learning_speed_table(
+                cells, ["predator-prey", PREDATOR_CRITIC_TASK])
         if campaign == "fig4" and cells.values("predator_return", task=PREDATOR_CRITIC_TASK):
             sec += ["", "### Why the centralized predators trail: critics without the prey (an ablation)", "",
                     FIG4_ABLATION, ""] + claims_table(cells, fig4_ablation_claims(), "hypothesis (ours)")
