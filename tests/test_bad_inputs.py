@@ -45,6 +45,7 @@ CONFIG_CASES = [
     ({"exploration_initial_scale": -0.1}, r"exploration_initial_scale must be a number >= 0"),
     ({"actor_hiddens": [64, 0]}, r"actor_hiddens must be a list of positive layer sizes"),
     ({"target_action_noise": -0.1}, r"target_action_noise must be a number >= 0"),
+    ({"store_envs_in_checkpoints": "yes"}, r"store_envs_in_checkpoints must be True or False, got 'yes'"),
     ({"critic_policies": "agent_0"}, r"critic_policies must be a non-empty list of policy ids or None, got 'agent_0'"),
     ({"critic_policies": []}, r"critic_policies must be a non-empty list of policy ids or None, got \[\]"),
     ({"critic_policies": ["agent_0", "prey"]}, r"critic_policies names unknown policies \['prey'\]; policies: "
@@ -66,6 +67,36 @@ def test_validate_rejects_a_bad_seed_and_bad_per_policy_overrides():
     with pytest.raises(ValueError, match=r"policy 'agent_0': tau must be a number > 0 and <= 1, got 0"):
         game().rl_module(algorithm_config_overrides_per_module={"agent_0": OVERRIDE(tau=0)}).validate()
     game().rl_module(algorithm_config_overrides_per_module={"agent_0": OVERRIDE(tau=0.5)}).validate()  # fine
+
+
+class LockedEnv(ProbeEnv):
+    """Holds what no pickle can hold."""
+
+    def __init__(self, config=None):
+        super().__init__(config)
+        import threading
+
+        self.lock = threading.Lock()
+
+
+def test_envs_in_checkpoints_need_the_lean_path_and_envs_that_pickle():
+    from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
+
+    with pytest.raises(ValueError, match=r"store_envs_in_checkpoints needs the lean sampling path \(env_runner_cls "
+                                         r"JointEnvRunner, the default\), got env_runner_cls=.*MultiAgentEnvRunner"):
+        game().training(store_envs_in_checkpoints=True).env_runners(env_runner_cls=MultiAgentEnvRunner).validate()
+
+    config = with_delays(DAMADDPGConfig().environment(LockedEnv).training(store_envs_in_checkpoints=True)
+              .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid), action_delay=1)
+    runner = config.env_runner_cls(config=config)
+    try:
+        with pytest.raises(ValueError, match=r"store_envs_in_checkpoints: the sub-env \(.*DelayedMultiAgentEnv > "
+                                             r"LockedEnv\) cannot be pickled \(TypeError: "
+                                             r"cannot pickle '_thread.lock' object\); turn training\(store_envs_in_"
+                                             r"checkpoints=False\) for this env"):
+            runner.get_sampling_state()
+    finally:
+        runner.stop()
 
 
 def test_validate_rejects_action_spaces_the_actors_cannot_emit():

@@ -48,7 +48,8 @@ def fingerprint(algo) -> dict:
     """What a run has learned and where it stands: every learner weight and optimizer moment, the
     env runner's exploration stream, the buffer, the counters."""
     learner = algo.learner_group._learner
-    weights = {f"{pid}/{k}": v.detach().numpy().copy() for pid in ("pa", "pb")
+    pids = sorted(learner.module.keys())
+    weights = {f"{pid}/{k}": v.detach().numpy().copy() for pid in pids
                for k, v in learner.module[pid].state_dict().items()}
     moments = {}
     for name, opt in learner._named_optimizers.items():
@@ -57,7 +58,7 @@ def fingerprint(algo) -> dict:
                 moments[f"{name}/{i}/{k}"] = np.asarray(v).copy()
     runner = algo.env_runner.module
     return {"weights": weights, "moments": moments,
-            "noise": {pid: runner[pid].noise_rng.get_state().numpy().copy() for pid in ("pa", "pb")},
+            "noise": {pid: runner[pid].noise_rng.get_state().numpy().copy() for pid in pids},
             "buffer": (len(algo.replay_buffer), algo.replay_buffer.pos),
             "sampled": algo.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime")),
             "updates": algo.metrics.peek("num_joint_updates_lifetime")}
@@ -107,6 +108,8 @@ start_local_ray(1, log_to_driver=False)
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG
 from tests.test_checkpoint_state import fingerprint, returns_of
 algo = DAMADDPG.from_checkpoint(sys.argv[1])
+if len(sys.argv) > 4:  # the run of test_mid_episode_...: its curve and buffer rows too
+    from tests.test_checkpoint_state import curve_of as returns_of
 returns = returns_of(algo, int(sys.argv[2]))
 import pickle
 pickle.dump({"returns": returns, "fingerprint": fingerprint(algo)}, open(sys.argv[3], "wb"))
@@ -132,6 +135,81 @@ def test_n_iterations_save_restore_in_a_new_process_m_iterations_is_n_plus_m_bit
     resumed = pickle.loads((tmp_path / "out.pkl").read_bytes())
     assert len(first) == 3 and resumed["returns"] == uninterrupted
     assert_same(resumed["fingerprint"], expected)
+
+
+def mid_episode_game() -> DAMADDPGConfig:
+    """Navigation with random delays (per step for agent_0, per episode for agent_1): random resets,
+    random delays and, with 10-step episodes and 7-step fragments on 2 envs, iterations that end in
+    the middle of episodes."""
+    config = (DAMADDPGConfig()
+              .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
+              .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+              .env_runners(num_env_runners=0, num_envs_per_env_runner=2, rollout_fragment_length=7)
+              .training(train_batch_size_per_learner=16, num_steps_sampled_before_learning_starts=20,
+                        env_steps_per_update=5, replay_buffer_capacity=500, store_buffer_in_checkpoints=True,
+                        store_envs_in_checkpoints=True, exploration_anneal_timesteps=300)
+              .reporting(min_sample_timesteps_per_iteration=14)
+              .debugging(seed=11))
+    return with_delays(config, action_delay={"agent_0": {"uniform": [0, 3], "per": "step"},
+                                             "agent_1": {"uniform": [1, 2]}})
+
+
+def curve_of(algo, iterations: int) -> list:
+    """Per iteration: the training return and the rows the buffer got (every value of every column)."""
+    out = []
+    for _ in range(iterations):
+        before = algo.replay_buffer.pos
+        ret = algo.train()["env_runners"].get("episode_return_mean")
+        ret = None if ret is None or np.isnan(ret) else ret  # NaN: no episode ended in the iteration
+        rows = {pid: {col: arr[before:algo.replay_buffer.pos].tolist() for col, arr in cols.items()}
+                for pid, cols in algo.replay_buffer.data.items()}
+        out.append((ret, rows))
+    return out
+
+
+def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(ray_session, tmp_path):
+    """store_envs_in_checkpoints: saved in the middle of episodes (random resets and delays), a
+    restored run in a new process samples the same rows, trains the same weights and reports the
+    same returns as the run that went on."""
+    import pickle
+
+    algo = mid_episode_game().build_algo()
+    try:
+        curve_of(algo, 3)
+        runner = algo.env_runner
+        assert any(s is not None and 0 < s.length < 10 for s in runner._summaries), "not mid-episode"
+        algo.save_to_path(str(tmp_path / "ckpt"))
+        uninterrupted = curve_of(algo, 4)
+        expected = fingerprint(algo)
+    finally:
+        algo.stop()
+    proc = subprocess.run([sys.executable, "-c", CONTINUE, str(tmp_path / "ckpt"), "4", str(tmp_path / "out.pkl"),
+                           "curve"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    resumed = pickle.loads((tmp_path / "out.pkl").read_bytes())
+    assert resumed["returns"] == uninterrupted
+    assert_same(resumed["fingerprint"], expected)
+
+
+def test_without_the_envs_a_restored_run_starts_new_episodes_and_not_components_leaves_parts_out(
+        ray_session, tmp_path):
+    algo = mid_episode_game().build_algo()
+    try:
+        curve_of(algo, 2)
+        assert {"joint_replay_buffer", "env_runner_envs"} <= set(algo.get_state(not_components=["learner_group"]))
+        lean = algo.get_state(not_components=["joint_replay_buffer", "env_runner_envs"])
+        assert not {"joint_replay_buffer", "env_runner_envs"} & set(lean)
+        algo.save_to_path(str(tmp_path / "ckpt"), state=lean)
+        sampled = algo.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime"))
+    finally:
+        algo.stop()
+    restored = DAMADDPG.from_checkpoint(str(tmp_path / "ckpt"))
+    try:
+        assert restored._refilling and len(restored.replay_buffer) == 0
+        assert restored.env_runner._needs_initial_reset  # its envs are new: the next sample resets them
+        assert restored.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime")) == sampled
+    finally:
+        restored.stop()
 
 
 def test_restoring_without_the_buffer_warns_and_warms_up_again(ray_session, tmp_path, caplog):

@@ -32,9 +32,9 @@ Agents are always ordered by sorted id (never set order), so joint vectors are d
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
-import types
 from typing import Any, Mapping
 
 import gymnasium as gym
@@ -109,7 +109,8 @@ class MPEEnv(MultiAgentEnv):
         self.max_episode_steps = max_cycles  # the delayed world checks delays against it
         self.paper_dynamics = bool(paper_dynamics)
         if self.paper_dynamics:
-            self.world.integrate_state = types.MethodType(_paper_integrate_state, self.world)
+            # a partial, not a bound method: a world pickles (checkpoints of envs mid-episode)
+            self.world.integrate_state = functools.partial(_paper_integrate_state, self.world)
         self._mpe_step = MPEStep(self.raw_env, self.paper_dynamics) if fast_step and unsupported(self.raw_env) is None else None
         self.fast_step = self._mpe_step is not None
 

@@ -131,7 +131,7 @@ def _setting_errors(c: Any) -> list[str]:
     number("target_action_noise_clip", 0, low_open=True)
     if c.grad_clip_by not in ("value", "norm", "global_norm"):
         errors.append(f"grad_clip_by must be 'value', 'norm' or 'global_norm', got {c.grad_clip_by!r}")
-    for name in ("centralized_critic", "twin_q", "store_buffer_in_checkpoints"):
+    for name in ("centralized_critic", "twin_q", "store_buffer_in_checkpoints", "store_envs_in_checkpoints"):
         if not isinstance(getattr(c, name), (bool, np.bool_)):
             errors.append(f"{name} must be True or False, got {getattr(c, name)!r}")
     v = c.critic_policies
@@ -190,6 +190,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.target_action_noise = 0.0
         self.target_action_noise_clip = 0.5
         self.store_buffer_in_checkpoints = False
+        self.store_envs_in_checkpoints = False
         self.torch_num_threads = 1  # per process (env runners, learners); the MLPs are small
         # Sampling: the module emits env-unit actions (inside the bounds), as does random warm-up.
         self.normalize_actions = False
@@ -234,6 +235,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         target_action_noise: float = NotProvided,
         target_action_noise_clip: float = NotProvided,
         store_buffer_in_checkpoints: bool = NotProvided,
+        store_envs_in_checkpoints: bool = NotProvided,
         **kwargs,
     ) -> "DAMADDPGConfig":
         """DAMA-DDPG's training settings (plus AlgorithmConfig's: gamma, grad_clip,
@@ -261,7 +263,14 @@ class DAMADDPGConfig(AlgorithmConfig):
             target_action_noise, target_action_noise_clip: target policy smoothing (TD3): Gaussian
                 noise of this std, clipped to +-clip (both fractions of half the action range), on
                 every agent's target action a' (Box actions only). 0 (the preset) turns it off.
-            store_buffer_in_checkpoints: include the replay buffer in checkpoints.
+            store_buffer_in_checkpoints: include the replay buffer (and its sampling generator) in
+                checkpoints.
+            store_envs_in_checkpoints: include the env runners' sampling state in checkpoints: their
+                sub-envs as they stand (pickled: the world mid-episode, the delay queues, every random
+                generator) and the sampling loop's view of them. With both options a restored run
+                continues bit for bit where the saved one stood (the lean sampling path only; the
+                sub-envs must pickle). ``get_state(not_components=["joint_replay_buffer",
+                "env_runner_envs"])`` leaves either out of one checkpoint.
         """
         super().training(**kwargs)
         for name, value in dict(
@@ -274,6 +283,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             actor_regularization=actor_regularization, centralized_critic=centralized_critic,
             critic_policies=critic_policies, twin_q=twin_q, target_action_noise=target_action_noise, target_action_noise_clip=target_action_noise_clip,
             store_buffer_in_checkpoints=store_buffer_in_checkpoints,
+            store_envs_in_checkpoints=store_envs_in_checkpoints,
         ).items():
             if value is not NotProvided:
                 setattr(self, name, value)
@@ -313,6 +323,10 @@ class DAMADDPGConfig(AlgorithmConfig):
                           "would break their time alignment); leave it unset")
         if self.num_learners > 1:
             errors.append("num_learners > 1 is not supported yet (one local or remote learner)")
+        if self.store_envs_in_checkpoints is True and not (
+                isinstance(self.env_runner_cls, type) and issubclass(self.env_runner_cls, JointEnvRunner)):
+            errors.append(f"store_envs_in_checkpoints needs the lean sampling path (env_runner_cls JointEnvRunner, "
+                          f"the default), got env_runner_cls={self.env_runner_cls!r}")
         overrides = self.algorithm_config_overrides_per_module or {}
         if self.policies and overrides:
             unknown = sorted(map(str, set(overrides) - set(self.policies)))
@@ -429,6 +443,24 @@ def _exploration_stream_states(runner) -> tuple[int, dict]:
                                  if hasattr(module[mid], "noise_rng")}
 
 
+ENV_RUNNER_ENVS = "env_runner_envs"  # the state key of the env runners' sub-envs
+
+
+def _sampling_state(runner) -> tuple[int, bytes | None]:
+    """(the env runner's index, its pickled sampling state; None for a runner without envs)."""
+    return runner.worker_index, runner.get_sampling_state()
+
+
+def _set_sampling_state(runner, states: dict) -> bool:
+    """Restores the env runner's saved sub-envs; whether it had any (a runner without envs: True)."""
+    if runner.env is None:
+        return True
+    if runner.worker_index not in states:
+        return False
+    runner.set_sampling_state(states[runner.worker_index])
+    return True
+
+
 def _set_exploration_stream_states(runner, streams: dict) -> bool:
     """Restores the env runner's saved streams; whether it had any."""
     import torch
@@ -521,24 +553,41 @@ class DAMADDPG(Algorithm):
 
     # The joint buffer (optionally, with its sampling generator) and the update cadence travel with
     # checkpoints; RLlib's own state holds the weights, target nets, optimizers, counters, schedules,
-    # and (through the modules' get_state) the exploration and learner noise generators.
-    def get_state(self, *args, **kwargs):
-        state = super().get_state(*args, **kwargs)
-        state["env_steps_not_trained"] = self._env_steps_not_trained
-        state["exploration_noise"] = dict(self.env_runner_group.foreach_env_runner(_exploration_stream_states))
-        if self.config.store_buffer_in_checkpoints:
+    # and (through the modules' get_state) the exploration and learner noise generators; optionally,
+    # the env runners' sub-envs (JointEnvRunner.get_sampling_state). RLlib's ``not_components``
+    # leaves out any of these keys.
+    def get_state(self, components=None, *, not_components=None, **kwargs):
+        state = super().get_state(components, not_components=not_components, **kwargs)
+
+        def wanted(key: str) -> bool:
+            return self._check_component(key, components, not_components)
+
+        if wanted("env_steps_not_trained"):
+            state["env_steps_not_trained"] = self._env_steps_not_trained
+        if wanted("exploration_noise"):
+            state["exploration_noise"] = dict(self.env_runner_group.foreach_env_runner(_exploration_stream_states))
+        if self.config.store_buffer_in_checkpoints and wanted("joint_replay_buffer"):
             state["joint_replay_buffer"] = self.replay_buffer.get_state()
+        if self.config.store_envs_in_checkpoints and wanted(ENV_RUNNER_ENVS):
+            state[ENV_RUNNER_ENVS] = {i: s for i, s in self.env_runner_group.foreach_env_runner(_sampling_state)
+                                      if s is not None}
         return state
 
     def set_state(self, state) -> None:
         super().set_state(state)
-        self._env_steps_not_trained = state.get("env_steps_not_trained", 0)
+        self._env_steps_not_trained = state.get("env_steps_not_trained", self._env_steps_not_trained)
         if "exploration_noise" in state:
             found = self.env_runner_group.foreach_env_runner(
                 functools.partial(_set_exploration_stream_states, streams=state["exploration_noise"]))
             if not all(found):
                 logger.warning("DAMA-DDPG restored into more env runners than it saved: runners without a saved "
                                "exploration noise stream start theirs from their seed")
+        if ENV_RUNNER_ENVS in state:
+            found = self.env_runner_group.foreach_env_runner(
+                functools.partial(_set_sampling_state, states=state[ENV_RUNNER_ENVS]))
+            if not all(found):
+                logger.warning("DAMA-DDPG restored into env runners that it saved no sub-envs of: those start "
+                               "new episodes (seeded from config.seed)")
         if "joint_replay_buffer" in state:
             self.replay_buffer.set_state(state["joint_replay_buffer"])
         elif "env_steps_not_trained" in state and len(self.replay_buffer) == 0 \

@@ -64,6 +64,7 @@ from ray.rllib.utils.metrics import (
 )
 
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import COLUMNS, JointSamples
+from rllib_damarl import env_state
 from rllib_damarl.pending_actions import PendingActions
 from rllib_damarl.with_delays import DelayAwareConnectorFactory, policy_id_of
 
@@ -105,6 +106,16 @@ class EpisodeSummary:
 
     def get_duration_s(self) -> float:
         return time.perf_counter() - self._start
+
+    def __getstate__(self) -> dict:  # the start time is a process's clock: saved as time elapsed
+        state = {k: getattr(self, k) for k in self.__slots__ if k != "_start"}
+        return {**state, "elapsed_s": self.get_duration_s()}
+
+    def __setstate__(self, state: dict) -> None:
+        for k in self.__slots__:
+            if k != "_start":
+                setattr(self, k, state[k])
+        self._start = time.perf_counter() - state["elapsed_s"]
 
 
 class _Policy:
@@ -164,6 +175,44 @@ class JointEnvRunner(MultiAgentEnvRunner):
         if self.config.restart_failed_env_runners:
             return super().apply(func, *args, **kwargs)
         return func(self, *args, **kwargs)
+
+    # -- sampling state (checkpoints that continue bit for bit) ---------------------------------
+    def get_sampling_state(self) -> bytes | None:
+        """The sub-envs as they stand (the world mid-episode, the delay queues, every random
+        generator they hold) and this loop's view of them (current observations, episode summaries,
+        which sub-envs reset on the next vector step), pickled by :func:`rllib_damarl.env_state.dumps`;
+        None for a runner without envs.
+
+        Raises:
+            ValueError: if a sub-env cannot be pickled (it names the env; turn
+                ``store_envs_in_checkpoints`` off for it).
+        """
+        if self.env is None:
+            return None
+        try:
+            return env_state.dumps({"envs": list(self.env.envs), "obs": self._obs, "summaries": self._summaries,
+                                    "autoreset": self._autoreset, "needs_initial_reset": self._needs_initial_reset})
+        except Exception as e:  # noqa: BLE001 - pickle raises many types
+            chain, env = [], self.env.envs[0]
+            while env is not None and len(chain) < 10:  # the wrappers down to the user's env
+                chain.append(type(env).__name__)
+                env = getattr(env, "env", None)
+            raise ValueError(f"store_envs_in_checkpoints: the sub-env ({' > '.join(chain)}) cannot be "
+                             f"pickled ({type(e).__name__}: {e}); turn training(store_envs_in_checkpoints=False) "
+                             "for this env") from e
+
+    def set_sampling_state(self, state: bytes) -> None:
+        """Replaces the sub-envs and the loop's view of them by a :meth:`get_sampling_state`'s: the
+        next ``sample()`` continues their episodes (or resets them) as the saved runner would have."""
+        saved = env_state.loads(state)
+        if len(saved["envs"]) != self.num_envs:
+            raise ValueError(f"the checkpoint holds {len(saved['envs'])} sub-envs, this env runner has "
+                             f"{self.num_envs} (num_envs_per_env_runner must match to restore the envs)")
+        for i, env in enumerate(saved["envs"]):
+            self.env.envs[i].close()
+            self.env.envs[i] = env
+        self._obs, self._summaries = saved["obs"], saved["summaries"]
+        self._autoreset, self._needs_initial_reset = saved["autoreset"], saved["needs_initial_reset"]
 
     # -- envs -------------------------------------------------------------------------------------
     def _observe(self, obs: dict, infos: dict, at_reset: bool) -> dict:

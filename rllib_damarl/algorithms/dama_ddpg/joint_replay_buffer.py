@@ -155,8 +155,22 @@ class JointReplayBuffer:
         return {pid: {col: arr[idx] for col, arr in cols.items()} for pid, cols in self.data.items()}
 
     def get_state(self) -> dict:
-        return {"size": self.size, "pos": self.pos, "data": self.data, "rng": self.rng.bit_generator.state}
+        """The filled rows only (a buffer not yet full saves no empty capacity), the write position
+        and the sampling generator."""
+        data = None if self.data is None else {
+            pid: {col: arr[: self.size] for col, arr in cols.items()} for pid, cols in self.data.items()}
+        return {"size": self.size, "pos": self.pos, "data": data, "rng": self.rng.bit_generator.state}
 
     def set_state(self, state: dict) -> None:
-        self.size, self.pos, self.data = state["size"], state["pos"], state["data"]
+        size, data = int(state["size"]), state["data"]
+        if size > self.capacity:
+            raise ValueError(f"the saved replay buffer holds {size} rows, more than this buffer's capacity "
+                             f"{self.capacity} (replay_buffer_capacity must be at least the saved run's)")
+        self.data = None if data is None else {
+            pid: {col: np.zeros((self.capacity,) + arr.shape[1:], arr.dtype) for col, arr in cols.items()}
+            for pid, cols in data.items()}
+        for pid, cols in (data or {}).items():
+            for col, arr in cols.items():
+                self.data[pid][col][:size] = arr[:size]
+        self.size, self.pos = size, int(state["pos"])
         self.rng.bit_generator.state = state["rng"]

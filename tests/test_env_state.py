@@ -1,0 +1,88 @@
+"""env_state: an env pickled mid-episode continues exactly as the original (same observations,
+rewards, flags and resets), where plain pickle rebuilds mpe2's envs from their constructor args."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+from rllib_damarl import env_state
+from rllib_damarl.delayed_env import DelayedMultiAgentEnv
+from rllib_damarl.envs.mpe import MPEEnv
+
+
+def same_continuation(a, b, steps: int, seed: int) -> bool:
+    """Whether a and b give bit-identical outputs for the same random actions over ``steps`` steps,
+    resetting (unseeded) at episode ends."""
+    rng = np.random.default_rng(seed)
+    agents = a.possible_agents
+    for _ in range(steps):
+        actions = {}
+        for aid in agents:
+            space = a.get_action_space(aid)
+            actions[aid] = (int(rng.integers(space.n)) if hasattr(space, "n")
+                            else rng.uniform(space.low, space.high).astype(space.dtype))
+        out_a, out_b = a.step(actions), b.step(actions)
+        obs_a, obs_b = out_a[0], out_b[0]
+        if obs_a.keys() != obs_b.keys() or any(obs_a[k].tobytes() != obs_b[k].tobytes() for k in obs_a):
+            return False
+        if out_a[1:4] != out_b[1:4]:
+            return False
+        if out_a[2].get("__all__") or out_a[3].get("__all__"):
+            ra, rb = a.reset()[0], b.reset()[0]
+            if any(ra[k].tobytes() != rb[k].tobytes() for k in ra):
+                return False
+    return True
+
+
+def advanced(env, steps: int = 7):
+    env.reset(seed=3)
+    rng = np.random.default_rng(1)
+    for _ in range(steps):
+        env.step({aid: rng.uniform(-1, 1, env.get_action_space(aid).shape).astype(np.float32).clip(
+            env.get_action_space(aid).low, env.get_action_space(aid).high) for aid in env.possible_agents})
+    return env
+
+
+@pytest.mark.parametrize("scenario", ["spread", "tag", "speaker_listener"])
+@pytest.mark.parametrize("fast_step", [True, False])
+def test_an_mpe_env_continues_mid_episode_exactly(scenario, fast_step):
+    env = advanced(MPEEnv(scenario, fast_step=fast_step, max_cycles=10))
+    copy = env_state.loads(env_state.dumps(env))
+    assert same_continuation(env, copy, steps=45, seed=0)  # through four resets
+
+
+def test_plain_pickle_would_rebuild_mpe2s_env_from_its_constructor_arguments():
+    env = advanced(MPEEnv("spread", fast_step=False, max_cycles=10))
+    rebuilt = pickle.loads(pickle.dumps(env))  # mpe2's raw_env comes back as a new, never-reset env
+    with pytest.raises(AttributeError, match="terminations"):
+        same_continuation(env, rebuilt, steps=1, seed=0)
+
+
+def test_a_delayed_env_with_random_delays_continues_exactly():
+    env = advanced(DelayedMultiAgentEnv(MPEEnv("spread", N=2, max_cycles=10),
+                                        action_delay={"agent_0": {"uniform": [0, 3], "per": "step"}, "agent_1": 2}))
+    copy = env_state.loads(env_state.dumps(env))
+    assert same_continuation(env, copy, steps=35, seed=5)
+
+
+def test_the_intersection_continues_mid_episode_exactly():
+    from rllib_damarl.envs.intersection import IntersectionEnv
+
+    env = IntersectionEnv({"policy_frequency": 5})
+    env.reset(seed=3)
+    for _ in range(5):
+        env.step({aid: env.get_action_space(aid).sample() for aid in env.agents})
+    copy = env_state.loads(env_state.dumps(env))
+    assert same_continuation(env, copy, steps=60, seed=2)
+
+
+def test_what_cannot_be_pickled_raises_the_pickling_error():
+    import threading
+
+    env = MPEEnv("spread", max_cycles=10)
+    env.lock = threading.Lock()
+    with pytest.raises(TypeError, match="lock"):
+        env_state.dumps(env)
