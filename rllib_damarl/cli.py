@@ -7,7 +7,7 @@
     damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
     damarl robustness CKPT [CKPT ...] --action-delay 0..8 [--action-delay random:0-4] [--episodes N] [--out DIR]
     damarl plot RESULTS_DIR [--out DIR]
-    damarl campaign run NAME [--jobs N] [--address ADDR] [--only GLOB] [--limit N]
+    damarl campaign run NAME [--jobs N] [--address ADDR] [--only GLOB] [--limit N] [--resume-every SECONDS]
     damarl campaign status NAME
     damarl campaign report
 
@@ -351,7 +351,10 @@ def cmd_campaign(args) -> int:
         if args.jobs is not None and args.jobs < 1:
             raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
         try:
-            failed = runner.run(args.name, jobs=args.jobs, address=args.address, only=args.only, limit=args.limit)
+            if args.resume_every < 0:
+                raise CLIError(f"--resume-every must be >= 0 seconds (0: no resume points), got {args.resume_every}")
+            failed = runner.run(args.name, jobs=args.jobs, address=args.address, only=args.only, limit=args.limit,
+                                resume_every_s=args.resume_every or None)
         except (FileNotFoundError, KeyError) as e:
             raise CLIError(str(e)) from None
         return 1 if failed else 0
@@ -432,6 +435,9 @@ def parser() -> argparse.ArgumentParser:
     cr.add_argument("--address", default=None, help="run on this Ray cluster (e.g. auto) instead of locally")
     cr.add_argument("--only", default=None, metavar="GLOB", help="only trials whose name matches, e.g. 'navigation-*'")
     cr.add_argument("--limit", type=int, default=None, help="start at most this many trials")
+    cr.add_argument("--resume-every", type=float, default=600.0, metavar="SECONDS",
+                    help="a local trial saves a resume point this often (default 600; 0: never); a stopped run's "
+                         "next run continues its trials from there, bit for bit")
     cs = cp_sub.add_parser("status", help="finished, running and pending trials of a campaign")
     cs.add_argument("name")
     cp_sub.add_parser("report", help="regenerate docs/reproduction.md from the finished trials")

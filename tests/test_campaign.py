@@ -266,6 +266,56 @@ def test_a_failing_trial_is_reported_and_leaves_no_result(tiny_campaign, monkeyp
     assert not (runner.work_dir(broken, root) / "running.json").exists()
 
 
+class Interrupted(Exception):
+    """The stand-in for a stopped session in the resume test."""
+
+
+def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(ray_session, tiny_campaign, monkeypatch):
+    """A trial stopped after its third iteration (resume point: the second) and run again continues
+    from the resume point: the same learning curve and final evaluation as a run that never stopped
+    and saved no resume points (10-step episodes on 2 envs: the resume point is mid-episode)."""
+    root, _ = tiny_campaign
+    trial = Trial("tiny", "long-s0", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 0},
+                  stop={"num_env_steps_sampled_lifetime": 800})
+    experiment = runner.experiment_of(trial, root)
+    logs = []
+    plain = runner.run_trial(trial, experiment, tmp := root / "plain", own_ray=False, resume_every_s=None,
+                             log=logs.append)
+    assert not (tmp / "resume").exists() and "resumed" not in plain
+
+    reached, calls = runner.reached, []
+
+    def stops_at_the_third(result, stop):
+        calls.append(1)
+        if len(calls) == 3:
+            raise Interrupted
+        return reached(result, stop)
+
+    monkeypatch.setattr(runner, "reached", stops_at_the_third)
+    wd = runner.work_dir(trial, root)
+    with pytest.raises(Interrupted):
+        runner.run_trial(trial, experiment, wd, own_ray=False, resume_every_s=0.0, log=logs.append)
+    progress = json.loads((wd / "resume" / "progress.json").read_text())
+    assert [row["iteration"] for row in progress["curve"]] == [1, 2]
+    monkeypatch.setattr(runner, "reached", reached)
+    resumed = runner.run_trial(trial, experiment, wd, own_ray=False, resume_every_s=0.0, log=logs.append)
+    assert f"long-s0: resumed at {progress['curve'][-1]['env_steps']} env steps" in " ".join(logs)
+    assert resumed["resumed"][0]["env_steps"] == progress["curve"][-1]["env_steps"]
+
+    def without_times(curve):
+        return [{k: v for k, v in row.items() if k != "wall_s"} for row in curve]
+
+    assert len(plain["curve"]) >= 4 and without_times(resumed["curve"]) == without_times(plain["curve"])
+    assert resumed["final_eval"] == plain["final_eval"]
+    assert not (wd / "checkpoint" / "algorithm_state.pkl").read_bytes().count(b"env_runner_envs")
+
+    # A resume point of other code (or another trial definition) is not continued: from scratch.
+    (wd / "resume" / "progress.json").write_text(json.dumps({**progress, "git": {"commit": "0" * 40, "dirty": False}}))
+    logs.clear()
+    assert runner._resume_point(trial, experiment, wd, runner.git_state(root), logs.append) is None
+    assert "not resuming from" in logs[0] and "training from scratch" in logs[0] and not (wd / "resume").exists()
+
+
 def test_trials_wait_for_what_they_need(tiny_campaign, monkeypatch):
     root, defined = tiny_campaign
     needy = Trial("tiny", "needy", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 2}, needs=["missing"])
@@ -283,6 +333,8 @@ def test_cli_campaign_errors(capsys):
     assert "unknown campaign 'fig9'" in capsys.readouterr().err
     assert cli.main(["campaign", "run", "fig4", "--jobs", "0"]) == 2
     assert "--jobs must be >= 1" in capsys.readouterr().err
+    assert cli.main(["campaign", "run", "fig4", "--resume-every", "-5"]) == 2
+    assert "--resume-every must be >= 0 seconds (0: no resume points), got -5.0" in capsys.readouterr().err
     assert cli.main(["campaign", "status", "fig4"]) == 0
     assert "campaign fig4:" in capsys.readouterr().out
 

@@ -4,8 +4,13 @@
   trained from scratch, ``jobs`` at a time, each in its own process with its own embedded Ray
   (``address=None``), or as Ray tasks of one CPU each on a running cluster (``address="auto"``;
   the driver holds each trial's running marker and sends and receives the policy modules).
-  A trial writes ``docs/data/reproduction/<campaign>/<trial>.json`` when it ends; stopping a run
-  loses only the trials in progress, and the next ``run`` starts them again.
+  A trial writes ``docs/data/reproduction/<campaign>/<trial>.json`` when it ends. A local trial
+  also saves a resume point every ``resume_every_s`` seconds of training (the whole learning and
+  sampling state: weights, optimizers, the replay buffer, the sub-envs mid-episode, every random
+  generator, the learning curve so far), so a stopped run loses at most that much of each trial in
+  progress: the next ``run`` continues them from their resume points, bit for bit as if they had
+  not stopped, when the code (git commit) and the trial's definition are unchanged, and starts
+  them again otherwise. Trials on a cluster restart from scratch.
 * ``status``: finished / running / pending trials per cell, and the wall time they took.
 
 A trial (:func:`run_trial`): build the tuned example with the trial's overrides, train until the
@@ -36,6 +41,7 @@ from rllib_damarl.stop_conditions import reached
 
 SCHEMA = 1
 ROOT = Path(__file__).resolve().parents[2]
+RESUME_EVERY_S = 600.0  # a local trial's resume point: every 10 minutes of training
 
 
 def result_path(trial: Trial, root: Path = ROOT) -> Path:
@@ -89,24 +95,92 @@ def git_state(root: Path = ROOT) -> dict:
     return {"commit": git("rev-parse", "HEAD") or None, "dirty": bool(dirty)}
 
 
+def _resume_dir(workdir: Path) -> Path:
+    return workdir / "resume"
+
+
+def _resume_point(trial: Trial, experiment: dict, workdir: Path, git: dict, log) -> dict | None:
+    """The trial's last resume point (its progress record), if one exists that this code can
+    continue; a stale one (another commit or trial definition) is deleted."""
+    import shutil
+
+    point, old = _resume_dir(workdir), workdir / "resume.old"
+    if not point.exists() and old.exists():  # stopped between the two renames of a save
+        old.rename(point)
+    try:
+        progress = json.loads((point / "progress.json").read_text())
+    except (OSError, ValueError):
+        shutil.rmtree(point, ignore_errors=True)
+        return None
+    same = json.loads(json.dumps({"trial": trial.spec(), "experiment": experiment}))
+    why = ("the trial's definition changed" if {k: progress.get(k) for k in same} != same else
+           f"it was saved by the code at {progress.get('git')}, this is {git}" if progress.get("git") != git else None)
+    if why is not None:
+        log(f"{trial.name}: not resuming from {point} ({why}): training from scratch")
+        shutil.rmtree(point)
+        return None
+    return progress
+
+
+def _save_resume_point(algo, workdir: Path, progress: dict) -> None:
+    """Writes the resume point next to the last one, then swaps them (a stop at any moment leaves
+    one whole resume point)."""
+    import shutil
+
+    point, tmp, old = _resume_dir(workdir), workdir / "resume.tmp", workdir / "resume.old"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        algo.save_to_path(str(tmp / "checkpoint"))
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    write_json(tmp / "progress.json", progress)
+    shutil.rmtree(old, ignore_errors=True)
+    if point.exists():
+        point.rename(old)
+    tmp.rename(point)
+    shutil.rmtree(old, ignore_errors=True)
+
+
 def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = True,
-              log: Callable[[str], None] = print) -> dict:
-    """Trains and evaluates one trial; returns its result record (see the module docstring)."""
+              resume_every_s: float | None = RESUME_EVERY_S, log: Callable[[str], None] = print) -> dict:
+    """Trains and evaluates one trial; returns its result record (see the module docstring).
+
+    ``resume_every_s``: save a resume point after the first iteration that ends this many seconds
+    of training after the last one (None: never; a trial then also ignores an existing one).
+    """
     import ray
     import torch
 
     from rllib_damarl import evaluation
     from rllib_damarl import experiment_file as ef
+    from rllib_damarl.algorithms.dama_ddpg import JointEnvRunner
 
     torch.set_num_threads(1)
     config = ef.build_config(trial.experiment, experiment)
     workdir.mkdir(parents=True, exist_ok=True)
+    git = git_state()  # the code it starts with
+    lean = isinstance(config.env_runner_cls, type) and issubclass(config.env_runner_cls, JointEnvRunner)
+    if resume_every_s is not None and not lean:
+        log(f"{trial.name}: no resume points (they need the lean sampling path, JointEnvRunner)")
+        resume_every_s = None
+    progress = _resume_point(trial, experiment, workdir, git, log) if resume_every_s is not None else None
+    if resume_every_s is not None:  # the sampling state too, in resume points only (not the final checkpoint)
+        config.training(store_buffer_in_checkpoints=True, store_envs_in_checkpoints=True)
     if own_ray:
         start_local_ray(1, log=log, log_to_driver=False)
-    started, t0, git = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.time(), git_state()  # the code it starts with
+    started = progress["started"] if progress else time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    curve: list[dict] = progress["curve"] if progress else []
+    resumes: list[dict] = progress["resumes"] if progress else []
+    t0 = time.time() - (progress["wall_s"] if progress else 0.0)
     try:
         algo = config.build_algo()
-        curve = []
+        if progress:
+            algo.restore_from_path(str(_resume_dir(workdir) / "checkpoint"))
+            resumes.append({"env_steps": curve[-1]["env_steps"] if curve else 0, "wall_s": progress["wall_s"],
+                            "at": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+            log(f"{trial.name}: resumed at {resumes[-1]['env_steps']} env steps ({progress['wall_s']:.0f} s in)")
+        saved_at = time.time()
         while True:
             result = algo.train()
             runners = result.get("env_runners", {})
@@ -124,7 +198,17 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
             curve.append(row)
             if reached(result, experiment["stop"]):
                 break
-        checkpoint = algo.save_to_path(str(workdir / "checkpoint"))
+            if resume_every_s is not None and time.time() - saved_at >= resume_every_s:
+                try:
+                    _save_resume_point(algo, workdir, {
+                        "trial": trial.spec(), "experiment": experiment, "git": git, "started": started,
+                        "wall_s": round(time.time() - t0, 1), "curve": curve, "resumes": resumes})
+                except ValueError as e:  # e.g. an env that does not pickle: go on without resume points
+                    log(f"{trial.name}: no resume points: {e}")
+                    resume_every_s = None
+                saved_at = time.time()
+        checkpoint = algo.save_to_path(str(workdir / "checkpoint"), state=algo.get_state(
+            not_components=["joint_replay_buffer", "env_runner_envs"]))
         algo.stop()
     finally:
         if own_ray:
@@ -147,6 +231,7 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
         "git": git,
         "machine": {"host": socket.gethostname(), "cpus": os.cpu_count(), "platform": platform.platform()},
         "checkpoint": str(checkpoint),
+        **({"resumed": resumes} if resumes else {}),
     }
 
 
@@ -297,14 +382,18 @@ def _write_marker(trial: Trial, root: Path, pid: int) -> Path:
     return marker
 
 
-def _trial_main(spec: str, root: str) -> int:
-    """The process of one local trial: marker, training, result file."""
+def _trial_main(spec: str, root: str, resume_every_s: float | None = RESUME_EVERY_S) -> int:
+    """The process of one local trial: marker, training, result file (then its resume point goes)."""
+    import shutil
+
     trial, root_path = Trial.from_spec(json.loads(spec)), Path(root)
     marker = _write_marker(trial, root_path, os.getpid())
     try:
-        record = run_trial(trial, experiment_of(trial, root_path), work_dir(trial, root_path))
+        record = run_trial(trial, experiment_of(trial, root_path), work_dir(trial, root_path),
+                           resume_every_s=resume_every_s)
         keep_modules(trial, record["checkpoint"], root_path)
         print(f"written: {write_result(trial, record, root_path)}", flush=True)
+        shutil.rmtree(_resume_dir(work_dir(trial, root_path)), ignore_errors=True)
     finally:
         marker.unlink(missing_ok=True)
     return 0
@@ -318,8 +407,12 @@ def pending(campaign: str, root: Path = ROOT, only: str | None = None) -> list[T
 
 
 def run(campaign: str, *, jobs: int | None = None, address: str | None = None, only: str | None = None,
-        root: Path = ROOT, limit: int | None = None, log: Callable[[str], None] = print) -> int:
-    """Runs the campaign's unfinished trials; returns how many failed."""
+        root: Path = ROOT, limit: int | None = None, resume_every_s: float | None = RESUME_EVERY_S,
+        log: Callable[[str], None] = print) -> int:
+    """Runs the campaign's unfinished trials (local ones from their resume points, see the module
+    docstring; ``resume_every_s`` None: none); returns how many failed."""
+    if resume_every_s is not None and resume_every_s < 0:
+        raise ValueError(f"resume_every_s must be >= 0 or None, got {resume_every_s}")
     todo = [t for t in pending(campaign, root, only) if not is_running(t, root)]
     if limit is not None:
         todo = todo[:limit]
@@ -332,7 +425,8 @@ def run(campaign: str, *, jobs: int | None = None, address: str | None = None, o
         experiment_of(t, root)  # fail now, not hours later, on a broken tuned example
     failed = 0
     if todo:
-        failed = _run_on_cluster(todo, jobs, address, root, log) if address else _run_local(todo, jobs, root, log)
+        failed = _run_on_cluster(todo, jobs, address, root, log) if address else _run_local(
+            todo, jobs, root, log, resume_every_s)
     if campaign == "table2":  # the cross-play of every delay whose trials have all finished
         from rllib_damarl.campaign.crossplay import run_crossplay
 
@@ -348,7 +442,7 @@ def _terminate(signum, frame):
     raise SystemExit(128 + signum)  # so that the run's ``finally`` ends the trials it started
 
 
-def _run_local(todo: list[Trial], jobs: int, root: Path, log) -> int:
+def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: float | None = RESUME_EVERY_S) -> int:
     import signal
 
     if threading.current_thread() is threading.main_thread():
@@ -370,7 +464,8 @@ def _run_local(todo: list[Trial], jobs: int, root: Path, log) -> int:
                 logfile = open(wd / "log.txt", "w")
                 proc = subprocess.Popen(
                     [sys.executable, "-m", "rllib_damarl.campaign.runner", "--trial", json.dumps(trial.spec()),
-                     "--root", str(root)], stdout=logfile, stderr=subprocess.STDOUT, cwd=root)
+                     "--root", str(root), "--resume-every", str(-1 if resume_every_s is None else resume_every_s)],
+                    stdout=logfile, stderr=subprocess.STDOUT, cwd=root)
                 _write_marker(trial, root, proc.pid)
                 running[trial.name] = (trial, proc, logfile)
                 log(f"started {trial.name} (pid {proc.pid}, log {wd / 'log.txt'})")
@@ -413,7 +508,7 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
         trial = Trial.from_spec(spec)
         workdir = Path(tempfile.mkdtemp(prefix=f"damarl-{trial.name}-"))
         record = run_trial(trial, _with_loaded_modules(experiment, loaded, workdir / "loaded"), workdir,
-                           own_ray=False)
+                           own_ray=False, resume_every_s=None)  # a fresh temporary directory: nothing to resume
         # The checkpoint is on the worker's disk: send the kept modules' files.
         record["modules_dir"] = _pack_dirs({pid: module_dir(record["checkpoint"], pid)
                                             for pid in trial.keep_modules}) if trial.keep_modules else None
@@ -492,8 +587,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="one campaign trial (internal: started by `damarl campaign run`)")
     p.add_argument("--trial", required=True)
     p.add_argument("--root", required=True)
+    p.add_argument("--resume-every", type=float, default=RESUME_EVERY_S, help="seconds (negative: no resume points)")
     args = p.parse_args(argv)
-    return _trial_main(args.trial, args.root)
+    return _trial_main(args.trial, args.root, None if args.resume_every < 0 else args.resume_every)
 
 
 if __name__ == "__main__":
