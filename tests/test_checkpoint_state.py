@@ -45,8 +45,8 @@ def game(store_buffer: bool = True, twin_q: bool = True) -> DAMADDPGConfig:
 
 
 def fingerprint(algo) -> dict:
-    """What a run has learned and where it stands: every learner weight and optimizer moment, the
-    env runner's exploration stream, the buffer, the counters."""
+    """What a run has learned and where it stands: every learner weight and optimizer moment, every
+    env runner's exploration streams, the buffer, the counters."""
     learner = algo.learner_group._learner
     pids = sorted(learner.module.keys())
     weights = {f"{pid}/{k}": v.detach().numpy().copy() for pid in pids
@@ -56,9 +56,10 @@ def fingerprint(algo) -> dict:
         for i, s in enumerate(opt.state.values()):
             for k, v in s.items():
                 moments[f"{name}/{i}/{k}"] = np.asarray(v).copy()
-    runner = algo.env_runner.module
+    streams = algo.env_runner_group.foreach_env_runner(
+        lambda r: {f"{r.worker_index}/{pid}": r.module[pid].noise_rng.get_state().numpy().copy() for pid in pids})
     return {"weights": weights, "moments": moments,
-            "noise": {pid: runner[pid].noise_rng.get_state().numpy().copy() for pid in pids},
+            "noise": {k: v for runner in streams for k, v in runner.items()},  # every env runner's
             "buffer": (len(algo.replay_buffer), algo.replay_buffer.pos),
             "sampled": algo.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime")),
             "updates": algo.metrics.peek("num_joint_updates_lifetime")}
@@ -137,14 +138,14 @@ def test_n_iterations_save_restore_in_a_new_process_m_iterations_is_n_plus_m_bit
     assert_same(resumed["fingerprint"], expected)
 
 
-def mid_episode_game() -> DAMADDPGConfig:
+def mid_episode_game(remote_runners: int = 0) -> DAMADDPGConfig:
     """Navigation with random delays (per step for agent_0, per episode for agent_1): random resets,
     random delays and, with 10-step episodes and 7-step fragments on 2 envs, iterations that end in
     the middle of episodes."""
     config = (DAMADDPGConfig()
               .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
               .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid)
-              .env_runners(num_env_runners=0, num_envs_per_env_runner=2, rollout_fragment_length=7)
+              .env_runners(num_env_runners=remote_runners, num_envs_per_env_runner=2, rollout_fragment_length=7)
               .training(train_batch_size_per_learner=16, num_steps_sampled_before_learning_starts=20,
                         env_steps_per_update=5, replay_buffer_capacity=500, store_buffer_in_checkpoints=True,
                         store_envs_in_checkpoints=True, exploration_anneal_timesteps=300)
@@ -167,17 +168,19 @@ def curve_of(algo, iterations: int) -> list:
     return out
 
 
-def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(ray_session, tmp_path):
+@pytest.mark.parametrize("remote_runners", [0, 1])
+def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(ray_session, tmp_path, remote_runners):
     """store_envs_in_checkpoints: saved in the middle of episodes (random resets and delays), a
     restored run in a new process samples the same rows, trains the same weights and reports the
-    same returns as the run that went on."""
+    same returns as the run that went on; with the local runner or a remote one sampling."""
     import pickle
 
-    algo = mid_episode_game().build_algo()
+    algo = mid_episode_game(remote_runners).build_algo()
     try:
         curve_of(algo, 3)
-        runner = algo.env_runner
-        assert any(s is not None and 0 < s.length < 10 for s in runner._summaries), "not mid-episode"
+        lengths = algo.env_runner_group.foreach_env_runner(
+            lambda r: [s.length for s in r._summaries] if r.env is not None else [], local_env_runner=not remote_runners)
+        assert any(0 < n < 10 for ns in lengths for n in ns), f"not mid-episode: {lengths}"
         algo.save_to_path(str(tmp_path / "ckpt"))
         uninterrupted = curve_of(algo, 4)
         expected = fingerprint(algo)
