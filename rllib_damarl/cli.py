@@ -361,11 +361,13 @@ def cmd_campaign(args) -> int:
     if args.action == "status":
         st = runner.status(args.name)
         print(f"campaign {args.name}: {st['finished']} finished, {st['running']} running, {st['pending']} pending"
+              + (f" ({st['resumable']} of them from a resume point)" if st["resumable"] else "")
               + (f"; {st['mean_trial_wall_s'] / 60:.0f} min per trial on average" if st["mean_trial_wall_s"] else "")
               + (f"; about {st['remaining_trial_s'] / 3600:.1f} trial-hours left (divide by --jobs)"
                  if st["remaining_trial_s"] else ""))
         for cell, c in st["cells"].items():
-            print(f"  {cell}: {c['finished']} finished, {c['running']} running, {c['pending']} pending")
+            print(f"  {cell}: {c['finished']} finished, {c['running']} running, {c['pending']} pending"
+                  + (f" ({c['resumable']} from a resume point)" if c["resumable"] else ""))
         return 0
     print(f"written: {report.report()}")
     return 0

@@ -225,7 +225,7 @@ def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
     assert again["final_eval"]["team_return"] == rec["final_eval"]["team_return"]  # seeded: reproducible
     assert paths[1].stat().st_mtime == mtime
     assert runner.status("tiny", root) | {"cells": None} == {
-        "campaign": "tiny", "cells": None, "finished": 2, "running": 0, "pending": 0,
+        "campaign": "tiny", "cells": None, "finished": 2, "running": 0, "pending": 0, "resumable": 0,
         "mean_trial_wall_s": pytest.approx((again["wall_s"] + other["wall_s"]) / 2, abs=0.1),
         "remaining_trial_s": 0}
 
@@ -240,6 +240,13 @@ def test_status_estimates_the_time_left_from_finished_trials_of_the_same_experim
     st = runner.status("est", tmp_path)
     # slow-s2: 400 (its experiment's mean); fast-s1, fast-s2: 100 each; new-*: 300 each (the mean of all).
     assert st["mean_trial_wall_s"] == 300.0 and st["remaining_trial_s"] == 400 + 2 * 100 + 3 * 300
+    # A resume point 250 s into new-s0 leaves 50 s of it; one 500 s into fast-s1 leaves nothing.
+    for name, done in {"new-s0": 250.0, "fast-s1": 500.0}.items():
+        runner.write_json(runner.work_dir(next(t for t in defined if t.name == name), tmp_path) / "resume"
+                          / "progress.json", {"wall_s": done, "curve": []})
+    st = runner.status("est", tmp_path)
+    assert st["resumable"] == 2 and st["cells"]["task=new"]["resumable"] == 1
+    assert st["remaining_trial_s"] == 400 + 100 + 50 + 2 * 300
 
 
 def test_running_markers_of_live_processes_block_stale_ones_do_not(tiny_campaign):

@@ -557,27 +557,41 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
     return failed
 
 
+def resume_progress(trial: Trial, root: Path = ROOT) -> dict | None:
+    """The progress record of the trial's resume point (env steps and wall time so far), if it has one."""
+    try:
+        return json.loads((_resume_dir(work_dir(trial, root)) / "progress.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def status(campaign: str, root: Path = ROOT) -> dict:
-    """Per cell: finished, running and pending trials; overall counts and wall time, and the wall
-    time the unfinished trials will take by that of the finished ones (``remaining_trial_s``: the
-    mean of the finished trials of the same experiment, else of all; None before the first)."""
+    """Per cell: finished, running and pending trials (``resumable``: pending ones with a resume
+    point); overall counts and wall time, and the wall time the unfinished trials will take by that
+    of the finished ones (``remaining_trial_s``: the mean of the finished trials of the same
+    experiment, else of all, less what a resume point has done already; None before the first)."""
     cells: dict[str, dict] = {}
     wall: dict[str, list[float]] = {}  # experiment -> wall times of its finished trials
-    unfinished: list[str] = []
+    unfinished: list[tuple[str, float]] = []  # (experiment, wall time done already)
     for t in trials(campaign):
         cell = cells.setdefault(" / ".join(f"{k}={v}" for k, v in t.labels.items()),
-                                {"finished": 0, "running": 0, "pending": 0})
+                                {"finished": 0, "running": 0, "pending": 0, "resumable": 0})
         if result_path(t, root).exists():
             cell["finished"] += 1
             wall.setdefault(t.experiment, []).append(json.loads(result_path(t, root).read_text())["wall_s"])
+            continue
+        progress = resume_progress(t, root)
+        if is_running(t, root):
+            cell["running"] += 1
         else:
-            cell["running" if is_running(t, root) else "pending"] += 1
-            unfinished.append(t.experiment)
-    total = {k: sum(c[k] for c in cells.values()) for k in ("finished", "running", "pending")}
+            cell["pending"] += 1
+            cell["resumable"] += progress is not None
+        unfinished.append((t.experiment, float(progress["wall_s"]) if progress else 0.0))
+    total = {k: sum(c[k] for c in cells.values()) for k in ("finished", "running", "pending", "resumable")}
     every = [w for ws in wall.values() for w in ws]
     mean = sum(every) / len(every) if every else None
     by_experiment = {e: sum(ws) / len(ws) for e, ws in wall.items()}
-    remaining = sum(by_experiment.get(e, mean) for e in unfinished) if mean is not None else None
+    remaining = sum(max(by_experiment.get(e, mean) - done, 0.0) for e, done in unfinished) if mean is not None else None
     return {"campaign": campaign, "cells": cells, **total,
             "mean_trial_wall_s": round(mean, 1) if mean is not None else None,
             "remaining_trial_s": round(remaining, 1) if remaining is not None else None}
