@@ -8,6 +8,7 @@
     damarl robustness CKPT [CKPT ...] --action-delay 0..8 [--action-delay random:0-4] [--episodes N] [--out DIR]
     damarl plot RESULTS_DIR [--out DIR]
     damarl campaign run NAME [--jobs N] [--address ADDR] [--only GLOB] [--limit N] [--resume-every SECONDS]
+                 [--time-limit MINUTES]
     damarl campaign status NAME
     damarl campaign report
 
@@ -353,8 +354,13 @@ def cmd_campaign(args) -> int:
         try:
             if args.resume_every < 0:
                 raise CLIError(f"--resume-every must be >= 0 seconds (0: no resume points), got {args.resume_every}")
+            if args.time_limit is not None and args.time_limit <= 0:
+                raise CLIError(f"--time-limit must be > 0 minutes, got {args.time_limit}")
+            if args.time_limit is not None and args.address:
+                raise CLIError("--time-limit is for local runs (a cluster's trials restart from scratch)")
             failed = runner.run(args.name, jobs=args.jobs, address=args.address, only=args.only, limit=args.limit,
-                                resume_every_s=args.resume_every or None)
+                                resume_every_s=args.resume_every or None,
+                                time_limit_s=None if args.time_limit is None else 60 * args.time_limit)
         except (FileNotFoundError, KeyError) as e:
             raise CLIError(str(e)) from None
         return 1 if failed else 0
@@ -440,6 +446,9 @@ def parser() -> argparse.ArgumentParser:
     cr.add_argument("--resume-every", type=float, default=600.0, metavar="SECONDS",
                     help="a local trial saves a resume point this often (default 600; 0: never); a stopped run's "
                          "next run continues its trials from there, bit for bit")
+    cr.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
+                    help="start no trial that would end later than this (by the wall times of finished ones); then "
+                         "stop the running ones at their resume points")
     cs = cp_sub.add_parser("status", help="finished, running and pending trials of a campaign")
     cs.add_argument("name")
     cp_sub.add_parser("report", help="regenerate docs/reproduction.md from the finished trials")

@@ -323,6 +323,52 @@ def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(ray_session, 
     assert "not resuming from" in logs[0] and "training from scratch" in logs[0] and not (wd / "resume").exists()
 
 
+def test_a_time_limit_starts_no_trial_that_would_not_end_in_time(tiny_campaign):
+    root, defined = tiny_campaign
+    runner.write_result(defined[1], {"wall_s": 1200.0}, root)  # trials of this experiment take 20 min
+    logs = []
+    assert runner.run("tiny", jobs=1, root=root, time_limit_s=600, log=logs.append) == 0
+    assert "not starting tiny-s0: it needs about 20 min, 10 min are left" in logs
+    assert not runner.result_path(defined[0], root).exists()
+    with pytest.raises(ValueError, match=r"time_limit_s must be > 0 and is for local runs"):
+        runner.run("tiny", root=root, time_limit_s=0)
+
+
+def test_at_the_time_limit_running_trials_stop_with_their_resume_points(tiny_campaign, monkeypatch):
+    """The run's time limit passes while a long trial trains: it is asked to stop (SIGTERM), stops
+    after the iteration in progress with a resume point, and the next run continues it."""
+    root, _ = tiny_campaign
+    long = Trial("tiny", "long-s0", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 0},
+                 stop={"num_env_steps_sampled_lifetime": 10_000_000})
+    monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [long])
+    logs = []
+    log = runner.work_dir(long, root) / "log.txt"
+
+    def started_training() -> bool:
+        return log.exists() and '"iteration": 1,' in log.read_text()
+
+    import threading
+
+    passed = threading.Event()  # the time limit: it passes once the trial has trained an iteration
+    monkeypatch.setattr(runner, "_clock", lambda: time.time() + (10**6 if passed.is_set() else 0))
+
+    def pass_the_limit_once_it_trains():
+        give_up = time.time() + 240
+        while not started_training() and time.time() < give_up:
+            time.sleep(0.5)
+        passed.set()
+
+    threading.Thread(target=pass_the_limit_once_it_trains, daemon=True).start()
+    assert runner.run("tiny", jobs=1, root=root, time_limit_s=3600, resume_every_s=600, log=logs.append) == 0
+    assert any(line.startswith("time limit: stopping long-s0") for line in logs), logs
+    stopped = [line for line in logs if line.startswith("stopped long-s0 at ")]
+    assert stopped and stopped[0].endswith("env steps: the next run continues it from its resume point"), logs
+    progress = runner.resume_progress(long, root)
+    assert progress["curve"] and not runner.result_path(long, root).exists()
+    assert "resume point saved" in log.read_text()
+    assert runner.status("tiny", root)["resumable"] == 1
+
+
 def test_trials_wait_for_what_they_need(tiny_campaign, monkeypatch):
     root, defined = tiny_campaign
     needy = Trial("tiny", "needy", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 2}, needs=["missing"])
@@ -342,6 +388,10 @@ def test_cli_campaign_errors(capsys):
     assert "--jobs must be >= 1" in capsys.readouterr().err
     assert cli.main(["campaign", "run", "fig4", "--resume-every", "-5"]) == 2
     assert "--resume-every must be >= 0 seconds (0: no resume points), got -5.0" in capsys.readouterr().err
+    assert cli.main(["campaign", "run", "fig4", "--time-limit", "0"]) == 2
+    assert "--time-limit must be > 0 minutes, got 0.0" in capsys.readouterr().err
+    assert cli.main(["campaign", "run", "fig4", "--time-limit", "30", "--address", "auto"]) == 2
+    assert "--time-limit is for local runs" in capsys.readouterr().err
     assert cli.main(["campaign", "status", "fig4"]) == 0
     assert "campaign fig4:" in capsys.readouterr().out
 

@@ -10,7 +10,9 @@
   generator, the learning curve so far), so a stopped run loses at most that much of each trial in
   progress: the next ``run`` continues them from their resume points, bit for bit as if they had
   not stopped, when the code (git commit) and the trial's definition are unchanged, and starts
-  them again otherwise. Trials on a cluster restart from scratch.
+  them again otherwise. SIGTERM or SIGINT (Ctrl-C) to ``run`` stops its trials after their
+  iterations in progress, each with a resume point; so does ``time_limit_s``, which also starts no
+  trial that would not end in time. Trials on a cluster restart from scratch.
 * ``status``: finished / running / pending trials per cell, and the wall time they took.
 
 A trial (:func:`run_trial`): build the tuned example with the trial's overrides, train until the
@@ -42,6 +44,7 @@ from rllib_damarl.stop_conditions import reached
 SCHEMA = 1
 ROOT = Path(__file__).resolve().parents[2]
 RESUME_EVERY_S = 600.0  # a local trial's resume point: every 10 minutes of training
+_clock = time.time  # what a time limit is measured by
 
 
 def result_path(trial: Trial, root: Path = ROOT) -> Path:
@@ -142,12 +145,22 @@ def _save_resume_point(algo, workdir: Path, progress: dict) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+class TrialStopped(Exception):
+    """A trial asked to stop (``stop_requested``) stopped after an iteration, its resume point saved."""
+
+    EXIT_CODE = 3  # of a trial process that stopped so
+
+
 def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = True,
-              resume_every_s: float | None = RESUME_EVERY_S, log: Callable[[str], None] = print) -> dict:
+              resume_every_s: float | None = RESUME_EVERY_S, stop_on_signals: bool = False,
+              log: Callable[[str], None] = print) -> dict:
     """Trains and evaluates one trial; returns its result record (see the module docstring).
 
     ``resume_every_s``: save a resume point after the first iteration that ends this many seconds
     of training after the last one (None: never; a trial then also ignores an existing one).
+    ``stop_on_signals`` (in the main thread of a trial's own process): SIGTERM or SIGINT make the
+    trial stop after the iteration in progress: it saves a resume point (if it saves any) and raises
+    :class:`TrialStopped`. (Installed after Ray starts: ``ray.init`` sets its own SIGTERM handler.)
     """
     import ray
     import torch
@@ -169,10 +182,28 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
         config.training(store_buffer_in_checkpoints=True, store_envs_in_checkpoints=True)
     if own_ray:
         start_local_ray(1, log=log, log_to_driver=False)
+    asked: list[int] = []  # signals received
+    if stop_on_signals:
+        import signal
+
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(signum, lambda num, frame: asked.append(num))
     started = progress["started"] if progress else time.strftime("%Y-%m-%dT%H:%M:%S%z")
     curve: list[dict] = progress["curve"] if progress else []
     resumes: list[dict] = progress["resumes"] if progress else []
     t0 = time.time() - (progress["wall_s"] if progress else 0.0)
+    algo = None
+
+    def save_resume_point() -> None:
+        nonlocal resume_every_s
+        try:
+            _save_resume_point(algo, workdir, {
+                "trial": trial.spec(), "experiment": experiment, "git": git, "started": started,
+                "wall_s": round(time.time() - t0, 1), "curve": curve, "resumes": resumes})
+        except ValueError as e:  # e.g. an env that does not pickle: go on without resume points
+            log(f"{trial.name}: no resume points: {e}")
+            resume_every_s = None
+
     try:
         algo = config.build_algo()
         if progress:
@@ -198,19 +229,19 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
             curve.append(row)
             if reached(result, experiment["stop"]):
                 break
+            if asked:
+                if resume_every_s is not None:
+                    save_resume_point()
+                raise TrialStopped(f"{trial.name} stopped at {row['env_steps']} env steps"
+                                   + (" (resume point saved)" if resume_every_s is not None else ""))
             if resume_every_s is not None and time.time() - saved_at >= resume_every_s:
-                try:
-                    _save_resume_point(algo, workdir, {
-                        "trial": trial.spec(), "experiment": experiment, "git": git, "started": started,
-                        "wall_s": round(time.time() - t0, 1), "curve": curve, "resumes": resumes})
-                except ValueError as e:  # e.g. an env that does not pickle: go on without resume points
-                    log(f"{trial.name}: no resume points: {e}")
-                    resume_every_s = None
+                save_resume_point()
                 saved_at = time.time()
         checkpoint = algo.save_to_path(str(workdir / "checkpoint"), state=algo.get_state(
             not_components=["joint_replay_buffer", "env_runner_envs"]))
-        algo.stop()
     finally:
+        if algo is not None:
+            algo.stop()
         if own_ray:
             ray.shutdown()
     train_s = time.time() - t0
@@ -383,14 +414,19 @@ def _write_marker(trial: Trial, root: Path, pid: int) -> Path:
 
 
 def _trial_main(spec: str, root: str, resume_every_s: float | None = RESUME_EVERY_S) -> int:
-    """The process of one local trial: marker, training, result file (then its resume point goes)."""
+    """The process of one local trial: marker, training, result file (then its resume point goes).
+    SIGTERM or SIGINT stops it after the iteration in progress, with a resume point."""
     import shutil
 
     trial, root_path = Trial.from_spec(json.loads(spec)), Path(root)
     marker = _write_marker(trial, root_path, os.getpid())
     try:
-        record = run_trial(trial, experiment_of(trial, root_path), work_dir(trial, root_path),
-                           resume_every_s=resume_every_s)
+        try:
+            record = run_trial(trial, experiment_of(trial, root_path), work_dir(trial, root_path),
+                               resume_every_s=resume_every_s, stop_on_signals=True)
+        except TrialStopped as e:
+            print(e, flush=True)
+            return TrialStopped.EXIT_CODE
         keep_modules(trial, record["checkpoint"], root_path)
         print(f"written: {write_result(trial, record, root_path)}", flush=True)
         shutil.rmtree(_resume_dir(work_dir(trial, root_path)), ignore_errors=True)
@@ -408,11 +444,20 @@ def pending(campaign: str, root: Path = ROOT, only: str | None = None) -> list[T
 
 def run(campaign: str, *, jobs: int | None = None, address: str | None = None, only: str | None = None,
         root: Path = ROOT, limit: int | None = None, resume_every_s: float | None = RESUME_EVERY_S,
-        log: Callable[[str], None] = print) -> int:
+        time_limit_s: float | None = None, log: Callable[[str], None] = print) -> int:
     """Runs the campaign's unfinished trials (local ones from their resume points, see the module
-    docstring; ``resume_every_s`` None: none); returns how many failed."""
+    docstring; ``resume_every_s`` None: none); returns how many failed.
+
+    ``time_limit_s`` (local runs): start no trial that would end after this many seconds from now
+    (by :func:`time_left_s`), and when they have passed, stop the running trials with their resume
+    points (the next run continues them).
+    """
     if resume_every_s is not None and resume_every_s < 0:
         raise ValueError(f"resume_every_s must be >= 0 or None, got {resume_every_s}")
+    if time_limit_s is not None and (time_limit_s <= 0 or address):
+        raise ValueError(f"time_limit_s must be > 0 and is for local runs (no address), got {time_limit_s}"
+                         + (f" with address {address!r}" if address else ""))
+    deadline = None if time_limit_s is None else _clock() + time_limit_s
     todo = [t for t in pending(campaign, root, only) if not is_running(t, root)]
     if limit is not None:
         todo = todo[:limit]
@@ -426,7 +471,7 @@ def run(campaign: str, *, jobs: int | None = None, address: str | None = None, o
     failed = 0
     if todo:
         failed = _run_on_cluster(todo, jobs, address, root, log) if address else _run_local(
-            todo, jobs, root, log, resume_every_s)
+            todo, jobs, root, log, resume_every_s, deadline)
     if campaign == "table2":  # the cross-play of every delay whose trials have all finished
         from rllib_damarl.campaign.crossplay import run_crossplay
 
@@ -442,7 +487,8 @@ def _terminate(signum, frame):
     raise SystemExit(128 + signum)  # so that the run's ``finally`` ends the trials it started
 
 
-def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: float | None = RESUME_EVERY_S) -> int:
+def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: float | None = RESUME_EVERY_S,
+               deadline: float | None = None) -> int:
     import signal
 
     if threading.current_thread() is threading.main_thread():
@@ -450,8 +496,16 @@ def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: fl
     running: dict[str, tuple[Trial, subprocess.Popen, Any]] = {}
     failed = 0
     queue = list(todo)
+    stopping = False
     try:
         while queue or running:
+            if deadline is not None and _clock() >= deadline and not stopping:
+                stopping = True
+                queue.clear()
+                if running:
+                    log(f"time limit: stopping {', '.join(running)} after their iterations in progress")
+                for _, proc, _ in running.values():
+                    proc.terminate()  # the trial saves a resume point and exits
             while len(running) < jobs:
                 trial, skipped = _next_trial(queue, running, root, log)
                 failed += skipped
@@ -459,9 +513,15 @@ def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: fl
                     break
                 if result_path(trial, root).exists() or is_running(trial, root):
                     continue  # another `run` of this campaign took it meanwhile
+                if deadline is not None:
+                    expected = time_left_s(trial, _finished_wall_times(trial.campaign, root), resume_progress(trial, root))
+                    if expected is not None and _clock() + expected > deadline:
+                        log(f"not starting {trial.name}: it needs about {expected / 60:.0f} min, "
+                            f"{max(deadline - _clock(), 0) / 60:.0f} min are left")
+                        continue
                 wd = work_dir(trial, root)
                 wd.mkdir(parents=True, exist_ok=True)
-                logfile = open(wd / "log.txt", "w")
+                logfile = open(wd / "log.txt", "a")  # a resumed trial's log goes on
                 proc = subprocess.Popen(
                     [sys.executable, "-m", "rllib_damarl.campaign.runner", "--trial", json.dumps(trial.spec()),
                      "--root", str(root), "--resume-every", str(-1 if resume_every_s is None else resume_every_s)],
@@ -479,6 +539,11 @@ def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: fl
                     record = json.loads(result_path(trial, root).read_text())
                     log(f"finished {name} in {record['wall_s']:.0f} s: greedy team return "
                         f"{record['final_eval']['team_return']['mean']:.2f}")
+                elif proc.returncode == TrialStopped.EXIT_CODE:
+                    progress = resume_progress(trial, root)
+                    log(f"stopped {name}" + (f" at {progress['curve'][-1]['env_steps']} env steps: the next run "
+                                             "continues it from its resume point" if progress and progress["curve"]
+                                             else ": the next run starts it again"))
                 else:
                     failed += 1
                     tail = (work_dir(trial, root) / "log.txt").read_text().strip().splitlines()[-3:]
@@ -565,20 +630,37 @@ def resume_progress(trial: Trial, root: Path = ROOT) -> dict | None:
         return None
 
 
+def _finished_wall_times(campaign: str, root: Path) -> dict[str, list[float]]:
+    """experiment -> the wall times of its finished trials."""
+    out: dict[str, list[float]] = {}
+    for t in trials(campaign):
+        if result_path(t, root).exists():
+            out.setdefault(t.experiment, []).append(json.loads(result_path(t, root).read_text())["wall_s"])
+    return out
+
+
+def time_left_s(trial: Trial, walls: dict[str, list[float]], progress: dict | None) -> float | None:
+    """The wall time an unfinished trial will take: the mean of the finished trials of its
+    experiment (else of all), less what its resume point has done; None before the first."""
+    every = [w for ws in walls.values() for w in ws]
+    if not every:
+        return None
+    ws = walls.get(trial.experiment) or every
+    return max(sum(ws) / len(ws) - (float(progress["wall_s"]) if progress else 0.0), 0.0)
+
+
 def status(campaign: str, root: Path = ROOT) -> dict:
     """Per cell: finished, running and pending trials (``resumable``: pending ones with a resume
-    point); overall counts and wall time, and the wall time the unfinished trials will take by that
-    of the finished ones (``remaining_trial_s``: the mean of the finished trials of the same
-    experiment, else of all, less what a resume point has done already; None before the first)."""
+    point); overall counts and wall time, and the wall time the unfinished trials will take
+    (``remaining_trial_s``, by :func:`time_left_s`; None before the first finished trial)."""
     cells: dict[str, dict] = {}
-    wall: dict[str, list[float]] = {}  # experiment -> wall times of its finished trials
-    unfinished: list[tuple[str, float]] = []  # (experiment, wall time done already)
+    walls = _finished_wall_times(campaign, root)
+    left: list[float | None] = []
     for t in trials(campaign):
         cell = cells.setdefault(" / ".join(f"{k}={v}" for k, v in t.labels.items()),
                                 {"finished": 0, "running": 0, "pending": 0, "resumable": 0})
         if result_path(t, root).exists():
             cell["finished"] += 1
-            wall.setdefault(t.experiment, []).append(json.loads(result_path(t, root).read_text())["wall_s"])
             continue
         progress = resume_progress(t, root)
         if is_running(t, root):
@@ -586,15 +668,13 @@ def status(campaign: str, root: Path = ROOT) -> dict:
         else:
             cell["pending"] += 1
             cell["resumable"] += progress is not None
-        unfinished.append((t.experiment, float(progress["wall_s"]) if progress else 0.0))
+        left.append(time_left_s(t, walls, progress))
     total = {k: sum(c[k] for c in cells.values()) for k in ("finished", "running", "pending", "resumable")}
-    every = [w for ws in wall.values() for w in ws]
+    every = [w for ws in walls.values() for w in ws]
     mean = sum(every) / len(every) if every else None
-    by_experiment = {e: sum(ws) / len(ws) for e, ws in wall.items()}
-    remaining = sum(max(by_experiment.get(e, mean) - done, 0.0) for e, done in unfinished) if mean is not None else None
     return {"campaign": campaign, "cells": cells, **total,
             "mean_trial_wall_s": round(mean, 1) if mean is not None else None,
-            "remaining_trial_s": round(remaining, 1) if remaining is not None else None}
+            "remaining_trial_s": round(sum(left), 1) if mean is not None else None}
 
 
 def main(argv: list[str] | None = None) -> int:
