@@ -119,6 +119,8 @@ def test_report_verdicts_from_result_files(tmp_path):
         if t.labels["task"] == "navigation":
             rec = _fake_record(t, level[t.labels["variant"]] + 0.3 * t.seed)
             rec["git"] = {"commit": "abcdef0123" if t.seed < 2 else "9876543210", "dirty": t.seed == 4}
+            if t.seed == 3 and t.labels["variant"] in ("DAMA", "MA"):
+                rec["resumed"] = [{"env_steps": 300_000, "wall_s": 600.0, "at": "2026-12-17T10:00:00+0000"}]
             (out / f"{t.name}.json").write_text(json.dumps(rec))
     stray = _fake_record(trials.trials("fig4")[1], 0.0)
     stray["trial"]["overrides"] = {"seed": 99}  # a redefined trial: not counted
@@ -132,8 +134,8 @@ def test_report_verdicts_from_result_files(tmp_path):
     assert comm and all("**pending**" in line for line in comm)
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig4.png").is_file()
     assert report.VERDICT_RULE in page
-    assert ("Code: `abcdef0` (8 trials), `9876543` (8 trials), `9876543` with uncommitted changes (4 trials)"
-            in page)
+    assert ("Code: `abcdef0` (8 trials), `9876543` (8 trials), `9876543` with uncommitted changes (4 trials); "
+            "2 trials continued from resume points, bit for bit (" in page)
 
 
 def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path):

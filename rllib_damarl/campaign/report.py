@@ -515,13 +515,17 @@ PLOTS = {"fig4": _plot_fig4, "fig5": _plot_fig5}
 
 def code_line(records: list[dict]) -> str:
     """The commits the trials ran at, with how many each (first seen first); a trial run from a
-    checkout with uncommitted changes to the package is marked."""
+    checkout with uncommitted changes to the package is marked; and how many continued from a
+    resume point (the same numbers as a run that never stopped)."""
     counts: dict[str, int] = {}
     for r in records:
         git = r.get("git") or {}
         name = f"`{(git.get('commit') or 'unknown')[:7]}`" + (" with uncommitted changes" if git.get("dirty") else "")
         counts[name] = counts.get(name, 0) + 1
-    return ", ".join(f"{name} ({n} trial{'s' if n != 1 else ''})" for name, n in counts.items())
+    line = ", ".join(f"{name} ({n} trial{'s' if n != 1 else ''})" for name, n in counts.items())
+    resumed = sum(bool(r.get("resumed")) for r in records)
+    return line + (f"; {resumed} trial{'s' if resumed != 1 else ''} continued from resume points, bit for bit"
+                   if resumed else "")
 
 
 # -- the page ---------------------------------------------------------------------------------------
