@@ -146,7 +146,8 @@ def _save_resume_point(algo, workdir: Path, progress: dict) -> None:
 
 
 class TrialStopped(Exception):
-    """A trial asked to stop (``stop_requested``) stopped after an iteration, its resume point saved."""
+    """A trial asked to stop (SIGTERM or SIGINT with ``stop_on_signals``) stopped after an iteration, its
+    resume point saved."""
 
     EXIT_CODE = 3  # of a trial process that stopped so
 
