@@ -16,7 +16,12 @@ import torch
 from ray.rllib.core.columns import Columns
 
 from rllib_damarl import with_delays
-from rllib_damarl.algorithms.dama_ddpg import DAMADDPG, DAMADDPGConfig
+from rllib_damarl.algorithms.dama_ddpg import (
+    COMPONENT_ENV_RUNNER_ENVS,
+    COMPONENT_JOINT_REPLAY_BUFFER,
+    DAMADDPG,
+    DAMADDPGConfig,
+)
 from tests.probe_env import ProbeEnv
 
 pytestmark = pytest.mark.ray
@@ -199,9 +204,9 @@ def test_without_the_envs_a_restored_run_starts_new_episodes_and_not_components_
     algo = mid_episode_game().build_algo()
     try:
         curve_of(algo, 2)
-        assert {"joint_replay_buffer", "env_runner_envs"} <= set(algo.get_state(not_components=["learner_group"]))
-        lean = algo.get_state(not_components=["joint_replay_buffer", "env_runner_envs"])
-        assert not {"joint_replay_buffer", "env_runner_envs"} & set(lean)
+        assert {COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS} <= set(algo.get_state(not_components=["learner_group"]))
+        lean = algo.get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS])
+        assert not {COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS} & set(lean)
         algo.save_to_path(str(tmp_path / "ckpt"), state=lean)
         sampled = algo.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime"))
     finally:

@@ -168,7 +168,7 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
 
     from rllib_damarl import evaluation
     from rllib_damarl import experiment_file as ef
-    from rllib_damarl.algorithms.dama_ddpg import JointEnvRunner
+    from rllib_damarl.algorithms.dama_ddpg import COMPONENT_ENV_RUNNER_ENVS, COMPONENT_JOINT_REPLAY_BUFFER, JointEnvRunner
 
     torch.set_num_threads(1)
     config = ef.build_config(trial.experiment, experiment)
@@ -239,7 +239,7 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
                 save_resume_point()
                 saved_at = time.time()
         checkpoint = algo.save_to_path(str(workdir / "checkpoint"), state=algo.get_state(
-            not_components=["joint_replay_buffer", "env_runner_envs"]))
+            not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS]))
     finally:
         if algo is not None:
             algo.stop()

@@ -1,7 +1,25 @@
 """DAMA-DDPG: config, algorithm, lean env runner, torch learner and RLModule, joint replay buffer."""
 
-from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import DAMADDPG, DAMADDPGConfig
+from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import (
+    COMPONENT_ENV_RUNNER_ENVS,
+    COMPONENT_ENV_STEPS_NOT_TRAINED,
+    COMPONENT_EXPLORATION_NOISE,
+    COMPONENT_JOINT_REPLAY_BUFFER,
+    DAMADDPG,
+    DAMADDPGConfig,
+)
 from rllib_damarl.algorithms.dama_ddpg.joint_env_runner import EpisodeSummary, JointEnvRunner
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer, JointSamples
 
-__all__ = ["DAMADDPG", "DAMADDPGConfig", "EpisodeSummary", "JointEnvRunner", "JointReplayBuffer", "JointSamples"]
+__all__ = [
+    "COMPONENT_ENV_RUNNER_ENVS",
+    "COMPONENT_ENV_STEPS_NOT_TRAINED",
+    "COMPONENT_EXPLORATION_NOISE",
+    "COMPONENT_JOINT_REPLAY_BUFFER",
+    "DAMADDPG",
+    "DAMADDPGConfig",
+    "EpisodeSummary",
+    "JointEnvRunner",
+    "JointReplayBuffer",
+    "JointSamples",
+]

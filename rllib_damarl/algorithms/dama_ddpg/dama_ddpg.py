@@ -60,6 +60,13 @@ NUM_JOINT_UPDATES_LIFETIME = "num_joint_updates_lifetime"
 
 logger = logging.getLogger(__name__)
 
+# The state components DAMA-DDPG adds to RLlib's (``get_state(not_components=[...])`` leaves any out).
+COMPONENT_ENV_STEPS_NOT_TRAINED = "env_steps_not_trained"  # env steps sampled since the last update
+COMPONENT_EXPLORATION_NOISE = "exploration_noise"  # each env runner's exploration noise generators
+COMPONENT_JOINT_REPLAY_BUFFER = "joint_replay_buffer"  # the buffer's filled rows and sampling generator
+COMPONENT_ENV_RUNNER_ENVS = "env_runner_envs"  # each env runner's sub-envs, mid-episode
+
+
 def _probe(env_spec: Any, env_config: dict) -> tuple:
     """(agent id, its action space) for every agent of an env, in sorted agent order."""
     env = make_env(env_spec, env_config)
@@ -269,8 +276,8 @@ class DAMADDPGConfig(AlgorithmConfig):
                 sub-envs as they stand (pickled: the world mid-episode, the delay queues, every random
                 generator) and the sampling loop's view of them. With both options a restored run
                 continues bit for bit where the saved one stood (the lean sampling path only; the
-                sub-envs must pickle). ``get_state(not_components=["joint_replay_buffer",
-                "env_runner_envs"])`` leaves either out of one checkpoint.
+                sub-envs must pickle). ``get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER,
+                COMPONENT_ENV_RUNNER_ENVS])`` leaves either out of one checkpoint.
         """
         super().training(**kwargs)
         for name, value in dict(
@@ -443,9 +450,6 @@ def _exploration_stream_states(runner) -> tuple[int, dict]:
                                  if hasattr(module[mid], "noise_rng")}
 
 
-ENV_RUNNER_ENVS = "env_runner_envs"  # the state key of the env runners' sub-envs
-
-
 def _sampling_state(runner) -> tuple[int, bytes | None]:
     """(the env runner's index, its pickled sampling state; None for a runner without envs)."""
     return runner.worker_index, runner.get_sampling_state()
@@ -562,35 +566,35 @@ class DAMADDPG(Algorithm):
         def wanted(key: str) -> bool:
             return self._check_component(key, components, not_components)
 
-        if wanted("env_steps_not_trained"):
-            state["env_steps_not_trained"] = self._env_steps_not_trained
-        if wanted("exploration_noise"):
-            state["exploration_noise"] = dict(self.env_runner_group.foreach_env_runner(_exploration_stream_states))
-        if self.config.store_buffer_in_checkpoints and wanted("joint_replay_buffer"):
-            state["joint_replay_buffer"] = self.replay_buffer.get_state()
-        if self.config.store_envs_in_checkpoints and wanted(ENV_RUNNER_ENVS):
-            state[ENV_RUNNER_ENVS] = {i: s for i, s in self.env_runner_group.foreach_env_runner(_sampling_state)
+        if wanted(COMPONENT_ENV_STEPS_NOT_TRAINED):
+            state[COMPONENT_ENV_STEPS_NOT_TRAINED] = self._env_steps_not_trained
+        if wanted(COMPONENT_EXPLORATION_NOISE):
+            state[COMPONENT_EXPLORATION_NOISE] = dict(self.env_runner_group.foreach_env_runner(_exploration_stream_states))
+        if self.config.store_buffer_in_checkpoints and wanted(COMPONENT_JOINT_REPLAY_BUFFER):
+            state[COMPONENT_JOINT_REPLAY_BUFFER] = self.replay_buffer.get_state()
+        if self.config.store_envs_in_checkpoints and wanted(COMPONENT_ENV_RUNNER_ENVS):
+            state[COMPONENT_ENV_RUNNER_ENVS] = {i: s for i, s in self.env_runner_group.foreach_env_runner(_sampling_state)
                                       if s is not None}
         return state
 
     def set_state(self, state) -> None:
         super().set_state(state)
-        self._env_steps_not_trained = state.get("env_steps_not_trained", self._env_steps_not_trained)
-        if "exploration_noise" in state:
+        self._env_steps_not_trained = state.get(COMPONENT_ENV_STEPS_NOT_TRAINED, self._env_steps_not_trained)
+        if COMPONENT_EXPLORATION_NOISE in state:
             found = self.env_runner_group.foreach_env_runner(
-                functools.partial(_set_exploration_stream_states, streams=state["exploration_noise"]))
+                functools.partial(_set_exploration_stream_states, streams=state[COMPONENT_EXPLORATION_NOISE]))
             if not all(found):
                 logger.warning("DAMA-DDPG restored into more env runners than it saved: runners without a saved "
                                "exploration noise stream start theirs from their seed")
-        if ENV_RUNNER_ENVS in state:
+        if COMPONENT_ENV_RUNNER_ENVS in state:
             found = self.env_runner_group.foreach_env_runner(
-                functools.partial(_set_sampling_state, states=state[ENV_RUNNER_ENVS]))
+                functools.partial(_set_sampling_state, states=state[COMPONENT_ENV_RUNNER_ENVS]))
             if not all(found):
                 logger.warning("DAMA-DDPG restored into env runners that it saved no sub-envs of: those start "
                                "new episodes (seeded from config.seed)")
-        if "joint_replay_buffer" in state:
-            self.replay_buffer.set_state(state["joint_replay_buffer"])
-        elif "env_steps_not_trained" in state and len(self.replay_buffer) == 0 \
+        if COMPONENT_JOINT_REPLAY_BUFFER in state:
+            self.replay_buffer.set_state(state[COMPONENT_JOINT_REPLAY_BUFFER])
+        elif COMPONENT_ENV_STEPS_NOT_TRAINED in state and len(self.replay_buffer) == 0 \
                 and self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0) > 0:
             self._refilling = True
             logger.warning("DAMA-DDPG restored without its replay buffer (training(store_buffer_in_checkpoints=True) "
