@@ -132,6 +132,10 @@ def test_report_verdicts_from_result_files(tmp_path):
     assert len(nav) == 5 and all("**holds**" in line for line in nav)
     comm = [line for line in page.splitlines() if "| communication |" in line and "outperforms" in line]
     assert comm and all("**pending**" in line for line in comm)
+    assert ("**In short** (by the verdict rule, over the 26 comparisons of the table below): 5 hold, 21 pending."
+            in page)
+    assert "- **holds**: navigation (team_return): DAMA > MA, DAMA > DA, DAMA > DDPG, MA > DDPG, DA > DDPG\n" in page
+    assert "where the centralized variants trail" not in page  # no predator-prey runs yet
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig4.png").is_file()
     assert report.VERDICT_RULE in page
     assert ("Code: `abcdef0` (8 trials), `9876543` (8 trials), `9876543` with uncommitted changes (4 trials); "
@@ -141,6 +145,7 @@ def test_report_verdicts_from_result_files(tmp_path):
 def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path):
     """Predators' summed return: the critic without the prey helps DAMA (holds), not MA (does not)."""
     level = {("predator-prey", "DAMA"): 30.0, ("predator-prey", "MA"): 45.0, ("predator-prey", "DA"): 70.0,
+             ("predator-prey", "DDPG"): 50.0,
              (trials.PREDATOR_CRITIC_TASK, "DAMA"): 60.0, (trials.PREDATOR_CRITIC_TASK, "MA"): 40.0}
     out = tmp_path / "docs" / "data" / "reproduction" / "fig4"
     out.mkdir(parents=True)
@@ -160,6 +165,22 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
     rows = [line for line in page.splitlines() if "| predator_return" in line and trials.PREDATOR_CRITIC_TASK in line]
     verdicts = [line.rsplit("|", 2)[-2].strip() for line in rows]
     assert verdicts == ["**holds**", "**does not hold**", "**holds**", "**holds**"], rows
+    # The findings in words: touches at 195k (the 130k evaluation: level / 10 * 130 / 585 + 1 on average),
+    # the predators' returns (level + 1 on average) and the ablation's verdicts.
+    assert ("greedy touches at 195k env steps: DAMA 1.67, MA 2.00, against DA 2.56 and DDPG 2.11)" in page)
+    assert ("they end at a predator return of 61.00 (DAMA) and 41.00 (MA), against 31.00 and 46.00 with the prey "
+            "(better without it: holds, does not hold), and DA's 71.00 and DDPG's 51.00 (better than DAMA and MA "
+            "without the prey: holds, holds)" in page)
+
+
+def test_claims_in_words_name_what_tells_a_from_b():
+    c = report.Claim("q", "where", "team_return", {"task": "nav", "dt": 0.1, "k": 0},
+                     {"task": "nav", "dt": 0.1, "k": 10, "variant": "MA"})
+    assert report.claim_in_words(c) == "k=0 > k=10 MA"
+    c = report.Claim("q", "where", "crash_rate", {"delay_s": 0.8, "variant": "DAMA"},
+                     {"delay_s": 0.8, "variant": "MA"}, higher_is_better=False)
+    assert report.claim_in_words(c) == "DAMA < MA"
+    assert report.claim_in_words(report.Claim("q", "w", "success_rate", {"variant": "MA"}, 0.4, False)) == "MA < 0.4"
 
 
 # -- running: resume, result files, markers -----------------------------------------------------------

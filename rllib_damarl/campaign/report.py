@@ -140,6 +140,41 @@ def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim"
     return lines
 
 
+def _side(labels: dict, keys: list[str]) -> str:
+    return " ".join(str(labels[k]) if k in ("variant", "predators", "prey") else f"{k}={labels[k]}"
+                    for k in keys if k in labels)
+
+
+def claim_in_words(c: Claim) -> str:
+    """"A > B" (or "<" where lower is better) in the labels that tell A from B."""
+    op = ">" if c.higher_is_better else "<"
+    if not isinstance(c.b, dict):
+        return f"{_label(c.a)} {op} {c.b:g}"
+    diff = [k for k in dict.fromkeys([*c.a, *c.b]) if c.a.get(k) != c.b.get(k)]
+    return f"{_side(c.a, diff)} {op} {_side(c.b, diff)}"
+
+
+VERDICTS = ("holds", "does not hold", "inconclusive", "pending")
+
+
+def verdict_summary(cells: Cells, claims: list[Claim]) -> list[str]:
+    """The claims table in a few lines: how many comparisons got each verdict, and which, by where
+    and metric."""
+    by: dict[str, dict[str, list[str]]] = {v: {} for v in VERDICTS}
+    for c in claims:
+        b = cells.ci(c.metric, **c.b) if isinstance(c.b, dict) else float(c.b)
+        v = verdict(cells.ci(c.metric, **c.a), b, c.higher_is_better)
+        by[v].setdefault(f"{c.row} ({c.metric})", []).append(claim_in_words(c))
+    plural = {"holds": "hold", "does not hold": "do not hold"}
+    counts = ", ".join(f"{n} {plural.get(v, v) if n != 1 else v}" for v in VERDICTS
+                       if (n := sum(map(len, by[v].values()))))
+    lines = [f"**In short** (by the verdict rule, over the {len(claims)} comparisons of the table below): {counts}."]
+    for v in VERDICTS:
+        if by[v]:
+            lines.append(f"- **{v}**: " + "; ".join(f"{where}: {', '.join(items)}" for where, items in by[v].items()))
+    return lines
+
+
 def cells_table(cells: Cells, group_keys: list[str], metrics: list[str]) -> list[str]:
     rows: dict[tuple, None] = {}
     for r in cells.records:
@@ -207,6 +242,42 @@ def fig4_ablation_claims() -> list[Claim]:
         out.append(Claim("the decentralized critic still learns more than one over the other predators", t,
                          metric_name, {"task": "predator-prey", "variant": "DA"}, {"task": t, "variant": "DAMA"}))
     return out
+
+
+def _curve_mean(cells: Cells, key: str, step: int, **labels) -> float | None:
+    """The seed mean of each run's last ``key`` at or before ``step`` env steps (None unless every run has one)."""
+    runs = [r for r in cells.records if all(r["trial"]["labels"].get(k) == v for k, v in labels.items())]
+    last = [[p[key] for p in r["curve"] if p.get(key) is not None and p["env_steps"] <= step] for r in runs]
+    return float(np.mean([v[-1] for v in last])) if runs and all(last) else None
+
+
+def predator_prey_findings(cells: Cells, step: int = 195_000) -> list[str]:
+    """What the learning-speed table and the ablation say about why the centralized predators trail
+    (empty until both have results)."""
+    pp, ab = {"task": "predator-prey"}, {"task": PREDATOR_CRITIC_TASK}
+    early = {v: _curve_mean(cells, "eval_touches_per_episode", step, **pp, variant=v) for v in VARIANTS}
+    ret = {v: cells.ci("predator_return", **pp, variant=v) for v in VARIANTS}
+    ablated = {v: cells.ci("predator_return", **ab, variant=v) for v in ("DAMA", "MA")}
+    if None in early.values() or None in ret.values() or None in ablated.values():
+        return []
+    helps = [verdict(ablated[v], ret[v]) for v in ("DAMA", "MA")]
+    # Each centralized variant against the decentralized one that differs from it in the critic only.
+    below = [verdict(ret[d], ablated[c]) for c, d in (("DAMA", "DA"), ("MA", "DDPG"))]
+    return [
+        "**Predator-prey, where the centralized variants trail** (our measurements; the tables below): their "
+        f"predators learn slower from the first evaluations on (seed-mean greedy touches at {step // 1000}k env "
+        f"steps: DAMA {early['DAMA']:.2f}, MA {early['MA']:.2f}, against DA {early['DA']:.2f} and DDPG "
+        f"{early['DDPG']:.2f}), and the frozen prey in their critics' input is not why: with critics over the "
+        f"predators only they end at a predator return of {ablated['DAMA'][0]:.2f} (DAMA) and {ablated['MA'][0]:.2f} "
+        f"(MA), against {ret['DAMA'][0]:.2f} and {ret['MA'][0]:.2f} with the prey (better without it: {helps[0]}, "
+        f"{helps[1]}), and DA's {ret['DA'][0]:.2f} and DDPG's {ret['DDPG'][0]:.2f} (better than DAMA and MA "
+        f"without the prey: {below[0]}, {below[1]}). DAMA differs from DA, and MA from DDPG, in the critic's "
+        "input alone (the other predators' observations and actions; the same actor inputs, network sizes, "
+        "learning rates and updates), so here the centralized critic is what learns slower; why (a harder "
+        "regression on three times the input, or the other predators' buffer actions as noise in each "
+        "predator's gradient) is not measured.",
+        "",
+    ]
 
 
 def fig5_claims() -> list[Claim]:
@@ -585,8 +656,10 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
                         "budget). The claims below are our hypotheses, judged by the same rule."]
         if claims and claim_cells.records:
             title = "Our hypotheses" if campaign == "delay-models" else "What the paper claims"
-            sec += ["", f"### {title}, and what we measure", ""] + claims_table(
-                claim_cells, claims, "hypothesis" if campaign == "delay-models" else "paper's claim")
+            sec += ["", f"### {title}, and what we measure", ""] + verdict_summary(claim_cells, claims) + [""]
+            if campaign == "fig4":
+                sec += predator_prey_findings(cells)
+            sec += claims_table(claim_cells, claims, "hypothesis" if campaign == "delay-models" else "paper's claim")
         if campaign == "fig4" and cells.values("touches_per_episode", task="predator-prey"):
             sec += ["", "### Predator-prey: how fast each variant's predators learn", "",
                     "Greedy touches per episode of the predators against the fixed prey along training "
