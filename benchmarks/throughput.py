@@ -150,6 +150,29 @@ def ms_per_update(n_updates: int) -> dict[str, float]:
         algo.stop()
 
 
+def mlp(i: int, o: int):
+    """A 2x64 ReLU network, as the paper preset's actors and critics."""
+    import torch.nn as nn
+
+    return nn.Sequential(nn.Linear(i, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, o))
+
+
+def squash(pre):
+    """tanh squashed into [0, 1] (MPE's Box(0, 1) actions)."""
+    import torch
+
+    return (torch.tanh(pre) + 1.0) * 0.5
+
+
+def random_batches(batch: int, n: int, obs_w: int, act_w: int, count: int = 8) -> list[tuple]:
+    """``count`` fixed random joint batches (x, a, r, x'): (B, n, obs_w), (B, n, act_w), (B, n), (B, n, obs_w)."""
+    import torch
+
+    g = torch.Generator().manual_seed(0)
+    return [(torch.randn(batch, n, obs_w, generator=g), torch.rand(batch, n, act_w, generator=g),
+             torch.randn(batch, n, generator=g), torch.randn(batch, n, obs_w, generator=g)) for _ in range(count)]
+
+
 def plain_torch_update(batch: int = 1024):
     """The same losses hand-written in plain PyTorch, CleanRL style (3 agents, x_i of width 23,
     Box(5) actions, 2x64 nets, centralized critics, fused Adam, global-norm clipping 0.5, soft
@@ -161,21 +184,13 @@ def plain_torch_update(batch: int = 1024):
     import torch.nn as nn
     import torch.nn.functional as F
 
-    def mlp(i, o):
-        return nn.Sequential(nn.Linear(i, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, o))
-
     n, obs_w, act_w = 3, 23, 5
     actors = [mlp(obs_w, act_w) for _ in range(n)]
     critics = [mlp(n * (obs_w + act_w), 1) for _ in range(n)]
     t_actors, t_critics = copy.deepcopy(actors), copy.deepcopy(critics)
     a_opt = [torch.optim.Adam(m.parameters(), lr=0.01, fused=True) for m in actors]
     c_opt = [torch.optim.Adam(m.parameters(), lr=0.01, fused=True) for m in critics]
-    g = torch.Generator().manual_seed(0)
-    data = [(torch.randn(batch, n, obs_w, generator=g), torch.rand(batch, n, act_w, generator=g),
-             torch.randn(batch, n, generator=g), torch.randn(batch, n, obs_w, generator=g)) for _ in range(8)]
-
-    def squash(pre):
-        return (torch.tanh(pre) + 1.0) * 0.5
+    data = random_batches(batch, n, obs_w, act_w)
 
     def update(x, a, r, x2):  # x, x2: (B, n, obs_w); a: (B, n, act_w); r: (B, n)
         with torch.no_grad():

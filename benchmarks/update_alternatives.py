@@ -32,13 +32,10 @@ import torch.nn as nn
 from torch.func import functional_call
 
 from perf_doc import write_section
+from throughput import mlp, random_batches, squash
 
 ROOT = Path(__file__).resolve().parents[1]
 N, OBS_W, ACT_W, B = 3, 23, 5, 1024
-
-
-def mlp(i: int, o: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(i, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, o))
 
 
 def median_ms(calls: dict, repeats: int, warmup: int = 10) -> dict[str, float]:
@@ -85,12 +82,7 @@ def framework_free_update():
     t_actors, t_critics = targets[:N], targets[N:]
     nets = actors + critics
     opt = torch.optim.Adam([p for m in nets for p in m.parameters()], lr=0.01, fused=True)
-    g = torch.Generator().manual_seed(0)
-    data = [(torch.randn(B, N, OBS_W, generator=g), torch.rand(B, N, ACT_W, generator=g),
-             torch.randn(B, N, generator=g), torch.randn(B, N, OBS_W, generator=g)) for _ in range(8)]
-
-    def squash(pre):
-        return (torch.tanh(pre) + 1.0) * 0.5
+    data = random_batches(B, N, OBS_W, ACT_W)
 
     def losses(x, a, r, x2):  # x, x2: (B, N, OBS_W); a: (B, N, ACT_W); r: (B, N)
         with torch.no_grad():  # y_i = r_i + gamma * Q'_i(x', mu'(x'))
