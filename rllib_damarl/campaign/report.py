@@ -273,9 +273,12 @@ def predator_prey_findings(cells: Cells, step: int = 195_000) -> list[str]:
         f"{helps[1]}), and DA's {ret['DA'][0]:.2f} and DDPG's {ret['DDPG'][0]:.2f} (better than DAMA and MA "
         f"without the prey: {below[0]}, {below[1]}). DAMA differs from DA, and MA from DDPG, in the critic's "
         "input alone (the other predators' observations and actions; the same actor inputs, network sizes, "
-        "learning rates and updates), so here the centralized critic is what learns slower; why (a harder "
-        "regression on three times the input, or the other predators' buffer actions as noise in each "
-        "predator's gradient) is not measured.",
+        "learning rates and updates), so here the centralized critic is what learns slower. Why is not "
+        "measured: a harder regression on three times the input, or the other predators' replayed actions "
+        "as noise in each predator's gradient; the second is what Lyu et al. (\"Contrasting Centralized and "
+        "Decentralized Critics in Multi-Agent Reinforcement Learning\", AAMAS 2021) find in general: a "
+        "centralized critic is not strictly better than a decentralized one and can raise the variance of "
+        "the policy gradient.",
         "",
     ]
 
