@@ -173,6 +173,31 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
             "without the prey: holds, holds)" in page)
 
 
+def test_report_reads_the_gradient_noise_experiment(tmp_path):
+    """experiments/predator_gradient_noise.py's JSON: a table per variant, and by the verdict rule whether
+    each decentralized variant's SNR is above its centralized twin's (here: DA above DAMA at the last point)."""
+    assert report.gradient_noise_table(tmp_path) == []
+    snr = {"DAMA": (1.0, 0.5), "MA": (1.0, 1.0), "DA": (1.1, 3.0), "DDPG": (1.2, 2.0)}
+    runs = [{"variant": v, "seed": seed, "at": [65_000, 195_000],
+             "points": [{"env_steps": a, "snr": x + 0.1 * seed, "mean_cosine": 0.5, "grad_norm": 0.01}
+                        for a, x in zip((65_000, 195_000), snr[v])]}
+            for v in snr for seed in range(3)]
+    path = tmp_path / report.GRADIENT_NOISE
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps({"batches": 64, "runs": runs}))
+    lines = report.gradient_noise_table(tmp_path)
+    assert ("DA's SNR above DAMA's: inconclusive at 65k, holds at 195k; DDPG's SNR above MA's: inconclusive at 65k, "
+            "holds at 195k; so the centralized critics' noisier actor gradient is one reason") in lines[0]
+    assert "| DA | 3 | 1.20 [1.10, 1.30] (n=3) | 3.10 [3.00, 3.20] (n=3) | 10.00 [10.00, 10.00] (n=3) |" in lines
+    runs = [r for r in runs if r["variant"] != "DDPG" or r["seed"] == 0]  # DDPG: one seed, no verdict
+    runs = [{**r, "points": [r["points"][0], {**r["points"][1], "snr": 0.6}]} if r["variant"] == "DA" else r
+            for r in runs]
+    path.write_text(json.dumps({"batches": 64, "runs": runs}))
+    lines = report.gradient_noise_table(tmp_path)
+    assert "DDPG's SNR above MA's: pending at 65k, pending at 195k" in lines[0]
+    assert "noise of the actor gradient does not tell them apart at these seeds" in lines[0]
+
+
 def test_claims_in_words_name_what_tells_a_from_b():
     c = report.Claim("q", "where", "team_return", {"task": "nav", "dt": 0.1, "k": 0},
                      {"task": "nav", "dt": 0.1, "k": 10, "variant": "MA"})

@@ -251,7 +251,7 @@ def _curve_mean(cells: Cells, key: str, step: int, **labels) -> float | None:
     return float(np.mean([v[-1] for v in last])) if runs and all(last) else None
 
 
-def predator_prey_findings(cells: Cells, step: int = 195_000) -> list[str]:
+def predator_prey_findings(cells: Cells, root: Path = ROOT, step: int = 195_000) -> list[str]:
     """What the learning-speed table and the ablation say about why the centralized predators trail
     (empty until both have results)."""
     pp, ab = {"task": "predator-prey"}, {"task": PREDATOR_CRITIC_TASK}
@@ -273,14 +273,68 @@ def predator_prey_findings(cells: Cells, step: int = 195_000) -> list[str]:
         f"{helps[1]}), and DA's {ret['DA'][0]:.2f} and DDPG's {ret['DDPG'][0]:.2f} (better than DAMA and MA "
         f"without the prey: {below[0]}, {below[1]}). DAMA differs from DA, and MA from DDPG, in the critic's "
         "input alone (the other predators' observations and actions; the same actor inputs, network sizes, "
-        "learning rates and updates), so here the centralized critic is what learns slower. Why is not "
-        "measured: a harder regression on three times the input, or the other predators' replayed actions "
-        "as noise in each predator's gradient; the second is what Lyu et al. (\"Contrasting Centralized and "
-        "Decentralized Critics in Multi-Agent Reinforcement Learning\", AAMAS 2021) find in general: a "
-        "centralized critic is not strictly better than a decentralized one and can raise the variance of "
-        "the policy gradient.",
+        "learning rates and updates), so here the centralized critic is what learns slower. "
+        + ("Whether its actor gradient is the noisier one: next." if (root / GRADIENT_NOISE).is_file() else
+           "Why is not measured: a harder regression on three times the input, or the other predators' replayed "
+           f"actions as noise in each predator's gradient; for the second, {LYU_2021}."),
         "",
-    ]
+    ] + gradient_noise_table(root)
+
+
+GRADIENT_NOISE = Path("docs") / "data" / "predator_gradient_noise.json"
+LYU_2021 = ("Lyu et al. (\"Contrasting Centralized and Decentralized Critics in Multi-Agent Reinforcement "
+            "Learning\", AAMAS 2021) find in general that a centralized critic is not strictly better than a "
+            "decentralized one and can raise the variance of the policy gradient")
+
+
+def gradient_noise_table(root: Path) -> list[str]:
+    """``experiments/predator_gradient_noise.py``'s results (empty if none): per variant and point, the
+    seed mean [95% CI] of the predators' actor-gradient SNR (and its norm at the last point), and by
+    the verdict rule whether each decentralized variant's SNR is above that of the centralized one
+    that differs from it in the critic only."""
+    path = root / GRADIENT_NOISE
+    runs = json.loads(path.read_text())["runs"] if path.is_file() else []
+    if not runs:
+        return []
+    at = runs[0]["at"]
+    ci: dict[str, list] = {}
+    lines = ["| variant | seeds | " + " | ".join(f"SNR at {a // 1000}k" for a in at) + " | gradient norm at "
+             f"{at[-1] // 1000}k (x 1e-3) |", "|---" * (len(at) + 3) + "|"]
+    for variant in VARIANTS:
+        mine = [r for r in runs if r["variant"] == variant and r["at"] == at]
+        if not mine:
+            continue
+        snr = [[r["points"][i]["snr"] for r in mine] for i in range(len(at))]
+        ci[variant] = [bootstrap_ci(v) if len(v) >= MIN_SEEDS else None for v in snr]
+        norm = [r["points"][-1]["grad_norm"] for r in mine]
+        lines.append(f"| {variant} | {len(mine)} | " + " | ".join(_fmt(c, len(mine)) for c in ci[variant])
+                     + f" | {_fmt(bootstrap_ci(norm) if len(norm) >= MIN_SEEDS else None, len(norm), 1000)} |")
+    pairs, last = [], {}
+    for decentral, central in (("DA", "DAMA"), ("DDPG", "MA")):
+        if decentral in ci and central in ci:
+            verdicts = [verdict(x, y) for x, y in zip(ci[decentral], ci[central])]
+            last[f"{decentral} from {central}"] = verdicts[-1]
+            pairs.append(f"{decentral}'s SNR above {central}'s: "
+                         + ", ".join(f"{v} at {a // 1000}k" for a, v in zip(at, verdicts)))
+    held = [pair for pair, v in last.items() if v == "holds"]
+    if last and len(held) == len(last):
+        reading = "so the centralized critics' noisier actor gradient is one reason they learn slower."
+    else:
+        apart = (f"tells only {', '.join(held)} apart at {at[-1] // 1000}k" if held
+                 else "does not tell them apart at these seeds")
+        reading = (f"so the minibatch noise of the actor gradient {apart}, and it "
+                   "is not shown to be why they learn slower (the gradient's norm does not matter to Adam, the "
+                   "optimizer here, which divides each gradient by its running scale); what is left, the "
+                   "direction of the centralized critic's gradient (its bias) or a harder regression on three "
+                   "times the input, is not measured.")
+    return [
+        "**The predators' actor-gradient noise** (`experiments/predator_gradient_noise.py`, the fig4 trials' "
+        "settings, trained again to each point): the minibatch gradient of the predators' actor loss on each "
+        "run's own replay, as training takes it, over 64 minibatches of 1024; its signal-to-noise ratio "
+        "|mean g|^2 / mean |g - mean g|^2 (the lower, the more updates the same progress takes) and its mean "
+        "norm. By the verdict rule: " + "; ".join(pairs) + f"; {reading} For comparison, {LYU_2021}.",
+        "",
+    ] + lines + [""]
 
 
 def fig5_claims() -> list[Claim]:
@@ -661,7 +715,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
             title = "Our hypotheses" if campaign == "delay-models" else "What the paper claims"
             sec += ["", f"### {title}, and what we measure", ""] + verdict_summary(claim_cells, claims) + [""]
             if campaign == "fig4":
-                sec += predator_prey_findings(cells)
+                sec += predator_prey_findings(cells, root)
             sec += claims_table(claim_cells, claims, "hypothesis" if campaign == "delay-models" else "paper's claim")
         if campaign == "fig4" and cells.values("touches_per_episode", task="predator-prey"):
             sec += ["", "### Predator-prey: how fast each variant's predators learn", "",
