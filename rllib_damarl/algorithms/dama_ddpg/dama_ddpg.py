@@ -569,12 +569,13 @@ class DAMADDPG(Algorithm):
         if wanted(COMPONENT_ENV_STEPS_NOT_TRAINED):
             state[COMPONENT_ENV_STEPS_NOT_TRAINED] = self._env_steps_not_trained
         if wanted(COMPONENT_EXPLORATION_NOISE):
-            state[COMPONENT_EXPLORATION_NOISE] = dict(self.env_runner_group.foreach_env_runner(_exploration_stream_states))
+            streams = self.env_runner_group.foreach_env_runner(_exploration_stream_states)
+            state[COMPONENT_EXPLORATION_NOISE] = dict(streams)
         if self.config.store_buffer_in_checkpoints and wanted(COMPONENT_JOINT_REPLAY_BUFFER):
             state[COMPONENT_JOINT_REPLAY_BUFFER] = self.replay_buffer.get_state()
         if self.config.store_envs_in_checkpoints and wanted(COMPONENT_ENV_RUNNER_ENVS):
-            state[COMPONENT_ENV_RUNNER_ENVS] = {i: s for i, s in self.env_runner_group.foreach_env_runner(_sampling_state)
-                                      if s is not None}
+            saved = self.env_runner_group.foreach_env_runner(_sampling_state)
+            state[COMPONENT_ENV_RUNNER_ENVS] = {i: s for i, s in saved if s is not None}
         return state
 
     def set_state(self, state) -> None:
