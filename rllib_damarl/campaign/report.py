@@ -432,11 +432,8 @@ def learning_speed_table(cells: Cells, tasks: list[str], key: str = "eval_touche
                     and r["trial"]["labels"].get("variant") == variant]
             if not runs:
                 continue
-            cols = []
-            for step in LEARNING_SPEED_STEPS:
-                vals = [[p[key] for p in r["curve"] if p.get(key) is not None and p["env_steps"] <= step] for r in runs]
-                vals = [v[-1] for v in vals if v]
-                cols.append(f"{np.mean(vals):.2f}" if len(vals) == len(runs) else "–")
+            means = [_curve_mean(cells, key, step, task=task, variant=variant) for step in LEARNING_SPEED_STEPS]
+            cols = ["–" if m is None else f"{m:.2f}" for m in means]
             final = cells.values(key.removeprefix("eval_"), task=task, variant=variant)
             cols.append(f"{np.mean(final):.2f}" if final else "–")
             lines.append(f"| {task} | {variant} | {len(runs)} | " + " | ".join(cols) + " |")
