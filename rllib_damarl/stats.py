@@ -17,3 +17,22 @@ def bootstrap_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int
     means = v[rng.integers(0, v.size, size=(resamples, v.size))].mean(axis=1)
     alpha = (1.0 - level) / 2.0
     return float(v.mean()), float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
+
+
+def bootstrap_combination_ci(groups: list, weights: list[float], level: float = 0.95, resamples: int = 10_000,
+                             seed: int = 0) -> tuple[float, float, float]:
+    """(value, low, high) of ``sum(w * mean(group))`` over independent groups (e.g. a gap DAMA - MA:
+    weights +1, -1), each group resampled on its own; the percentile bootstrap interval."""
+    if len(groups) != len(weights) or not groups:
+        raise ValueError(f"bootstrap_combination_ci needs one weight per group, got {len(groups)} groups "
+                         f"and {len(weights)} weights")
+    rng = np.random.default_rng(seed)
+    value, draws = 0.0, np.zeros(resamples)
+    for values, w in zip(groups, weights):
+        v = np.asarray(values, float)
+        if v.size == 0 or not np.isfinite(v).all():
+            raise ValueError(f"bootstrap_combination_ci of an empty or non-finite group {v.tolist()}")
+        value += w * v.mean()
+        draws += w * v[rng.integers(0, v.size, size=(resamples, v.size))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    return float(value), float(np.quantile(draws, alpha)), float(np.quantile(draws, 1.0 - alpha))

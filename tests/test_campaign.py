@@ -90,6 +90,19 @@ def test_bootstrap_ci_is_deterministic_and_brackets_the_mean():
         report.bootstrap_ci([1.0, float("nan")])
 
 
+def test_bootstrap_combination_ci_of_a_gap():
+    from rllib_damarl.stats import bootstrap_combination_ci
+
+    a, b = [10.0, 11.0, 12.0], [1.0, 2.0, 3.0]
+    m, lo, hi = bootstrap_combination_ci([a, b], [1, -1])
+    assert m == pytest.approx(9.0) and lo < m < hi and (m, lo, hi) == bootstrap_combination_ci([a, b], [1, -1])
+    assert hi - lo > report.bootstrap_ci(a)[2] - report.bootstrap_ci(a)[1]  # both groups' spread counts
+    assert bootstrap_combination_ci([[2.0], [5.0]], [1, -1]) == (-3.0, -3.0, -3.0)
+    for groups, weights in (([a], [1, -1]), ([], []), ([a, []], [1, -1]), ([a, [float("nan")]], [1, -1])):
+        with pytest.raises(ValueError):
+            bootstrap_combination_ci(groups, weights)
+
+
 def test_verdict_rule():
     a, b = (10.0, 9.0, 11.0), (5.0, 4.0, 6.0)
     assert report.verdict(a, b) == "holds"
@@ -196,6 +209,40 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
     lines = report.gradient_noise_table(tmp_path)
     assert "DDPG's SNR above MA's: pending at 65k, pending at 195k" in lines[0]
     assert "noise of the actor gradient does not tell them apart at these seeds" in lines[0]
+
+
+def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
+    """Fig. 5: DAMA's return falls with k by 1 per step and MA's by 3 (so DAMA > MA from k=1 on, the
+    exception row does not hold, k=0 > k=10 holds, the gap grows); the intersection: DAMA succeeds
+    about 90%, MA about 30%."""
+    for campaign, value in (
+            ("fig5", lambda t: -10.0 - (1 if t.labels["variant"] == "DAMA" else 3) * t.labels["k"] + 0.2 * t.seed),
+            ("intersection", lambda t: 0.9 if t.labels["variant"] == "DAMA" else 0.3)):
+        out = tmp_path / "docs" / "data" / "reproduction" / campaign
+        out.mkdir(parents=True)
+        for t in trials.trials(campaign):
+            rec = _fake_record(t, value(t), env_steps=150_000)
+            if campaign == "intersection":
+                s = value(t) + 0.01 * t.seed
+                rec["final_eval"].update({"success_rate": {"mean": s, "std": 0.0},
+                                          "crash_rate": {"mean": 1 - s, "std": 0.0}, "stuck_rate": {"mean": 0.0, "std": 0.0}})
+            (out / f"{t.name}.json").write_text(json.dumps(rec))
+    page = report.report(root=tmp_path).read_text()
+    assert "| fig5 | 132 | 132 |" in page and "| intersection | 50 | 50 |" in page
+    fig5 = page.split("## Fig. 5", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in fig5.splitlines() if line.startswith("| \"")]
+    assert len(rows) == 4 * (5 + 2)  # per panel: DAMA vs MA at k=1..10, and k=0 vs k=10 for each
+    exception = [line for line in rows if line.startswith(f"| {report.FIG5_EXCEPTION}")]
+    assert len(exception) == 1 and "navigation, dt 0.1 s, k=1" in exception[0] and "**does not hold**" in exception[0]
+    assert all("**holds**" in line for line in rows if line not in exception)
+    assert "| navigation | 0.2 | 0 | DAMA | -9.80 [-10.00, -9.60] (n=3) |" in fig5  # k=0: one run of both
+    # The gap DAMA - MA is 2k: 2 at k=1, 20 at k=10, growth 18 > 0 (the seeds' spread of 0.2 widens each interval).
+    assert ("| navigation | 0.1 | 2.00 [1.73, 2.27] (n=3) | 4.00 [3.73, 4.27] (n=3) | 8.00 [7.73, 8.27] (n=3) | "
+            "14.00 [13.73, 14.27] (n=3) | 20.00 [19.73, 20.27] (n=3) | 18.00 [17.67, 18.40] (n=3) | **holds** |") in fig5
+    assert (tmp_path / "docs" / "img" / "reproduction" / "fig5.png").is_file()
+    inter = page.split("## The unsignalized intersection", 1)[1].split("\n## ", 1)[0]
+    assert "over the 12 comparisons of the table below): 12 hold." in inter
+    assert "| TD3 extension | 0.8 | DAMA | 0.92 [0.91, 0.93] (n=5) | 0.08 [0.07, 0.09] (n=5) |" in inter
 
 
 def test_claims_in_words_name_what_tells_a_from_b():

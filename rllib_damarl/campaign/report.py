@@ -18,7 +18,7 @@ import numpy as np
 
 from rllib_damarl.campaign.trials import (CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, PREDATOR_CRITIC_TASK,
                                           VARIANTS, trials)
-from rllib_damarl.stats import bootstrap_ci
+from rllib_damarl.stats import bootstrap_ci, bootstrap_combination_ci
 
 ROOT = Path(__file__).resolve().parents[2]
 MIN_SEEDS = 2  # fewer finished seeds in a cell: no verdict yet
@@ -199,6 +199,7 @@ FIG5_QUOTE = ("\"In most cases, the delay-aware algorithm maintains higher perfo
 FIG5_DEGRADE = "\"as the delay time increases, both delay-aware and delay-unaware algorithms get degraded performance\""
 FIG5_EXCEPTION = ("\"The only exception is in Fig. 5c when the delay time is less than 0.2 seconds. The performance "
                   "of the delay-unaware algorithm is slightly better\"")
+FIG5_KS = (1, 2, 4, 7, 10)  # the delays DAMA and MA each run at (k=0 is one run of both)
 INT_QUOTE = "\"delay-awareness drastically improves the performance of vehicles, both in success rate and crash rate\""
 INT_MA40 = "\"under 0.8 seconds delay, the success rate is less than 40%\" (delay-unaware)"
 
@@ -341,7 +342,7 @@ def fig5_claims() -> list[Claim]:
     out = []
     for task in ("communication", "navigation"):
         for dt in (0.1, 0.2):
-            for k in (1, 2, 4, 7, 10):
+            for k in FIG5_KS:
                 where = f"{task}, dt {dt} s, k={k} ({k * dt:.1f} s)"
                 cell = {"task": task, "dt": dt, "k": k}
                 if task == "navigation" and dt == 0.1 and k * dt < 0.2 - 1e-9:
@@ -354,6 +355,40 @@ def fig5_claims() -> list[Claim]:
                 out.append(Claim(FIG5_DEGRADE, f"{task}, dt {dt} s: k=0 vs k=10", "team_return",
                                  {"task": task, "dt": dt, "k": 0}, {"task": task, "dt": dt, "k": 10, "variant": variant}))
     return out
+
+
+def fig5_gap_table(cells: Cells) -> list[str]:
+    """The paper's "the performance gap gets more significant as the delay time increases": per panel,
+    the gap DAMA - MA at each k (difference of the seed means, bootstrap interval with each variant's
+    seeds resampled on their own) and its growth gap(k=10) - gap(k=1), judged against 0 by the rule's
+    "claim against a number"."""
+    def groups(task, dt, k):
+        return [cells.values("team_return", task=task, dt=dt, k=k, variant=v) for v in ("DAMA", "MA")]
+
+    lines = []
+    for task in ("communication", "navigation"):
+        for dt in (0.1, 0.2):
+            if not cells.values("team_return", task=task, dt=dt):
+                continue
+            cols = []
+            for k in FIG5_KS:
+                g = groups(task, dt, k)
+                cols.append(_fmt(bootstrap_combination_ci(g, [1, -1]) if all(len(x) >= MIN_SEEDS for x in g) else None,
+                                 min(map(len, g))))
+            g = groups(task, dt, FIG5_KS[-1]) + groups(task, dt, FIG5_KS[0])
+            growth = bootstrap_combination_ci(g, [1, -1, -1, 1]) if all(len(x) >= MIN_SEEDS for x in g) else None
+            lines.append(f"| {task} | {dt} | " + " | ".join(cols) + f" | {_fmt(growth, min(map(len, g)))} | "
+                         f"**{verdict(growth, 0.0)}** |")
+    if not lines:
+        return []
+    head = " | ".join(f"k={k}" for k in FIG5_KS)
+    return ["", "### The DAMA - MA gap along the delay", "",
+            f"{FIG5_QUOTE}: the gap in greedy team return (DAMA's seed mean minus MA's, 95% bootstrap interval "
+            "with each variant's seeds resampled on their own; n: the fewer seeds of the two) at each delay, and "
+            f"whether it grows from k={FIG5_KS[0]} to k={FIG5_KS[-1]} (gap(k={FIG5_KS[-1]}) - gap(k={FIG5_KS[0]}) "
+            "against 0, by the rule's claim against a number).", "",
+            f"| task | dt | {head} | growth k={FIG5_KS[0]} to {FIG5_KS[-1]} | the gap grows |",
+            "|---|---|" + "---|" * (len(FIG5_KS) + 2)] + lines
 
 
 def intersection_claims() -> list[Claim]:
@@ -724,6 +759,8 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         if campaign == "fig4" and cells.values("predator_return", task=PREDATOR_CRITIC_TASK):
             sec += ["", "### Why the centralized predators trail: critics without the prey (an ablation)", "",
                     FIG4_ABLATION, ""] + claims_table(cells, fig4_ablation_claims(), "hypothesis (ours)")
+        if campaign == "fig5":
+            sec += fig5_gap_table(cells)
         if campaign == "table2":
             sec += table2_tables(claim_cells)
         if campaign == "delay-models":
