@@ -538,6 +538,29 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     assert any(line.startswith("| DDPG | ") and "/ 9.1 ± 1.9" in line for line in lines)
 
 
+def test_table2_scale_compares_every_cell_with_the_papers():
+    """Ours at a tenth of the paper's numbers at 0.2 s (ratio 10, same order); 0.4 s in reverse order
+    at the same scale; 0.6 s with a cell missing: no row."""
+    variants = ("DAMA", "MA", "DA", "DDPG")
+    records = []
+    for d in (0.2, 0.4, 0.6):
+        paper = {(prey, pred): report.PAPER_TABLE2[d][prey][pred][0] for prey in variants for pred in variants}
+        flipped = dict(zip(sorted(paper, key=paper.get), sorted(paper.values(), reverse=True)))
+        for (prey, pred), v in paper.items():
+            if d == 0.6 and (prey, pred) == ("DA", "DA"):
+                continue
+            ours = (flipped[(prey, pred)] if d == 0.4 else v) / 10
+            records += [{"trial": {"labels": {"delay_s": d, "predators": pred, "prey": prey}},
+                         "final_eval": {"touches_per_episode": {"mean": ours + e}}} for e in (-0.01, 0.01)]
+    lines = report.table2_scale(report.Cells(records))
+    rows = [line for line in lines if line.startswith("| 0.")]
+    assert rows[0] == "| 0.2 | 0.81 to 1.70 | 8.1 to 17.0 | 10.0 (10.0 to 10.0) | 1.00 |"
+    assert rows[1].startswith("| 0.4 | 0.73 to 1.76 | 7.3 to 17.6 |") and rows[1].endswith(" | -1.00 |")
+    assert len(rows) == 2
+    assert report.table2_scale(report.Cells([])) == []
+    assert list(report._ranks([3.0, 1.0, 3.0, 2.0])) == [3.5, 1.0, 3.5, 2.0]
+
+
 @pytest.mark.ray
 def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_the_kept_ones(
         ray_session, tmp_path, monkeypatch):

@@ -507,6 +507,48 @@ def table2_tables(pairs: Cells) -> list[str]:
     return lines
 
 
+def _ranks(x: list[float]) -> np.ndarray:
+    """Ranks 1..n, ties at their average rank."""
+    x = np.asarray(x, float)
+    order = np.argsort(x, kind="stable")
+    ranks = np.empty(len(x))
+    ranks[order] = np.arange(1, len(x) + 1)
+    for v in np.unique(x):
+        ranks[x == v] = ranks[x == v].mean()
+    return ranks
+
+
+def table2_scale(pairs: Cells) -> list[str]:
+    """Ours against the paper's Table II cell by cell, per delay with all 16 cells: the ratio of the
+    paper's number to ours (the scale) and the rank correlation over the cells (the pattern)."""
+    variants = ("DAMA", "MA", "DA", "DDPG")
+    rows = []
+    for d in (0.2, 0.4, 0.6):
+        ours, paper = [], []
+        for prey in variants:
+            for pred in variants:
+                v = pairs.values("touches_per_episode", delay_s=d, predators=pred, prey=prey)
+                if v:
+                    ours.append(float(np.mean(v)))
+                    paper.append(PAPER_TABLE2[d][prey][pred][0])
+        if len(ours) < len(variants) ** 2:
+            continue
+        ratio = np.array(paper) / np.maximum(np.array(ours), 1e-9)
+        rho = float(np.corrcoef(_ranks(ours), _ranks(paper))[0, 1])
+        rows.append(f"| {d} | {min(ours):.2f} to {max(ours):.2f} | {min(paper):.1f} to {max(paper):.1f} | "
+                    f"{np.median(ratio):.1f} ({ratio.min():.1f} to {ratio.max():.1f}) | {rho:.2f} |")
+    if not rows:
+        return []
+    return ["", "Ours against the paper's numbers, over the 16 cells of each delay: the scale (the paper's "
+                "number divided by ours, median and range) and the pattern (Spearman rank correlation of the "
+                "16 cells; 1: the same order). In MPE's predator-prey every predator is rewarded +10 for each "
+                "touch by any predator, so one predator's episode return is 10 x the touches: a ratio near 10 "
+                "is what the paper's table shows if its numbers are a predator's return rather than touches "
+                "(the paper does not define its count; the authors' scenario file is not published).", "",
+            "| delay_s | ours (touches per episode) | paper | paper / ours: median (range) | rank correlation |",
+            "|---|---|---|---|---|"] + rows
+
+
 DM_RANDOM, DM_K2, DM_CONS, DM_OBS, DM_MA = ("DAMA random k in [0, 4]", "DAMA k=2", "DAMA conservative [0, 4]",
                                             "DAMA random k in [0, 4], observe_delay", "MA k=2")
 DM_ROBUST = "training under random delays buys robustness to test delays other than the training delay"
@@ -762,7 +804,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         if campaign == "fig5":
             sec += fig5_gap_table(cells)
         if campaign == "table2":
-            sec += table2_tables(claim_cells)
+            sec += table2_tables(claim_cells) + table2_scale(claim_cells)
         if campaign == "delay-models":
             sec += delay_model_table(claim_cells)
             img_dir.mkdir(parents=True, exist_ok=True)
