@@ -47,6 +47,7 @@ CONFIG_CASES = [
     ({"target_action_noise": -0.1}, r"target_action_noise must be a number >= 0"),
     ({"store_envs_in_checkpoints": "yes"}, r"store_envs_in_checkpoints must be True or False, got 'yes'"),
     ({"critic_policies": "agent_0"}, r"critic_policies must be a non-empty list of policy ids or None, got 'agent_0'"),
+    ({"actor_loss_others": "current"}, r"actor_loss_others must be 'replay' or 'policy', got 'current'"),
     ({"critic_policies": []}, r"critic_policies must be a non-empty list of policy ids or None, got \[\]"),
     ({"critic_policies": ["agent_0", "prey"]}, r"critic_policies names unknown policies \['prey'\]; policies: "
                                                 r"\['agent_0', 'agent_1'\]"),

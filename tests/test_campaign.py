@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # -- definitions ------------------------------------------------------------------------------------
 def test_campaigns_define_the_issues_trials():
     assert {c: len(trials.trials(c)) for c in trials.CAMPAIGNS} == {
-        "fig4": 1 + 5 * 12 + 12 + 6, "fig5": 132, "table2": 36, "intersection": 50, "delay-models": 5 * 3}
+        "fig4": 1 + 5 * 12 + 12 + 6 + 6, "fig5": 132, "table2": 36, "intersection": 50, "delay-models": 5 * 3}
     for campaign in trials.CAMPAIGNS:
         for t in trials.trials(campaign):
             assert isinstance(t.seed, int) and t.seed >= 0  # explicit seeds, never unseeded
@@ -39,13 +39,17 @@ def test_fig4_predators_train_against_the_frozen_prey_of_one_ddpg_run():
     assert source.keep_modules == ["prey"] and source.overrides["aware"] is False
     predators = [t for t in fig4.values() if t.labels.get("task") == "predator-prey"]
     ablation = [t for t in fig4.values() if t.labels.get("task") == trials.PREDATOR_CRITIC_TASK]
-    assert len(predators) == 20 and len(ablation) == 6
+    current = [t for t in fig4.values() if t.labels.get("task") == trials.CURRENT_ACTIONS_TASK]
+    assert len(predators) == 20 and len(ablation) == 6 and len(current) == 6
     assert all(t.overrides["critic_policies"] == ["predator"] for t in ablation)
+    assert all(t.overrides["actor_loss_others"] == "policy" and "critic_policies" not in t.overrides for t in current)
     from rllib_damarl import experiment_file as ef
 
     config = ef.build_config(ablation[0].experiment, runner.experiment_of(ablation[0]))
     assert config.critic_policies == ["predator"] and config.get_config_for_module("prey").centralized_critic is False
-    for t in predators + ablation:
+    config = ef.build_config(current[0].experiment, runner.experiment_of(current[0]))
+    assert config.actor_loss_others == "policy" and config.critic_policies is None
+    for t in predators + ablation + current:
         assert t.needs == [trials.PREY_SOURCE]
         assert t.overrides["policies_to_train"] == ["predator"]
         assert t.overrides["load_policies"] == {"prey": trials.kept_module("fig4", trials.PREY_SOURCE, "prey")}
@@ -139,7 +143,7 @@ def test_report_verdicts_from_result_files(tmp_path):
     stray["trial"]["overrides"] = {"seed": 99}  # a redefined trial: not counted
     (out / "stray.json").write_text(json.dumps({**stray, "trial": {**stray["trial"], "name": "gone"}}))
     page = report.report(root=tmp_path).read_text()
-    assert "| fig4 | 79 | 20 |" in page
+    assert "| fig4 | 85 | 20 |" in page
     assert "critics without the prey" not in page  # no ablation runs yet
     nav = [line for line in page.splitlines() if line.startswith("| \"DAMA outperforms") and "| navigation |" in line]
     assert len(nav) == 5 and all("**holds**" in line for line in nav)
@@ -159,7 +163,8 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
     """Predators' summed return: the critic without the prey helps DAMA (holds), not MA (does not)."""
     level = {("predator-prey", "DAMA"): 30.0, ("predator-prey", "MA"): 45.0, ("predator-prey", "DA"): 70.0,
              ("predator-prey", "DDPG"): 50.0,
-             (trials.PREDATOR_CRITIC_TASK, "DAMA"): 60.0, (trials.PREDATOR_CRITIC_TASK, "MA"): 40.0}
+             (trials.PREDATOR_CRITIC_TASK, "DAMA"): 60.0, (trials.PREDATOR_CRITIC_TASK, "MA"): 40.0,
+             (trials.CURRENT_ACTIONS_TASK, "DAMA"): 75.0, (trials.CURRENT_ACTIONS_TASK, "MA"): 55.0}
     out = tmp_path / "docs" / "data" / "reproduction" / "fig4"
     out.mkdir(parents=True)
     for t in trials.trials("fig4"):
@@ -184,6 +189,10 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
     assert ("they end at a predator return of 61.00 (DAMA) and 41.00 (MA), against 31.00 and 46.00 with the prey "
             "(better without it: holds, does not hold), and DA's 71.00 and DDPG's 51.00 (better than DAMA and MA "
             "without the prey: holds, holds)" in page)
+    assert "### Why the centralized predators trail: the other agents' current actions in the actor loss" in page
+    assert ("the centralized predators end at a predator return of 76.00 (DAMA) and 56.00 (MA), against 31.00 and "
+            "46.00 with the replayed actions (better: holds, holds); DA's 71.00 and DDPG's 51.00 against them: "
+            "does not hold, does not hold" in page)
 
 
 def test_report_reads_the_gradient_noise_experiment(tmp_path):

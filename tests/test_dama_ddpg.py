@@ -102,9 +102,10 @@ def test_joint_replay_buffer_wraps_around_its_capacity():
     np.testing.assert_array_equal(other.sample(8)["p"][Columns.OBS], buf.sample(8)["p"][Columns.OBS])
 
 
-def reference_losses(module_of, batch, agents, gamma, reg, view=None):
+def reference_losses(module_of, batch, agents, gamma, reg, view=None, others="replay"):
     """The paper's losses written out by hand for a 1:1 game with a centralized critic (that sees
-    ``view[i]`` besides agent i, if given; every agent otherwise)."""
+    ``view[i]`` besides agent i, if given; every agent otherwise); in the actor loss the other agents
+    act as replayed (``others="replay"``) or by their current policies (``"policy"``)."""
     out = {}
     x = {a: batch[a][Columns.OBS][:, 0].float() for a in agents}
     x2 = {a: batch[a][Columns.NEXT_OBS][:, 0].float() for a in agents}
@@ -120,7 +121,9 @@ def reference_losses(module_of, batch, agents, gamma, reg, view=None):
         q = m.critic(torch.cat([x[j] for j in order] + [act[j] for j in order], -1)).squeeze(-1)
         pre = m.actor(x[i])
         own = m.squash(pre)
-        q_pi = m.critic(torch.cat([x[j] for j in order] + [own if j == i else act[j] for j in order], -1)).squeeze(-1)
+        with torch.no_grad():
+            other = act if others == "replay" else {j: module_of[j].squash(module_of[j].actor(x[j])) for j in agents}
+        q_pi = m.critic(torch.cat([x[j] for j in order] + [own if j == i else other[j] for j in order], -1)).squeeze(-1)
         out[i] = (((q - y) ** 2).mean(), -q_pi.mean() + reg * (pre ** 2).mean())
     return out
 
@@ -156,6 +159,30 @@ def test_each_optimizer_gets_the_gradient_of_its_own_loss_only(ray_session):
             # The actor loss does reach the critic's weights through Q - so a leak would show above.
             leak = torch.autograd.grad(actor_loss, critic_params, retain_graph=True)
             assert max(float(g.abs().max()) for g in leak) > 1e-6
+    finally:
+        algo.stop()
+
+
+def test_actor_loss_with_the_other_agents_current_actions(ray_session):
+    """actor_loss_others="policy": the actor ascends Q with every other agent at its current greedy
+    action (the hand-written loss), which differs from the replayed actions' gradient; the critic's
+    gradient is unchanged."""
+    algo = stop_config(actor_loss_others="policy").build_algo()
+    try:
+        agents = ["agent_0", "agent_1"]
+        learner = algo.learner_group._learner
+        modules = {a: learner.module[a].unwrapped() for a in agents}
+        learner, batch, grads = trained_gradients(algo)
+        ref = reference_losses(modules, batch, agents, gamma=0.95, reg=1e-3, others="policy")
+        replayed = reference_losses(modules, batch, agents, gamma=0.95, reg=1e-3)
+        for a in agents:
+            for loss, net in zip(ref[a], (modules[a].critic, modules[a].actor)):
+                params = list(net.parameters())
+                for p, g in zip(params, torch.autograd.grad(loss, params, retain_graph=True)):
+                    torch.testing.assert_close(grads[learner.get_param_ref(p)], g, rtol=1e-4, atol=1e-6)
+            params = list(modules[a].actor.parameters())
+            other = torch.autograd.grad(replayed[a][1], params, retain_graph=True)
+            assert max(float((grads[learner.get_param_ref(p)] - g).abs().max()) for p, g in zip(params, other)) > 1e-5
     finally:
         algo.stop()
 

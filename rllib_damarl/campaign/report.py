@@ -16,8 +16,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rllib_damarl.campaign.trials import (CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, PREDATOR_CRITIC_TASK,
-                                          VARIANTS, trials)
+from rllib_damarl.campaign.trials import (CAMPAIGNS, CURRENT_ACTIONS_TASK, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED,
+                                          PREDATOR_CRITIC_TASK, VARIANTS, trials)
 from rllib_damarl.stats import bootstrap_ci, bootstrap_combination_ci
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -225,23 +225,38 @@ def fig4_claims() -> list[Claim]:
     return out
 
 
-FIG4_ABLATION = (
-    "Not a claim of the paper: a test of why both centralized variants trail the decentralized ones on "
-    "predator-prey. Their critics see the fixed prey's observation and action besides the three predators'; "
-    "these runs train the same DAMA and MA predators with critics over the predators only "
-    "(`critic_policies: [predator]`), against the same frozen prey, at the same settings.")
+# Our tests of why the centralized predators trail: task label -> (section title, what the runs change,
+# the hypothesis that the change helps, the condition in words).
+FIG4_ABLATIONS = {
+    PREDATOR_CRITIC_TASK: (
+        "critics without the prey",
+        "Their critics see the fixed prey's observation and action besides the three predators'; these runs "
+        "train the same DAMA and MA predators with critics over the predators only (`critic_policies: "
+        "[predator]`), against the same frozen prey, at the same settings.",
+        "leaving the fixed prey out of the critic helps", "without the prey in the critic"),
+    CURRENT_ACTIONS_TASK: (
+        "the other agents' current actions in the actor loss",
+        "Each predator's actor loss scores its own action with the other agents' actions as replayed (MADDPG's "
+        "reference code): the other predators' behaviour actions of up to a million steps ago, exploration "
+        "noise included, and the prey's. A critic that sees them rates the own action against teammates who "
+        "no longer act that way; a decentralized critic has only averaged over them. These runs train the same "
+        "DAMA and MA predators with every other agent at its current greedy action in the actor loss "
+        "(`actor_loss_others: policy`, as maddpg-pytorch does), at the same settings.",
+        "the others' current actions in the actor loss help", "with the others' current actions"),
+}
 
 
-def fig4_ablation_claims() -> list[Claim]:
-    t, out = PREDATOR_CRITIC_TASK, []
+def fig4_ablation_claims(task: str) -> list[Claim]:
+    _, _, helps, condition = FIG4_ABLATIONS[task]
+    out = []
     for metric_name in ("predator_return", "touches_per_episode"):
         for variant in ("DAMA", "MA"):
-            out.append(Claim("leaving the fixed prey out of the critic helps", t, metric_name,
-                             {"task": t, "variant": variant}, {"task": "predator-prey", "variant": variant}))
-        out.append(Claim("without the prey in the critic, delay awareness pays among centralized variants", t,
-                         metric_name, {"task": t, "variant": "DAMA"}, {"task": t, "variant": "MA"}))
-        out.append(Claim("the decentralized critic still learns more than one over the other predators", t,
-                         metric_name, {"task": "predator-prey", "variant": "DA"}, {"task": t, "variant": "DAMA"}))
+            out.append(Claim(helps, task, metric_name, {"task": task, "variant": variant},
+                             {"task": "predator-prey", "variant": variant}))
+        out.append(Claim(f"{condition}, delay awareness pays among centralized variants", task,
+                         metric_name, {"task": task, "variant": "DAMA"}, {"task": task, "variant": "MA"}))
+        out.append(Claim(f"the decentralized critic still learns more than the centralized one {condition}", task,
+                         metric_name, {"task": "predator-prey", "variant": "DA"}, {"task": task, "variant": "DAMA"}))
     return out
 
 
@@ -279,7 +294,23 @@ def predator_prey_findings(cells: Cells, root: Path = ROOT, step: int = 195_000)
            "Why is not measured: a harder regression on three times the input, or the other predators' replayed "
            f"actions as noise in each predator's gradient; for the second, {LYU_2021}."),
         "",
-    ] + gradient_noise_table(root)
+    ] + gradient_noise_table(root) + current_actions_finding(cells, ret)
+
+
+def current_actions_finding(cells: Cells, ret: dict) -> list[str]:
+    """The second ablation in words: the centralized predators trained with the other agents'
+    current actions in the actor loss (empty until both variants have results)."""
+    cur = {v: cells.ci("predator_return", task=CURRENT_ACTIONS_TASK, variant=v) for v in ("DAMA", "MA")}
+    if None in cur.values():
+        return []
+    helps = [verdict(cur[v], ret[v]) for v in ("DAMA", "MA")]
+    below = [verdict(ret[d], cur[c]) for c, d in (("DAMA", "DA"), ("MA", "DDPG"))]
+    return ["", "**The other agents' replayed actions in the actor loss** (the second ablation below): with every "
+                f"other agent at its current greedy action instead, the centralized predators end at a predator "
+                f"return of {cur['DAMA'][0]:.2f} (DAMA) and {cur['MA'][0]:.2f} (MA), against {ret['DAMA'][0]:.2f} "
+                f"and {ret['MA'][0]:.2f} with the replayed actions (better: {helps[0]}, {helps[1]}); DA's "
+                f"{ret['DA'][0]:.2f} and DDPG's {ret['DDPG'][0]:.2f} against them: {below[0]}, {below[1]} "
+                "(by the verdict rule, the decentralized variant better than its centralized twin).", ""]
 
 
 GRADIENT_NOISE = Path("docs") / "data" / "predator_gradient_noise.json"
@@ -797,10 +828,13 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
                     "(the mean over seeds of each run's last evaluation at or before that many env steps; "
                     "the YAML's evaluation episodes), and each run's final evaluation "
                     f"({FINAL_EVAL_EPISODES} episodes).", ""] + learning_speed_table(
-                cells, ["predator-prey", PREDATOR_CRITIC_TASK])
-        if campaign == "fig4" and cells.values("predator_return", task=PREDATOR_CRITIC_TASK):
-            sec += ["", "### Why the centralized predators trail: critics without the prey (an ablation)", "",
-                    FIG4_ABLATION, ""] + claims_table(cells, fig4_ablation_claims(), "hypothesis (ours)")
+                cells, ["predator-prey", *FIG4_ABLATIONS])
+        for task, (title, what, _, _) in FIG4_ABLATIONS.items():
+            if campaign == "fig4" and cells.values("predator_return", task=task):
+                sec += ["", f"### Why the centralized predators trail: {title} (an ablation)", "",
+                        "Not a claim of the paper: a test of why both centralized variants trail the decentralized "
+                        f"ones on predator-prey. {what}", ""] + claims_table(
+                    cells, fig4_ablation_claims(task), "hypothesis (ours)")
         if campaign == "fig5":
             sec += fig5_gap_table(cells)
         if campaign == "table2":

@@ -11,6 +11,8 @@ table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task,
                   + navigation at the paper table's gamma 0.99 and 2x128 nets, 3 seeds (sensitivity)
                   + predator-prey DAMA and MA with critics over the predators only (critic_policies),
                   3 seeds: an ablation that tests why the centralized predators trail (not in the paper)
+                  + predator-prey DAMA and MA whose actor loss takes the other agents' current actions
+                  instead of the replayed ones (actor_loss_others: policy), 3 seeds: a second such test
     fig5          communication and navigation at dt 0.1 s and 0.2 s, DAMA vs MA,
                   k in {0, 1, 2, 4, 7, 10} (k=0 once: no delay, nothing to be aware of), 3 seeds
     table2        predator-prey at 0.2 / 0.4 / 0.6 s x the four variants, 3 seeds, 30,000 episodes
@@ -71,6 +73,7 @@ def _variant(name: str) -> dict:
 
 PREY_SOURCE = "predator-prey-prey-source-s0"
 PREDATOR_CRITIC_TASK = "predator-prey, critic over the predators"
+CURRENT_ACTIONS_TASK = "predator-prey, actor loss with the others' current actions"
 
 
 def kept_module(campaign: str, trial: str, policy: str) -> str:
@@ -105,17 +108,22 @@ def fig4() -> list[Trial]:
                              {"task": "navigation (gamma 0.99, 2x128)", "variant": variant, "k": 1},
                              {**_variant(variant), "seed": seed, "gamma": 0.99,
                               "actor_hiddens": [128, 128], "critic_hiddens": [128, 128]}))
-    for seed in range(3):  # why the centralized predators trail: their critics without the fixed prey
-        for variant in ("DAMA", "MA"):
-            centralized, aware = VARIANTS[variant]
-            out.append(Trial("fig4", f"predator-prey-{variant}-predator-critic-s{seed}", file, "predator-prey",
-                             {"task": PREDATOR_CRITIC_TASK, "variant": variant, "k": 1},
-                             {"centralized_critic": centralized, "critic_policies": ["predator"],
-                              "aware": {"predator": aware, "prey": False},
-                              "policy_overrides": {"prey": {"centralized_critic": False}},
-                              "policies_to_train": ["predator"],
-                              "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
-                             needs=[PREY_SOURCE]))
+    # Why the centralized predators trail: their critics without the fixed prey; their actor loss with
+    # the other agents' current actions instead of the replayed ones.
+    ablations = {PREDATOR_CRITIC_TASK: ("predator-critic", {"critic_policies": ["predator"]}),
+                 CURRENT_ACTIONS_TASK: ("current-actions", {"actor_loss_others": "policy"})}
+    for task, (short, extra) in ablations.items():
+        for seed in range(3):
+            for variant in ("DAMA", "MA"):
+                centralized, aware = VARIANTS[variant]
+                out.append(Trial("fig4", f"predator-prey-{variant}-{short}-s{seed}", file, "predator-prey",
+                                 {"task": task, "variant": variant, "k": 1},
+                                 {"centralized_critic": centralized, **extra,
+                                  "aware": {"predator": aware, "prey": False},
+                                  "policy_overrides": {"prey": {"centralized_critic": False}},
+                                  "policies_to_train": ["predator"],
+                                  "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
+                                 needs=[PREY_SOURCE]))
     return out
 
 

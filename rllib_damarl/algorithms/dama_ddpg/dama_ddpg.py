@@ -18,7 +18,9 @@ Delays and delay awareness come from :func:`rllib_damarl.with_delays` (``aware``
 ``config.rl_module(algorithm_config_overrides_per_module={...})``, so predators and prey can use
 different variants in one run. ``critic_policies`` narrows what a centralized critic sees to the
 agents of some policies (e.g. the predators' critic over the predators only, when the prey is
-fixed); by default it sees every agent, as MADDPG's does. Several agents may share a policy (RLlib's many-to-one
+fixed); by default it sees every agent, as MADDPG's does. ``actor_loss_others`` picks the other
+agents' actions in a centralized critic's actor loss: as replayed (MADDPG's reference code) or
+their current policies' (e.g. maddpg-pytorch). Several agents may share a policy (RLlib's many-to-one
 ``policy_mapping_fn``): its actor and critic then learn from all its agents' rows.
 """
 
@@ -147,6 +149,8 @@ def _setting_errors(c: Any) -> list[str]:
     elif v is not None and c.policies and set(v) - set(c.policies):
         errors.append(f"critic_policies names unknown policies {sorted(set(v) - set(c.policies))}; "
                       f"policies: {sorted(map(str, c.policies))}")
+    if c.actor_loss_others not in ("replay", "policy"):
+        errors.append(f"actor_loss_others must be 'replay' or 'policy', got {c.actor_loss_others!r}")
     for name in ("actor_hiddens", "critic_hiddens"):
         v = getattr(c, name)
         if not isinstance(v, (list, tuple)) or not all(_is_int(n) and n > 0 for n in v):
@@ -192,6 +196,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.grad_clip_by = "global_norm"
         self.centralized_critic = True
         self.critic_policies = None  # a centralized critic's view: None = every agent (MADDPG)
+        self.actor_loss_others = "replay"  # the others' actions in the actor loss (openai/maddpg)
         # TD3's additions (MATD3), off in the paper's preset.
         self.twin_q = False
         self.target_action_noise = 0.0
@@ -238,6 +243,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         actor_regularization: float = NotProvided,
         centralized_critic: bool = NotProvided,
         critic_policies: list[str] | None = NotProvided,
+        actor_loss_others: str = NotProvided,
         twin_q: bool = NotProvided,
         target_action_noise: float = NotProvided,
         target_action_noise_clip: float = NotProvided,
@@ -264,6 +270,12 @@ class DAMADDPGConfig(AlgorithmConfig):
                 agents of these policies, its own agent first, then the others in game order (None,
                 the default: every agent). The critic's own agent is always in it. A decentralized
                 critic ignores it (it sees its own agent only).
+            actor_loss_others: the other agents' actions in a centralized critic's actor loss,
+                ``Q_p(x, a_1..mu_p(x_j)..a_N)``: ``"replay"`` (the default, as MADDPG's reference
+                code): as stored in the replayed batch (the behaviour actions, exploration noise
+                included); ``"policy"``: each other agent's current policy's greedy action
+                ``mu_l(x_l)`` (as e.g. maddpg-pytorch), no gradient through it. Either way the
+                gradient flows through the own action only. A decentralized critic ignores it.
             twin_q: clipped double-Q learning (TD3; MATD3 with a centralized critic): two critics per
                 policy, the targets take the smaller of the two target critics, the actor ascends the
                 first. Off in the paper's preset.
@@ -288,7 +300,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             exploration_initial_scale=exploration_initial_scale, exploration_final_scale=exploration_final_scale,
             exploration_anneal_timesteps=exploration_anneal_timesteps, gumbel_tau=gumbel_tau,
             actor_regularization=actor_regularization, centralized_critic=centralized_critic,
-            critic_policies=critic_policies, twin_q=twin_q, target_action_noise=target_action_noise, target_action_noise_clip=target_action_noise_clip,
+            critic_policies=critic_policies, actor_loss_others=actor_loss_others, twin_q=twin_q, target_action_noise=target_action_noise, target_action_noise_clip=target_action_noise_clip,
             store_buffer_in_checkpoints=store_buffer_in_checkpoints,
             store_envs_in_checkpoints=store_envs_in_checkpoints,
         ).items():

@@ -9,6 +9,8 @@ For every agent j (policy p = policy(j), the game's agents in sorted order, batc
     target        y_j  = r_j + gamma * (1 - term_j) * Q'_p(z_j(x', a')),  a'_l = mu'_{p(l)}(x'_l)
     critic loss   L_p  = mean over p's agents and the batch of (Q_p(z_j(x, a)) - y_j)^2
     actor loss    J_p  = -mean Q_p(z_j(x, a with a_j := mu_p(x_j))) + reg * mean(pre_j^2)
+                  (``actor_loss_others="policy"``: also a_l := mu_{p(l)}(x_l) for every other l,
+                  without gradient; the gradient flows through mu_p(x_j) only)
 
 With ``twin_q`` (clipped double-Q, TD3 / MATD3) each policy has two critics, the target takes the
 smaller one, ``y_j = r_j + gamma * (1 - term_j) * min(Q'_p1, Q'_p2)(z_j(x', a'))``, both regress on
@@ -126,7 +128,7 @@ class DAMADDPGTorchLearner(TorchLearner):
         with torch.no_grad():
             J_next = torch.cat(x_next + a_next, dim=-1)
 
-        losses = {}
+        losses, J_pi = {}, None
         for pid, module in modules.items():
             if not self.should_module_be_updated(pid):
                 continue
@@ -139,8 +141,15 @@ class DAMADDPGTorchLearner(TorchLearner):
                     q_next = torch.stack([_critic(tc, J_next, cols).squeeze(-1) for tc in module.target_critics()])
                     y.append(r + cfg.gamma * (1.0 - term) * q_next.min(0).values)
                 h = _first_layer(module.critic[0], J, cols)  # W1 z_j + b1: (B, hidden)
-                # The actor's input: z_j with a_j := mu(x_j), i.e. W1 z_j + W1[:, own] (mu(x_j) - a_j).
-                h_pi = h + F.linear(pi[j] - a[j], module.critic[0].weight.narrow(1, *own))
+                # The actor's input: z_j with a_j := mu(x_j), i.e. W1 z_j + W1[:, own] (mu(x_j) - a_j);
+                # with the others' current actions, W1 z_j(x, mu(x)), the gradient through mu(x_j) only.
+                w_own = module.critic[0].weight.narrow(1, *own)
+                if cfg.actor_loss_others == "policy" and cfg.centralized_critic:
+                    if J_pi is None:
+                        J_pi = torch.cat(x + [p.detach() for p in pi], dim=-1)  # every agent's mu(x)
+                    h_pi = _first_layer(module.critic[0], J_pi, cols) + F.linear(pi[j] - pi[j].detach(), w_own)
+                else:
+                    h_pi = h + F.linear(pi[j] - a[j], w_own)
                 qs = [module.critic[1:](h)] + [_critic(c, J, cols) for c in module.critics()[1:]]
                 q.append(torch.cat(qs, dim=-1).T)  # (n_critics, B)
                 q_pi.append(module.critic[1:](h_pi).squeeze(-1))
