@@ -36,3 +36,23 @@ def bootstrap_combination_ci(groups: list, weights: list[float], level: float = 
         draws += w * v[rng.integers(0, v.size, size=(resamples, v.size))].mean(axis=1)
     alpha = (1.0 - level) / 2.0
     return float(value), float(np.quantile(draws, alpha)), float(np.quantile(draws, 1.0 - alpha))
+
+
+def bootstrap_crossed_ci(matrix, level: float = 0.95, resamples: int = 10_000,
+                         seed: int = 0) -> tuple[float, float, float]:
+    """(mean, low, high) of a crossed design's grand mean (``matrix[p, q]``: row unit p against
+    column unit q, e.g. the predators of run p against the prey of run q): the two-way
+    ("pigeonhole", Owen 2007) bootstrap, rows and columns resampled independently, so that a run
+    that enters several cells counts once, not once per cell."""
+    m = np.asarray(matrix, float)
+    if m.ndim != 2 or m.size == 0:
+        raise ValueError(f"bootstrap_crossed_ci needs a non-empty 2-d matrix, got shape {m.shape}")
+    if not np.isfinite(m).all():
+        raise ValueError(f"bootstrap_crossed_ci of non-finite values {m.tolist()}")
+    rng = np.random.default_rng(seed)
+    p, q = m.shape
+    rows = rng.multinomial(p, np.full(p, 1.0 / p), size=resamples)  # (R, P): how often each row is drawn
+    cols = rng.multinomial(q, np.full(q, 1.0 / q), size=resamples)
+    means = np.einsum("rp,pq,rq->r", rows, m, cols) / (p * q)
+    alpha = (1.0 - level) / 2.0
+    return float(m.mean()), float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))

@@ -107,6 +107,27 @@ def test_bootstrap_combination_ci_of_a_gap():
             bootstrap_combination_ci(groups, weights)
 
 
+def test_crossed_bootstrap_resamples_each_sides_runs():
+    """A cross-play cell (3 predator runs x 3 prey runs) whose spread comes from one strong predator
+    run: resampling the 9 pairs as if independent understates the interval; the two-way bootstrap
+    does not. A cell must hold every pair of its runs exactly once."""
+    from rllib_damarl.stats import bootstrap_crossed_ci
+
+    m = np.array([[1.0, 1.1, 0.9], [1.0, 0.9, 1.1], [3.0, 3.1, 2.9]])
+    mean, lo, hi = bootstrap_crossed_ci(m)
+    naive = report.bootstrap_ci(m.ravel())
+    assert mean == pytest.approx(m.mean()) and lo < mean < hi and (hi - lo) > 1.2 * (naive[2] - naive[1])
+    assert bootstrap_crossed_ci(np.full((2, 3), 2.0)) == (2.0, 2.0, 2.0)
+    for bad in (np.zeros(3), np.zeros((0, 2)), [[1.0, float("nan")]]):
+        with pytest.raises(ValueError):
+            bootstrap_crossed_ci(bad)
+    records = [{"trial": {"labels": {"predators": "DA", "prey": "DDPG"}}, "pair": (f"pred-{i}", f"prey-{j}"),
+                "final_eval": {"touches_per_episode": {"mean": m[i, j]}}} for i in range(3) for j in range(3)]
+    assert report.Cells(records).ci("touches_per_episode", predators="DA") == (mean, lo, hi)
+    with pytest.raises(ValueError, match="not every pair of its 3 x 3 runs once"):
+        report.Cells(records[:-1]).ci("touches_per_episode", predators="DA")
+
+
 def test_verdict_rule():
     a, b = (10.0, 9.0, 11.0), (5.0, 4.0, 6.0)
     assert report.verdict(a, b) == "holds"
@@ -545,6 +566,9 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     assert len(pairs.values("touches_per_episode", delay_s=0.2)) == 4
     lines = report.table2_tables(pairs)
     assert any(line.startswith("| DDPG | ") and "/ 9.1 ± 1.9" in line for line in lines)
+    assert [r["trial"]["name"] for r in report.load_results("table2", tmp_path)] == [t.name for t in defined]
+    page = report.report(root=tmp_path).read_text()  # the cross-play files beside the results are not trials
+    assert "Touches per episode at 0.2 s" in page and "| table2 | 2 | 2 |" in page
 
 
 def test_table2_scale_compares_every_cell_with_the_papers():
@@ -567,6 +591,9 @@ def test_table2_scale_compares_every_cell_with_the_papers():
     assert rows[1].startswith("| 0.4 | 0.73 to 1.76 | 7.3 to 17.6 |") and rows[1].endswith(" | -1.00 |")
     assert len(rows) == 2
     assert report.table2_scale(report.Cells([])) == []
+    words = report.table2_findings(report.Cells(records))[1]
+    assert ("are at 0.2 s, DAMA's against every prey, and the DDPG predators touch least against the DAMA prey; "
+            "at 0.4 s, ") in words and "at 0.6 s" not in words
     assert list(report._ranks([3.0, 1.0, 3.0, 2.0])) == [3.5, 1.0, 3.5, 2.0]
 
 

@@ -59,7 +59,8 @@ def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int 
 
 def pair_records(root: Path) -> list[dict]:
     """Every (predators' run, prey's run) pair of the cross-play files as report records: labels
-    delay_s / predators / prey, metric ``touches_per_episode``."""
+    delay_s / predators / prey, metric ``touches_per_episode``, and ``pair`` (the two runs' trial
+    names: the report's intervals resample the runs, not the pairs)."""
     out = []
     for path in sorted((root / "docs" / "data" / "reproduction" / "table2").glob("crossplay-*s.json")):
         data = json.loads(path.read_text())
@@ -68,5 +69,6 @@ def pair_records(root: Path) -> list[dict]:
             for j, cell in enumerate(row):
                 out.append({"trial": {"labels": {"delay_s": data["delay_s"], "predators": runs[i]["variant"],
                                                  "prey": runs[j]["variant"]}},
+                            "pair": (runs[i]["trial"], runs[j]["trial"]),
                             "final_eval": {"touches_per_episode": {"mean": cell["mean"]}}})
     return out

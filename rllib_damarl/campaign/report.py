@@ -18,7 +18,7 @@ import numpy as np
 
 from rllib_damarl.campaign.trials import (CAMPAIGNS, CURRENT_ACTIONS_TASK, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED,
                                           PREDATOR_CRITIC_TASK, VARIANTS, trials)
-from rllib_damarl.stats import bootstrap_ci, bootstrap_combination_ci
+from rllib_damarl.stats import bootstrap_ci, bootstrap_combination_ci, bootstrap_crossed_ci
 
 ROOT = Path(__file__).resolve().parents[2]
 MIN_SEEDS = 2  # fewer finished seeds in a cell: no verdict yet
@@ -29,7 +29,9 @@ VERDICT_RULE = (
     "and is **inconclusive** when the two intervals overlap. A claim against a number (\"below 40%\") holds "
     "when A's whole interval is on the claimed side of it, does not hold when the whole interval is on the "
     f"other side, and is inconclusive otherwise. A cell with fewer than {MIN_SEEDS} finished seeds gets "
-    "**pending**. Intervals: mean over seeds, 95% percentile bootstrap over seeds (10,000 resamples)."
+    "**pending**. Intervals: mean over seeds, 95% percentile bootstrap over seeds (10,000 resamples); for "
+    "Table II's cross-play, where each run plays several cells, the two-way bootstrap that resamples the "
+    "predators' runs and the prey's runs separately."
 )
 
 
@@ -56,10 +58,13 @@ def results_dir(campaign: str, root: Path = ROOT) -> Path:
 
 
 def load_results(campaign: str, root: Path = ROOT) -> list[dict]:
-    """The campaign's result files that belong to a trial it defines (with the same overrides)."""
+    """The campaign's result files that belong to a trial it defines (with the same overrides); other
+    files beside them (Table II's cross-play) are not trial results."""
     defined = {t.name: t for t in trials(campaign)}
     out = []
     for path in sorted(results_dir(campaign, root).glob("*.json")):
+        if path.stem not in defined:
+            continue
         record = json.loads(path.read_text())
         trial = defined.get(record["trial"]["name"])
         if trial is None or record["trial"]["overrides"] != trial.overrides:
@@ -86,18 +91,34 @@ class Cells:
 
     records: list[dict]
 
-    def values(self, metric_name: str, **labels) -> list[float]:
+    def _selected(self, metric_name: str, labels: dict) -> list[tuple[dict, float]]:
         out = []
         for r in self.records:
             if all(r["trial"]["labels"].get(k) == v for k, v in labels.items()):
                 v = metric(r, metric_name)
                 if v is not None:
-                    out.append(v)
+                    out.append((r, v))
         return out
 
+    def values(self, metric_name: str, **labels) -> list[float]:
+        return [v for _, v in self._selected(metric_name, labels)]
+
     def ci(self, metric_name: str, **labels) -> tuple[float, float, float] | None:
-        v = self.values(metric_name, **labels)
-        return bootstrap_ci(v) if len(v) >= MIN_SEEDS else None
+        """Mean and 95% bootstrap interval over the selected trials; over cross-play pairs (records
+        with a ``pair`` of runs) the two-way bootstrap that resamples each side's runs."""
+        selected = self._selected(metric_name, labels)
+        if len(selected) < MIN_SEEDS:
+            return None
+        if not all("pair" in r for r, _ in selected):
+            return bootstrap_ci([v for _, v in selected])
+        rows = list(dict.fromkeys(r["pair"][0] for r, _ in selected))
+        cols = list(dict.fromkeys(r["pair"][1] for r, _ in selected))
+        m = np.full((len(rows), len(cols)), np.nan)
+        for r, v in selected:
+            m[rows.index(r["pair"][0]), cols.index(r["pair"][1])] = v
+        if np.isnan(m).any() or len(selected) != m.size:
+            raise ValueError(f"cross-play cell {labels}: not every pair of its {len(rows)} x {len(cols)} runs once")
+        return bootstrap_crossed_ci(m)
 
 
 @dataclasses.dataclass
@@ -515,17 +536,17 @@ def table2_tables(pairs: Cells) -> list[str]:
         if not pairs.values("touches_per_episode", delay_s=d):
             continue
         lines += ["", f"Touches per episode at {d} s (rows: the prey's algorithm; columns: the predators'; "
-                      "ours: mean [95% CI] over the 3 x 3 seed pairs; paper: mean ± std):", "",
+                      "ours: mean [95% CI] over the 3 x 3 seed pairs, each side's runs resampled; paper: mean ± std):", "",
                   "| prey | " + " | ".join(f"{v} predators" for v in variants)
                   + " | improvement DAMA / MA / DA (ours) | (paper) |",
                   "|---|" + "---|" * (len(variants) + 2)]
         for prey in variants:
             cells, means = [], {}
             for pred in variants:
-                v = pairs.values("touches_per_episode", delay_s=d, predators=pred, prey=prey)
+                ci = pairs.ci("touches_per_episode", delay_s=d, predators=pred, prey=prey)
                 paper = PAPER_TABLE2[d][prey][pred]
-                if v:
-                    m, lo, hi = bootstrap_ci(v)
+                if ci:
+                    m, lo, hi = ci
                     means[pred] = m
                     cells.append(f"{m:.1f} [{lo:.1f}, {hi:.1f}] / {paper[0]} ± {paper[1]}")
                 else:
@@ -547,6 +568,33 @@ def _ranks(x: list[float]) -> np.ndarray:
     for v in np.unique(x):
         ranks[x == v] = ranks[x == v].mean()
     return ranks
+
+
+def table2_findings(pairs: Cells) -> list[str]:
+    """Table II in words, per complete delay: whose predators touch most against each prey, and which
+    prey holds the DDPG predators lowest (the paper: DAMA's, in every row and at every delay)."""
+    variants = ("DAMA", "MA", "DA", "DDPG")
+    parts = []
+    for d in (0.2, 0.4, 0.6):
+        mean = {(pred, prey): np.mean(v) for pred in variants for prey in variants
+                if (v := pairs.values("touches_per_episode", delay_s=d, predators=pred, prey=prey))}
+        if len(mean) < len(variants) ** 2:
+            continue
+        best: dict[str, list[str]] = {}
+        for prey in variants:
+            best.setdefault(max(variants, key=lambda pred: mean[(pred, prey)]), []).append(prey)
+        tops = "; ".join(f"{pred}'s " + ("against every prey" if len(prey) == len(variants) else
+                                         f"against the {', '.join(prey)} prey") for pred, prey in best.items())
+        hardest = min(variants, key=lambda prey: mean[("DDPG", prey)])
+        parts.append(f"at {d} s, {tops}, and the DDPG predators touch least against the {hardest} prey")
+    if not parts:
+        return []
+    return ["", "**In words** (seed-pair means; the verdicts above say which differences the intervals "
+                "support): the predators that touch most against each prey are " + "; ".join(parts)
+            + ". The paper has DAMA's predators the strongest against every prey and the DAMA prey the "
+              "hardest for the DDPG predators, at every delay. Fig. 4's predator-prey (above: predators "
+              "trained against a fixed prey) is the closest measurement we have of why centralized critics' "
+              "predators trail (the same predators' settings; there the prey is fixed, here it learns too)."]
 
 
 def table2_scale(pairs: Cells) -> list[str]:
@@ -838,7 +886,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         if campaign == "fig5":
             sec += fig5_gap_table(cells)
         if campaign == "table2":
-            sec += table2_tables(claim_cells) + table2_scale(claim_cells)
+            sec += table2_findings(claim_cells) + table2_tables(claim_cells) + table2_scale(claim_cells)
         if campaign == "delay-models":
             sec += delay_model_table(claim_cells)
             img_dir.mkdir(parents=True, exist_ok=True)
