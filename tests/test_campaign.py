@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # -- definitions ------------------------------------------------------------------------------------
 def test_campaigns_define_the_issues_trials():
     assert {c: len(trials.trials(c)) for c in trials.CAMPAIGNS} == {
-        "fig4": 1 + 5 * 12 + 12 + 6 + 6, "fig5": 132, "table2": 36, "intersection": 50, "delay-models": 5 * 3}
+        "fig4": 1 + 5 * 12 + 12 + 12 + 6 + 6, "fig5": 132, "table2": 36, "intersection": 50, "delay-models": 5 * 3}
     for campaign in trials.CAMPAIGNS:
         for t in trials.trials(campaign):
             assert isinstance(t.seed, int) and t.seed >= 0  # explicit seeds, never unseeded
@@ -49,7 +49,13 @@ def test_fig4_predators_train_against_the_frozen_prey_of_one_ddpg_run():
     assert config.critic_policies == ["predator"] and config.get_config_for_module("prey").centralized_critic is False
     config = ef.build_config(current[0].experiment, runner.experiment_of(current[0]))
     assert config.actor_loss_others == "policy" and config.critic_policies is None
-    for t in predators + ablation + current:
+    table = [t for t in fig4.values() if t.labels.get("task") == trials.PREDATOR_TABLE_TASK]
+    assert len(table) == 12
+    config = ef.build_config(table[0].experiment, runner.experiment_of(table[0]))
+    predator, prey = config.get_config_for_module("predator"), config.get_config_for_module("prey")
+    assert (predator.gamma, predator.actor_hiddens, predator.critic_hiddens) == (0.99, [128, 128], [128, 128])
+    assert (prey.gamma, prey.actor_hiddens, prey.critic_hiddens) == (0.95, [64, 64], [64, 64])  # the frozen module's
+    for t in predators + ablation + current + table:
         assert t.needs == [trials.PREY_SOURCE]
         assert t.overrides["policies_to_train"] == ["predator"]
         assert t.overrides["load_policies"] == {"prey": trials.kept_module("fig4", trials.PREY_SOURCE, "prey")}
@@ -164,13 +170,13 @@ def test_report_verdicts_from_result_files(tmp_path):
     stray["trial"]["overrides"] = {"seed": 99}  # a redefined trial: not counted
     (out / "stray.json").write_text(json.dumps({**stray, "trial": {**stray["trial"], "name": "gone"}}))
     page = report.report(root=tmp_path).read_text()
-    assert "| fig4 | 85 | 20 |" in page
+    assert "| fig4 | 97 | 20 |" in page
     assert "critics without the prey" not in page  # no ablation runs yet
     nav = [line for line in page.splitlines() if line.startswith("| \"DAMA outperforms") and "| navigation |" in line]
     assert len(nav) == 5 and all("**holds**" in line for line in nav)
     comm = [line for line in page.splitlines() if "| communication |" in line and "outperforms" in line]
     assert comm and all("**pending**" in line for line in comm)
-    assert ("**In short** (by the verdict rule, over the 26 comparisons of the table below): 5 hold, 21 pending."
+    assert ("**In short** (by the verdict rule, over the 36 comparisons of the table below): 5 hold, 31 pending."
             in page)
     assert "- **holds**: navigation (team_return): DAMA > MA, DAMA > DA, DAMA > DDPG, MA > DDPG, DA > DDPG\n" in page
     assert "where the centralized variants trail" not in page  # no predator-prey runs yet

@@ -17,7 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from rllib_damarl.campaign.trials import (CAMPAIGNS, CURRENT_ACTIONS_TASK, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED,
-                                          PREDATOR_CRITIC_TASK, VARIANTS, trials)
+                                          PREDATOR_CRITIC_TASK, PREDATOR_TABLE_TASK, VARIANTS, trials)
 from rllib_damarl.stats import bootstrap_ci, bootstrap_combination_ci, bootstrap_crossed_ci
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -234,13 +234,15 @@ def fig4_claims() -> list[Claim]:
         for other in ("MA", "DA"):
             out.append(Claim(FIG4_QUOTE, task, "team_return", {"task": task, "variant": other},
                              {"task": task, "variant": "DDPG"}))
-    for metric_name in ("predator_return", "touches_per_episode"):  # Fig. 4c: predators against the fixed prey
-        for other in ("MA", "DA", "DDPG"):
-            out.append(Claim(FIG4_QUOTE, "predator-prey (fixed DDPG prey)", metric_name,
-                             {"task": "predator-prey", "variant": "DAMA"}, {"task": "predator-prey", "variant": other}))
-        for other in ("MA", "DA"):
-            out.append(Claim(FIG4_QUOTE, "predator-prey (fixed DDPG prey)", metric_name,
-                             {"task": "predator-prey", "variant": other}, {"task": "predator-prey", "variant": "DDPG"}))
+    for task in ("predator-prey", PREDATOR_TABLE_TASK):  # Fig. 4c: predators against the fixed prey
+        where = task.replace("predator-prey", "predator-prey (fixed DDPG prey)", 1)
+        for metric_name in ("predator_return", "touches_per_episode"):
+            for other in ("MA", "DA", "DDPG"):
+                out.append(Claim(FIG4_QUOTE, where, metric_name,
+                                 {"task": task, "variant": "DAMA"}, {"task": task, "variant": other}))
+            for other in ("MA", "DA"):
+                out.append(Claim(FIG4_QUOTE, where, metric_name,
+                                 {"task": task, "variant": other}, {"task": task, "variant": "DDPG"}))
     out.append(Claim(FIG4_CENTRAL, "communication", "team_return", {"task": "communication", "variant": "MA"},
                      {"task": "communication", "variant": "DA"}))
     return out
@@ -876,7 +878,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
                     "(the mean over seeds of each run's last evaluation at or before that many env steps; "
                     "the YAML's evaluation episodes), and each run's final evaluation "
                     f"({FINAL_EVAL_EPISODES} episodes).", ""] + learning_speed_table(
-                cells, ["predator-prey", *FIG4_ABLATIONS])
+                cells, ["predator-prey", PREDATOR_TABLE_TASK, *FIG4_ABLATIONS])
         for task, (title, what, _, _) in FIG4_ABLATIONS.items():
             if campaign == "fig4" and cells.values("predator_return", task=task):
                 sec += ["", f"### Why the centralized predators trail: {title} (an ablation)", "",

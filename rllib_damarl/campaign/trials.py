@@ -9,6 +9,7 @@ table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task,
                   predator-prey trains the predators against a fixed prey (as the paper's Fig. 4c):
                   the prey of one DDPG run (both sides trained, seed 0), frozen
                   + navigation at the paper table's gamma 0.99 and 2x128 nets, 3 seeds (sensitivity)
+                  + predator-prey likewise (the predators at gamma 0.99 and 2x128; the same fixed prey)
                   + predator-prey DAMA and MA with critics over the predators only (critic_policies),
                   3 seeds: an ablation that tests why the centralized predators trail (not in the paper)
                   + predator-prey DAMA and MA whose actor loss takes the other agents' current actions
@@ -73,6 +74,7 @@ def _variant(name: str) -> dict:
 
 PREY_SOURCE = "predator-prey-prey-source-s0"
 PREDATOR_CRITIC_TASK = "predator-prey, critic over the predators"
+PREDATOR_TABLE_TASK = "predator-prey (gamma 0.99, 2x128)"
 CURRENT_ACTIONS_TASK = "predator-prey, actor loss with the others' current actions"
 
 
@@ -102,12 +104,22 @@ def fig4() -> list[Trial]:
                               "policies_to_train": ["predator"],
                               "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
                              needs=[PREY_SOURCE]))
+    table = {"gamma": 0.99, "actor_hiddens": [128, 128], "critic_hiddens": [128, 128]}
     for seed in range(3):  # the paper's table (gamma 0.99, 2x128) where it differs from its code
         for variant in VARIANTS:
             out.append(Trial("fig4", f"navigation-table-preset-{variant}-s{seed}", file, "cooperative-navigation",
                              {"task": "navigation (gamma 0.99, 2x128)", "variant": variant, "k": 1},
-                             {**_variant(variant), "seed": seed, "gamma": 0.99,
-                              "actor_hiddens": [128, 128], "critic_hiddens": [128, 128]}))
+                             {**_variant(variant), "seed": seed, **table}))
+    for seed in range(3):  # predator-prey at the table's settings: the predators' (the prey is the same module)
+        for variant in VARIANTS:
+            centralized, aware = VARIANTS[variant]
+            out.append(Trial("fig4", f"predator-prey-table-preset-{variant}-s{seed}", file, "predator-prey",
+                             {"task": PREDATOR_TABLE_TASK, "variant": variant, "k": 1},
+                             {"centralized_critic": centralized, "aware": {"predator": aware, "prey": False},
+                              "policy_overrides": {"predator": table, "prey": {"centralized_critic": False}},
+                              "policies_to_train": ["predator"],
+                              "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
+                             needs=[PREY_SOURCE]))
     # Why the centralized predators trail: their critics without the fixed prey; their actor loss with
     # the other agents' current actions instead of the replayed ones.
     ablations = {PREDATOR_CRITIC_TASK: ("predator-critic", {"critic_policies": ["predator"]}),
