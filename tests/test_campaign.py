@@ -220,6 +220,7 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
     assert ("the centralized predators end at a predator return of 76.00 (DAMA) and 56.00 (MA), against 31.00 and "
             "46.00 with the replayed actions (better: holds, holds); DA's 71.00 and DDPG's 51.00 against them: "
             "does not hold, does not hold" in page)
+    assert "So the replayed actions are part of why the centralized critics' predators trail." in page
 
 
 def test_report_reads_the_gradient_noise_experiment(tmp_path):

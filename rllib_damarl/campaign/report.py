@@ -333,7 +333,11 @@ def current_actions_finding(cells: Cells, ret: dict) -> list[str]:
                 f"return of {cur['DAMA'][0]:.2f} (DAMA) and {cur['MA'][0]:.2f} (MA), against {ret['DAMA'][0]:.2f} "
                 f"and {ret['MA'][0]:.2f} with the replayed actions (better: {helps[0]}, {helps[1]}); DA's "
                 f"{ret['DA'][0]:.2f} and DDPG's {ret['DDPG'][0]:.2f} against them: {below[0]}, {below[1]} "
-                "(by the verdict rule, the decentralized variant better than its centralized twin).", ""]
+                "(by the verdict rule, the decentralized variant better than its centralized twin). "
+                + ("So the replayed actions are not shown to be why the centralized critics' predators trail."
+                   if "holds" not in helps and "holds" in below else
+                   "So the replayed actions are part of why the centralized critics' predators trail."
+                   if "holds" in helps else "The intervals do not yet tell whether they are why."), ""]
 
 
 GRADIENT_NOISE = Path("docs") / "data" / "predator_gradient_noise.json"
