@@ -383,9 +383,10 @@ def gradient_noise_table(root: Path) -> list[str]:
                  else "does not tell them apart at these seeds")
         reading = (f"so the minibatch noise of the actor gradient {apart}, and it "
                    "is not shown to be why they learn slower (the gradient's norm does not matter to Adam, the "
-                   "optimizer here, which divides each gradient by its running scale); what is left, the "
-                   "direction of the centralized critic's gradient (its bias) or a harder regression on three "
-                   "times the input, is not measured.")
+                   "optimizer here, which divides each gradient by its running scale); what is left is the "
+                   "direction of the centralized critic's gradient (its bias; the replayed actions of the other "
+                   "agents are one source of it, tested by the second ablation below) or a harder regression on "
+                   "three times the input.")
     return [
         "**The predators' actor-gradient noise** (`experiments/predator_gradient_noise.py`, the fig4 trials' "
         "settings, trained again to each point): the minibatch gradient of the predators' actor loss on each "
