@@ -191,7 +191,8 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
     level = {("predator-prey", "DAMA"): 30.0, ("predator-prey", "MA"): 45.0, ("predator-prey", "DA"): 70.0,
              ("predator-prey", "DDPG"): 50.0,
              (trials.PREDATOR_CRITIC_TASK, "DAMA"): 60.0, (trials.PREDATOR_CRITIC_TASK, "MA"): 40.0,
-             (trials.CURRENT_ACTIONS_TASK, "DAMA"): 75.0, (trials.CURRENT_ACTIONS_TASK, "MA"): 55.0}
+             (trials.CURRENT_ACTIONS_TASK, "DAMA"): 75.0, (trials.CURRENT_ACTIONS_TASK, "MA"): 55.0,
+             (trials.PREDATOR_TABLE_TASK, "DAMA"): 80.0, (trials.PREDATOR_TABLE_TASK, "DA"): 60.0}
     out = tmp_path / "docs" / "data" / "reproduction" / "fig4"
     out.mkdir(parents=True)
     for t in trials.trials("fig4"):
@@ -221,6 +222,8 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
             "46.00 with the replayed actions (better: holds, holds); DA's 71.00 and DDPG's 51.00 against them: "
             "does not hold, does not hold" in page)
     assert "So the replayed actions are part of why the centralized critics' predators trail." in page
+    assert ("The paper table's settings (the predators at gamma 0.99 and 2x128) put DAMA above DA: predator "
+            "return DA 61.00, DAMA 81.00 (DAMA > DA: holds). ") in page
 
 
 def test_report_reads_the_gradient_noise_experiment(tmp_path):

@@ -313,11 +313,25 @@ def predator_prey_findings(cells: Cells, root: Path = ROOT, step: int = 195_000)
         f"without the prey: {below[0]}, {below[1]}). DAMA differs from DA, and MA from DDPG, in the critic's "
         "input alone (the other predators' observations and actions; the same actor inputs, network sizes, "
         "learning rates and updates), so here the centralized critic is what learns slower. "
+        + table_settings_sentence(cells)
         + ("Whether its actor gradient is the noisier one: next." if (root / GRADIENT_NOISE).is_file() else
            "Why is not measured: a harder regression on three times the input, or the other predators' replayed "
            f"actions as noise in each predator's gradient; for the second, {LYU_2021}."),
         "",
     ] + gradient_noise_table(root) + current_actions_finding(cells, ret)
+
+
+def table_settings_sentence(cells: Cells) -> str:
+    """Predator-prey at the paper table's settings in one sentence (empty until DAMA and DA have results)."""
+    t = {v: cells.ci("predator_return", task=PREDATOR_TABLE_TASK, variant=v) for v in VARIANTS}
+    if t["DAMA"] is None or t["DA"] is None:
+        return ""
+    others = ", ".join(f"{v} {t[v][0]:.2f}" for v in ("MA", "DDPG") if t[v] is not None)
+    v = verdict(t["DAMA"], t["DA"])
+    effect = {"does not hold": "do not change DA's lead over DAMA", "holds": "put DAMA above DA"}.get(
+        v, "leave DAMA against DA open")
+    return (f"The paper table's settings (the predators at gamma 0.99 and 2x128) {effect}: predator return DA "
+            f"{t['DA'][0]:.2f}, DAMA {t['DAMA'][0]:.2f}" + (f", {others}" if others else "") + f" (DAMA > DA: {v}). ")
 
 
 def current_actions_finding(cells: Cells, ret: dict) -> list[str]:
