@@ -282,6 +282,7 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig5.png").is_file()
     inter = page.split("## The unsignalized intersection", 1)[1].split("\n## ", 1)[0]
     assert "over the 12 comparisons of the table below): 12 hold." in inter
+    assert report.INT_SETTINGS in inter and "`twin_q: false`" in report.INT_SETTINGS  # what "paper" rows are
     assert "| TD3 extension | 0.8 | DAMA | 0.92 [0.91, 0.93] (n=5) | 0.08 [0.07, 0.09] (n=5) |" in inter
 
 

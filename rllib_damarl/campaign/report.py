@@ -222,6 +222,14 @@ FIG5_EXCEPTION = ("\"The only exception is in Fig. 5c when the delay time is les
                   "of the delay-unaware algorithm is slightly better\"")
 FIG5_KS = (1, 2, 4, 7, 10)  # the delays DAMA and MA each run at (k=0 is one run of both)
 INT_QUOTE = "\"delay-awareness drastically improves the performance of vehicles, both in success rate and crash rate\""
+INT_SETTINGS = (
+    "Settings: `rllib_damarl/tuned_examples/intersection.yaml` (150k env steps; `docs/results.md` gives the study "
+    "behind it). It keeps the paper preset's networks, learning rates, tau and batch, and departs from the paper "
+    "where the study found it necessary on this task: decisions at 5 Hz, a clock in the observation, the time-out as "
+    "a terminal failure (reward -1), gamma 0.99, one update per 10 env steps, exploration 0.4 annealed to a floor "
+    "of 0.2. The reproduction rows (\"paper (single critics)\") turn off TD3's additions (`twin_q: false`, "
+    "`target_action_noise: 0`), the extension rows keep them, and the control is MA with twin critics and no "
+    "target smoothing.")
 INT_MA40 = "\"under 0.8 seconds delay, the success rate is less than 40%\" (delay-unaware)"
 
 
@@ -869,6 +877,8 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         sec.append(f"{len(records)} of {len(trials(campaign))} trials finished; wall time per trial "
                    f"{np.mean(wall) / 60:.0f} min on average (min {min(wall) / 60:.0f}, max {max(wall) / 60:.0f}).")
         sec.append(f"Code: {code_line(records)} (`docs/results.md` says what changed between commits).")
+        if campaign == "intersection":
+            sec += ["", INT_SETTINGS]
         claims = CLAIMS[campaign]()
         claim_cells = cells
         if campaign == "table2":
