@@ -251,6 +251,40 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
     assert "noise of the actor gradient does not tell them apart at these seeds" in lines[0]
 
 
+def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
+    """The same JSON's critic fit: held-out fraction unexplained per variant and point, and by the verdict
+    rule (lower is better) whether each decentralized critic fits better than its centralized twin's;
+    runs recorded without the fit give no fit table, and the SNR paragraph then names what is left."""
+    def runs(held: dict) -> list[dict]:
+        return [{"variant": v, "seed": seed, "at": [65_000, 195_000],
+                 "points": [{"env_steps": a, "snr": 1.0 + 0.1 * seed, "mean_cosine": 0.5, "grad_norm": 0.01,
+                             **({} if x is None else {"heldout_unexplained": x + 0.01 * seed,
+                                                      "train_unexplained": 0.1 + 0.01 * seed})}
+                            for a, x in zip((65_000, 195_000), held[v])]}
+                for v in held for seed in range(3)]
+
+    path = tmp_path / report.GRADIENT_NOISE
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps({"batches": 64, "runs": runs({v: (None, None) for v in report.VARIANTS})}))
+    lines = report.gradient_noise_table(tmp_path)
+    assert not any("critic fit" in line for line in lines)
+    assert "or a harder regression on three times the input." in lines[0]
+    path.write_text(json.dumps({"batches": 64, "runs": runs(
+        {"DAMA": (0.5, 0.6), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.2, 0.4)})}))
+    lines = report.gradient_noise_table(tmp_path)
+    assert "or a harder regression" not in lines[0]
+    (fit,) = [line for line in lines if line.startswith("**The predators' critic fit**")]
+    assert ("DA's critic fits the held-out episodes better than DAMA's: inconclusive at 65k, holds at 195k; DDPG's "
+            "critic fits the held-out episodes better than MA's: holds at 65k, holds at 195k; so the centralized "
+            "critics fit the predators' values worse") in fit
+    assert "| DA | 3 | 0.51 [0.50, 0.52] (n=3) | 0.31 [0.30, 0.32] (n=3) | 0.11 [0.10, 0.12] (n=3) |" in lines
+    path.write_text(json.dumps({"batches": 64, "runs": runs(
+        {"DAMA": (0.5, 0.2), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.5, 0.5)})}))
+    (fit,) = [line for line in report.gradient_noise_table(tmp_path) if "critic fit" in line]
+    assert "DA's critic fits the held-out episodes better than DAMA's: inconclusive at 65k, does not hold at 195k" in fit
+    assert "so the centralized critics fit at least as well, and a harder regression is not why" in fit
+
+
 def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     """Fig. 5: DAMA's return falls with k by 1 per step and MA's by 3 (so DAMA > MA from k=1 on, the
     exception row does not hold, k=0 > k=10 holds, the gap grows); the intersection: DAMA succeeds

@@ -378,43 +378,98 @@ def gradient_noise_table(root: Path) -> list[str]:
     if not runs:
         return []
     at = runs[0]["at"]
-    ci: dict[str, list] = {}
+    ci, rows = _per_variant(runs, at, "snr", "grad_norm", 1000)
     lines = ["| variant | seeds | " + " | ".join(f"SNR at {a // 1000}k" for a in at) + " | gradient norm at "
-             f"{at[-1] // 1000}k (x 1e-3) |", "|---" * (len(at) + 3) + "|"]
-    for variant in VARIANTS:
-        mine = [r for r in runs if r["variant"] == variant and r["at"] == at]
-        if not mine:
-            continue
-        snr = [[r["points"][i]["snr"] for r in mine] for i in range(len(at))]
-        ci[variant] = [bootstrap_ci(v) if len(v) >= MIN_SEEDS else None for v in snr]
-        norm = [r["points"][-1]["grad_norm"] for r in mine]
-        lines.append(f"| {variant} | {len(mine)} | " + " | ".join(_fmt(c, len(mine)) for c in ci[variant])
-                     + f" | {_fmt(bootstrap_ci(norm) if len(norm) >= MIN_SEEDS else None, len(norm), 1000)} |")
-    pairs, last = [], {}
-    for decentral, central in (("DA", "DAMA"), ("DDPG", "MA")):
-        if decentral in ci and central in ci:
-            verdicts = [verdict(x, y) for x, y in zip(ci[decentral], ci[central])]
-            last[f"{decentral} from {central}"] = verdicts[-1]
-            pairs.append(f"{decentral}'s SNR above {central}'s: "
-                         + ", ".join(f"{v} at {a // 1000}k" for a, v in zip(at, verdicts)))
-    held = [pair for pair, v in last.items() if v == "holds"]
-    if last and len(held) == len(last):
+             f"{at[-1] // 1000}k (x 1e-3) |", "|---" * (len(at) + 3) + "|"] + rows
+    verdicts = _twin_verdicts(ci)
+    held = [pair for pair, v in verdicts.items() if v[-1] == "holds"]
+    fit = critic_fit_table(runs, at)
+    if verdicts and len(held) == len(verdicts):
         reading = "so the centralized critics' noisier actor gradient is one reason they learn slower."
     else:
         apart = (f"tells only {', '.join(held)} apart at {at[-1] // 1000}k" if held
                  else "does not tell them apart at these seeds")
         reading = (f"so the minibatch noise of the actor gradient {apart}, and it "
                    "is not shown to be why they learn slower (the gradient's norm does not matter to Adam, the "
-                   "optimizer here, which divides each gradient by its running scale); what is left is the "
-                   "direction of the centralized critic's gradient (its bias; the replayed actions of the other "
-                   "agents are one source of it, tested by the second ablation below) or a harder regression on "
-                   "three times the input.")
+                   "optimizer here, which divides each gradient by its running scale)"
+                   + ("." if fit else "; what is left is the direction of the centralized critic's gradient (its "
+                      "bias; the replayed actions of the other agents are one source of it, tested by the second "
+                      "ablation below) or a harder regression on three times the input."))
     return [
         "**The predators' actor-gradient noise** (`experiments/predator_gradient_noise.py`, the fig4 trials' "
         "settings, trained again to each point): the minibatch gradient of the predators' actor loss on each "
         "run's own replay, as training takes it, over 64 minibatches of 1024; its signal-to-noise ratio "
         "|mean g|^2 / mean |g - mean g|^2 (the lower, the more updates the same progress takes) and its mean "
-        "norm. By the verdict rule: " + "; ".join(pairs) + f"; {reading} For comparison, {LYU_2021}.",
+        "norm. By the verdict rule: " + _in_words(verdicts, at, "'s SNR above ") + f"; {reading} For comparison, "
+        f"{LYU_2021}.",
+        "",
+    ] + lines + [""] + fit
+
+
+def _per_variant(runs: list[dict], at: list[int], key: str, last_key: str,
+                 last_scale: float = 1.0) -> tuple[dict[str, list], list[str]]:
+    """Per variant with runs that measured ``key`` at the points ``at``: the seed mean [95% CI] of
+    ``key`` at each point, and a table row with those and ``last_key`` at the last point (x ``last_scale``)."""
+    ci, rows = {}, []
+    for variant in VARIANTS:
+        mine = [r for r in runs if r["variant"] == variant and r["at"] == at
+                and all(key in point for point in r["points"])]
+        if not mine:
+            continue
+        ci[variant] = [bootstrap_ci(v) if len(v) >= MIN_SEEDS else None
+                       for v in ([r["points"][i][key] for r in mine] for i in range(len(at)))]
+        last = [r["points"][-1][last_key] for r in mine]
+        rows.append(f"| {variant} | {len(mine)} | " + " | ".join(_fmt(c, len(mine)) for c in ci[variant])
+                    + f" | {_fmt(bootstrap_ci(last) if len(last) >= MIN_SEEDS else None, len(last), last_scale)} |")
+    return ci, rows
+
+
+TWINS = (("DA", "DAMA"), ("DDPG", "MA"))  # each decentralized variant and the centralized one it differs from in the critic only
+
+
+def _twin_verdicts(ci: dict[str, list], higher_is_better: bool = True) -> dict[str, list[str]]:
+    """Per twin pair present, "decentralized from centralized" -> the verdict of "decentralized better" at each point."""
+    return {f"{d} from {c}": [verdict(x, y, higher_is_better) for x, y in zip(ci[d], ci[c])]
+            for d, c in TWINS if d in ci and c in ci}
+
+
+def _in_words(verdicts: dict[str, list[str]], at: list[int], relation: str) -> str:
+    return "; ".join(f"{pair.split(' from ')[0]}{relation}{pair.split(' from ')[1]}'s: "
+                     + ", ".join(f"{v} at {a // 1000}k" for a, v in zip(at, vs)) for pair, vs in verdicts.items())
+
+
+def critic_fit_table(runs: list[dict], at: list[int]) -> list[str]:
+    """The same experiment's critic fit (empty for runs recorded without it): per variant and point, the
+    seed mean [95% CI] of the fraction of the TD targets' variance the predators' critic leaves
+    unexplained on held-out greedy episodes (and on replay at the last point), and by the verdict rule
+    whether each decentralized variant's critic fits the held-out episodes better than its centralized twin's."""
+    ci, rows = _per_variant(runs, at, "heldout_unexplained", "train_unexplained")
+    lines = ["| variant | seeds | " + " | ".join(f"held-out unexplained at {a // 1000}k" for a in at)
+             + f" | replay unexplained at {at[-1] // 1000}k |", "|---" * (len(at) + 3) + "|"] + rows
+    if not ci:
+        return []
+    verdicts = _twin_verdicts(ci, higher_is_better=False)
+    anywhere = [pair for pair, vs in verdicts.items() if "holds" in vs]
+    worse = [pair for pair, vs in verdicts.items() if "does not hold" in vs]
+    if verdicts and len(anywhere) == len(verdicts) and not worse:
+        reading = ("so the centralized critics fit the predators' values worse on episodes they were not trained "
+                   "on: a harder regression on three times the input is one reason their actors learn slower.")
+    elif worse and not anywhere:
+        reading = ("so the centralized critics fit at least as well, and a harder regression is not why their "
+                   "actors learn slower; what is left is the direction of the centralized critic's action "
+                   "gradient (its bias), which a fit of the values does not measure.")
+    else:
+        reading = ("so the critics' fit does not tell the centralized and the decentralized ones apart at these "
+                   "seeds, and a harder regression is not shown to be why the centralized actors learn slower; "
+                   "what is left is the direction of the centralized critic's action gradient (its bias), which a "
+                   "fit of the values does not measure.")
+    return [
+        "**The predators' critic fit** (the same experiment and points): the TD errors Q(z) - y with the "
+        "learner's own targets y = r + gamma (1 - term) Q'(z'), as the fraction of the targets' variance left "
+        "unexplained, mean (Q - y)^2 / var y (0: a perfect fit, 1: no better than a constant), on 100 held-out "
+        "greedy episodes from the evaluation seeds (never in the replay) and on 64 replay minibatches of 1024. "
+        "By the verdict rule (lower is better): " + _in_words(verdicts, at, "'s critic fits the held-out episodes better than ")
+        + f"; {reading}",
         "",
     ] + lines + [""]
 
