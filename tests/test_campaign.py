@@ -249,6 +249,11 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
     lines = report.gradient_noise_table(tmp_path)
     assert "DDPG's SNR above MA's: pending at 65k, pending at 195k" in lines[0]
     assert "noise of the actor gradient does not tell them apart at these seeds" in lines[0]
+    runs = [{**r, "points": [r["points"][0], {**r["points"][1], "snr": 3.0 + 0.1 * r["seed"]}]}
+            if r["variant"] == "DA" else r for r in runs]  # DA above DAMA again at 195k, DDPG still pending
+    path.write_text(json.dumps({"batches": 64, "runs": runs}))
+    assert ("noise of the actor gradient tells them apart only where DA's SNR is above DAMA's at 195k, and it is "
+            "not shown") in report.gradient_noise_table(tmp_path)[0]
 
 
 def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
@@ -274,15 +279,24 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
     lines = report.gradient_noise_table(tmp_path)
     assert "or a harder regression" not in lines[0]
     (fit,) = [line for line in lines if line.startswith("**The predators' critic fit**")]
-    assert ("DA's critic fits the held-out episodes better than DAMA's: inconclusive at 65k, holds at 195k; DDPG's "
-            "critic fits the held-out episodes better than MA's: holds at 65k, holds at 195k; so the centralized "
-            "critics fit the predators' values worse") in fit
-    assert "| DA | 3 | 0.51 [0.50, 0.52] (n=3) | 0.31 [0.30, 0.32] (n=3) | 0.11 [0.10, 0.12] (n=3) |" in lines
+    assert ("on the held-out episodes: DA's critic fits better than DAMA's: inconclusive at 65k, holds at 195k; "
+            "DDPG's critic fits better than MA's: holds at 65k, holds at 195k; on replay: DA's critic fits better "
+            "than DAMA's: inconclusive at 65k, inconclusive at 195k") in fit
+    assert "so the centralized critics fit the predators' values worse on episodes they were not trained on" in fit
+    assert ("| DA | 3 | 0.51 [0.50, 0.52] (n=3) | 0.31 [0.30, 0.32] (n=3) | 0.11 [0.10, 0.12] (n=3) "
+            "| 0.11 [0.10, 0.12] (n=3) |") in lines
     path.write_text(json.dumps({"batches": 64, "runs": runs(
         {"DAMA": (0.5, 0.2), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.5, 0.5)})}))
     (fit,) = [line for line in report.gradient_noise_table(tmp_path) if "critic fit" in line]
-    assert "DA's critic fits the held-out episodes better than DAMA's: inconclusive at 65k, does not hold at 195k" in fit
-    assert "so the centralized critics fit at least as well, and a harder regression is not why" in fit
+    assert "held-out episodes: DA's critic fits better than DAMA's: inconclusive at 65k, does not hold at 195k" in fit
+    assert "so on held-out episodes the centralized critics fit at least as well, and a harder regression is not why" in fit
+    runs_ = runs({"DAMA": (0.5, 0.5), "MA": (0.5, 0.5), "DA": (0.5, 0.5), "DDPG": (0.5, 0.5)})
+    for r in runs_:  # the same held-out fit; on replay DA fits better than DAMA at 195k
+        r["points"][1]["train_unexplained"] = (0.6 if r["variant"] == "DAMA" else 0.3) + 0.01 * r["seed"]
+    path.write_text(json.dumps({"batches": 64, "runs": runs_}))
+    (fit,) = [line for line in report.gradient_noise_table(tmp_path) if "critic fit" in line]
+    assert ("so on held-out episodes the critics' fit does not tell the centralized and the decentralized ones apart "
+            "at these seeds (on their own replay, DA's critic fits better than DAMA's at 195k: ") in fit
 
 
 def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):

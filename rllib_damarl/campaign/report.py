@@ -378,18 +378,17 @@ def gradient_noise_table(root: Path) -> list[str]:
     if not runs:
         return []
     at = runs[0]["at"]
-    ci, rows = _per_variant(runs, at, "snr", "grad_norm", 1000)
+    ci, rows = _per_variant(runs, at, ("snr",), ("grad_norm", 1000))
     lines = ["| variant | seeds | " + " | ".join(f"SNR at {a // 1000}k" for a in at) + " | gradient norm at "
              f"{at[-1] // 1000}k (x 1e-3) |", "|---" * (len(at) + 3) + "|"] + rows
-    verdicts = _twin_verdicts(ci)
-    held = [pair for pair, v in verdicts.items() if v[-1] == "holds"]
+    verdicts = _twin_verdicts(ci["snr"])
     fit = critic_fit_table(runs, at)
-    if verdicts and len(held) == len(verdicts):
+    if verdicts and all(v[-1] == "holds" for v in verdicts.values()):
         reading = "so the centralized critics' noisier actor gradient is one reason they learn slower."
     else:
-        apart = (f"tells only {', '.join(held)} apart at {at[-1] // 1000}k" if held
-                 else "does not tell them apart at these seeds")
-        reading = (f"so the minibatch noise of the actor gradient {apart}, and it "
+        apart = _where_holds(verdicts, at, "'s SNR is above ")
+        reading = (f"so the minibatch noise of the actor gradient "
+                   f"{f'tells them apart only where {apart}' if apart else 'does not tell them apart at these seeds'}, and it "
                    "is not shown to be why they learn slower (the gradient's norm does not matter to Adam, the "
                    "optimizer here, which divides each gradient by its running scale)"
                    + ("." if fit else "; what is left is the direction of the centralized critic's gradient (its "
@@ -406,21 +405,27 @@ def gradient_noise_table(root: Path) -> list[str]:
     ] + lines + [""] + fit
 
 
-def _per_variant(runs: list[dict], at: list[int], key: str, last_key: str,
-                 last_scale: float = 1.0) -> tuple[dict[str, list], list[str]]:
-    """Per variant with runs that measured ``key`` at the points ``at``: the seed mean [95% CI] of
-    ``key`` at each point, and a table row with those and ``last_key`` at the last point (x ``last_scale``)."""
-    ci, rows = {}, []
+def _per_variant(runs: list[dict], at: list[int], keys: tuple[str, ...],
+                 last: tuple[str, float] | None = None) -> tuple[dict[str, dict[str, list]], list[str]]:
+    """Per variant with runs that measured ``keys`` at the points ``at``: key -> variant -> the seed mean
+    [95% CI] at each point, and a table row per variant with those (key by key) and, with ``last`` =
+    (key, scale), that key at the last point x scale."""
+    ci: dict[str, dict[str, list]] = {key: {} for key in keys}
+    rows = []
     for variant in VARIANTS:
         mine = [r for r in runs if r["variant"] == variant and r["at"] == at
-                and all(key in point for point in r["points"])]
+                and all(key in point for point in r["points"] for key in keys)]
         if not mine:
             continue
-        ci[variant] = [bootstrap_ci(v) if len(v) >= MIN_SEEDS else None
-                       for v in ([r["points"][i][key] for r in mine] for i in range(len(at)))]
-        last = [r["points"][-1][last_key] for r in mine]
-        rows.append(f"| {variant} | {len(mine)} | " + " | ".join(_fmt(c, len(mine)) for c in ci[variant])
-                    + f" | {_fmt(bootstrap_ci(last) if len(last) >= MIN_SEEDS else None, len(last), last_scale)} |")
+        cells = []
+        for key in keys:
+            ci[key][variant] = [bootstrap_ci(v) if len(v) >= MIN_SEEDS else None
+                                for v in ([r["points"][i][key] for r in mine] for i in range(len(at)))]
+            cells += [_fmt(c, len(mine)) for c in ci[key][variant]]
+        if last is not None:
+            v = [r["points"][-1][last[0]] for r in mine]
+            cells.append(_fmt(bootstrap_ci(v) if len(v) >= MIN_SEEDS else None, len(v), last[1]))
+        rows.append(f"| {variant} | {len(mine)} | " + " | ".join(cells) + " |")
     return ci, rows
 
 
@@ -438,38 +443,52 @@ def _in_words(verdicts: dict[str, list[str]], at: list[int], relation: str) -> s
                      + ", ".join(f"{v} at {a // 1000}k" for a, v in zip(at, vs)) for pair, vs in verdicts.items())
 
 
+def _where_holds(verdicts: dict[str, list[str]], at: list[int], relation: str) -> str:
+    """The pairs whose verdict holds at some point, with those points ("DA's SNR above DAMA's at 130k"
+    for ``relation`` "'s SNR above "); "" if none."""
+    return ", ".join(f"{pair.split(' from ')[0]}{relation}{pair.split(' from ')[1]}'s at "
+                     + " and ".join(f"{a // 1000}k" for a, v in zip(at, vs) if v == "holds")
+                     for pair, vs in verdicts.items() if "holds" in vs)
+
+
 def critic_fit_table(runs: list[dict], at: list[int]) -> list[str]:
     """The same experiment's critic fit (empty for runs recorded without it): per variant and point, the
     seed mean [95% CI] of the fraction of the TD targets' variance the predators' critic leaves
-    unexplained on held-out greedy episodes (and on replay at the last point), and by the verdict rule
-    whether each decentralized variant's critic fits the held-out episodes better than its centralized twin's."""
-    ci, rows = _per_variant(runs, at, "heldout_unexplained", "train_unexplained")
-    lines = ["| variant | seeds | " + " | ".join(f"held-out unexplained at {a // 1000}k" for a in at)
-             + f" | replay unexplained at {at[-1] // 1000}k |", "|---" * (len(at) + 3) + "|"] + rows
-    if not ci:
+    unexplained on held-out greedy episodes and on its replay, and by the verdict rule whether each
+    decentralized variant's critic fits better than its centralized twin's, on each."""
+    keys = ("heldout_unexplained", "train_unexplained")
+    ci, rows = _per_variant(runs, at, keys)
+    if not rows:
         return []
-    verdicts = _twin_verdicts(ci, higher_is_better=False)
-    anywhere = [pair for pair, vs in verdicts.items() if "holds" in vs]
-    worse = [pair for pair, vs in verdicts.items() if "does not hold" in vs]
-    if verdicts and len(anywhere) == len(verdicts) and not worse:
+    lines = ["| variant | seeds | " + " | ".join(f"{where} unexplained at {a // 1000}k" for where in ("held-out", "replay")
+                                                for a in at) + " |", "|---" * (2 * len(at) + 2) + "|"] + rows
+    heldout, replay = (_twin_verdicts(ci[key], higher_is_better=False) for key in keys)
+    better = [pair for pair, vs in heldout.items() if "holds" in vs]
+    worse = [pair for pair, vs in heldout.items() if "does not hold" in vs]
+    left = ("what is left is the direction of the centralized critic's action gradient (its bias), which a fit "
+            "of the values does not measure.")
+    if heldout and len(better) == len(heldout) and not worse:
         reading = ("so the centralized critics fit the predators' values worse on episodes they were not trained "
                    "on: a harder regression on three times the input is one reason their actors learn slower.")
-    elif worse and not anywhere:
-        reading = ("so the centralized critics fit at least as well, and a harder regression is not why their "
-                   "actors learn slower; what is left is the direction of the centralized critic's action "
-                   "gradient (its bias), which a fit of the values does not measure.")
+    elif worse and not better:
+        reading = ("so on held-out episodes the centralized critics fit at least as well, and a harder regression "
+                   f"is not why their actors learn slower; {left}")
     else:
-        reading = ("so the critics' fit does not tell the centralized and the decentralized ones apart at these "
-                   "seeds, and a harder regression is not shown to be why the centralized actors learn slower; "
-                   "what is left is the direction of the centralized critic's action gradient (its bias), which a "
-                   "fit of the values does not measure.")
+        on_replay = _where_holds(replay, at, "'s critic fits better than ")
+        reading = ("so on held-out episodes the critics' fit does not tell the centralized and the decentralized "
+                   "ones apart at these seeds"
+                   + (f" (on their own replay, {on_replay}: the "
+                      "centralized one fits the data it trains on less closely, yet no worse where it was not "
+                      "trained)" if on_replay else "")
+                   + f", and a harder regression is not shown to be why the centralized actors learn slower; {left}")
     return [
         "**The predators' critic fit** (the same experiment and points): the TD errors Q(z) - y with the "
         "learner's own targets y = r + gamma (1 - term) Q'(z'), as the fraction of the targets' variance left "
         "unexplained, mean (Q - y)^2 / var y (0: a perfect fit, 1: no better than a constant), on 100 held-out "
         "greedy episodes from the evaluation seeds (never in the replay) and on 64 replay minibatches of 1024. "
-        "By the verdict rule (lower is better): " + _in_words(verdicts, at, "'s critic fits the held-out episodes better than ")
-        + f"; {reading}",
+        "By the verdict rule (lower is better), on the held-out episodes: "
+        + _in_words(heldout, at, "'s critic fits better than ") + "; on replay: "
+        + _in_words(replay, at, "'s critic fits better than ") + f"; {reading}",
         "",
     ] + lines + [""]
 
