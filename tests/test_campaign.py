@@ -332,6 +332,9 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     assert "over the 12 comparisons of the table below): 12 hold." in inter
     assert report.INT_SETTINGS in inter and "`twin_q: false`" in report.INT_SETTINGS  # what "paper" rows are
     assert "| TD3 extension | 0.8 | DAMA | 0.92 [0.91, 0.93] (n=5) | 0.08 [0.07, 0.09] (n=5) |" in inter
+    # per seed, in %: seed s succeeds 90 + s (DAMA) or 30 + s (MA) of the 100 test episodes
+    assert "| TD3 extension | 0.8 | DAMA | 90 / 91 / 92 / 93 / 94 | 10 / 9 / 8 / 7 / 6 | 0 / 0 / 0 / 0 / 0 | 0, 1, 2, 3, 4 |" in inter
+    assert "| paper (single critics) | 0.4 | MA | 30 / 31 / 32 / 33 / 34 |" in inter
 
 
 def test_claims_in_words_name_what_tells_a_from_b():

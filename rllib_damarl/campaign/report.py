@@ -212,6 +212,22 @@ def cells_table(cells: Cells, group_keys: list[str], metrics: list[str]) -> list
     return lines
 
 
+def per_seed_table(cells: Cells, group_keys: list[str], metrics: list[str], scale: float = 100.0) -> list[str]:
+    """Per cell, each metric's value per seed ("99 / 3 / 1", seeds in order, x ``scale``): where the
+    seeds split into outcomes far apart, a mean and its interval alone hide it."""
+    rows: dict[tuple, dict[int, dict]] = {}
+    for r in cells.records:
+        rows.setdefault(tuple(r["trial"]["labels"].get(k) for k in group_keys), {})[r["seed"]] = r
+    lines = ["| " + " | ".join(group_keys + [f"{m} per seed" for m in metrics] + ["seeds"]) + " |",
+             "|" + "---|" * (len(group_keys) + len(metrics) + 1)]
+    for key in sorted(rows, key=lambda t: tuple(str(x) for x in t)):
+        by_seed = [rows[key][seed] for seed in sorted(rows[key])]
+        vals = [" / ".join("–" if (v := metric(r, m)) is None else f"{v * scale:.0f}" for r in by_seed) for m in metrics]
+        lines.append("| " + " | ".join(str(x) for x in key) + " | " + " | ".join(vals)
+                     + f" | {', '.join(str(seed) for seed in sorted(rows[key]))} |")
+    return lines
+
+
 # -- the claims of each campaign -------------------------------------------------------------------
 FIG4_QUOTE = "\"DAMA outperforms other algorithms in all 3 tasks [...] while the vanilla DDPG has the worst performance\""
 FIG4_CENTRAL = "\"The result of cooperation communication shows the importance of centralized training\""
@@ -999,6 +1015,8 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
                 sec += ["", "![delay-models](img/reproduction/delay-models.png)"]
         keys, metrics = GROUPS[campaign]
         sec += ["", "### Every cell (each trial's own final evaluation)", ""] + cells_table(cells, keys, metrics)
+        if campaign == "intersection":  # its outcomes split by seed (a run succeeds, or it ends stuck)
+            sec += ["", "Per seed (% of the 100 test episodes):", ""] + per_seed_table(cells, keys, metrics)
         if campaign in PLOTS:
             img_dir.mkdir(parents=True, exist_ok=True)
             written = PLOTS[campaign](cells, img_dir / f"{campaign}.png")
