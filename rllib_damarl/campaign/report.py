@@ -245,7 +245,9 @@ INT_SETTINGS = (
     "a terminal failure (reward -1), gamma 0.99, one update per 10 env steps, exploration 0.4 annealed to a floor "
     "of 0.2. The reproduction rows (\"paper (single critics)\") turn off TD3's additions (`twin_q: false`, "
     "`target_action_noise: 0`), the extension rows keep them, and the control is MA with twin critics and no "
-    "target smoothing.")
+    "target smoothing. The study's runs ran at older code, whose random stream differs (fused Adam, the learner's own "
+    "target-smoothing noise): they are other draws of the same settings, not these trials (`docs/results.md`, "
+    "\"Which code the reproduction campaigns ran\").")
 INT_MA40 = "\"under 0.8 seconds delay, the success rate is less than 40%\" (delay-unaware)"
 
 
