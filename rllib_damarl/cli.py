@@ -7,8 +7,8 @@
     damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
     damarl robustness CKPT [CKPT ...] --action-delay 0..8 [--action-delay random:0-4] [--episodes N] [--out DIR]
     damarl plot RESULTS_DIR [--out DIR]
-    damarl campaign run NAME [--jobs N] [--address ADDR] [--only GLOB] [--limit N] [--resume-every SECONDS]
-                 [--time-limit MINUTES]
+    damarl campaign run NAME [NAME ...] [--jobs N] [--address ADDR] [--only GLOB] [--limit N]
+                 [--resume-every SECONDS] [--time-limit MINUTES]
     damarl campaign status NAME
     damarl campaign report
 
@@ -346,8 +346,10 @@ def cmd_campaign(args) -> int:
     from rllib_damarl.campaign import report, runner
     from rllib_damarl.campaign.trials import CAMPAIGNS
 
-    if args.action != "report" and args.name not in CAMPAIGNS:
-        raise CLIError(f"unknown campaign {args.name!r}; choose from {sorted(CAMPAIGNS)}")
+    names = args.names if args.action == "run" else [args.name] if args.action == "status" else []
+    for name in names:
+        if name not in CAMPAIGNS:
+            raise CLIError(f"unknown campaign {name!r}; choose from {sorted(CAMPAIGNS)}")
     if args.action == "run":
         if args.jobs is not None and args.jobs < 1:
             raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
@@ -358,9 +360,9 @@ def cmd_campaign(args) -> int:
                 raise CLIError(f"--time-limit must be > 0 minutes, got {args.time_limit}")
             if args.time_limit is not None and args.address:
                 raise CLIError("--time-limit is for local runs (a cluster's trials restart from scratch)")
-            failed = runner.run(args.name, jobs=args.jobs, address=args.address, only=args.only, limit=args.limit,
-                                resume_every_s=args.resume_every or None,
-                                time_limit_s=None if args.time_limit is None else 60 * args.time_limit)
+            failed = runner.run_campaigns(args.names, jobs=args.jobs, address=args.address, only=args.only,
+                                          limit=args.limit, resume_every_s=args.resume_every or None,
+                                          time_limit_s=None if args.time_limit is None else 60 * args.time_limit)
         except (FileNotFoundError, KeyError) as e:
             raise CLIError(str(e)) from None
         return 1 if failed else 0
@@ -437,18 +439,19 @@ def parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=cmd_plot)
     cp = sub.add_parser("campaign", help="the paper's experiments as resumable campaigns (fig4, fig5, table2, intersection)")
     cp_sub = cp.add_subparsers(dest="action", required=True)
-    cr = cp_sub.add_parser("run", help="run every unfinished trial of a campaign (resumable)")
-    cr.add_argument("name")
+    cr = cp_sub.add_parser("run", help="run every unfinished trial of a campaign (resumable); of several, one "
+                                          "campaign after another")
+    cr.add_argument("names", nargs="+", metavar="NAME")
     cr.add_argument("--jobs", type=int, default=None, help="trials at a time (default: the CPU count)")
     cr.add_argument("--address", default=None, help="run on this Ray cluster (e.g. auto) instead of locally")
     cr.add_argument("--only", default=None, metavar="GLOB", help="only trials whose name matches, e.g. 'navigation-*'")
-    cr.add_argument("--limit", type=int, default=None, help="start at most this many trials")
+    cr.add_argument("--limit", type=int, default=None, help="start at most this many trials (of each campaign)")
     cr.add_argument("--resume-every", type=float, default=600.0, metavar="SECONDS",
                     help="a local trial saves a resume point this often (default 600; 0: never); a stopped run's "
                          "next run continues its trials from there, bit for bit")
     cr.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
                     help="start no trial that would end later than this (by the wall times of finished ones); then "
-                         "stop the running ones at their resume points")
+                         "stop the running ones at their resume points; with several campaigns, for all of them")
     cs = cp_sub.add_parser("status", help="finished, running and pending trials of a campaign")
     cs.add_argument("name")
     cp_sub.add_parser("report", help="regenerate docs/reproduction.md from the finished trials")

@@ -567,9 +567,43 @@ def test_trials_wait_for_what_they_need(tiny_campaign, monkeypatch):
     assert not any(line.startswith("started needy") for line in logs)
 
 
+def test_campaigns_run_one_after_another_within_one_time_limit(monkeypatch):
+    """Each campaign gets what is left of the time limit when it begins; none begins once it has passed."""
+    now, calls = [0.0], []
+
+    def fake_run(campaign, *, time_limit_s=None, log=print, **kwargs):
+        calls.append((campaign, time_limit_s, kwargs))
+        now[0] += 400.0  # each campaign runs 400 s
+        return 1 if campaign == "b" else 0
+
+    monkeypatch.setattr(runner, "_clock", lambda: now[0])
+    monkeypatch.setattr(runner, "run", fake_run)
+    logs = []
+    assert runner.run_campaigns(["a", "b", "c"], time_limit_s=1000, jobs=2, log=logs.append) == 1
+    assert [(c, t) for c, t, _ in calls] == [("a", 1000), ("b", 600), ("c", 200)] and calls[0][2] == {"jobs": 2}
+    calls.clear()
+    assert runner.run_campaigns(["a", "b", "c", "d"], time_limit_s=700, log=logs.append) == 1
+    assert [(c, t) for c, t, _ in calls] == [("a", 700), ("b", 300)]
+    assert logs[-1] == "time limit: not starting campaigns c, d"
+    calls.clear()
+    assert runner.run_campaigns(["a", "c"], log=logs.append) == 0  # no limit: every campaign, unlimited
+    assert [(c, t) for c, t, _ in calls] == [("a", None), ("c", None)]
+
+
 # -- the command line -------------------------------------------------------------------------------
+def test_cli_campaign_run_takes_several_campaigns(monkeypatch):
+    seen = {}
+    monkeypatch.setattr(runner, "run_campaigns", lambda names, **kw: seen.update(names=names, **kw) or 0)
+    assert cli.main(["campaign", "run", "intersection", "fig5", "--jobs", "2", "--time-limit", "90"]) == 0
+    assert seen["names"] == ["intersection", "fig5"] and seen["time_limit_s"] == 5400 and seen["jobs"] == 2
+
+
 def test_cli_campaign_errors(capsys):
     assert cli.main(["campaign", "run", "fig9"]) == 2
+    assert "unknown campaign 'fig9'" in capsys.readouterr().err
+    assert cli.main(["campaign", "run", "fig4", "fig9"]) == 2  # before any campaign runs
+    assert "unknown campaign 'fig9'" in capsys.readouterr().err
+    assert cli.main(["campaign", "status", "fig9"]) == 2
     assert "unknown campaign 'fig9'" in capsys.readouterr().err
     assert cli.main(["campaign", "run", "fig4", "--jobs", "0"]) == 2
     assert "--jobs must be >= 1" in capsys.readouterr().err

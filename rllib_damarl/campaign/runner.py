@@ -484,6 +484,23 @@ def run(campaign: str, *, jobs: int | None = None, address: str | None = None, o
     return failed
 
 
+def run_campaigns(campaigns: list[str], *, time_limit_s: float | None = None, log: Callable[[str], None] = print,
+                  **kwargs) -> int:
+    """Runs the campaigns one after another, each as :func:`run` (the other keyword arguments go to
+    every one); returns how many trials failed in all. A time limit spans them all: each campaign
+    gets what is left of it when it begins (so one whose trials are shorter can still use the end of
+    it), and none begins once it has passed."""
+    deadline = None if time_limit_s is None else _clock() + time_limit_s
+    failed = 0
+    for i, campaign in enumerate(campaigns):
+        left = None if deadline is None else deadline - _clock()
+        if left is not None and left <= 0:
+            log(f"time limit: not starting campaign{'s' if len(campaigns) - i > 1 else ''} {', '.join(campaigns[i:])}")
+            break
+        failed += run(campaign, time_limit_s=left, log=log, **kwargs)
+    return failed
+
+
 def _terminate(signum, frame):
     raise SystemExit(128 + signum)  # so that the run's ``finally`` ends the trials it started
 
