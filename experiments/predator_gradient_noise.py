@@ -125,7 +125,7 @@ def heldout_episodes(algo, episodes: int = 100) -> dict:
     algo.eval_env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
     runner = algo.eval_env_runner
     saved = runner.get_sampling_state()
-    held = JointReplayBuffer(episodes * 1000, algo.replay_buffer.agents_of_policy)
+    held = JointReplayBuffer(episodes * 1000, algo.replay_buffer.agents_of_policy)  # room for episodes of up to 1000 steps
     held.add(runner.sample(num_episodes=episodes, explore=False))
     runner.get_metrics()  # drop these episodes' metrics: the next evaluation reports its own only
     runner.set_sampling_state(saved)
