@@ -1,7 +1,10 @@
-"""Confidence intervals (a leaf module): the campaign report's intervals over seeds and the
-robustness curves' intervals over episodes are the same percentile bootstrap."""
+"""Confidence intervals and one exact test (a leaf module): the campaign report's intervals over
+seeds and the robustness curves' intervals over episodes are the same percentile bootstrap; the
+report's counts of failed runs also get Fisher's exact test."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -56,3 +59,14 @@ def bootstrap_crossed_ci(matrix, level: float = 0.95, resamples: int = 10_000,
     means = np.einsum("rp,pq,rq->r", rows, m, cols) / (p * q)
     alpha = (1.0 - level) / 2.0
     return float(m.mean()), float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
+
+
+def fisher_exact_fewer(a_events: int, a_n: int, b_events: int, b_n: int) -> float:
+    """One-sided Fisher exact test that group A has the event (e.g. a failed run) less often than
+    group B: P(X <= a_events) for X hypergeometric, A's count when the ``a_events + b_events`` events
+    fall at random among the ``a_n + b_n`` units. Exact for any counts, where a bootstrap interval of
+    a fraction of 0 events collapses to [0, 0]."""
+    if not (0 <= a_events <= a_n and 0 <= b_events <= b_n) or a_n + b_n == 0:
+        raise ValueError(f"fisher_exact_fewer needs 0 <= events <= n per group, got {a_events}/{a_n} and {b_events}/{b_n}")
+    n, k = a_n + b_n, a_events + b_events
+    return float(sum(math.comb(k, x) * math.comb(n - k, a_n - x) for x in range(0, a_events + 1)) / math.comb(n, a_n))

@@ -113,6 +113,21 @@ def test_bootstrap_combination_ci_of_a_gap():
             bootstrap_combination_ci(groups, weights)
 
 
+def test_fisher_exact_fewer_is_the_hypergeometric_tail():
+    """0 failed runs of 10 against 5 of 10: the chance that all 5 failures fall among B's 10 when they
+    fall at random among the 20, C(15, 10) / C(20, 10); the opposite order is certain (p = 1)."""
+    from math import comb
+
+    from rllib_damarl.stats import fisher_exact_fewer
+
+    assert fisher_exact_fewer(0, 10, 5, 10) == pytest.approx(comb(15, 10) / comb(20, 10))
+    assert fisher_exact_fewer(5, 10, 0, 10) == 1.0 and fisher_exact_fewer(1, 7, 1, 7) > 0.5
+    assert fisher_exact_fewer(1, 13, 6, 19) == pytest.approx(0.11976, abs=1e-5)  # scipy.stats.fisher_exact, "less"
+    for bad in ((3, 2, 0, 5), (-1, 5, 0, 5), (0, 0, 0, 0)):
+        with pytest.raises(ValueError, match="0 <= events <= n"):
+            fisher_exact_fewer(*bad)
+
+
 def test_crossed_bootstrap_resamples_each_sides_runs():
     """A cross-play cell (3 predator runs x 3 prey runs) whose spread comes from one strong predator
     run: resampling the 9 pairs as if independent understates the interval; the two-way bootstrap
@@ -335,6 +350,13 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     # per seed, in %: seed s succeeds 90 + s (DAMA) or 30 + s (MA) of the 100 test episodes
     assert "| TD3 extension | 0.8 | DAMA | 90 / 91 / 92 / 93 / 94 | 10 / 9 / 8 / 7 / 6 | 0 / 0 / 0 / 0 / 0 | 0, 1, 2, 3, 4 |" in inter
     assert "| paper (single critics) | 0.4 | MA | 30 / 31 / 32 / 33 / 34 |" in inter
+    # every MA run fails (success below 50%), no DAMA run does: the failed-run rows hold, with counts
+    failed = [line for line in inter.splitlines() if line.startswith("| delay-aware runs fail less often |")]
+    assert len(failed) == 6 and all("**holds**" in line for line in failed)
+    assert ("| every algorithm, 0.4 and 0.8 s | failed_run (lower is better) | DAMA | 0.00 [0.00, 0.00] (n=20) | "
+            "MA | 1.00 [1.00, 1.00] (n=30) | **holds** |") in inter
+    assert "every algorithm, 0.4 and 0.8 s: 0 of 20 against 30 of 30, p = 0.000." in inter
+    assert "paper (single critics), 0.4 and 0.8 s: 0 of 10 against 10 of 10, p = 0.000;" in inter
 
 
 def test_claims_in_words_name_what_tells_a_from_b():

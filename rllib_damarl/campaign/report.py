@@ -18,7 +18,7 @@ import numpy as np
 
 from rllib_damarl.campaign.trials import (CAMPAIGNS, CURRENT_ACTIONS_TASK, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED,
                                           PREDATOR_CRITIC_TASK, PREDATOR_TABLE_TASK, VARIANTS, trials)
-from rllib_damarl.stats import bootstrap_ci, bootstrap_combination_ci, bootstrap_crossed_ci
+from rllib_damarl.stats import bootstrap_ci, bootstrap_combination_ci, bootstrap_crossed_ci, fisher_exact_fewer
 
 ROOT = Path(__file__).resolve().parents[2]
 MIN_SEEDS = 2  # fewer finished seeds in a cell: no verdict yet
@@ -73,14 +73,22 @@ def load_results(campaign: str, root: Path = ROOT) -> list[dict]:
     return out
 
 
+FAILED_RUN, FAILED_BELOW = "failed_run", 0.5  # a run whose greedy success rate ends below 50%
+
+
 def metric(record: dict, name: str) -> float | None:
-    """A trial's final greedy-evaluation mean of ``name``: ``team_return``, a task metric, or
-    ``predator_return`` (the predators' summed returns, predator-prey)."""
+    """A trial's final greedy-evaluation mean of ``name``: ``team_return``, a task metric,
+    ``predator_return`` (the predators' summed returns, predator-prey) or :data:`FAILED_RUN` (1 when
+    the run's success rate is below :data:`FAILED_BELOW`, else 0: its mean over seeds is the fraction
+    of failed runs)."""
     final = record["final_eval"]
     if name == "predator_return":
         returns = final.get("agent_returns", {})
         predators = [v["mean"] for aid, v in returns.items() if aid.startswith("adversary")]
         return float(sum(predators)) if predators else None
+    if name == FAILED_RUN:
+        success = final.get("success_rate")
+        return None if success is None else float(success["mean"] < FAILED_BELOW)
     v = final.get(name)
     return None if v is None else float(v["mean"])
 
@@ -583,6 +591,47 @@ def intersection_claims() -> list[Claim]:
     return out
 
 
+INT_FAILED = ("**How often a run fails** (our hypothesis, formed after the first seeds, not the paper's claim). "
+              "The seeds' outcomes split: most runs end above 90% success and some end stuck (vehicles that "
+              "never cross) or crashing, so a mean over five seeds mostly counts the failed runs and its interval "
+              "is wide. This table compares how often runs fail: a run fails when its greedy success rate ends below "
+              f"{FAILED_BELOW:.0%}; the fraction of failed runs is pooled over both delays (and, in the last rows, "
+              "over the algorithms: every delay-aware run against every delay-unaware one, the control included), "
+              "with the same interval and verdict rule over runs.")
+
+
+def intersection_failure_claims() -> list[Claim]:
+    """DAMA's runs fail less often than MA's: per algorithm over both delays, then pooled."""
+    quote = "delay-aware runs fail less often"
+    out = [Claim(quote, f"{algorithm}, 0.4 and 0.8 s", FAILED_RUN, {"algorithm": algorithm, "variant": "DAMA"},
+                 {"algorithm": algorithm, "variant": "MA"}, higher_is_better=False)
+           for algorithm in ("paper (single critics)", "TD3 extension")]
+    out.append(Claim(quote, "TD3 DAMA vs MA + twin critics, 0.4 and 0.8 s", FAILED_RUN,
+                     {"algorithm": "TD3 extension", "variant": "DAMA"},
+                     {"algorithm": "control: twin critics, no smoothing", "variant": "MA"}, higher_is_better=False))
+    for delay in (0.4, 0.8):
+        out.append(Claim(quote, f"every algorithm, {delay} s", FAILED_RUN, {"delay_s": delay, "variant": "DAMA"},
+                         {"delay_s": delay, "variant": "MA"}, higher_is_better=False))
+    out.append(Claim(quote, "every algorithm, 0.4 and 0.8 s", FAILED_RUN, {"variant": "DAMA"}, {"variant": "MA"},
+                     higher_is_better=False))
+    return out
+
+
+def failure_counts_line(cells: Cells, claims: list[Claim]) -> str:
+    """The failed-run claims as counts, each with Fisher's one-sided exact p-value (A fails less
+    often than B), a check beside the bootstrap verdicts."""
+    parts = []
+    for c in claims:
+        a, b = cells.values(c.metric, **c.a), cells.values(c.metric, **c.b)
+        if not a or not b:
+            continue
+        p = fisher_exact_fewer(int(sum(a)), len(a), int(sum(b)), len(b))
+        parts.append(f"{c.row}: {int(sum(a))} of {len(a)} against {int(sum(b))} of {len(b)}, p = {p:.3f}")
+    return ("Failed runs, A against B, with Fisher's one-sided exact test that A's runs fail less often "
+            "(exact at these counts, where the bootstrap interval of a fraction with no failures is [0, 0]): "
+            + "; ".join(parts) + "." if parts else "")
+
+
 T2_BEST = ("\"with any delay time, the DAMA predator gets the highest touch number against the DDPG prey, "
            "while the DDPG predator gets the lowest touch number against the DAMA prey\"")
 T2_SHIFT = ("\"When the delay time is relatively small as 0.2 s, the improvement of predator policies by utilizing "
@@ -1019,6 +1068,9 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         sec += ["", "### Every cell (each trial's own final evaluation)", ""] + cells_table(cells, keys, metrics)
         if campaign == "intersection":  # its outcomes split by seed (a run succeeds, or it ends stuck)
             sec += ["", "Per seed (% of the 100 test episodes):", ""] + per_seed_table(cells, keys, metrics)
+            failed = intersection_failure_claims()
+            sec += ["", INT_FAILED, ""] + claims_table(cells, failed, "hypothesis (ours)")
+            sec += ["", failure_counts_line(cells, failed)]
         if campaign in PLOTS:
             img_dir.mkdir(parents=True, exist_ok=True)
             written = PLOTS[campaign](cells, img_dir / f"{campaign}.png")
