@@ -601,7 +601,8 @@ INT_FAILED = ("**How often a run fails** (our hypothesis, formed after the first
 
 
 def intersection_failure_claims() -> list[Claim]:
-    """DAMA's runs fail less often than MA's: per algorithm over both delays, then pooled."""
+    """DAMA's runs fail less often than MA's: per algorithm over both delays (TD3 also against the
+    control), then over every algorithm per delay and over both."""
     quote = "delay-aware runs fail less often"
     out = [Claim(quote, f"{algorithm}, 0.4 and 0.8 s", FAILED_RUN, {"algorithm": algorithm, "variant": "DAMA"},
                  {"algorithm": algorithm, "variant": "MA"}, higher_is_better=False)
@@ -625,8 +626,9 @@ def failure_counts_line(cells: Cells, claims: list[Claim]) -> str:
         a, b = cells.values(c.metric, **c.a), cells.values(c.metric, **c.b)
         if not a or not b:
             continue
-        p = fisher_exact_fewer(int(sum(a)), len(a), int(sum(b)), len(b))
-        parts.append(f"{c.row}: {int(sum(a))} of {len(a)} against {int(sum(b))} of {len(b)}, p = {p:.3f}")
+        a_failed, b_failed = int(sum(a)), int(sum(b))
+        p = fisher_exact_fewer(a_failed, len(a), b_failed, len(b))
+        parts.append(f"{c.row}: {a_failed} of {len(a)} against {b_failed} of {len(b)}, p = {p:.3f}")
     return ("Failed runs, A against B, with Fisher's one-sided exact test that A's runs fail less often "
             "(exact at these counts, where the bootstrap interval of a fraction with no failures is [0, 0]): "
             + "; ".join(parts) + "." if parts else "")
