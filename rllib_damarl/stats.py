@@ -1,6 +1,6 @@
 """Confidence intervals and one exact test (a leaf module): the campaign report's intervals over
 seeds and the robustness curves' intervals over episodes are the same percentile bootstrap; the
-report's counts of failed runs also get Fisher's exact test."""
+report's fractions of failed runs get the exact binomial interval and Fisher's exact test instead."""
 
 from __future__ import annotations
 
@@ -70,3 +70,27 @@ def fisher_exact_fewer(a_events: int, a_n: int, b_events: int, b_n: int) -> floa
         raise ValueError(f"fisher_exact_fewer needs 0 <= events <= n per group, got {a_events}/{a_n} and {b_events}/{b_n}")
     n, k = a_n + b_n, a_events + b_events
     return float(sum(math.comb(k, x) * math.comb(n - k, a_n - x) for x in range(0, a_events + 1)) / math.comb(n, a_n))
+
+
+def binomial_ci(events: int, n: int, level: float = 0.95) -> tuple[float, float, float]:
+    """(fraction, low, high): ``events / n`` and its exact (Clopper-Pearson) interval, the one for a
+    fraction of units with an event (e.g. failed runs), where a percentile bootstrap of 0 of n
+    events collapses to [0, 0]. For X binomial(n, p), ``low`` solves P(X >= events) = (1 - level) / 2
+    and ``high`` solves P(X <= events) = (1 - level) / 2 (0 and 1 at the ends)."""
+    if not (0 <= events <= n and n > 0) or not 0 < level < 1:
+        raise ValueError(f"binomial_ci needs 0 <= events <= n, n > 0 and 0 < level < 1, got {events}/{n}, {level}")
+    alpha = (1.0 - level) / 2.0
+
+    def cdf(j: int, p: float) -> float:  # P(X <= j), decreasing in p
+        return sum(math.comb(n, x) * p ** x * (1 - p) ** (n - x) for x in range(j + 1))
+
+    def solve(j: int, target: float) -> float:  # the p where cdf(j, p) falls to target (bisection)
+        lo, hi = 0.0, 1.0
+        for _ in range(60):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if cdf(j, mid) > target else (lo, mid)
+        return (lo + hi) / 2
+
+    low = 0.0 if events == 0 else solve(events - 1, 1.0 - alpha)
+    high = 1.0 if events == n else solve(events, alpha)
+    return events / n, low, high

@@ -128,6 +128,25 @@ def test_fisher_exact_fewer_is_the_hypergeometric_tail():
             fisher_exact_fewer(*bad)
 
 
+def test_binomial_ci_is_clopper_pearson_and_keeps_zero_events_uncertain():
+    """The exact interval of a fraction (scipy.stats.beta.ppf's Clopper-Pearson bounds, to 1e-6): 0 of
+    10 failed runs is [0, 0.31], not the bootstrap's [0, 0], so against 4 of 15 the verdict is
+    inconclusive where the bootstrap's would be "holds"."""
+    from rllib_damarl.stats import binomial_ci, bootstrap_ci
+
+    for (k, n), (low, high) in {(0, 10): (0.0, 0.308497), (4, 15): (0.077872, 0.551003),
+                                (1, 20): (0.001265, 0.248733), (10, 10): (0.691503, 1.0)}.items():
+        fraction, lo, hi = binomial_ci(k, n)
+        assert fraction == k / n and lo == pytest.approx(low, abs=1e-6) and hi == pytest.approx(high, abs=1e-6)
+    assert binomial_ci(3, 10, level=0.99)[1] < binomial_ci(3, 10)[1]  # a higher level, a wider interval
+    assert report.verdict(binomial_ci(0, 10), binomial_ci(4, 15), higher_is_better=False) == "inconclusive"
+    assert report.verdict(bootstrap_ci([0.0] * 10), bootstrap_ci([1.0] * 4 + [0.0] * 11),
+                          higher_is_better=False) == "holds"
+    for bad in ((3, 2, 0.95), (-1, 5, 0.95), (0, 0, 0.95), (1, 5, 1.0)):
+        with pytest.raises(ValueError, match="0 <= events <= n"):
+            binomial_ci(*bad)
+
+
 def test_crossed_bootstrap_resamples_each_sides_runs():
     """A cross-play cell (3 predator runs x 3 prey runs) whose spread comes from one strong predator
     run: resampling the 9 pairs as if independent understates the interval; the two-way bootstrap
@@ -353,10 +372,12 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     # every MA run fails (success below 50%), no DAMA run does: the failed-run rows hold, with counts
     failed = [line for line in inter.splitlines() if line.startswith("| delay-aware runs fail less often |")]
     assert len(failed) == 6 and all("**holds**" in line for line in failed)
-    assert ("| every algorithm, 0.4 and 0.8 s | failed_run (lower is better) | DAMA | 0.00 [0.00, 0.00] (n=20) | "
-            "MA | 1.00 [1.00, 1.00] (n=30) | **holds** |") in inter
+    # the exact binomial intervals of 0 of 20 and 30 of 30, not the bootstrap's [0, 0] and [1, 1]
+    assert ("| every algorithm, 0.4 and 0.8 s | failed_run (lower is better) | DAMA | 0.00 [0.00, 0.17] (n=20) | "
+            "MA | 1.00 [0.88, 1.00] (n=30) | **holds** |") in inter
     assert "every algorithm, 0.4 and 0.8 s: 0 of 20 against 30 of 30, p = 0.000." in inter
     assert "paper (single critics), 0.4 and 0.8 s: 0 of 10 against 10 of 10, p = 0.000;" in inter
+    assert "These are 6 tests of one post-hoc hypothesis: p < 0.05 in 6, below the Bonferroni level 0.05 / 6 = 0.008 in 6." in inter
 
 
 def test_claims_in_words_name_what_tells_a_from_b():

@@ -18,7 +18,8 @@ import numpy as np
 
 from rllib_damarl.campaign.trials import (CAMPAIGNS, CURRENT_ACTIONS_TASK, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED,
                                           PREDATOR_CRITIC_TASK, PREDATOR_TABLE_TASK, VARIANTS, trials)
-from rllib_damarl.stats import bootstrap_ci, bootstrap_combination_ci, bootstrap_crossed_ci, fisher_exact_fewer
+from rllib_damarl.stats import (binomial_ci, bootstrap_ci, bootstrap_combination_ci, bootstrap_crossed_ci,
+                                fisher_exact_fewer)
 
 ROOT = Path(__file__).resolve().parents[2]
 MIN_SEEDS = 2  # fewer finished seeds in a cell: no verdict yet
@@ -31,7 +32,8 @@ VERDICT_RULE = (
     f"other side, and is inconclusive otherwise. A cell with fewer than {MIN_SEEDS} finished seeds gets "
     "**pending**. Intervals: mean over seeds, 95% percentile bootstrap over seeds (10,000 resamples); for "
     "Table II's cross-play, where each run plays several cells, the two-way bootstrap that resamples the "
-    "predators' runs and the prey's runs separately."
+    "predators' runs and the prey's runs separately; for the intersection's fractions of failed runs, the exact "
+    "binomial (Clopper-Pearson) interval."
 )
 
 
@@ -112,11 +114,14 @@ class Cells:
         return [v for _, v in self._selected(metric_name, labels)]
 
     def ci(self, metric_name: str, **labels) -> tuple[float, float, float] | None:
-        """Mean and 95% bootstrap interval over the selected trials; over cross-play pairs (records
-        with a ``pair`` of runs) the two-way bootstrap that resamples each side's runs."""
+        """Mean and 95% bootstrap interval over the selected trials; of :data:`FAILED_RUN` (0 or 1 per
+        run) the exact binomial interval of the fraction; over cross-play pairs (records with a
+        ``pair`` of runs) the two-way bootstrap that resamples each side's runs."""
         selected = self._selected(metric_name, labels)
         if len(selected) < MIN_SEEDS:
             return None
+        if metric_name == FAILED_RUN:
+            return binomial_ci(int(sum(v for _, v in selected)), len(selected))
         if not all("pair" in r for r, _ in selected):
             return bootstrap_ci([v for _, v in selected])
         rows = list(dict.fromkeys(r["pair"][0] for r, _ in selected))
@@ -596,8 +601,10 @@ INT_FAILED = ("**How often a run fails** (our hypothesis, formed after the first
               "never cross) or crashing, so a mean over five seeds mostly counts the failed runs and its interval "
               "is wide. This table compares how often runs fail: a run fails when its greedy success rate ends below "
               f"{FAILED_BELOW:.0%}; the fraction of failed runs is pooled over both delays (and, in the last rows, "
-              "over the algorithms: every delay-aware run against every delay-unaware one, the control included), "
-              "with the same interval and verdict rule over runs.")
+              "over the algorithms: every delay-aware run against every delay-unaware one, the control included). "
+              "The interval of a fraction of runs is the exact binomial (Clopper-Pearson) 95% interval, not the "
+              "bootstrap (which collapses to [0, 0] for a fraction with no failed run); the verdict rule is the "
+              "same.")
 
 
 def intersection_failure_claims() -> list[Claim]:
@@ -620,18 +627,22 @@ def intersection_failure_claims() -> list[Claim]:
 
 def failure_counts_line(cells: Cells, claims: list[Claim]) -> str:
     """The failed-run claims as counts, each with Fisher's one-sided exact p-value (A fails less
-    often than B), a check beside the bootstrap verdicts."""
-    parts = []
+    often than B), a test beside the interval verdicts."""
+    parts, ps = [], []
     for c in claims:
         a, b = cells.values(c.metric, **c.a), cells.values(c.metric, **c.b)
         if not a or not b:
             continue
         a_failed, b_failed = int(sum(a)), int(sum(b))
-        p = fisher_exact_fewer(a_failed, len(a), b_failed, len(b))
-        parts.append(f"{c.row}: {a_failed} of {len(a)} against {b_failed} of {len(b)}, p = {p:.3f}")
+        ps.append(fisher_exact_fewer(a_failed, len(a), b_failed, len(b)))
+        parts.append(f"{c.row}: {a_failed} of {len(a)} against {b_failed} of {len(b)}, p = {ps[-1]:.3f}")
+    if not parts:
+        return ""
+    level = 0.05 / len(ps)  # Bonferroni: the tests are of one hypothesis, formed after the first seeds
     return ("Failed runs, A against B, with Fisher's one-sided exact test that A's runs fail less often "
-            "(exact at these counts, where the bootstrap interval of a fraction with no failures is [0, 0]): "
-            + "; ".join(parts) + "." if parts else "")
+            "(a test of the difference itself, where the verdict rule asks two intervals not to overlap): "
+            + "; ".join(parts) + f". These are {len(ps)} tests of one post-hoc hypothesis: p < 0.05 in {sum(p < 0.05 for p in ps)}, "
+            f"below the Bonferroni level 0.05 / {len(ps)} = {level:.3f} in {sum(p < level for p in ps)}.")
 
 
 T2_BEST = ("\"with any delay time, the DAMA predator gets the highest touch number against the DDPG prey, "
