@@ -147,6 +147,17 @@ def test_binomial_ci_is_clopper_pearson_and_keeps_zero_events_uncertain():
             binomial_ci(*bad)
 
 
+def test_cell_tables_order_delays_numerically():
+    """Rows run k=0, 1, 2, 10 (not the text order 0, 1, 10, 2), per task and dt."""
+    records = [{"trial": {"labels": {"task": task, "dt": 0.1, "k": k}}, "seed": 0,
+                "final_eval": {"team_return": {"mean": -float(k)}}}
+               for task in ("navigation", "communication") for k in (10, 2, 0, 1)]
+    for table in (report.cells_table, report.per_seed_table):
+        rows = [line.split(" | ")[:3] for line in table(report.Cells(records), ["task", "dt", "k"], ["team_return"])[2:]]
+        assert [(task.lstrip("| "), int(k)) for task, _, k in rows] == [
+            (task, k) for task in ("communication", "navigation") for k in (0, 1, 2, 10)]
+
+
 def test_crossed_bootstrap_resamples_each_sides_runs():
     """A cross-play cell (3 predator runs x 3 prey runs) whose spread comes from one strong predator
     run: resampling the 9 pairs as if independent understates the interval; the two-way bootstrap

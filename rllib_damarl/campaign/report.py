@@ -209,12 +209,18 @@ def verdict_summary(cells: Cells, claims: list[Claim]) -> list[str]:
     return lines
 
 
+def _row_order(key: tuple) -> tuple:
+    """A table row's sort key: numbers in numeric order (k=2 before k=10), then text, then empty cells."""
+    return tuple((0, x, "") if isinstance(x, (int, float)) and not isinstance(x, bool)
+                 else (1, 0, str(x)) if x is not None else (2, 0, "") for x in key)
+
+
 def cells_table(cells: Cells, group_keys: list[str], metrics: list[str]) -> list[str]:
     rows: dict[tuple, None] = {}
     for r in cells.records:
         rows[tuple(r["trial"]["labels"].get(k) for k in group_keys)] = None
     lines = ["| " + " | ".join(group_keys + metrics) + " |", "|" + "---|" * (len(group_keys) + len(metrics))]
-    for key in sorted(rows, key=lambda t: tuple(str(x) for x in t)):
+    for key in sorted(rows, key=_row_order):
         labels = dict(zip(group_keys, key))
         vals = []
         for m in metrics:
@@ -233,7 +239,7 @@ def per_seed_table(cells: Cells, group_keys: list[str], metrics: list[str], scal
         rows.setdefault(tuple(r["trial"]["labels"].get(k) for k in group_keys), {})[r["seed"]] = r
     lines = ["| " + " | ".join(group_keys + [f"{m} per seed" for m in metrics] + ["seeds"]) + " |",
              "|" + "---|" * (len(group_keys) + len(metrics) + 1)]
-    for key in sorted(rows, key=lambda t: tuple(str(x) for x in t)):
+    for key in sorted(rows, key=_row_order):
         by_seed = [rows[key][seed] for seed in sorted(rows[key])]
         vals = [" / ".join("–" if (v := metric(r, m)) is None else f"{v * scale:.0f}" for r in by_seed) for m in metrics]
         lines.append("| " + " | ".join(str(x) for x in key) + " | " + " | ".join(vals)
