@@ -158,6 +158,26 @@ def test_cell_tables_order_delays_numerically():
             (task, k) for task in ("communication", "navigation") for k in (0, 1, 2, 10)]
 
 
+def test_fig5_gap_and_its_growth(tmp_path):
+    """Gap DAMA - MA per delay and gap(k=10) - gap(k=1): the difference of the seed means, with an
+    interval once both variants have 2 seeds; a gap that widens from 1 to 9 "grows" (holds), and the
+    plot draws the gap bars with those intervals."""
+    ret = {("DAMA", 1): [-10.0, -11.0], ("MA", 1): [-11.0, -12.0], ("DAMA", 10): [-20.0, -21.0],
+           ("MA", 10): [-29.0, -30.0]}
+    records = [{"trial": {"labels": {"task": "navigation", "dt": 0.2, "k": k, "variant": v}}, "seed": seed,
+                "final_eval": {"team_return": {"mean": x}}}
+               for (v, k), xs in ret.items() for seed, x in enumerate(xs)]
+    cells = report.Cells(records)
+    gap, n = report.fig5_gap(cells, "navigation", 0.2, (1,))
+    assert n == 2 and gap[0] == pytest.approx(1.0) and gap[1] <= 1.0 <= gap[2]
+    growth, _ = report.fig5_gap(cells, "navigation", 0.2, (10, 1))
+    assert growth[0] == pytest.approx(8.0) and growth[1] > 0
+    assert report.fig5_gap(report.Cells(records[:-1]), "navigation", 0.2, (10,)) == (None, 1)
+    row = next(line for line in report.fig5_gap_table(cells) if line.startswith("| navigation | 0.2 |"))
+    assert row.endswith("**holds** |") and "(0 seeds)" in row  # k=2, 4, 7 not run: no gap there
+    assert report._plot_fig5(cells, tmp_path / "fig5.png").stat().st_size > 0
+
+
 def test_crossed_bootstrap_resamples_each_sides_runs():
     """A cross-play cell (3 predator runs x 3 prey runs) whose spread comes from one strong predator
     run: resampling the 9 pairs as if independent understates the interval; the two-way bootstrap

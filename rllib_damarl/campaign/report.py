@@ -549,27 +549,29 @@ def fig5_claims() -> list[Claim]:
     return out
 
 
+def fig5_gap(cells: Cells, task: str, dt: float, ks: tuple[int, ...]) -> tuple[tuple[float, float, float] | None, int]:
+    """The DAMA - MA gap in greedy team return at one delay (``ks = (k,)``: DAMA's seed mean minus MA's)
+    or its growth between two (``ks = (k_hi, k_lo)``: gap(k_hi) - gap(k_lo)), with its 95% bootstrap
+    interval (each variant's seeds at each delay resampled on their own), and the fewest seeds of the
+    groups it uses: ``None`` for the interval while one has fewer than :data:`MIN_SEEDS`."""
+    groups = [cells.values("team_return", task=task, dt=dt, k=k, variant=v) for k in ks for v in ("DAMA", "MA")]
+    weights = [1, -1, -1, 1][:len(groups)]
+    n = min(map(len, groups))
+    return (bootstrap_combination_ci(groups, weights) if n >= MIN_SEEDS else None), n
+
+
 def fig5_gap_table(cells: Cells) -> list[str]:
     """The paper's "the performance gap gets more significant as the delay time increases": per panel,
-    the gap DAMA - MA at each k (difference of the seed means, bootstrap interval with each variant's
-    seeds resampled on their own) and its growth gap(k=10) - gap(k=1), judged against 0 by the rule's
-    "claim against a number"."""
-    def groups(task, dt, k):
-        return [cells.values("team_return", task=task, dt=dt, k=k, variant=v) for v in ("DAMA", "MA")]
-
+    the gap DAMA - MA at each k and its growth gap(k=10) - gap(k=1) (:func:`fig5_gap`), judged against 0
+    by the rule's "claim against a number"."""
     lines = []
     for task in ("communication", "navigation"):
         for dt in (0.1, 0.2):
             if not cells.values("team_return", task=task, dt=dt):
                 continue
-            cols = []
-            for k in FIG5_KS:
-                g = groups(task, dt, k)
-                cols.append(_fmt(bootstrap_combination_ci(g, [1, -1]) if all(len(x) >= MIN_SEEDS for x in g) else None,
-                                 min(map(len, g))))
-            g = groups(task, dt, FIG5_KS[-1]) + groups(task, dt, FIG5_KS[0])
-            growth = bootstrap_combination_ci(g, [1, -1, -1, 1]) if all(len(x) >= MIN_SEEDS for x in g) else None
-            lines.append(f"| {task} | {dt} | " + " | ".join(cols) + f" | {_fmt(growth, min(map(len, g)))} | "
+            cols = [_fmt(*fig5_gap(cells, task, dt, (k,))) for k in FIG5_KS]
+            growth, n = fig5_gap(cells, task, dt, (FIG5_KS[-1], FIG5_KS[0]))
+            lines.append(f"| {task} | {dt} | " + " | ".join(cols) + f" | {_fmt(growth, n)} | "
                          f"**{verdict(growth, 0.0)}** |")
     if not lines:
         return []
@@ -930,7 +932,7 @@ def _plot_fig5(cells: Cells, out: Path) -> Path | None:
         means = {}
         for variant in ("DAMA", "MA"):
             ks, m, lo, hi = [], [], [], []
-            for k in (0, 1, 2, 4, 7, 10):
+            for k in (0, *FIG5_KS):
                 v = cells.values("team_return", task=task, dt=dt, k=k, **({} if k == 0 else {"variant": variant}))
                 if v:
                     c = bootstrap_ci(v)
@@ -942,11 +944,18 @@ def _plot_fig5(cells: Cells, out: Path) -> Path | None:
         ax.set_xlabel("action delay k (steps)")
         ax.set_ylabel("greedy team return")
         ax.legend(fontsize=7)
-        ks = sorted(set(means["DAMA"]) & set(means["MA"]))
-        gap_ax.bar(ks, [means["DAMA"][k] - means["MA"][k] for k in ks])
+        ks = sorted(set(means["DAMA"]) & set(means["MA"]) - {0})
+        gaps = [fig5_gap(cells, task, dt, (k,))[0] for k in ks]
+        heights = [means["DAMA"][k] - means["MA"][k] for k in ks]
+        gap_ax.bar(ks, heights)
+        with_ci = [(k, h, g) for k, h, g in zip(ks, heights, gaps) if g is not None]
+        if with_ci:  # the gap's 95% interval, as in the report's gap table
+            gap_ax.errorbar([k for k, _, _ in with_ci], [h for _, h, _ in with_ci],
+                            yerr=[[h - g[1] for _, h, g in with_ci], [g[2] - h for _, h, g in with_ci]],
+                            fmt="none", ecolor="k", capsize=3, lw=1)
         gap_ax.axhline(0, color="k", lw=0.5)
         gap_ax.set_xlabel("action delay k (steps)")
-        gap_ax.set_ylabel("DAMA - MA")
+        gap_ax.set_ylabel("DAMA - MA (95% CI)")
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
