@@ -178,6 +178,30 @@ def test_fig5_gap_and_its_growth(tmp_path):
     assert report._plot_fig5(cells, tmp_path / "fig5.png").stat().st_size > 0
 
 
+def test_late_swing_is_the_range_of_the_greedy_evaluations_in_the_last_40_percent():
+    """A run's late swing reads its curve's greedy evaluations from 60% of its env steps on (not the
+    training returns, not earlier evaluations); the Fig. 5 table pools each variant's runs at k>=1 and
+    shows k=0's run on its own."""
+    def record(k, variant, evals, seed=0):
+        curve = [{"env_steps": 100 * (i + 1), "train_return": -1000.0, **({"eval_return": e} if e is not None else {})}
+                 for i, e in enumerate(evals)]
+        return {"trial": {"labels": {"task": "navigation", "dt": 0.2, "k": k, "variant": variant}}, "seed": seed,
+                "env_steps": 100 * len(evals), "curve": curve, "final_eval": {"team_return": {"mean": 0.0}}}
+
+    # evaluations at 100..1000 env steps: the last 40% are those at 600..1000
+    r = record(1, "DAMA", [-500.0, None, -10.0, None, -90.0, -40.0, None, -30.0, -45.0, -35.0])
+    assert report.metric(r, report.LATE_SWING) == pytest.approx(15.0)  # -30 - (-45); -90 (at 500) is earlier
+    assert report.metric(record(1, "DAMA", [None] * 8 + [-1.0, None]), report.LATE_SWING) is None
+    records = [record(1, "DAMA", [None] * 6 + [-1.0, -3.0, None, None], seed=0),
+               record(4, "DAMA", [None] * 6 + [-1.0, -5.0, None, None], seed=0),
+               record(1, "MA", [None] * 6 + [-1.0, -11.0, None, None], seed=0),
+               record(1, "MA", [None] * 6 + [-1.0, -21.0, None, None], seed=1),
+               record(0, "DAMA", [None] * 6 + [-1.0, -2.0, None, None], seed=0)]
+    row = next(line for line in report.fig5_swing_table(report.Cells(records)) if line.startswith("| navigation | 0.2 |"))
+    assert row == "| navigation | 0.2 | (1 seed) | 3.00 [2.00, 4.00] (n=2) | 15.00 [10.00, 20.00] (n=2) |"
+    assert report.fig5_swing_table(report.Cells([])) == []
+
+
 def test_crossed_bootstrap_resamples_each_sides_runs():
     """A cross-play cell (3 predator runs x 3 prey runs) whose spread comes from one strong predator
     run: resampling the 9 pairs as if independent understates the interval; the two-way bootstrap

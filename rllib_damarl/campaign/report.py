@@ -76,13 +76,20 @@ def load_results(campaign: str, root: Path = ROOT) -> list[dict]:
 
 
 FAILED_RUN, FAILED_BELOW = "failed_run", 0.5  # a run whose greedy success rate ends below 50%
+LATE_SWING, LATE_FRACTION = "late_swing", 0.4  # how far a run's greedy return moves in its last 40%
 
 
 def metric(record: dict, name: str) -> float | None:
     """A trial's final greedy-evaluation mean of ``name``: ``team_return``, a task metric,
     ``predator_return`` (the predators' summed returns, predator-prey) or :data:`FAILED_RUN` (1 when
     the run's success rate is below :data:`FAILED_BELOW`, else 0: its mean over seeds is the fraction
-    of failed runs)."""
+    of failed runs) or :data:`LATE_SWING` (not a final value: the range, max - min, of the run's greedy
+    evaluations of team return during training (the curve's, not the final evaluation) in its last
+    :data:`LATE_FRACTION` of env steps; ``None`` with fewer than 2 of them)."""
+    if name == LATE_SWING:
+        start = (1 - LATE_FRACTION) * record["env_steps"]
+        late = [p["eval_return"] for p in record.get("curve", []) if "eval_return" in p and p["env_steps"] >= start]
+        return float(max(late) - min(late)) if len(late) >= 2 else None
     final = record["final_eval"]
     if name == "predator_return":
         returns = final.get("agent_returns", {})
@@ -585,6 +592,34 @@ def fig5_gap_table(cells: Cells) -> list[str]:
             "|---|---|" + "---|" * (len(FIG5_KS) + 2)] + lines
 
 
+def fig5_swing_table(cells: Cells) -> list[str]:
+    """How much each run's greedy team return still moves late in training (:data:`LATE_SWING`), per
+    panel and variant: the mean over the runs at k=1..10 with its 95% bootstrap interval over those
+    runs, and k=0's run alone. A final evaluation is one draw from that movement."""
+    lines = []
+    for task in ("communication", "navigation"):
+        for dt in (0.1, 0.2):
+            k0 = cells.values(LATE_SWING, task=task, dt=dt, k=0)
+            cols = []
+            for variant in ("DAMA", "MA"):
+                runs = [x for k in FIG5_KS for x in cells.values(LATE_SWING, task=task, dt=dt, k=k, variant=variant)]
+                cols.append(_fmt(bootstrap_ci(runs) if len(runs) >= MIN_SEEDS else None, len(runs)))
+            if k0 or any(not c.startswith("(0 ") for c in cols):
+                lines.append(f"| {task} | {dt} | {_fmt(bootstrap_ci(k0) if len(k0) >= MIN_SEEDS else None, len(k0))} | "
+                             + " | ".join(cols) + " |")
+    if not lines:
+        return []
+    return ["", "### How much a run's greedy return still moves late in training", "",
+            "Not a claim of the paper: a measurement of how settled the runs are. Per run, the range (max - min) "
+            f"of its greedy evaluations of team return (the YAML's evaluation episodes) during its last "
+            f"{LATE_FRACTION:.0%} of env steps; per panel and variant, the mean over its runs at "
+            f"k={FIG5_KS[0]}..{FIG5_KS[-1]} (n: runs) with the 95% bootstrap interval over those runs, and the "
+            "k=0 runs' (one run per seed serves both variants). A run's final evaluation is one draw from this "
+            "movement, so a wide range makes its cell's interval wide.", "",
+            f"| task | dt | k=0 | DAMA, k={FIG5_KS[0]}..{FIG5_KS[-1]} | MA, k={FIG5_KS[0]}..{FIG5_KS[-1]} |",
+            "|---|---|---|---|---|"] + lines
+
+
 def intersection_claims() -> list[Claim]:
     out = []
     for algorithm in ("paper (single critics)", "TD3 extension"):
@@ -1084,7 +1119,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
                         f"ones on predator-prey. {what}", ""] + claims_table(
                     cells, fig4_ablation_claims(task), "hypothesis (ours)")
         if campaign == "fig5":
-            sec += fig5_gap_table(cells)
+            sec += fig5_gap_table(cells) + fig5_swing_table(cells)
         if campaign == "table2":
             sec += table2_findings(claim_cells) + table2_tables(claim_cells) + table2_scale(claim_cells)
         if campaign == "delay-models":
