@@ -179,7 +179,7 @@ def test_learning_run_script_end_to_end(tmp_path):
     assert plot.returncode == 0, plot.stderr[-2000:]
     assert (tmp_path / "curves.png").stat().st_size > 0 and "| 0.4 s | MA | final |" in plot.stdout
     # The pending-action predictability diagnostic (docs/results.md) on the same checkpoint.
-    diag = subprocess.run([sys.executable, str(root / "experiments" / "intersection_pending_predictability.py"),
+    diag = subprocess.run([sys.executable, str(root / "experiments" / "pending_predictability.py"),
                            record["final"]["checkpoint"], "--episodes", "4", "--exploration-scale", "0.2",
                            "--out", str(tmp_path / "pred.json")], capture_output=True, text=True, timeout=300)
     assert diag.returncode == 0, diag.stderr[-2000:]

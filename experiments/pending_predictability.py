@@ -1,16 +1,18 @@
-"""How much of an agent's pending actions the delay-unaware observation already tells (intersection).
+"""How much of an agent's pending actions the delay-unaware observation already tells.
 
 A delay-unaware (MA) policy sees o_i only; the pending actions, which execute over the next k steps,
 are hidden from it. On the greedy closed loop of a trained policy they are not arbitrary, though:
 they were chosen from recent observations, by a deterministic actor, in a deterministic world. This
 script plays greedy test episodes of each checkpoint, records (o_i, pending actions of i) at every
 agent step, fits a regression from o_i to the pending actions on 70% of the episodes and reports
-the R^2 on the other 30% (per pending slot, oldest first, and overall): linear least squares and a
-small MLP. R^2 near 1 means the delayed world is nearly Markov in o_i along these trajectories.
+the R^2 on the other 30% (per pending slot, oldest first, with the variances summed over the
+action's components, and their mean): linear least squares and a small MLP. R^2 near 1 means the
+delayed world is nearly Markov in o_i along these trajectories. Any checkpoint of a task with Box
+actions works (the intersection, cooperative navigation).
 ``--exploration-scale`` adds the training's Gaussian exploration noise (std as a fraction of half the
 action range, clipped to the bounds) to every action, as in the replay data the critics learn from.
 
-    .venv/bin/python experiments/intersection_pending_predictability.py \
+    .venv/bin/python experiments/pending_predictability.py \
         results/intersection_learning/MA_0.8s_s0/step_151... results/intersection_learning/DAMA_0.8s_s0/step_...
 """
 
@@ -24,9 +26,9 @@ import numpy as np
 
 
 def collect(checkpoint: str, episodes: int, seed: int, exploration_scale: float = 0.0
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(o_i, pending actions of i, episode index) for every agent step of greedy (or, with
-    ``exploration_scale``, noisy) episodes."""
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(o_i, pending actions of i flattened oldest first, episode index) for every agent step of greedy
+    (or, with ``exploration_scale``, noisy) episodes, and the size of one action."""
     from rllib_damarl.delayed_env import PENDING_ACTIONS
     from rllib_damarl.evaluation import GreedyAgents, load, make_world
 
@@ -56,12 +58,16 @@ def collect(checkpoint: str, episodes: int, seed: int, exploration_scale: float 
                 break
             obs = {aid: o for aid, o in obs.items() if not (term.get(aid) or trunc.get(aid))}
     world.close()
-    return np.stack(obs_rows), np.stack(pending_rows), np.asarray(episode_rows)
+    action_size = int(np.prod(next(iter(world.action_spaces.values())).shape))
+    return np.stack(obs_rows), np.stack(pending_rows), np.asarray(episode_rows), action_size
 
 
-def r2(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
-    """Per-column R^2 (1 - residual variance / variance), columns of (N, k)."""
-    return 1.0 - ((y - pred) ** 2).mean(0) / np.maximum(y.var(0), 1e-12)
+def r2(y: np.ndarray, pred: np.ndarray, groups: int) -> np.ndarray:
+    """R^2 (1 - residual variance / variance) of each of ``groups`` equal column groups of (N, C), the
+    variances summed over a group's columns (so a constant component adds nothing)."""
+    residual = ((y - pred) ** 2).mean(0).reshape(groups, -1).sum(1)
+    variance = y.var(0).reshape(groups, -1).sum(1)
+    return 1.0 - residual / np.maximum(variance, 1e-12)
 
 
 def fit_linear(x, y, x_test):
@@ -103,12 +109,13 @@ def main() -> None:
     torch.set_num_threads(1)
     results = []
     for ckpt in args.checkpoints:
-        x, y, ep = collect(ckpt, args.episodes, args.seed, args.exploration_scale)
+        x, y, ep, action_size = collect(ckpt, args.episodes, args.seed, args.exploration_scale)
         train = ep < int(0.7 * args.episodes)
+        slots = y.shape[1] // action_size
         row = {"checkpoint": ckpt, "exploration_scale": args.exploration_scale, "agent_steps": len(x),
-               "pending_slots": y.shape[1]}
+               "pending_slots": slots, "action_size": action_size}
         for name, fit in (("linear", fit_linear), ("mlp", fit_mlp)):
-            per_slot = r2(y[~train], fit(x[train], y[train], x[~train]))
+            per_slot = r2(y[~train], fit(x[train], y[train], x[~train]), slots)
             row[name] = {"r2_per_slot_oldest_first": [round(float(v), 3) for v in per_slot],
                          "r2_mean": round(float(per_slot.mean()), 3)}
         results.append(row)
