@@ -388,6 +388,34 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
             "at these seeds (on their own replay, DA's critic fits better than DAMA's at 195k: ") in fit
 
 
+def test_fig5_short_delays_say_why_ma_keeps_up():
+    """Navigation at dt 0.1: MA's return is -10 at k=0..2 (the delay costs it nothing), DAMA's -14 at k=1 and
+    k=2 and behind MA at every point along training at k=2 only: one finding for the panel, with the
+    verdicts, and a learning row per cell (k=0 once, as both variants' run)."""
+    def record(k, variant, final, evals, seed):
+        steps = [25_000 * (i + 1) for i in range(len(evals))]  # evaluations at 25k..100k of 100k env steps
+        return {"trial": {"labels": {"task": "navigation", "dt": 0.1, "k": k, "variant": variant}}, "seed": seed,
+                "env_steps": 100_000, "curve": [{"env_steps": s, "eval_return": e} for s, e in zip(steps, evals)],
+                "final_eval": {"team_return": {"mean": final + 0.1 * seed}}}
+
+    records = [r for seed in range(3) for r in (
+        record(0, "DAMA", -10.0, [-30, -20, -15, -10], seed), record(1, "MA", -10.0, [-30, -20, -15, -10], seed),
+        record(2, "MA", -10.0, [-30, -20, -15, -10], seed), record(1, "DAMA", -14.0, [-25, -21, -16, -14], seed),
+        record(2, "DAMA", -14.0, [-35, -25, -20, -14], seed))]
+    lines = report.fig5_short_delays(report.Cells(records))
+    (finding,) = [line for line in lines if line.startswith("**")]
+    assert finding.startswith("**navigation, dt 0.1 s: MA ends above DAMA at k=1, 2.** MA's greedy return at k=0 and "
+                              "there: -9.90, -9.90, -9.90 (k=0 > k=1 MA: inconclusive; k=0 > k=2 MA: inconclusive): "
+                              "so this much delay costs the delay-unaware policy no return")
+    assert "(k=1: -13.90 against -9.90, k=2: -13.90 against -9.90)" in finding
+    assert finding.endswith("MA is ahead at every point along training at k=2 (the seed means below).")
+    rows = [line for line in lines if line.startswith("| navigation")]
+    assert rows[0] == "| navigation | 0.1 | 0 | both | 3 | -30.00 | -20.00 | -15.00 | -10.00 | -9.90 |"
+    assert rows[1] == "| navigation | 0.1 | 1 | DAMA | 3 | -25.00 | -21.00 | -16.00 | -14.00 | -13.90 |"
+    assert len(rows) == 5
+    assert not [line for line in report.fig5_short_delays(report.Cells(records[:2] + records[3:4])) if "**" in line]
+
+
 def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     """Fig. 5: DAMA's return falls with k by 1 per step and MA's by 3 (so DAMA > MA from k=1 on, the
     exception row does not hold, k=0 > k=10 holds, the gap grows); the intersection: DAMA succeeds

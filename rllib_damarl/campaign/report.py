@@ -620,6 +620,70 @@ def fig5_swing_table(cells: Cells) -> list[str]:
             "|---|---|---|---|---|"] + lines
 
 
+FIG5_SHORT_KS = (0, 1, 2)  # the delays where the paper itself sees MA keep up (Fig. 5c)
+FIG5_ALONG = (0.25, 0.5, 0.75, 1.0)  # points along a Fig. 5 run, as fractions of its env steps
+
+
+def _fig5_along(cells: Cells, **labels) -> list[float | None]:
+    """Seed means of the greedy team return (the curve's evaluations) at :data:`FIG5_ALONG` of the
+    selected runs' env steps (:func:`_curve_mean`)."""
+    runs = [r for r in cells.records if all(r["trial"]["labels"].get(k) == v for k, v in labels.items())]
+    total = max(r["env_steps"] for r in runs)
+    return [_curve_mean(cells, "eval_return", int(f * total), **labels) for f in FIG5_ALONG]
+
+
+def fig5_short_delays(cells: Cells) -> list[str]:
+    """Where MA keeps up with DAMA: per panel the learning along training at k=0..2, and for each panel
+    where MA ends above DAMA at k=1 or 2 (by the verdict rule) what the cells say about why: the cost
+    of the delay to MA (k=0 against its k) and DAMA against MA at the same delay, which, as DAMA's
+    input holds MA's, is not a cost of information."""
+    rows, findings = [], []
+    for task in ("communication", "navigation"):
+        for dt in (0.1, 0.2):
+            for k in FIG5_SHORT_KS:
+                for variant in ((None,) if k == 0 else ("DAMA", "MA")):
+                    labels = {"task": task, "dt": dt, "k": k, **({"variant": variant} if variant else {})}
+                    final = cells.values("team_return", **labels)
+                    if not final:
+                        continue
+                    along = ["–" if m is None else f"{m:.2f}" for m in _fig5_along(cells, **labels)]
+                    rows.append(f"| {task} | {dt} | {k} | {variant or 'both'} | {len(final)} | "
+                                + " | ".join(along) + f" | {np.mean(final):.2f} |")
+            behind = [k for k in FIG5_SHORT_KS[1:] if verdict(cells.ci("team_return", task=task, dt=dt, k=k, variant="MA"),
+                                                             cells.ci("team_return", task=task, dt=dt, k=k,
+                                                                      variant="DAMA")) == "holds"]
+            k0 = cells.ci("team_return", task=task, dt=dt, k=0)
+            if not behind or k0 is None:
+                continue
+            ma = {k: cells.ci("team_return", task=task, dt=dt, k=k, variant="MA") for k in behind}
+            dama = {k: cells.ci("team_return", task=task, dt=dt, k=k, variant="DAMA") for k in behind}
+            cost = "; ".join(f"k=0 > k={k} MA: {verdict(k0, ma[k])}" for k in behind)
+            ends = ", ".join(f"k={k}: {dama[k][0]:.2f} against {ma[k][0]:.2f}" for k in behind)
+            ahead = [k for k in behind if all(a is not None and b is not None and b > a for a, b in zip(
+                _fig5_along(cells, task=task, dt=dt, k=k, variant="DAMA"),
+                _fig5_along(cells, task=task, dt=dt, k=k, variant="MA")))]
+            findings.append(
+                f"**{task}, dt {dt} s: MA ends above DAMA at k={', '.join(map(str, behind))}.** MA's greedy return at "
+                f"k=0 and there: {k0[0]:.2f}, " + ", ".join(f"{ma[k][0]:.2f}" for k in behind) + f" ({cost}): "
+                + ("so this much delay costs the delay-unaware policy no return that these seeds can tell. "
+                   if all(verdict(k0, ma[k]) != "holds" for k in behind) else "MA pays for the delay, yet less than DAMA. ")
+                + "DAMA's "
+                "input holds MA's observation and the pending actions, so the best DAMA policy at a delay is at least "
+                f"as good as the best MA policy there; DAMA ending below MA at the same delay ({ends}) is therefore a "
+                "cost of learning from the larger input at this budget, not of missing information"
+                + (f"; MA is ahead at every point along training at k={', '.join(map(str, ahead))} (the seed means "
+                   "below)." if ahead else "."))
+    if not rows:
+        return []
+    head = " | ".join(f"{f:.0%}" for f in FIG5_ALONG)
+    return ["", "### Short delays: where MA keeps up", "",
+            "Not a claim of the paper: how DAMA and MA learn where the delay is short. Greedy team return along "
+            "training at k=0..2 (the seed mean of each run's last evaluation at or before that fraction of its env "
+            "steps; the YAML's evaluation episodes), and the final evaluation's seed mean "
+            f"({FINAL_EVAL_EPISODES} episodes).", ""] + [line for f in findings for line in (f, "")] + [
+            f"| task | dt | k | variant | seeds | {head} | final |", "|---" * (len(FIG5_ALONG) + 6) + "|"] + rows
+
+
 def intersection_claims() -> list[Claim]:
     out = []
     for algorithm in ("paper (single critics)", "TD3 extension"):
@@ -1119,7 +1183,7 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
                         f"ones on predator-prey. {what}", ""] + claims_table(
                     cells, fig4_ablation_claims(task), "hypothesis (ours)")
         if campaign == "fig5":
-            sec += fig5_gap_table(cells) + fig5_swing_table(cells)
+            sec += fig5_gap_table(cells) + fig5_swing_table(cells) + fig5_short_delays(cells)
         if campaign == "table2":
             sec += table2_findings(claim_cells) + table2_tables(claim_cells) + table2_scale(claim_cells)
         if campaign == "delay-models":
