@@ -521,6 +521,7 @@ def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
     assert any("eval_return" in row for row in rec["curve"])
     assert rec["git"]["commit"] is None or len(rec["git"]["commit"]) == 40  # tmp root: not a git checkout
     assert rec["wall_s"] > 0 and rec["machine"]["cpus"]
+    assert rec["machine"]["cpu"] and rec["machine"]["torch_cpu_capability"]  # what the rounding depends on
     # The same seed gives the same run.
     other = json.loads(paths[1].read_text())
     assert rec["final_eval"]["team_return"] != other["final_eval"]["team_return"]

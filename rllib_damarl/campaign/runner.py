@@ -261,10 +261,29 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
         "started": started,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "git": git,
-        "machine": {"host": socket.gethostname(), "cpus": os.cpu_count(), "platform": platform.platform()},
+        "machine": machine(),
         "checkpoint": str(checkpoint),
         **({"resumed": resumes} if resumes else {}),
     }
+
+
+def machine() -> dict:
+    """What a result depends on beyond code and seed: the same trial trains bit for bit alike on one
+    machine, but another CPU (another instruction set torch dispatches to) rounds the updates
+    differently, so its run drifts apart from the first updates on."""
+    import torch
+
+    model = next((line.split(":", 1)[1].strip() for line in _read_lines("/proc/cpuinfo")
+                  if line.startswith("model name")), platform.processor())
+    return {"host": socket.gethostname(), "cpus": os.cpu_count(), "platform": platform.platform(),
+            "cpu": model, "torch": torch.__version__, "torch_cpu_capability": torch.backends.cpu.get_cpu_capability()}
+
+
+def _read_lines(path: str) -> list[str]:
+    try:
+        return Path(path).read_text().splitlines()
+    except OSError:
+        return []
 
 
 def write_json(path: Path, record: dict) -> Path:
