@@ -10,7 +10,8 @@ action's components, and their mean): linear least squares and a small MLP. R^2 
 delayed world is nearly Markov in o_i along these trajectories. Any checkpoint of a task with Box
 actions works (the intersection, cooperative navigation).
 ``--exploration-scale`` adds the training's Gaussian exploration noise (std as a fraction of half the
-action range, clipped to the bounds) to every action, as in the replay data the critics learn from.
+action range, clipped to the bounds) to every action, as in the replay data the critics learn from;
+with several scales, one row per checkpoint and scale.
 
     .venv/bin/python experiments/pending_predictability.py \
         results/intersection_learning/MA_0.8s_s0/step_151... results/intersection_learning/DAMA_0.8s_s0/step_...
@@ -100,7 +101,7 @@ def main() -> None:
     p.add_argument("checkpoints", nargs="+")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=10_000)
-    p.add_argument("--exploration-scale", type=float, default=0.0)
+    p.add_argument("--exploration-scale", type=float, nargs="+", default=[0.0])
     p.add_argument("--out", default=None, help="write the results to this JSON file")
     args = p.parse_args()
 
@@ -109,17 +110,18 @@ def main() -> None:
     torch.set_num_threads(1)
     results = []
     for ckpt in args.checkpoints:
-        x, y, ep, action_size = collect(ckpt, args.episodes, args.seed, args.exploration_scale)
-        train = ep < int(0.7 * args.episodes)
-        slots = y.shape[1] // action_size
-        row = {"checkpoint": ckpt, "exploration_scale": args.exploration_scale, "agent_steps": len(x),
-               "pending_slots": slots, "action_size": action_size}
-        for name, fit in (("linear", fit_linear), ("mlp", fit_mlp)):
-            per_slot = r2(y[~train], fit(x[train], y[train], x[~train]), slots)
-            row[name] = {"r2_per_slot_oldest_first": [round(float(v), 3) for v in per_slot],
-                         "r2_mean": round(float(per_slot.mean()), 3)}
-        results.append(row)
-        print(json.dumps(row), flush=True)
+        for scale in args.exploration_scale:
+            x, y, ep, action_size = collect(ckpt, args.episodes, args.seed, scale)
+            train = ep < int(0.7 * args.episodes)
+            slots = y.shape[1] // action_size
+            row = {"checkpoint": ckpt, "exploration_scale": scale, "agent_steps": len(x),
+                   "pending_slots": slots, "action_size": action_size}
+            for name, fit in (("linear", fit_linear), ("mlp", fit_mlp)):
+                per_slot = r2(y[~train], fit(x[train], y[train], x[~train]), slots)
+                row[name] = {"r2_per_slot_oldest_first": [round(float(v), 3) for v in per_slot],
+                             "r2_mean": round(float(per_slot.mean()), 3)}
+            results.append(row)
+            print(json.dumps(row), flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps(results, indent=1))
 

@@ -50,11 +50,13 @@ def test_a_navigation_checkpoint_with_two_pending_actions(ray_session, tmp_path)
     finally:
         algo.stop()
     out = tmp_path / "pred.json"
-    run = subprocess.run([sys.executable, str(SCRIPT), checkpoint, "--episodes", "4", "--exploration-scale", "0.1",
+    run = subprocess.run([sys.executable, str(SCRIPT), checkpoint, "--episodes", "4", "--exploration-scale", "0", "0.1",
                           "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
-    (row,) = json.loads(out.read_text())
-    assert (row["pending_slots"], row["action_size"]) == (2, 5)  # mpe2's continuous action: 5 components
-    assert row["agent_steps"] == 4 * 10 * 2
-    for fit in ("linear", "mlp"):
-        assert len(row[fit]["r2_per_slot_oldest_first"]) == 2 and np.isfinite(row[fit]["r2_mean"])
+    rows = json.loads(out.read_text())
+    assert [row["exploration_scale"] for row in rows] == [0.0, 0.1]  # one row per scale
+    for row in rows:
+        assert (row["pending_slots"], row["action_size"]) == (2, 5)  # mpe2's continuous action: 5 components
+        assert row["agent_steps"] == 4 * 10 * 2
+        for fit in ("linear", "mlp"):
+            assert len(row[fit]["r2_per_slot_oldest_first"]) == 2 and np.isfinite(row[fit]["r2_mean"])
