@@ -60,3 +60,19 @@ def test_a_navigation_checkpoint_with_two_pending_actions(ray_session, tmp_path)
         assert row["agent_steps"] == 4 * 10 * 2
         for fit in ("linear", "mlp"):
             assert len(row[fit]["r2_per_slot_oldest_first"]) == 2 and np.isfinite(row[fit]["r2_mean"])
+            assert set(row[fit]["r2_mean_per_policy"]) == {"agent_0", "agent_1"}  # one regression per policy
+            assert row[fit]["r2_greedy_action"] <= 1.0
+
+
+def test_one_regression_per_policy_recovers_each_policys_own_function():
+    """Two policies act by opposite linear functions of the same observation: a pooled fit explains
+    nothing, one fit per policy everything (the held-out rows, per slot)."""
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((4000, 3)).astype(np.float32)
+    policy = np.array(["p0", "p1"] * 2000)
+    y = np.where((policy == "p0")[:, None], 1.0, -1.0) * (x @ np.array([[1.0], [2.0], [-1.0]]))
+    train = np.arange(4000) < 2800
+    per_slot, by_policy = pp.held_out_r2(x, y, 1, train, policy, pp.fit_linear)
+    assert per_slot[0] == pytest.approx(1.0) and by_policy == {"p0": 1.0, "p1": 1.0}
+    pooled, _ = pp.held_out_r2(x, y, 1, train, np.array(["one"] * 4000), pp.fit_linear)
+    assert pooled[0] < 0.01
