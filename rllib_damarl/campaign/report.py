@@ -640,28 +640,27 @@ def fig5_short_delays(cells: Cells) -> list[str]:
     rows, findings = [], []
     for task in ("communication", "navigation"):
         for dt in (0.1, 0.2):
+            along = {}
             for k in FIG5_SHORT_KS:
                 for variant in ((None,) if k == 0 else ("DAMA", "MA")):
                     labels = {"task": task, "dt": dt, "k": k, **({"variant": variant} if variant else {})}
                     final = cells.values("team_return", **labels)
                     if not final:
                         continue
-                    along = ["–" if m is None else f"{m:.2f}" for m in _fig5_along(cells, **labels)]
+                    along[k, variant] = _fig5_along(cells, **labels)
                     rows.append(f"| {task} | {dt} | {k} | {variant or 'both'} | {len(final)} | "
-                                + " | ".join(along) + f" | {np.mean(final):.2f} |")
-            behind = [k for k in FIG5_SHORT_KS[1:] if verdict(cells.ci("team_return", task=task, dt=dt, k=k, variant="MA"),
-                                                             cells.ci("team_return", task=task, dt=dt, k=k,
-                                                                      variant="DAMA")) == "holds"]
+                                + " | ".join("–" if m is None else f"{m:.2f}" for m in along[k, variant])
+                                + f" | {np.mean(final):.2f} |")
             k0 = cells.ci("team_return", task=task, dt=dt, k=0)
+            ma, dama = ({k: cells.ci("team_return", task=task, dt=dt, k=k, variant=v) for k in FIG5_SHORT_KS[1:]}
+                        for v in ("MA", "DAMA"))
+            behind = [k for k in ma if verdict(ma[k], dama[k]) == "holds"]
             if not behind or k0 is None:
                 continue
-            ma = {k: cells.ci("team_return", task=task, dt=dt, k=k, variant="MA") for k in behind}
-            dama = {k: cells.ci("team_return", task=task, dt=dt, k=k, variant="DAMA") for k in behind}
             cost = "; ".join(f"k=0 > k={k} MA: {verdict(k0, ma[k])}" for k in behind)
             ends = ", ".join(f"k={k}: {dama[k][0]:.2f} against {ma[k][0]:.2f}" for k in behind)
-            ahead = [k for k in behind if all(a is not None and b is not None and b > a for a, b in zip(
-                _fig5_along(cells, task=task, dt=dt, k=k, variant="DAMA"),
-                _fig5_along(cells, task=task, dt=dt, k=k, variant="MA")))]
+            ahead = [k for k in behind if all(a is not None and b is not None and b > a
+                                              for a, b in zip(along[k, "DAMA"], along[k, "MA"]))]
             findings.append(
                 f"**{task}, dt {dt} s: MA ends above DAMA at k={', '.join(map(str, behind))}.** MA's greedy return at "
                 f"k=0 and there: {k0[0]:.2f}, " + ", ".join(f"{ma[k][0]:.2f}" for k in behind) + f" ({cost}): "

@@ -269,8 +269,8 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
 
 def machine() -> dict:
     """What a result depends on beyond code and seed: the same trial trains bit for bit alike on one
-    machine, but another CPU (another instruction set torch dispatches to) rounds the updates
-    differently, so its run drifts apart from the first updates on."""
+    machine, while on another (measured: docs/results.md) it drifts apart from its first updates on;
+    the CPU and the instruction set torch dispatches to decide the updates' rounding."""
     import torch
 
     model = next((line.split(":", 1)[1].strip() for line in _read_lines("/proc/cpuinfo")
