@@ -43,7 +43,9 @@ def test_sac_trains_on_a_delayed_single_agent_env_with_augmented_episodes(ray_se
         result = algo.train()
         assert result["env_runners"]["num_env_steps_sampled_lifetime"] >= 200
         assert algo.get_module().observation_space.shape == (3 + 2,)  # o_t and 2 pending 1-d actions
-        for episode in algo.env_runner.sample(num_timesteps=20, random_actions=True):
+        # force_reset: new episodes. SAC's min_time_s_per_iteration (1 s) lets train() sample more than 200 steps on
+        # a fast machine, and RLlib cannot continue the policy's half-done episode with random actions.
+        for episode in algo.env_runner.sample(num_timesteps=20, random_actions=True, force_reset=True):
             obs, infos = episode.get_observations(), episode.get_infos()
             for t in range(len(obs)):  # the episode holds x_t = (o_t, pending actions) as the world has them
                 np.testing.assert_array_equal(obs[t][3:], np.concatenate(infos[t]["pending_actions"]))
