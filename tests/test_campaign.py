@@ -4,6 +4,7 @@ env steps; the real budgets never run in CI."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -23,14 +24,14 @@ ROOT = Path(__file__).resolve().parents[1]
 # -- definitions ------------------------------------------------------------------------------------
 def test_campaigns_define_the_issues_trials():
     assert {c: len(trials.trials(c)) for c in trials.CAMPAIGNS} == {
-        "fig4": 1 + 5 * 12 + 12 + 12 + 6 + 6, "fig5": 132, "table2": 36, "intersection": 50, "delay-models": 5 * 3}
+        "fig4": 1 + 5 * 12 + 12 + 12 + 6 + 6, "fig5": 220, "table2": 60, "intersection": 50, "delay-models": 5 * 3}
     for campaign in trials.CAMPAIGNS:
         for t in trials.trials(campaign):
             assert isinstance(t.seed, int) and t.seed >= 0  # explicit seeds, never unseeded
     assert all(runner.experiment_of(t)["stop"] == {"num_env_steps_sampled_lifetime": 750_000}
                for t in trials.trials("table2"))  # 30,000 episodes
     fig5 = trials.trials("fig5")
-    assert sum(t.labels["k"] == 0 for t in fig5) == 3 * 4  # k=0 once per panel and seed
+    assert sum(t.labels["k"] == 0 for t in fig5) == 5 * 4  # k=0 once per panel and seed
 
 
 def test_fig4_predators_train_against_the_frozen_prey_of_one_ddpg_run():
@@ -425,7 +426,7 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
             ("intersection", lambda t: 0.9 if t.labels["variant"] == "DAMA" else 0.3)):
         out = tmp_path / "docs" / "data" / "reproduction" / campaign
         out.mkdir(parents=True)
-        for t in trials.trials(campaign):
+        for t in (t for t in trials.trials(campaign) if campaign != "fig5" or t.seed < 3):  # Fig. 5 at 3 of 5 seeds
             rec = _fake_record(t, value(t), env_steps=150_000)
             if campaign == "intersection":
                 s = value(t) + 0.01 * t.seed
@@ -433,7 +434,7 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
                                           "crash_rate": {"mean": 1 - s, "std": 0.0}, "stuck_rate": {"mean": 0.0, "std": 0.0}})
             (out / f"{t.name}.json").write_text(json.dumps(rec))
     page = report.report(root=tmp_path).read_text()
-    assert "| fig5 | 132 | 132 |" in page and "| intersection | 50 | 50 |" in page
+    assert "| fig5 | 220 | 132 |" in page and "| intersection | 50 | 50 |" in page
     fig5 = page.split("## Fig. 5", 1)[1].split("\n## ", 1)[0]
     rows = [line for line in fig5.splitlines() if line.startswith("| \"")]
     assert len(rows) == 4 * (5 + 2)  # per panel: DAMA vs MA at k=1..10, and k=0 vs k=10 for each
@@ -521,6 +522,7 @@ def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
     assert any("eval_return" in row for row in rec["curve"])
     assert rec["git"]["commit"] is None or len(rec["git"]["commit"]) == 40  # tmp root: not a git checkout
     assert rec["wall_s"] > 0 and rec["machine"]["cpus"]
+    assert rec["checkpoint"] == "results/campaign/tiny/tiny-s0/checkpoint"  # no absolute path of this machine
     assert rec["machine"]["cpu"] and rec["machine"]["torch_cpu_capability"]  # what the rounding depends on
     # The same seed gives the same run.
     other = json.loads(paths[1].read_text())
@@ -785,6 +787,13 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     assert [r["variant"] for r in data["runs"]] == ["DAMA", "DDPG"] and len(data["matrix"]) == 2
     assert all(c["metric"] == "touches_per_episode" for row in data["matrix"] for c in row)
     assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=defined) == []  # done once
+    more = defined + [dataclasses.replace(defined[0], name="tag-DAMA-s1", overrides={**defined[0].overrides, "seed": 1})]
+    runner.write_result(more[-1], json.loads(runner.result_path(defined[0], tmp_path).read_text()), tmp_path)
+    shutil.copytree(tmp_path / trials.kept_module("table2", defined[0].name, ""),
+                    tmp_path / trials.kept_module("table2", more[-1].name, ""))
+    assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=more) == [written[0]]  # a seed added: played again
+    assert [r["trial"] for r in json.loads(written[0].read_text())["runs"]] == [t.name for t in more]
+    assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=defined) == [written[0]]
     pairs = report.Cells(crossplay.pair_records(tmp_path))
     assert len(pairs.values("touches_per_episode", delay_s=0.2)) == 4
     lines = report.table2_tables(pairs)
@@ -841,6 +850,8 @@ def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_t
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [predators, source, broken])
     held, write_marker = [], runner._write_marker
     monkeypatch.setattr(runner, "_write_marker", lambda t, r, pid: held.append((t.name, pid)) or write_marker(t, r, pid))
+    written, portable = {}, runner.portable_paths  # the records as the workers returned them
+    monkeypatch.setattr(runner, "portable_paths", lambda rec, root: portable(written.setdefault(rec["trial"]["name"], rec), root))
     logs = []
     assert runner.run("tiny", jobs=2, address="auto", root=tmp_path, log=logs.append) == 1, logs
     assert logs[0] == "campaign tiny: 3 trial(s) to run, 2 at a time on the Ray cluster at auto"
@@ -852,8 +863,11 @@ def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_t
     kept = tmp_path / trials.kept_module("tiny", "prey-source", "prey")
     assert (kept / "module_state.pkl").is_file() and not (kept.parent / "_").exists()
     record = json.loads(runner.result_path(predators, tmp_path).read_text())
-    assert record["experiment"] == runner.experiment_of(predators, tmp_path)  # the driver's paths, not the worker's
-    played = Path(record["checkpoint"]) / "learner_group" / "learner" / "rl_module" / "prey" / "module_state.pkl"
+    assert record["experiment"] == portable(  # the driver's paths, not the worker's
+        {"experiment": runner.experiment_of(predators, tmp_path)}, tmp_path)["experiment"]
+    assert record["experiment"]["config"]["load_policies"] == {"prey": trials.kept_module("tiny", "prey-source", "prey")}
+    assert record["checkpoint"] is None  # a worker's temporary directory: not recorded
+    played = Path(written["predators"]["checkpoint"]) / "learner_group" / "learner" / "rl_module" / "prey" / "module_state.pkl"
     source_weights, played_weights = (pickle.loads(p.read_bytes()) for p in (kept / "module_state.pkl", played))
     assert source_weights.keys() == played_weights.keys()
     for name, value in source_weights.items():

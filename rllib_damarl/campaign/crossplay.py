@@ -1,12 +1,12 @@
 """Table II's cross-play: the predators of every ``table2`` trial against the prey of every
-``table2`` trial at the same delay (12 x 12 runs per delay: 4 variants x 3 seeds each side).
+``table2`` trial at the same delay (20 x 20 runs per delay: 4 variants x 5 seeds each side).
 
 Each pair plays :data:`CROSSPLAY_EPISODES` greedy episodes from the fixed seed
 :data:`~rllib_damarl.campaign.trials.FINAL_EVAL_SEED`, in the predators' world (env and delays),
 from the trials' committed modules (``keep_modules``), so it runs on any machine. One file per
-delay, ``docs/data/reproduction/table2/crossplay-<delay>s.json``, written once all 12 trials of
-that delay have finished; the report reads a cell (predators' variant, prey's variant) as the mean
-over its 3 x 3 seed pairs.
+delay, ``docs/data/reproduction/table2/crossplay-<delay>s.json``, written once all trials of that
+delay have finished, and written again when the delay's trials change (seeds added); the report reads
+a cell (predators' variant, prey's variant) as the mean over its seed pairs.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ def crossplay_path(delay_s: float, root: Path) -> Path:
 
 def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int | None = None,
                   defined: list[Trial] | None = None) -> list[Path]:
-    """Writes the cross-play file of every delay whose trials have all finished (and that has none)."""
+    """Writes the cross-play file of every delay whose trials have all finished, unless its file
+    already holds exactly those runs."""
     import torch
 
     from rllib_damarl.campaign.runner import git_state, result_path, trained_from_record, write_json
@@ -40,7 +41,7 @@ def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int 
     for delay_s in sorted({t.labels["delay_s"] for t in defined}):
         group = [t for t in defined if t.labels["delay_s"] == delay_s]
         out = crossplay_path(delay_s, root)
-        if out.exists() or not all(result_path(t, root).exists() for t in group):
+        if _played(out) == [t.name for t in group] or not all(result_path(t, root).exists() for t in group):
             continue
         log(f"cross-play at {delay_s} s: {len(group)} x {len(group)} runs, {episodes} episodes each")
         t0 = time.time()
@@ -55,6 +56,14 @@ def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int 
         written.append(write_json(out, record))
         log(f"written: {out}")
     return written
+
+
+def _played(path: Path) -> list[str] | None:
+    """The trials a cross-play file played, in its order (None: no readable file)."""
+    try:
+        return [run["trial"] for run in json.loads(path.read_text())["runs"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def pair_records(root: Path) -> list[dict]:

@@ -296,7 +296,34 @@ def write_json(path: Path, record: dict) -> Path:
 
 
 def write_result(trial: Trial, record: dict, root: Path = ROOT) -> Path:
-    return write_json(result_path(trial, root), record)
+    """Writes the trial's result file, its paths relative to ``root`` (see :func:`portable_paths`)."""
+    return write_json(result_path(trial, root), portable_paths(record, root))
+
+
+def _relative(path: str | Path | None, root: Path) -> str | None:
+    """``path`` relative to ``root``; None for a path outside it (another machine's, e.g. a cluster
+    worker's temporary directory)."""
+    if path is None:
+        return None
+    path = Path(path)
+    if not path.is_absolute():
+        return str(path)
+    try:
+        return str(path.resolve().relative_to(Path(root).resolve()))
+    except ValueError:
+        return None
+
+
+def portable_paths(record: dict, root: Path) -> dict:
+    """The record with no absolute path of the machine it ran on: the checkpoint and the modules
+    the trial started from (``load_policies``) relative to the checkout's root."""
+    out = copy.deepcopy(record)
+    if "checkpoint" in out:
+        out["checkpoint"] = _relative(out["checkpoint"], root)
+    loads = out.get("experiment", {}).get("config", {}).get("load_policies")
+    if loads:
+        out["experiment"]["config"]["load_policies"] = {pid: _relative(p, root) for pid, p in loads.items()}
+    return out
 
 
 def keep_modules(trial: Trial, checkpoint: str | Path, root: Path = ROOT) -> None:
@@ -321,7 +348,11 @@ def trained_from_record(trial: Trial, record: dict, root: Path):
     from rllib_damarl import experiment_file as ef
     from rllib_damarl.evaluation import Trained
 
-    config = ef.build_config(trial.experiment, record["experiment"])
+    experiment = copy.deepcopy(record["experiment"])
+    loads = experiment.get("config", {}).get("load_policies")
+    if loads:  # recorded relative to the checkout
+        experiment["config"]["load_policies"] = {pid: str(root / p) for pid, p in loads.items()}
+    config = ef.build_config(trial.experiment, experiment)
     modules = {pid: RLModule.from_checkpoint(str(root / kept_module(trial.campaign, trial.name, pid)))
                for pid in trial.keep_modules}
     return Trained(config=config, modules=modules, path=root / kept_module(trial.campaign, trial.name, ""))

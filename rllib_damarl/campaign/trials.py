@@ -15,8 +15,8 @@ table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task,
                   + predator-prey DAMA and MA whose actor loss takes the other agents' current actions
                   instead of the replayed ones (actor_loss_others: policy), 3 seeds: a second such test
     fig5          communication and navigation at dt 0.1 s and 0.2 s, DAMA vs MA,
-                  k in {0, 1, 2, 4, 7, 10} (k=0 once: no delay, nothing to be aware of), 3 seeds
-    table2        predator-prey at 0.2 / 0.4 / 0.6 s x the four variants, 3 seeds, 30,000 episodes
+                  k in {0, 1, 2, 4, 7, 10} (k=0 once: no delay, nothing to be aware of), 5 seeds (the paper's)
+    table2        predator-prey at 0.2 / 0.4 / 0.6 s x the four variants, 5 seeds (the paper's), 30,000 episodes
     intersection  DAMA vs MA at 0.4 s and 0.8 s, 5 seeds: the paper's algorithm (single critics),
                   the TD3 extension, and MA with twin critics and no target smoothing (the control)
     delay-models  navigation trained under delay models (DAMA at k=2, per-episode random k in [0, 4]
@@ -143,7 +143,7 @@ def fig5() -> list[Trial]:
     file = "rllib_damarl/tuned_examples/fig5_delay_sensitivity.yaml"
     tasks = {"communication": "communication-delay-sweep", "navigation": "navigation-delay-sweep"}
     out = []
-    for seed in range(3):
+    for seed in range(5):  # seed-major: a partial campaign has every cell at some seeds
         for dt in (0.1, 0.2):
             for task, experiment in tasks.items():
                 for k in (0, 1, 2, 4, 7, 10):
@@ -158,7 +158,7 @@ def fig5() -> list[Trial]:
 def table2() -> list[Trial]:
     file = "rllib_damarl/tuned_examples/table2_predator_prey.yaml"
     out = []
-    for seed in range(3):
+    for seed in range(5):  # seed-major
         for delay_s in (0.2, 0.4, 0.6):
             for variant in VARIANTS:
                 out.append(Trial("table2", f"predator-prey-{delay_s}s-{variant}-s{seed}", file, "table2-predator-prey",
