@@ -263,7 +263,7 @@ def measure(args) -> dict:
     import ray
     import torch
 
-    from rllib_damarl.local_ray import start_local_ray
+    from rllib_damarl.integration.local_ray import start_local_ray
 
     torch.set_num_threads(1)
     start_local_ray(2, log_to_driver=False)

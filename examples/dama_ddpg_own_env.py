@@ -53,7 +53,9 @@ def main(argv=None):
 
     import ray
 
-    from rllib_damarl import DAMADDPGConfig, with_delays
+    from rllib_damarl import DAMADDPGConfig
+
+    from rllib_damarl import with_delays
 
     config = (
         DAMADDPGConfig()

@@ -23,7 +23,8 @@ def main(argv=None):
     from ray import tune
 
     import rllib_damarl  # noqa: F401  (registers "DAMADDPG" and the env names)
-    from rllib_damarl import DAMADDPGConfig, with_delays
+    from rllib_damarl import DAMADDPGConfig
+    from rllib_damarl import with_delays
 
     config = (
         DAMADDPGConfig()

@@ -17,19 +17,21 @@ Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` a
 ``damarl/mpe_spread``, ``damarl/mpe_tag``, ``damarl/stop_on_target`` and ``damarl/delayed``.
 """
 
+from rllib_damarl import _moved
+from rllib_damarl._version import __version__
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG, DAMADDPGConfig, JointReplayBuffer
-from rllib_damarl.callbacks import EpisodeMetrics
-from rllib_damarl.delay_models import ConstantDelay, DelayModel, RandomDelay
-from rllib_damarl.delayed_env import DelayedMultiAgentEnv
-from rllib_damarl.delayed_env_config import trial_name
-from rllib_damarl.delays import AgentDelay, DelayConfig
+from rllib_damarl.delays.config import AgentDelay, DelayConfig
+from rllib_damarl.delays.models import ConstantDelay, DelayModel, RandomDelay
+from rllib_damarl.delays.pending_actions import PendingActions
+from rllib_damarl.delays.world import DelayedMultiAgentEnv
 from rllib_damarl.envs import MPEEnv
-from rllib_damarl.pending_actions import PendingActions
-from rllib_damarl.registration import register, register_envs
-from rllib_damarl.with_delays import with_delays
+from rllib_damarl.integration.callbacks import EpisodeMetrics
+from rllib_damarl.integration.env_config import trial_name
+from rllib_damarl.integration.env_factory import register_envs
+from rllib_damarl.integration.with_delays import with_delays
+from rllib_damarl.tune.registration import register
 
-__version__ = "0.1.0"
-
+_moved.install()  # the old flat module paths, for one release
 register()
 
 __all__ = [

@@ -7,10 +7,8 @@
     damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
     damarl robustness CKPT [CKPT ...] --action-delay 0..8 [--action-delay random:0-4] [--episodes N] [--out DIR]
     damarl plot RESULTS_DIR [--out DIR]
-    damarl campaign run NAME [NAME ...] [--jobs N] [--address ADDR] [--only GLOB] [--limit N]
-                 [--resume-every SECONDS] [--time-limit MINUTES]
-    damarl campaign status NAME
-    damarl campaign report
+
+(The paper's reproduction campaigns run from a checkout: ``python -m reproduction``.)
 
 Errors (unknown env or algorithm, unknown config key, malformed YAML, bad override, missing
 checkpoint, ...) print one line naming the problem and exit with status 2. Ctrl-C on ``damarl train``
@@ -25,6 +23,23 @@ import os
 import sys
 from pathlib import Path
 from typing import Any
+
+from rllib_damarl._version import __version__
+from rllib_damarl.analysis import evaluation
+from rllib_damarl.analysis import plotting
+from rllib_damarl.analysis import robustness
+from rllib_damarl.analysis.evaluation import CheckpointError
+from rllib_damarl.analysis.evaluation import CheckpointError, WorldError
+from rllib_damarl.delays.config import first_choice
+from rllib_damarl.integration.env_config import trial_name
+from rllib_damarl.integration.local_ray import start_local_ray
+from rllib_damarl.tune import experiment_file as ef
+from rllib_damarl.tune import tuned_examples
+from rllib_damarl.tune.callbacks import Interruption
+from rllib_damarl.tune.callbacks import ProgressTable
+from rllib_damarl.tune.experiment_file import ExperimentFileError
+from rllib_damarl.tune.stop_conditions import StopOn
+from rllib_damarl.tune.stop_conditions import check_stop
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # as a shell reports a process ended by Ctrl-C (128 + SIGINT)
@@ -71,10 +86,6 @@ def _check_reachable(address: str) -> None:
 
 
 def cmd_train(args) -> int:
-    from rllib_damarl import experiment_file as ef
-    from rllib_damarl.delays import first_choice
-    from rllib_damarl.stop_conditions import check_stop
-
     experiments = ef.load(args.file)
     stop_overrides = dict(ef.parse_assignment(s) for s in args.stop)
     set_overrides = [ef.parse_assignment(s) for s in args.set]
@@ -108,8 +119,6 @@ def cmd_train(args) -> int:
     import ray
     import torch
 
-    from rllib_damarl.local_ray import start_local_ray
-    from rllib_damarl.tune_callbacks import Interruption
 
     torch.set_num_threads(1)
     if args.show_config:
@@ -156,9 +165,6 @@ def _run_plans(plans, args, storage: Path, num_samples, interruption) -> list[di
     """Runs (or with ``--resume`` restores and continues) each experiment with Tune; the trial summaries."""
     from ray import tune
 
-    from rllib_damarl.delayed_env_config import trial_name
-    from rllib_damarl.stop_conditions import StopOn
-    from rllib_damarl.tune_callbacks import ProgressTable
 
     summary = []
     for name, exp, config in plans:
@@ -217,9 +223,6 @@ def _changed_settings(config) -> dict[str, Any]:
 
 
 def cmd_examples(args) -> int:
-    from rllib_damarl import experiment_file as ef
-    from rllib_damarl import tuned_examples
-
     width = max(len(n) for n in tuned_examples.names())
     for name in tuned_examples.names():
         experiments = ", ".join(ef.load(tuned_examples.path_of(name)))
@@ -229,8 +232,6 @@ def cmd_examples(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from rllib_damarl import evaluation
-
     overrides = {}
     for flag, key in ((args.action_delay, "action_delay"), (args.observation_delay, "observation_delay")):
         if flag is None:
@@ -264,8 +265,6 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_crossplay(args) -> int:
-    from rllib_damarl import evaluation
-
     if len(args.checkpoints) < 2:
         raise CLIError("crossplay needs at least two checkpoints")
     import torch
@@ -300,8 +299,6 @@ def cmd_crossplay(args) -> int:
 
 
 def cmd_robustness(args) -> int:
-    from rllib_damarl import robustness
-
     try:
         delays = robustness.parse_delays(args.action_delay or ["0..8"])
     except ValueError as e:
@@ -317,7 +314,6 @@ def cmd_robustness(args) -> int:
     try:
         result = robustness.robustness(args.checkpoints, delays, episodes=args.episodes, seed=args.seed, labels=labels)
     except ValueError as e:
-        from rllib_damarl.evaluation import CheckpointError
 
         if isinstance(e, CheckpointError):
             raise
@@ -329,8 +325,6 @@ def cmd_robustness(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from rllib_damarl import plotting
-
     if not Path(args.results_dir).is_dir():
         raise CLIError(f"no such results directory: {args.results_dir}")
     try:
@@ -342,48 +336,7 @@ def cmd_plot(args) -> int:
     return 0
 
 
-def cmd_campaign(args) -> int:
-    from rllib_damarl.campaign import report, runner
-    from rllib_damarl.campaign.trials import CAMPAIGNS
-
-    names = args.names if args.action == "run" else [args.name] if args.action == "status" else []
-    for name in names:
-        if name not in CAMPAIGNS:
-            raise CLIError(f"unknown campaign {name!r}; choose from {sorted(CAMPAIGNS)}")
-    if args.action == "run":
-        if args.jobs is not None and args.jobs < 1:
-            raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
-        try:
-            if args.resume_every < 0:
-                raise CLIError(f"--resume-every must be >= 0 seconds (0: no resume points), got {args.resume_every}")
-            if args.time_limit is not None and args.time_limit <= 0:
-                raise CLIError(f"--time-limit must be > 0 minutes, got {args.time_limit}")
-            if args.time_limit is not None and args.address:
-                raise CLIError("--time-limit is for local runs (a cluster's trials restart from scratch)")
-            failed = runner.run_campaigns(args.names, jobs=args.jobs, address=args.address, only=args.only,
-                                          limit=args.limit, resume_every_s=args.resume_every or None,
-                                          time_limit_s=None if args.time_limit is None else 60 * args.time_limit)
-        except (FileNotFoundError, KeyError) as e:
-            raise CLIError(str(e)) from None
-        return 1 if failed else 0
-    if args.action == "status":
-        st = runner.status(args.name)
-        print(f"campaign {args.name}: {st['finished']} finished, {st['running']} running, {st['pending']} pending"
-              + (f" ({st['resumable']} of them from a resume point)" if st["resumable"] else "")
-              + (f"; {st['mean_trial_wall_s'] / 60:.0f} min per trial on average" if st["mean_trial_wall_s"] else "")
-              + (f"; about {st['remaining_trial_s'] / 3600:.1f} trial-hours left (divide by --jobs)"
-                 if st["remaining_trial_s"] else ""))
-        for cell, c in st["cells"].items():
-            print(f"  {cell}: {c['finished']} finished, {c['running']} running, {c['pending']} pending"
-                  + (f" ({c['resumable']} from a resume point)" if c["resumable"] else ""))
-        return 0
-    print(f"written: {report.report()}")
-    return 0
-
-
 def parser() -> argparse.ArgumentParser:
-    from rllib_damarl import __version__
-
     p = argparse.ArgumentParser(prog="damarl", description="Delay-aware multi-agent RL on Ray RLlib")
     p.add_argument("--version", action="version", version=f"rllib-damarl {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -437,32 +390,10 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("results_dir")
     pl.add_argument("--out", default=None, help="output directory (default: RESULTS_DIR)")
     pl.set_defaults(func=cmd_plot)
-    cp = sub.add_parser("campaign", help="the paper's experiments as resumable campaigns (fig4, fig5, table2, intersection)")
-    cp_sub = cp.add_subparsers(dest="action", required=True)
-    cr = cp_sub.add_parser("run", help="run every unfinished trial of a campaign (resumable); of several, one "
-                                          "campaign after another")
-    cr.add_argument("names", nargs="+", metavar="NAME")
-    cr.add_argument("--jobs", type=int, default=None, help="trials at a time (default: the CPU count)")
-    cr.add_argument("--address", default=None, help="run on this Ray cluster (e.g. auto) instead of locally")
-    cr.add_argument("--only", default=None, metavar="GLOB", help="only trials whose name matches, e.g. 'navigation-*'")
-    cr.add_argument("--limit", type=int, default=None, help="start at most this many trials (of each campaign)")
-    cr.add_argument("--resume-every", type=float, default=600.0, metavar="SECONDS",
-                    help="a local trial saves a resume point this often (default 600; 0: never); a stopped run's "
-                         "next run continues its trials from there, bit for bit")
-    cr.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
-                    help="start no trial that would end later than this (by the wall times of finished ones); then "
-                         "stop the running ones at their resume points; with several campaigns, for all of them")
-    cs = cp_sub.add_parser("status", help="finished, running and pending trials of a campaign")
-    cs.add_argument("name")
-    cp_sub.add_parser("report", help="regenerate docs/reproduction.md from the finished trials")
-    cp.set_defaults(func=cmd_campaign, name=None)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rllib_damarl.evaluation import CheckpointError, WorldError
-    from rllib_damarl.experiment_file import ExperimentFileError
-
     args = parser().parse_args(argv)
     if "" not in sys.path and os.getcwd() not in sys.path:
         sys.path.insert(0, os.getcwd())  # as `python -m` has it: a user's env module in the current directory

@@ -24,7 +24,8 @@ IDLE_POLICY_RETURN = -76  # ... and of the no-op action in every step
 
 
 def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners: int, seed: int):
-    from rllib_damarl import DAMADDPGConfig, with_delays
+    from rllib_damarl import DAMADDPGConfig
+    from rllib_damarl import with_delays
 
     config = (
         DAMADDPGConfig()
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> dict:
     import ray
     import torch
 
-    from rllib_damarl.local_ray import start_local_ray
+    from rllib_damarl.integration.local_ray import start_local_ray
 
     torch.set_num_threads(1)
     out = Path(args.out)

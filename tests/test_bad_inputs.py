@@ -12,7 +12,9 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-from rllib_damarl import DAMADDPGConfig, cli, with_delays
+from rllib_damarl import DAMADDPGConfig, cli
+
+from rllib_damarl import with_delays
 from tests.probe_env import ProbeEnv
 
 

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rllib_damarl import cli
-from rllib_damarl.campaign import report, runner, trials
-from rllib_damarl.campaign.trials import Trial
+from reproduction import __main__ as campaign_cli
+from reproduction import report, runner, trials
+from reproduction.trials import Trial
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,7 +44,7 @@ def test_fig4_predators_train_against_the_frozen_prey_of_one_ddpg_run():
     assert len(predators) == 20 and len(ablation) == 6 and len(current) == 6
     assert all(t.overrides["critic_policies"] == ["predator"] for t in ablation)
     assert all(t.overrides["actor_loss_others"] == "policy" and "critic_policies" not in t.overrides for t in current)
-    from rllib_damarl import experiment_file as ef
+    from rllib_damarl.tune import experiment_file as ef
 
     config = ef.build_config(ablation[0].experiment, runner.experiment_of(ablation[0]))
     assert config.critic_policies == ["predator"] and config.get_config_for_module("prey").centralized_critic is False
@@ -64,7 +64,7 @@ def test_fig4_predators_train_against_the_frozen_prey_of_one_ddpg_run():
 
 @pytest.mark.parametrize("campaign", sorted(trials.CAMPAIGNS))
 def test_every_kind_of_trial_builds_from_its_tuned_example(campaign):
-    from rllib_damarl import experiment_file as ef
+    from rllib_damarl.tune import experiment_file as ef
 
     seen = set()
     for t in trials.trials(campaign):
@@ -102,7 +102,7 @@ def test_bootstrap_ci_is_deterministic_and_brackets_the_mean():
 
 
 def test_bootstrap_combination_ci_of_a_gap():
-    from rllib_damarl.stats import bootstrap_combination_ci
+    from rllib_damarl.analysis.stats import bootstrap_combination_ci
 
     a, b = [10.0, 11.0, 12.0], [1.0, 2.0, 3.0]
     m, lo, hi = bootstrap_combination_ci([a, b], [1, -1])
@@ -119,7 +119,7 @@ def test_fisher_exact_fewer_is_the_hypergeometric_tail():
     fall at random among the 20, C(15, 10) / C(20, 10); the opposite order is certain (p = 1)."""
     from math import comb
 
-    from rllib_damarl.stats import fisher_exact_fewer
+    from rllib_damarl.analysis.stats import fisher_exact_fewer
 
     assert fisher_exact_fewer(0, 10, 5, 10) == pytest.approx(comb(15, 10) / comb(20, 10))
     assert fisher_exact_fewer(5, 10, 0, 10) == 1.0 and fisher_exact_fewer(1, 7, 1, 7) > 0.5
@@ -133,7 +133,7 @@ def test_binomial_ci_is_clopper_pearson_and_keeps_zero_events_uncertain():
     """The exact interval of a fraction (scipy.stats.beta.ppf's Clopper-Pearson bounds, to 1e-6): 0 of
     10 failed runs is [0, 0.31], not the bootstrap's [0, 0], so against 4 of 15 the verdict is
     inconclusive where the bootstrap's would be "holds"."""
-    from rllib_damarl.stats import binomial_ci, bootstrap_ci
+    from rllib_damarl.analysis.stats import binomial_ci, bootstrap_ci
 
     for (k, n), (low, high) in {(0, 10): (0.0, 0.308497), (4, 15): (0.077872, 0.551003),
                                 (1, 20): (0.001265, 0.248733), (10, 10): (0.691503, 1.0)}.items():
@@ -207,7 +207,7 @@ def test_crossed_bootstrap_resamples_each_sides_runs():
     """A cross-play cell (3 predator runs x 3 prey runs) whose spread comes from one strong predator
     run: resampling the 9 pairs as if independent understates the interval; the two-way bootstrap
     does not. A cell must hold every pair of its runs exactly once."""
-    from rllib_damarl.stats import bootstrap_crossed_ci
+    from rllib_damarl.analysis.stats import bootstrap_crossed_ci
 
     m = np.array([[1.0, 1.1, 0.9], [1.0, 0.9, 1.1], [3.0, 3.1, 2.9]])
     mean, lo, hi = bootstrap_crossed_ci(m)
@@ -720,29 +720,29 @@ def test_campaigns_run_one_after_another_within_one_time_limit(monkeypatch):
 
 
 # -- the command line -------------------------------------------------------------------------------
-def test_cli_campaign_run_takes_several_campaigns(monkeypatch):
+def test_campaign_cli_run_takes_several_campaigns(monkeypatch):
     seen = {}
     monkeypatch.setattr(runner, "run_campaigns", lambda names, **kw: seen.update(names=names, **kw) or 0)
-    assert cli.main(["campaign", "run", "intersection", "fig5", "--jobs", "2", "--time-limit", "90"]) == 0
+    assert campaign_cli.main(["run", "intersection", "fig5", "--jobs", "2", "--time-limit", "90"]) == 0
     assert seen["names"] == ["intersection", "fig5"] and seen["time_limit_s"] == 5400 and seen["jobs"] == 2
 
 
-def test_cli_campaign_errors(capsys):
-    assert cli.main(["campaign", "run", "fig9"]) == 2
+def test_campaign_cli_errors(capsys):
+    assert campaign_cli.main(["run", "fig9"]) == 2
     assert "unknown campaign 'fig9'" in capsys.readouterr().err
-    assert cli.main(["campaign", "run", "fig4", "fig9"]) == 2  # before any campaign runs
+    assert campaign_cli.main(["run", "fig4", "fig9"]) == 2  # before any campaign runs
     assert "unknown campaign 'fig9'" in capsys.readouterr().err
-    assert cli.main(["campaign", "status", "fig9"]) == 2
+    assert campaign_cli.main(["status", "fig9"]) == 2
     assert "unknown campaign 'fig9'" in capsys.readouterr().err
-    assert cli.main(["campaign", "run", "fig4", "--jobs", "0"]) == 2
+    assert campaign_cli.main(["run", "fig4", "--jobs", "0"]) == 2
     assert "--jobs must be >= 1" in capsys.readouterr().err
-    assert cli.main(["campaign", "run", "fig4", "--resume-every", "-5"]) == 2
+    assert campaign_cli.main(["run", "fig4", "--resume-every", "-5"]) == 2
     assert "--resume-every must be >= 0 seconds (0: no resume points), got -5.0" in capsys.readouterr().err
-    assert cli.main(["campaign", "run", "fig4", "--time-limit", "0"]) == 2
+    assert campaign_cli.main(["run", "fig4", "--time-limit", "0"]) == 2
     assert "--time-limit must be > 0 minutes, got 0.0" in capsys.readouterr().err
-    assert cli.main(["campaign", "run", "fig4", "--time-limit", "30", "--address", "auto"]) == 2
+    assert campaign_cli.main(["run", "fig4", "--time-limit", "30", "--address", "auto"]) == 2
     assert "--time-limit is for local runs" in capsys.readouterr().err
-    assert cli.main(["campaign", "status", "fig4"]) == 0
+    assert campaign_cli.main(["status", "fig4"]) == 0
     assert "campaign fig4:" in capsys.readouterr().out
 
 
@@ -765,7 +765,7 @@ tiny-tag:
 
 
 def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
-    from rllib_damarl.campaign import crossplay
+    from reproduction import crossplay
 
     (tmp_path / "tuned_examples").mkdir()
     (tmp_path / "tuned_examples" / "tag.yaml").write_text(TINY_TAG_YAML)
@@ -891,7 +891,7 @@ def test_a_cluster_worker_loads_the_modules_the_driver_sent_not_the_drivers_path
 def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(tmp_path, monkeypatch):
     """`run delay-models` tests every finished run under the test delays (a conservative run keeps
     its buffer; an observe_delay run reads the delays); the report tabulates training x test delay."""
-    from rllib_damarl.campaign import delay_tests
+    from reproduction import delay_tests
 
     (tmp_path / "tuned_examples").mkdir()
     (tmp_path / "tuned_examples" / "tiny.yaml").write_text(TINY_YAML)

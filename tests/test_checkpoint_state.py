@@ -109,7 +109,7 @@ CONTINUE = """
 import json, sys, torch
 torch.set_num_threads(1)
 import ray
-from rllib_damarl.local_ray import start_local_ray
+from rllib_damarl.integration.local_ray import start_local_ray
 start_local_ray(1, log_to_driver=False)
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG
 from tests.test_checkpoint_state import fingerprint, returns_of

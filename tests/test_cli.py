@@ -11,9 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from rllib_damarl import DAMADDPGConfig, cli, with_delays
-from rllib_damarl import experiment_file as ef
-from rllib_damarl import tuned_examples
+from rllib_damarl import DAMADDPGConfig, cli
+
+from rllib_damarl import with_delays
+from rllib_damarl.tune import experiment_file as ef
+from rllib_damarl.tune import tuned_examples
 
 ROOT = Path(__file__).resolve().parents[1]
 TUNED = sorted(tuned_examples.DIRECTORY.glob("*.yaml"))
@@ -135,9 +137,11 @@ def test_examples_lists_every_shipped_tuned_example(capsys):
     assert "spread-dama-quickstart" in out and tuned_examples.summary("quickstart").startswith("Quickstart")
 
 
-def test_tuned_examples_ship_as_package_data():
+def test_tuned_examples_live_at_the_top_level_and_ship_as_package_data():
+    assert tuned_examples.DIRECTORY == ROOT / "tuned_examples"  # in a checkout: the one copy
     text = (ROOT / "pyproject.toml").read_text()
-    assert '"tuned_examples/*.yaml"' in text and tuned_examples.DIRECTORY.parent.name == "rllib_damarl"
+    assert '"rllib_damarl.tuned_examples" = "tuned_examples"' in text and '"rllib_damarl.tuned_examples" = ["*.yaml"]' in text
+    assert not (ROOT / "rllib_damarl" / "tuned_examples").exists()  # no second copy
 
 
 def tag_checkpoint(tmp_path, name, centralized, aware):

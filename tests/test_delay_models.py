@@ -11,9 +11,9 @@ from hypothesis import strategies as st
 
 from tests.probe_env import ProbeEnv
 from rllib_damarl import DelayedMultiAgentEnv
-from rllib_damarl.delay_models import ConstantDelay, RandomDelay, parse_model
-from rllib_damarl.delayed_env import ACTION_DELAY, EXECUTED_ACTION, PENDING_ACTIONS
-from rllib_damarl.delays import DelayConfig, default_initial_action
+from rllib_damarl.delays.models import ConstantDelay, RandomDelay, parse_model
+from rllib_damarl.delays.world import ACTION_DELAY, EXECUTED_ACTION, PENDING_ACTIONS
+from rllib_damarl.delays.config import DelayConfig, default_initial_action
 
 KINDS = {"a": ("box", 2), "b": ("discrete", 3)}
 
@@ -187,7 +187,7 @@ def test_bad_uses_name_the_agent():
 def test_yaml_random_delay_trains_through_the_lean_path():
     """A tuned-example YAML with ``action_delay: {uniform: [0, 3], per: step}``: the world draws,
     and DAMA-DDPG's runner sees observations of the fixed width of the maximum (3 actions)."""
-    from rllib_damarl import experiment_file as ef
+    from rllib_damarl.tune import experiment_file as ef
 
     exp = {"env": "damarl/mpe_spread", "run": "DAMADDPG", "stop": {"training_iteration": 1},
            "config": {"env_config": {"N": 2, "max_cycles": 10}, "action_delay": {"uniform": [0, 3], "per": "step"},

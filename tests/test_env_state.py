@@ -8,8 +8,8 @@ import pickle
 import numpy as np
 import pytest
 
-from rllib_damarl import env_state
-from rllib_damarl.delayed_env import DelayedMultiAgentEnv
+from rllib_damarl.integration import env_state
+from rllib_damarl.delays.world import DelayedMultiAgentEnv
 from rllib_damarl.envs.mpe import MPEEnv
 
 

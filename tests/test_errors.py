@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from ray.rllib.algorithms.ppo import PPOConfig
 
-from rllib_damarl import DelayConfig, DelayedMultiAgentEnv, MPEEnv, PendingActions, with_delays
+from rllib_damarl import DelayConfig, DelayedMultiAgentEnv, MPEEnv, PendingActions
+
+from rllib_damarl import with_delays
 from tests.probe_env import ProbeEnv
 
 KINDS = {"a": ("box", 2), "b": ("discrete", 3)}
@@ -130,7 +132,7 @@ def test_damarl_env_names_survive_a_registry_reset():
     """ray.shutdown() empties Tune's registry; our own env names are registered again on demand."""
     from ray.tune.registry import ENV_CREATOR, _global_registry
 
-    from rllib_damarl.env_factory import make_env
+    from rllib_damarl.integration.env_factory import make_env
 
     _global_registry.unregister(ENV_CREATOR, "damarl/stop_on_target")
     env = make_env("damarl/stop_on_target")

@@ -8,7 +8,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from rllib_damarl import PendingActions, with_delays
+from rllib_damarl import PendingActions
+
+from rllib_damarl import with_delays
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig, JointEnvRunner
 from tests.probe_env import ProbeEnv
 
@@ -84,7 +86,7 @@ def mixed_game(runner_cls, num_env_runners: int) -> DAMADDPGConfig:
 def test_dama_ddpg_trains_and_evaluates_with_dict_and_discrete_observations(ray_session, tmp_path, path):
     from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
-    from rllib_damarl.evaluation import evaluate
+    from rllib_damarl.analysis.evaluation import evaluate
 
     runner_cls, remote = (JointEnvRunner, 1) if path.startswith("lean") else (MultiAgentEnvRunner, 0)
     algo = mixed_game(runner_cls, remote).build_algo()

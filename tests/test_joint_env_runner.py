@@ -13,7 +13,9 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-from rllib_damarl import EpisodeMetrics, RandomDelay, with_delays
+from rllib_damarl import EpisodeMetrics, RandomDelay
+
+from rllib_damarl import with_delays
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig, JointEnvRunner, JointReplayBuffer
 from tests.probe_env import ProbeEnv
 from tests.test_dama_ddpg import PROBE_KINDS, probe_config, tag_mixed_config
@@ -334,7 +336,7 @@ def two_node_cluster(ray_session):
     import ray
     from ray.cluster_utils import Cluster
 
-    from rllib_damarl.local_ray import start_local_ray
+    from rllib_damarl.integration.local_ray import start_local_ray
 
     ray.shutdown()
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})

@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from rllib_damarl import local_ray
+from rllib_damarl.integration import local_ray
 
 
 @pytest.fixture

@@ -12,8 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rllib_damarl import DelayedMultiAgentEnv, PendingActions, RandomDelay
-from rllib_damarl.delayed_env import ACTION_DELAY, EXECUTED_ACTION, PENDING_ACTIONS, PENDING_DELAYS
-from rllib_damarl.robustness import held
+from rllib_damarl.delays.world import ACTION_DELAY, EXECUTED_ACTION, PENDING_ACTIONS, PENDING_DELAYS
+from rllib_damarl.analysis.robustness import held
 from tests.probe_env import ProbeEnv
 
 KINDS = {"a": ("box", 2), "b": ("discrete", 3)}

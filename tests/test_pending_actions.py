@@ -10,9 +10,11 @@ from hypothesis import strategies as st
 from ray.rllib.algorithms.ppo import PPOConfig
 from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
-from rllib_damarl import DelayedMultiAgentEnv, PendingActions, with_delays
-from rllib_damarl.delays import default_initial_action
-from rllib_damarl.spaces import action_encoder
+from rllib_damarl import DelayedMultiAgentEnv, PendingActions
+
+from rllib_damarl import with_delays
+from rllib_damarl.delays.config import default_initial_action
+from rllib_damarl.delays.spaces import action_encoder
 from tests.probe_env import ProbeEnv, encode
 
 KINDS = {"a": ("box", 2), "b": ("discrete", 3), "c": ("box", 1)}

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "pending_predictability.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "reproduction" / "experiments" / "pending_predictability.py"
 spec = importlib.util.spec_from_file_location("pending_predictability", SCRIPT)
 pp = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(pp)
@@ -31,7 +31,8 @@ def test_r2_sums_the_variances_over_each_slots_components():
 
 
 def test_a_navigation_checkpoint_with_two_pending_actions(ray_session, tmp_path):
-    from rllib_damarl import DAMADDPGConfig, with_delays
+    from rllib_damarl import DAMADDPGConfig
+    from rllib_damarl import with_delays
 
     config = (
         DAMADDPGConfig()

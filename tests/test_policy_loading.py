@@ -6,10 +6,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from rllib_damarl import DAMADDPGConfig, with_delays
-from rllib_damarl import experiment_file as ef
+from rllib_damarl import DAMADDPGConfig
+
+from rllib_damarl import with_delays
+from rllib_damarl.tune import experiment_file as ef
 from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import NUM_JOINT_UPDATES_LIFETIME
-from rllib_damarl.policy_loading import LoadPolicies, module_dir
+from rllib_damarl.integration.policy_loading import LoadPolicies, module_dir
 
 AGENTS = ["agent_0", "agent_1"]
 
@@ -119,7 +121,7 @@ def test_yaml_keys(tmp_path):
 def test_yaml_configs_build_after_ray_shutdown_emptied_the_registry():
     from ray.tune.registry import ENV_CREATOR, TRAINABLE_CLASS, _global_registry
 
-    from rllib_damarl.registration import env_names
+    from rllib_damarl.integration.env_factory import env_names
 
     for name in env_names():  # what ray.shutdown() does to Tune's registry
         _global_registry.unregister(ENV_CREATOR, name)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "predator_gradient_noise.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "reproduction" / "experiments" / "predator_gradient_noise.py"
 spec = importlib.util.spec_from_file_location("predator_gradient_noise", SCRIPT)
 gn = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(gn)
@@ -59,9 +59,9 @@ def _trained(ray_session, measure_after: int | None, iterations: int = 3):
     after iteration ``measure_after``; its predator weights and an evaluation's return after them."""
     import torch
 
-    from rllib_damarl import experiment_file as ef
-    from rllib_damarl.campaign.runner import experiment_of
-    from rllib_damarl.campaign.trials import trials
+    from rllib_damarl.tune import experiment_file as ef
+    from reproduction.runner import experiment_of
+    from reproduction.trials import trials
 
     trial = next(t for t in trials("fig4") if t.name == "predator-prey-DAMA-s0")
     algo = ef.build_config(trial.experiment, experiment_of(trial, gn.ROOT)).evaluation(

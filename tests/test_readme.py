@@ -26,7 +26,7 @@ def team_return(policy, episodes: int = 200) -> float:
     """Mean team return on the demo's task (cooperative navigation, 3 agents, 25 steps), seeded."""
     import numpy as np
 
-    from rllib_damarl.env_factory import make_env
+    from rllib_damarl.integration.env_factory import make_env
 
     env = make_env("damarl/mpe_spread", {"N": 3, "max_cycles": 25})
     rng, returns = np.random.default_rng(0), []

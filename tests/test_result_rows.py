@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import json
 
-from rllib_damarl import plotting, result_rows
-from rllib_damarl.delayed_env_config import DelayedEnvConfig
+from rllib_damarl.analysis import plotting
+
+from rllib_damarl.tune import result_rows
+from rllib_damarl.integration.env_config import DelayedEnvConfig
 
 
 def row(iteration, steps, train, greedy=None):
@@ -41,7 +43,8 @@ def test_an_evaluation_repeated_by_rllib_is_not_a_new_point():
 
 
 def spread_params(action_delay, centralized=True):
-    from rllib_damarl import DAMADDPGConfig, with_delays
+    from rllib_damarl import DAMADDPGConfig
+    from rllib_damarl import with_delays
 
     config = with_delays(DAMADDPGConfig().environment("damarl/mpe_spread", env_config={"N": 2})
                          .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid)

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from ray.rllib.algorithms.ppo import PPOConfig
 
-from rllib_damarl import EpisodeMetrics, with_delays
+from rllib_damarl import EpisodeMetrics
+
+from rllib_damarl import with_delays
 
 pytestmark = pytest.mark.ray
 
@@ -89,7 +91,7 @@ def test_env_config_changes_after_with_delays_take_effect():
     """RLlib's environment(env_config=...) merges; with_delays keeps the user's later changes."""
     from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
-    from rllib_damarl.delayed_env_config import DelayedEnvConfig
+    from rllib_damarl.integration.env_config import DelayedEnvConfig
 
     config = with_delays(
         PPOConfig().environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 25})

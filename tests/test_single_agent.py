@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rllib_damarl import with_delays
-from rllib_damarl.delayed_env_config import DelayedEnvConfig
-from rllib_damarl.single_agent import AGENT, DELAYED_SINGLE_ENV, DelayedSingleAgentEnv
+from rllib_damarl.integration.env_config import DelayedEnvConfig
+from rllib_damarl.delays.single_agent import AGENT, DELAYED_SINGLE_ENV, DelayedSingleAgentEnv
 
 
 def test_the_single_agent_world_executes_the_action_chosen_k_steps_earlier():

@@ -15,7 +15,7 @@ from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 from rllib_damarl.algorithms.dama_ddpg import JointEnvRunner, JointReplayBuffer
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_learner import DAMADDPGTorchLearner
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import DAMADDPGTorchRLModule
-from rllib_damarl.delayed_env import DelayedMultiAgentEnv
+from rllib_damarl.delays.world import DelayedMultiAgentEnv
 from rllib_damarl.envs.intersection import IntersectionEnv
 from rllib_damarl.envs.mpe import MPEEnv
 

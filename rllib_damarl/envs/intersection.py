@@ -37,7 +37,7 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
-from rllib_damarl.spaces import seed_action_spaces
+from rllib_damarl.delays.spaces import seed_action_spaces
 
 N_VEHICLES = 4
 ACCELERATION = 5.0  # m/s^2 for action 1

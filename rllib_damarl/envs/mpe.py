@@ -1,6 +1,6 @@
 """The paper's MPE tasks (mpe2) as RLlib MultiAgentEnvs.
 
-Registered names (see :func:`rllib_damarl.registration.register_envs`):
+Registered names (see :func:`rllib_damarl.integration.env_factory.register_envs`):
 
 * ``damarl/mpe_speaker_listener`` - cooperative communication (speaker_0, listener_0)
 * ``damarl/mpe_spread`` - cooperative navigation (agent_0..agent_{N-1})
@@ -42,7 +42,7 @@ import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
 from rllib_damarl.envs.mpe_step import MPEStep, unsupported
-from rllib_damarl.spaces import seed_action_spaces
+from rllib_damarl.delays.spaces import seed_action_spaces
 
 SCENARIOS = {
     "speaker_listener": "mpe2.simple_speaker_listener.simple_speaker_listener",

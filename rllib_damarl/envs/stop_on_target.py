@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
-from rllib_damarl.spaces import seed_action_spaces
+from rllib_damarl.delays.spaces import seed_action_spaces
 
 
 class StopOnTargetEnv(MultiAgentEnv):

@@ -34,6 +34,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
@@ -52,9 +53,16 @@ from ray.rllib.utils.metrics import (
 
 from rllib_damarl.algorithms.dama_ddpg.joint_env_runner import JointEnvRunner
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
-from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import action_width
-from rllib_damarl.delays import first_choice
-from rllib_damarl.env_factory import make_env
+from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_learner import DAMADDPGTorchLearner
+from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
+    DAMADDPGTorchRLModule,
+    action_width,
+    critic_view,
+)
+from rllib_damarl.delays.config import first_choice, has_search_space
+from rllib_damarl.integration.env_config import DelayedEnvConfig
+from rllib_damarl.integration.env_factory import make_env
+from rllib_damarl.integration.with_delays import policy_id_of
 
 REPLAY_BUFFER_SIZE = "replay_buffer_size"
 NUM_JOINT_UPDATES_LIFETIME = "num_joint_updates_lifetime"
@@ -318,8 +326,6 @@ class DAMADDPGConfig(AlgorithmConfig):
 
     def game_agents(self) -> list[tuple[Any, str]]:
         """(agent id, policy id) for every agent of the env, in sorted agent order."""
-        from rllib_damarl.with_delays import policy_id_of
-
         return [(aid, policy_id_of(self, aid)) for aid, _ in self._probed()]
 
     def agents_of_policy(self) -> dict[str, list]:
@@ -361,9 +367,6 @@ class DAMADDPGConfig(AlgorithmConfig):
             self._validate_game()
 
     def _validate_game(self) -> None:
-        from rllib_damarl.delayed_env_config import DelayedEnvConfig
-        from rllib_damarl.delays import has_search_space
-
         if not self.is_multi_agent:
             raise ValueError("DAMADDPGConfig: DAMA-DDPG is multi-agent: give config.multi_agent(policies=..., "
                              "policy_mapping_fn=...), e.g. one policy per agent")
@@ -384,7 +387,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         spec = DelayedEnvConfig.of(self)
         if spec is not None:  # re-check the delays (Tune may have sampled them) per policy
             if not has_search_space(spec.to_env_config()):
-                base = spec.make_base_env()
+                base = make_env(spec.env, spec.env_config)
                 try:
                     delays = spec.delays.with_dt(getattr(base, "dt", None))
                     delays.resolve([a for a, _ in game], {a: base.get_action_space(a) for a, _ in game}, dict(game))
@@ -403,13 +406,9 @@ class DAMADDPGConfig(AlgorithmConfig):
         return super().get_config_for_module(module_id)
 
     def get_default_rl_module_spec(self) -> RLModuleSpec:
-        from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import DAMADDPGTorchRLModule
-
         return RLModuleSpec(module_class=DAMADDPGTorchRLModule)
 
     def get_default_learner_class(self):
-        from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_learner import DAMADDPGTorchLearner
-
         return DAMADDPGTorchLearner
 
     def get_multi_rl_module_spec(self, **kwargs):
@@ -449,12 +448,6 @@ class DAMADDPGConfig(AlgorithmConfig):
         return spec
 
 
-def critic_view(pid: str, config) -> set | None:
-    """The policies whose agents policy ``pid``'s centralized critic sees (always ``pid``'s own;
-    None: every agent)."""
-    return None if config.critic_policies is None else {*config.critic_policies, pid}
-
-
 def _exploration_stream_states(runner) -> tuple[int, dict]:
     """(the env runner's index, its modules' exploration noise generator states)."""
     module = runner.module
@@ -479,8 +472,6 @@ def _set_sampling_state(runner, states: dict) -> bool:
 
 def _set_exploration_stream_states(runner, streams: dict) -> bool:
     """Restores the env runner's saved streams; whether it had any."""
-    import torch
-
     for mid, state in streams.get(runner.worker_index, {}).items():
         if mid in runner.module.keys():
             runner.module[mid].noise_rng.set_state(torch.as_tensor(np.asarray(state), dtype=torch.uint8))

@@ -64,9 +64,9 @@ from ray.rllib.utils.metrics import (
 )
 
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import COLUMNS, JointSamples
-from rllib_damarl import env_state
-from rllib_damarl.pending_actions import PendingActions
-from rllib_damarl.with_delays import DelayAwareConnectorFactory, policy_id_of
+from rllib_damarl.integration import env_state
+from rllib_damarl.delays.pending_actions import PendingActions
+from rllib_damarl.integration.with_delays import DelayAwareConnectorFactory, policy_id_of
 
 logger = logging.getLogger(__name__)
 
@@ -180,7 +180,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
     def get_sampling_state(self) -> bytes | None:
         """The sub-envs as they stand (the world mid-episode, the delay queues, every random
         generator they hold) and this loop's view of them (current observations, episode summaries,
-        which sub-envs reset on the next vector step), pickled by :func:`rllib_damarl.env_state.dumps`;
+        which sub-envs reset on the next vector step), pickled by :func:`rllib_damarl.integration.env_state.dumps`;
         None for a runner without envs.
 
         Raises:

@@ -51,8 +51,8 @@ from ray.rllib.utils.metrics import (
     NUM_MODULE_STEPS_TRAINED_LIFETIME,
 )
 
-from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import critic_view
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
+    critic_view,
     ACTOR_PRE,
     PI_ACTION,
     TARGET_NEXT_ACTION,

@@ -206,3 +206,9 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         with torch.no_grad():
             out.update(self.forward_target(batch))
         return out
+
+
+def critic_view(pid: str, config) -> set | None:
+    """The policies whose agents policy ``pid``'s centralized critic sees (always ``pid``'s own;
+    None: every agent)."""
+    return None if config.critic_policies is None else {*config.critic_policies, pid}

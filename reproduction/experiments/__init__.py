@@ -1,0 +1,1 @@
+"""One-off studies beside the campaigns (each a script; run from the repository root)."""

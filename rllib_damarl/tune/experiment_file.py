@@ -1,0 +1,219 @@
+"""Tuned-example YAML files in RLlib's old format, turned into AlgorithmConfigs for Ray Tune.
+
+A file holds one or more experiments::
+
+    experiment-name:
+      env: damarl/mpe_spread          # a registered env name, or module:Class (a MultiAgentEnv)
+      run: DAMADDPG                   # a registered trainable (DAMADDPG, PPO, SAC, ...)
+      stop: {num_env_steps_sampled_lifetime: 625000}
+      num_samples: 3                  # optional Tune keys: num_samples, storage_path, checkpoint_freq
+      config:
+        env_config: {N: 3}
+        # delays (as in with_delays): action_delay, observation_delay, action_delay_s,
+        # observation_delay_s, initial_action, rounding, dt, aware, observe_delay
+        action_delay: {grid_search: [0, 1, 2]}
+        # policies and the agent-to-policy mapping, without code:
+        policies: [predator, prey]                  # default: one policy per agent, named after it
+        policy_mapping: {"adversary_*": predator, "agent_*": prey}   # ids or fnmatch patterns
+        policy_overrides: {prey: {centralized_critic: false}}         # per-policy config overrides
+        policies_to_train: [predator]               # default: all; the others stay frozen
+        load_policies: {prey: results/prey/checkpoint}              # start policies from a checkpoint
+        # anything else: AlgorithmConfig fields, e.g. actor_lr, gamma, num_env_runners, evaluation_interval
+        actor_lr: 0.01
+
+``{grid_search: [...]}`` may appear anywhere in ``config`` (Tune resolves it per trial). Errors are
+:class:`ExperimentFileError` with one line naming the problem.
+"""
+
+from __future__ import annotations
+
+import copy
+import fnmatch
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+from ray.rllib.algorithms.algorithm import Algorithm
+from ray.rllib.algorithms.registry import ALGORITHMS
+from ray.tune.registry import TRAINABLE_CLASS, _global_registry
+
+from rllib_damarl.delays.config import first_choice
+from rllib_damarl.integration.callbacks import EpisodeMetrics
+from rllib_damarl.integration.env_factory import make_env, resolve_env_name
+from rllib_damarl.integration.policy_loading import LoadPolicies
+from rllib_damarl.integration.with_delays import with_delays
+from rllib_damarl.tune import tuned_examples
+from rllib_damarl.tune.registration import ensure_registered
+
+DELAY_KEYS = ("action_delay", "observation_delay", "action_delay_s", "observation_delay_s",
+              "initial_action", "rounding", "dt", "aware", "observe_delay")
+EXPERIMENT_KEYS = {"env", "run", "stop", "config", "num_samples", "storage_path", "checkpoint_freq",
+                   "checkpoint_at_end", "max_failures"}
+
+
+class ExperimentFileError(ValueError):
+    """A tuned-example file or override that cannot be used (the message names the problem)."""
+
+
+class PolicyMapping:
+    """``policy_mapping_fn`` from a table: exact agent ids first, then fnmatch patterns in order."""
+
+    def __init__(self, table: Mapping[str, str]):
+        self.table = dict(table)
+
+    def __call__(self, agent_id, episode=None, **kwargs) -> str:
+        key = str(agent_id)
+        if key in self.table:
+            return self.table[key]
+        for pattern, policy in self.table.items():
+            if fnmatch.fnmatchcase(key, pattern):
+                return policy
+        raise ValueError(f"policy_mapping has no entry or pattern for agent {agent_id!r}")
+
+    def __repr__(self) -> str:
+        return f"PolicyMapping({self.table!r})"
+
+
+def locate(file: str | Path) -> Path:
+    """The YAML file ``file`` names: a path, else a shipped tuned example (``quickstart``)."""
+    path = Path(file)
+    if path.is_file():
+        return path
+    try:
+        return tuned_examples.path_of(str(file))
+    except KeyError:
+        raise ExperimentFileError(f"no such file or tuned example: {file}; the tuned examples are "
+                                  f"{', '.join(tuned_examples.names())} (damarl examples)") from None
+
+
+def load(file: str | Path) -> dict[str, dict]:
+    """Reads the experiments of a YAML file or shipped tuned example
+    (``{name: {env, run, stop, config, ...}}``)."""
+    path = locate(file)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        where = getattr(e, "problem_mark", None)
+        at = f" (line {where.line + 1})" if where is not None else ""
+        raise ExperimentFileError(f"{path}: malformed YAML{at}: {getattr(e, 'problem', e)}") from None
+    if not isinstance(data, dict) or not data:
+        raise ExperimentFileError(f"{path}: expected a mapping of experiment names to {{env, run, stop, config}}")
+    for name, exp in data.items():
+        if not isinstance(exp, dict):
+            raise ExperimentFileError(f"{path}: experiment {name!r} must be a mapping with env, run, stop, config")
+        unknown = set(exp) - EXPERIMENT_KEYS
+        if unknown:
+            raise ExperimentFileError(f"{path}: experiment {name!r} has unknown keys {sorted(unknown)}; "
+                                      f"allowed: {sorted(EXPERIMENT_KEYS)}")
+        for key in ("env", "run"):
+            if key not in exp and not (key == "env" and "env" in (exp.get("config") or {})):
+                raise ExperimentFileError(f"{path}: experiment {name!r} has no {key!r}")
+    return data
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` (VALUE parsed as YAML, so numbers, lists and dicts work)."""
+    if "=" not in text:
+        raise ExperimentFileError(f"bad override {text!r}: expected KEY=VALUE")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ExperimentFileError(f"bad override {text!r}: empty key")
+    try:
+        return key, yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        raise ExperimentFileError(f"bad override {text!r}: value is not valid YAML") from None
+
+
+def set_dotted(target: dict, key: str, value: Any) -> None:
+    """``set_dotted(cfg, "env_config.N", 4)`` sets ``cfg["env_config"]["N"] = 4``."""
+    parts = key.split(".")
+    node = target
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ExperimentFileError(f"bad override {key!r}: {part!r} is not a mapping")
+    node[parts[-1]] = value
+
+
+def algorithm_class(run: str):
+    ensure_registered()  # ray.shutdown() may have emptied Tune's registry since the import
+    if isinstance(run, str) and _global_registry.contains(TRAINABLE_CLASS, run):
+        cls = _global_registry.get(TRAINABLE_CLASS, run)
+    elif isinstance(run, str) and run in ALGORITHMS:
+        cls = ALGORITHMS[run]()[0]
+    else:
+        raise ExperimentFileError(f"unknown algorithm {run!r}: not a registered trainable "
+                                  "(DAMADDPG, PPO, SAC, ... or a name given to ray.tune.register_trainable)")
+    if not (isinstance(cls, type) and issubclass(cls, Algorithm)):
+        raise ExperimentFileError(f"{run!r} is a Tune trainable but not an RLlib Algorithm")
+    return cls
+
+
+def resolve_env(name: str, env: Any) -> str:
+    """The env of experiment ``name`` as :func:`rllib_damarl.integration.env_factory.resolve_env_name` resolves it
+    (a registered name, ``module:Class`` or a gymnasium id)."""
+    if not isinstance(env, str):
+        raise ExperimentFileError(f"experiment {name!r}: env must be a name (a registered env, a gymnasium id or "
+                                  f"module:Class), got {env!r}")
+    try:
+        return resolve_env_name(env)
+    except ValueError as e:
+        raise ExperimentFileError(f"experiment {name!r}: {e}") from None
+
+
+def build_config(name: str, exp: Mapping[str, Any]):
+    """The AlgorithmConfig of one experiment (search spaces left for Tune to resolve)."""
+    ensure_registered()  # ray.shutdown() may have emptied Tune's registry since the import
+    cfg = copy.deepcopy(dict(exp.get("config") or {}))
+    env = resolve_env(name, cfg.pop("env", None) or exp.get("env"))
+    config = algorithm_class(exp["run"]).get_default_config()
+    env_config = cfg.pop("env_config", {}) or {}
+    delays = {k: cfg.pop(k) for k in DELAY_KEYS if k in cfg}
+    policies = cfg.pop("policies", None)
+    mapping = cfg.pop("policy_mapping", None)
+    overrides = cfg.pop("policy_overrides", None) or {}
+    to_train = cfg.pop("policies_to_train", None)
+    load_policies = cfg.pop("load_policies", None)
+    unknown = [k for k in cfg if not hasattr(config, k)]
+    if unknown:
+        raise ExperimentFileError(f"experiment {name!r}: unknown config key(s) {unknown} for {exp['run']}")
+
+    config.environment(env, env_config=env_config)
+    if mapping is None:  # one policy per agent, named after it (the paper's setting)
+        try:
+            probe = make_env(env, first_choice(env_config))
+        except (ValueError, TypeError) as e:
+            raise ExperimentFileError(f"experiment {name!r}: env {env!r} with env_config {env_config!r}: {e}") from None
+        agents = [str(a) for a in (probe.possible_agents or probe.agents)]
+        probe.close()
+        mapping = {a: a for a in agents}
+    if not isinstance(mapping, Mapping):
+        raise ExperimentFileError(f"experiment {name!r}: policy_mapping must be a mapping of agent ids or patterns to policies")
+    policies = list(policies) if policies is not None else sorted(set(mapping.values()))
+    for key, named in (("policy_overrides", overrides), ("policies_to_train", to_train or []),
+                       ("load_policies", load_policies or {})):
+        if isinstance(named, str) or not hasattr(named, "__iter__"):
+            raise ExperimentFileError(f"experiment {name!r}: {key} must be a list or mapping of policy ids, got {named!r}")
+        bad = set(named) - set(policies)
+        if bad:
+            raise ExperimentFileError(f"experiment {name!r}: {key} name unknown policies {sorted(bad)}; "
+                                      f"policies: {sorted(policies)}")
+    try:
+        config.multi_agent(policies=policies, policy_mapping_fn=PolicyMapping(mapping),
+                           **({} if to_train is None else {"policies_to_train": list(to_train)}))
+        if overrides:
+            config.rl_module(algorithm_config_overrides_per_module={
+                pid: config.overrides(**o) for pid, o in overrides.items()})
+        config.update_from_dict(cfg)
+        if config.callbacks_class is not None and config.callbacks_class.__name__ == "RLlibCallback":
+            config.callbacks(EpisodeMetrics)
+        if load_policies:
+            config.callbacks(on_algorithm_init=LoadPolicies(load_policies))
+        if delays:
+            config = with_delays(config, **delays)
+    except ExperimentFileError:
+        raise
+    except (ValueError, TypeError, FileNotFoundError) as e:
+        raise ExperimentFileError(f"experiment {name!r}: {e}") from None
+    return config
