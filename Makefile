@@ -1,4 +1,4 @@
-# The two commands: `make demo` (the main job) and `make test` (the whole suite).
+# The two commands: `make demo` (the main job) and `make test` (lint, format, import layers, the whole suite).
 # Both create .venv in the repository root and install what they need on a fresh machine.
 PYTHON ?= python3
 VENV := .venv
@@ -17,6 +17,9 @@ demo: $(VENV)/.installed
 	$(PY) -m rllib_damarl.demo
 
 test: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q
 
 benchmark: $(VENV)/.installed

@@ -15,12 +15,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from perf_doc import write_section
+from ray.tune.registry import ENV_CREATOR, _global_registry
 
 from rllib_damarl import DelayedMultiAgentEnv
 from rllib_damarl.envs import MPE_ENVS
-from ray.tune.registry import ENV_CREATOR, _global_registry
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -76,9 +75,11 @@ def write_docs(rows: list[dict], n_steps: int, repeats: int) -> None:
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| `{r['env']}` | {r['agents']} | {r['mpe2_step_steps_per_s']:,} | "
-                     f"{r['raw_steps_per_s']:,} ({r['mpe_step_speedup']:.1f}x) | "
-                     f"{r['wrapped_k3_steps_per_s']:,} | {r['overhead_pct']:+.1f}% |")
+        lines.append(
+            f"| `{r['env']}` | {r['agents']} | {r['mpe2_step_steps_per_s']:,} | "
+            f"{r['raw_steps_per_s']:,} ({r['mpe_step_speedup']:.1f}x) | "
+            f"{r['wrapped_k3_steps_per_s']:,} | {r['overhead_pct']:+.1f}% |"
+        )
     write_section("env-overhead", lines, "Delayed-env wrapper overhead")
 
 

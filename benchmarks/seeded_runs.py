@@ -60,22 +60,46 @@ def train(config, steps: int) -> tuple[list, object]:
 def dama_ddpg_spread(tmp: Path) -> dict:
     from rllib_damarl import DAMADDPGConfig, with_delays
 
-    config = (DAMADDPGConfig().environment("damarl/mpe_spread", env_config={"N": 3, "dt": 0.1})
-              .multi_agent(policies={"agent_0", "agent_1", "agent_2"},
-                           policy_mapping_fn=lambda agent_id, *args, **kwargs: agent_id)
-              .env_runners(num_env_runners=0, num_envs_per_env_runner=2)
-              .training(train_batch_size_per_learner=64, num_steps_sampled_before_learning_starts=300,
-                        env_steps_per_update=50)
-              .reporting(min_sample_timesteps_per_iteration=500).debugging(seed=3))
-    config = with_delays(config, action_delay={"agent_0": 1, "agent_1": 2, "agent_2": 0},
-                         aware={"agent_0": True, "agent_1": True, "agent_2": False})
+    config = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_spread", env_config={"N": 3, "dt": 0.1})
+        .multi_agent(
+            policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda agent_id, *args, **kwargs: agent_id
+        )
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=2)
+        .training(
+            train_batch_size_per_learner=64, num_steps_sampled_before_learning_starts=300, env_steps_per_update=50
+        )
+        .reporting(min_sample_timesteps_per_iteration=500)
+        .debugging(seed=3)
+    )
+    config = with_delays(
+        config,
+        action_delay={"agent_0": 1, "agent_1": 2, "agent_2": 0},
+        aware={"agent_0": True, "agent_1": True, "agent_2": False},
+    )
     returns, algo = train(config, 3000)
     weights = weights_digest(algo)
     checkpoint = algo.save_to_path(str(tmp / "spread"))
     algo.stop()
     out = tmp / "eval.json"
-    subprocess.run([sys.executable, "-m", "rllib_damarl", "evaluate", str(checkpoint), "--episodes", "5",
-                    "--seed", "7", "--json", str(out)], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rllib_damarl",
+            "evaluate",
+            str(checkpoint),
+            "--episodes",
+            "5",
+            "--seed",
+            "7",
+            "--json",
+            str(out),
+        ],
+        check=True,
+        capture_output=True,
+    )
     evaluated = json.loads(out.read_text())
     return {"returns": returns, "weights": weights, "evaluate_team_return": evaluated["team_return"]}
 
@@ -86,16 +110,28 @@ def dama_ddpg_tag_random(tmp: Path) -> dict:
     def mapping(agent_id, *args, **kwargs):
         return "predator" if agent_id.startswith("adversary") else "prey"
 
-    config = (DAMADDPGConfig().environment("damarl/mpe_tag", env_config={"dt": 0.2})
-              .multi_agent(policies={"predator", "prey"}, policy_mapping_fn=mapping)
-              .rl_module(algorithm_config_overrides_per_module={
-                  "prey": DAMADDPGConfig.overrides(centralized_critic=False)})
-              .env_runners(num_env_runners=0, num_envs_per_env_runner=2)
-              .training(train_batch_size_per_learner=32, num_steps_sampled_before_learning_starts=200,
-                        env_steps_per_update=50, twin_q=True, target_action_noise=0.2)
-              .reporting(min_sample_timesteps_per_iteration=400).debugging(seed=5))
-    config = with_delays(config, action_delay={"predator": RandomDelay(0, 3, per="step"), "prey": 1},
-                         aware={"predator": False, "prey": True}, observe_delay={"prey": True})
+    config = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_tag", env_config={"dt": 0.2})
+        .multi_agent(policies={"predator", "prey"}, policy_mapping_fn=mapping)
+        .rl_module(algorithm_config_overrides_per_module={"prey": DAMADDPGConfig.overrides(centralized_critic=False)})
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=2)
+        .training(
+            train_batch_size_per_learner=32,
+            num_steps_sampled_before_learning_starts=200,
+            env_steps_per_update=50,
+            twin_q=True,
+            target_action_noise=0.2,
+        )
+        .reporting(min_sample_timesteps_per_iteration=400)
+        .debugging(seed=5)
+    )
+    config = with_delays(
+        config,
+        action_delay={"predator": RandomDelay(0, 3, per="step"), "prey": 1},
+        aware={"predator": False, "prey": True},
+        observe_delay={"prey": True},
+    )
     returns, algo = train(config, 2000)
     weights = weights_digest(algo)
     algo.stop()
@@ -110,18 +146,23 @@ def ppo_speaker_listener(tmp: Path) -> dict:
     def mapping(agent_id, *args, **kwargs):
         return agent_id
 
-    config = (PPOConfig().environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": False})
-              .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=mapping)
-              .env_runners(num_env_runners=0)
-              .training(train_batch_size_per_learner=200, minibatch_size=50, num_epochs=2)
-              .debugging(seed=11))
+    config = (
+        PPOConfig()
+        .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": False})
+        .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=mapping)
+        .env_runners(num_env_runners=0)
+        .training(train_batch_size_per_learner=200, minibatch_size=50, num_epochs=2)
+        .debugging(seed=11)
+    )
     config = with_delays(config, action_delay=2, observation_delay={"listener_0": 1})
     algo = config.build_algo()
     result = algo.train()
     weights = weights_digest(algo)
     algo.stop()
-    return {"return": round(float(result["env_runners"].get("episode_return_mean", float("nan"))), 10),
-            "weights": weights}
+    return {
+        "return": round(float(result["env_runners"].get("episode_return_mean", float("nan"))), 10),
+        "weights": weights,
+    }
 
 
 def intersection_env(tmp: Path) -> dict:
@@ -133,8 +174,7 @@ def intersection_env(tmp: Path) -> dict:
     rng = np.random.default_rng(4)
     parts = [v for _, v in sorted(obs.items())]
     for _ in range(30):
-        actions = {a: rng.uniform(env.action_spaces[a].low, env.action_spaces[a].high).astype(np.float32)
-                   for a in obs}
+        actions = {a: rng.uniform(env.action_spaces[a].low, env.action_spaces[a].high).astype(np.float32) for a in obs}
         obs, rewards, terms, truncs, infos = env.step(actions)
         parts += [v for _, v in sorted(obs.items())] + [v for _, v in sorted(rewards.items())]
         parts += [np.asarray(infos[a].get("executed_action", 0.0)).ravel() for a in sorted(infos) if a in obs]

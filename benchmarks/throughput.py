@@ -32,7 +32,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from perf_doc import write_section
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,8 +48,12 @@ def config(num_envs: int, runner: str = "lean", num_env_runners: int = 0):
         DAMADDPGConfig()
         .environment("damarl/mpe_spread")
         .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *a, **kw: aid)
-        .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=num_envs, rollout_fragment_length=25,
-                     env_runner_cls={"lean": JointEnvRunner, "standard": MultiAgentEnvRunner}[runner])
+        .env_runners(
+            num_env_runners=num_env_runners,
+            num_envs_per_env_runner=num_envs,
+            rollout_fragment_length=25,
+            env_runner_cls={"lean": JointEnvRunner, "standard": MultiAgentEnvRunner}[runner],
+        )
         .debugging(seed=0)
     )
     return with_delays(cfg, action_delay=1)
@@ -65,9 +68,17 @@ def standard_update_algo():
 
     class StandardUpdateDAMADDPG(DAMADDPG):
         def update_learners(self, batches, timesteps):
-            return [r for b in batches for r in self.learner_group.update(batch=MultiAgentBatch(
-                {pid: SampleBatch(cols) for pid, cols in b.items()}, env_steps=self.config.total_train_batch_size),
-                timesteps=timesteps)]
+            return [
+                r
+                for b in batches
+                for r in self.learner_group.update(
+                    batch=MultiAgentBatch(
+                        {pid: SampleBatch(cols) for pid, cols in b.items()},
+                        env_steps=self.config.total_train_batch_size,
+                    ),
+                    timesteps=timesteps,
+                )
+            ]
 
     return StandardUpdateDAMADDPG
 
@@ -108,8 +119,11 @@ def raw_env_chunk(steps: int = 200):
 def sampling_env_steps_per_s(n_steps: int) -> dict[str, float]:
     """The raw env and one env runner per (path, envs), exploring with one rollout fragment per env
     per ``sample()`` call (as in training), interleaved."""
-    runners = {f"{runner}_{n}": config(n, runner).env_runner_cls(config=config(n, runner))
-               for n in (1, 8) for runner in ("standard", "lean")}
+    runners = {
+        f"{runner}_{n}": config(n, runner).env_runner_cls(config=config(n, runner))
+        for n in (1, 8)
+        for runner in ("standard", "lean")
+    }
     try:
         chunks = {"raw": raw_env_chunk()}
         for name, r in runners.items():
@@ -124,8 +138,12 @@ def sampling_env_steps_per_s(n_steps: int) -> dict[str, float]:
 def ms_per_update(n_updates: int) -> dict[str, float]:
     from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-    algo = config(8).training(num_steps_sampled_before_learning_starts=10**9).reporting(
-        min_sample_timesteps_per_iteration=5000).build_algo()
+    algo = (
+        config(8)
+        .training(num_steps_sampled_before_learning_starts=10**9)
+        .reporting(min_sample_timesteps_per_iteration=5000)
+        .build_algo()
+    )
     try:
         algo.train()  # fills the joint replay buffer (random actions, no updates)
         learner = algo.learner_group._learner
@@ -169,8 +187,15 @@ def random_batches(batch: int, n: int, obs_w: int, act_w: int, count: int = 8) -
     import torch
 
     g = torch.Generator().manual_seed(0)
-    return [(torch.randn(batch, n, obs_w, generator=g), torch.rand(batch, n, act_w, generator=g),
-             torch.randn(batch, n, generator=g), torch.randn(batch, n, obs_w, generator=g)) for _ in range(count)]
+    return [
+        (
+            torch.randn(batch, n, obs_w, generator=g),
+            torch.rand(batch, n, act_w, generator=g),
+            torch.randn(batch, n, generator=g),
+            torch.randn(batch, n, obs_w, generator=g),
+        )
+        for _ in range(count)
+    ]
 
 
 def plain_torch_update(batch: int = 1024):
@@ -206,8 +231,8 @@ def plain_torch_update(batch: int = 1024):
             nn.utils.clip_grad_norm_(critics[i].parameters(), 0.5)
             c_opt[i].step()
             pre = actors[i](x[:, i])
-            a_pi = torch.cat([a[:, :i], squash(pre).unsqueeze(1), a[:, i + 1:]], 1)
-            actor_loss = -critics[i](torch.cat([x.flatten(1), a_pi.flatten(1)], -1)).mean() + 1e-3 * (pre ** 2).mean()
+            a_pi = torch.cat([a[:, :i], squash(pre).unsqueeze(1), a[:, i + 1 :]], 1)
+            actor_loss = -critics[i](torch.cat([x.flatten(1), a_pi.flatten(1)], -1)).mean() + 1e-3 * (pre**2).mean()
             a_opt[i].zero_grad()
             actor_loss.backward()
             nn.utils.clip_grad_norm_(actors[i].parameters(), 0.5)
@@ -226,8 +251,10 @@ def training_env_steps_per_s(n_steps: int) -> dict[str, float]:
         for path in ("standard", "lean"):
             cfg = config(8, path).reporting(min_sample_timesteps_per_iteration=1000)
             algos[path] = cfg.build_algo() if path == "lean" else standard_update_algo()(config=cfg)
-        steps = {path: algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]  # warm-up (random steps)
-                 for path, algo in algos.items()}
+        steps = {
+            path: algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]  # warm-up (random steps)
+            for path, algo in algos.items()
+        }
 
         def iteration(path: str) -> int:
             before, steps[path] = steps[path], algos[path].train()["env_runners"]["num_env_steps_sampled_lifetime"]
@@ -244,9 +271,15 @@ def scaling_env_steps_per_s(num_env_runners: int, n_steps: int) -> float:
 
     algo = config(8, "lean", num_env_runners).build_algo()
     try:
+
         def sample():
-            return sum(len(s) for s in synchronous_parallel_sample(worker_set=algo.env_runner_group, concat=True,
-                                                                   _uses_new_env_runners=True))
+            return sum(
+                len(s)
+                for s in synchronous_parallel_sample(
+                    worker_set=algo.env_runner_group, concat=True, _uses_new_env_runners=True
+                )
+            )
+
         sample()
         done, t0 = 0, time.perf_counter()
         while done < n_steps:
@@ -309,19 +342,32 @@ def table(r: dict) -> list[str]:
         f"| raw `damarl/mpe_spread`, random actions | {raw:,.0f} env-steps/s | |",
     ]
     for n in (1, 8):
-        s, l = sampling[f"standard_{n}"], sampling[f"lean_{n}"]
-        lines.append(f"| sampling, {n} env(s) per runner | {s:,.0f} env-steps/s ({s / raw:.2f}x raw) | "
-                     f"{l:,.0f} env-steps/s ({l / raw:.2f}x raw) |")
-    lines.append(f"| joint update, 3 policies (actor + critic), B=1024 | {update_ms['Learner.update']:.1f} ms "
-                 f"(`Learner.update`) | {update_ms['joint_update']:.1f} ms (`joint_update`) |")
-    lines.append(f"| the same update hand-written in plain PyTorch (the floor) | | {update_ms['plain PyTorch']:.1f} ms |")
-    lines.append(f"| training, paper preset, 8 envs, updates included | {training['standard']:,.0f} env-steps/s | "
-                 f"{training['lean']:,.0f} env-steps/s ({r['training_speedup']:.2f}x) |")
-    lines.append(f"| bound: the raw env + the plain-PyTorch update per 100 env steps | | "
-                 f"{r['training_bound_env_steps_per_s']:,.0f} env-steps/s "
-                 f"({r['training_bound_over_standard']:.2f}x the standard path) |")
-    lines.append("| sampling by `num_env_runners` = 0 / 1 / 2 (8 envs each) | | "
-                 + " / ".join(f"{scaling[str(k)]:,.0f}" for k in (0, 1, 2)) + " env-steps/s |")
+        s, lean = sampling[f"standard_{n}"], sampling[f"lean_{n}"]
+        lines.append(
+            f"| sampling, {n} env(s) per runner | {s:,.0f} env-steps/s ({s / raw:.2f}x raw) | "
+            f"{lean:,.0f} env-steps/s ({lean / raw:.2f}x raw) |"
+        )
+    lines.append(
+        f"| joint update, 3 policies (actor + critic), B=1024 | {update_ms['Learner.update']:.1f} ms "
+        f"(`Learner.update`) | {update_ms['joint_update']:.1f} ms (`joint_update`) |"
+    )
+    lines.append(
+        f"| the same update hand-written in plain PyTorch (the floor) | | {update_ms['plain PyTorch']:.1f} ms |"
+    )
+    lines.append(
+        f"| training, paper preset, 8 envs, updates included | {training['standard']:,.0f} env-steps/s | "
+        f"{training['lean']:,.0f} env-steps/s ({r['training_speedup']:.2f}x) |"
+    )
+    lines.append(
+        f"| bound: the raw env + the plain-PyTorch update per 100 env steps | | "
+        f"{r['training_bound_env_steps_per_s']:,.0f} env-steps/s "
+        f"({r['training_bound_over_standard']:.2f}x the standard path) |"
+    )
+    lines.append(
+        "| sampling by `num_env_runners` = 0 / 1 / 2 (8 envs each) | | "
+        + " / ".join(f"{scaling[str(k)]:,.0f}" for k in (0, 1, 2))
+        + " env-steps/s |"
+    )
     return lines
 
 
@@ -330,8 +376,11 @@ def main() -> None:
     parser.add_argument("--sample-steps", type=int, default=10000)
     parser.add_argument("--updates", type=int, default=60)
     parser.add_argument("--train-steps", type=int, default=20000)
-    parser.add_argument("--render-only", action="store_true",
-                        help="rewrite the docs table from benchmarks/results/throughput.json, measuring nothing")
+    parser.add_argument(
+        "--render-only",
+        action="store_true",
+        help="rewrite the docs table from benchmarks/results/throughput.json, measuring nothing",
+    )
     args = parser.parse_args()
     path = ROOT / "benchmarks" / "results" / "throughput.json"
     if args.render_only:

@@ -28,8 +28,10 @@ CATEGORIES: list[tuple[str, tuple[str, ...]]] = [
     ("update: actor and target forwards", ("DAMADDPGTorchRLModule._forward_train",)),
     ("update: losses (critic forwards)", ("DAMADDPGTorchLearner.compute_losses",)),
     ("update: backward", ("DAMADDPGTorchLearner.compute_gradients",)),
-    ("update: clipping, optimizer steps", ("DAMADDPGTorchLearner.postprocess_gradients",
-                                           "DAMADDPGTorchLearner.apply_gradients")),
+    (
+        "update: clipping, optimizer steps",
+        ("DAMADDPGTorchLearner.postprocess_gradients", "DAMADDPGTorchLearner.apply_gradients"),
+    ),
     ("update: target nets, rest", ("DAMADDPGTorchLearner.joint_update",)),
     ("sampling: the env's own step", ("MPEEnv.step", "IntersectionEnv.step")),
     ("sampling: the delayed env wrapper", ("DelayedMultiAgentEnv.step", "DelayedMultiAgentEnv.reset")),
@@ -68,8 +70,24 @@ def summarize(raw: str) -> tuple[Counter, int]:
 def record(pid: int, seconds: int, py_spy: str) -> str:
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "stacks.txt"
-        subprocess.run([py_spy, "record", "--pid", str(pid), "--duration", str(seconds), "--rate", "50",
-                        "--format", "raw", "--output", str(out), "--nonblocking"], check=True)
+        subprocess.run(
+            [
+                py_spy,
+                "record",
+                "--pid",
+                str(pid),
+                "--duration",
+                str(seconds),
+                "--rate",
+                "50",
+                "--format",
+                "raw",
+                "--output",
+                str(out),
+                "--nonblocking",
+            ],
+            check=True,
+        )
         return out.read_text()
 
 
@@ -83,7 +101,7 @@ def main() -> None:
     parser.add_argument("--py-spy", default="py-spy", help="the py-spy executable")
     args = parser.parse_args()
     if args.raw:
-        raw = (gzip.decompress(args.raw.read_bytes()).decode() if args.raw.suffix == ".gz" else args.raw.read_text())
+        raw = gzip.decompress(args.raw.read_bytes()).decode() if args.raw.suffix == ".gz" else args.raw.read_text()
     else:
         raw = record(args.pid, args.seconds, args.py_spy)
         if args.save:

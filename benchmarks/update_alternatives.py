@@ -29,10 +29,9 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn as nn
-from torch.func import functional_call
-
 from perf_doc import write_section
 from throughput import mlp, random_batches, squash
+from torch.func import functional_call
 
 ROOT = Path(__file__).resolve().parents[1]
 N, OBS_W, ACT_W, B = 3, 23, 5, 1024
@@ -56,7 +55,7 @@ def matmul_gflops(repeats: int = 200) -> dict[str, float]:
     a, b = torch.randn(512, 512), torch.randn(512, 512)
     pairs = {str(dt).removeprefix("torch."): (a.to(dt), b.to(dt)) for dt in (torch.float32, torch.bfloat16)}
     ms = median_ms({name: (lambda k, p=p: p[0] @ p[1]) for name, p in pairs.items()}, repeats)
-    return {name: 2 * 512 ** 3 / (t / 1000) / 1e9 for name, t in ms.items()}
+    return {name: 2 * 512**3 / (t / 1000) / 1e9 for name, t in ms.items()}
 
 
 def critics_fwd_bwd(repeats: int) -> dict[str, float]:
@@ -69,6 +68,7 @@ def critics_fwd_bwd(repeats: int) -> dict[str, float]:
                 with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                     q = c(z)
                 q.float().pow(2).mean().backward()
+
         return f
 
     return median_ms({"float32": run(False), "bfloat16 autocast": run(True)}, repeats)
@@ -94,10 +94,10 @@ def framework_free_update():
         loss = ((q - y) ** 2).mean(1).sum()
         for i in range(N):  # J_i = -Q_i(x, a with a_i := mu_i(x_i)) through the critic's detached weights
             pre = actors[i](x[:, i])
-            a_pi = torch.cat([a[:, :i], squash(pre).unsqueeze(1), a[:, i + 1:]], 1)
+            a_pi = torch.cat([a[:, :i], squash(pre).unsqueeze(1), a[:, i + 1 :]], 1)
             frozen = {name: p.detach() for name, p in critics[i].named_parameters()}
             q_pi = functional_call(critics[i], frozen, (torch.cat([x.flatten(1), a_pi.flatten(1)], -1),))
-            loss = loss - q_pi.mean() + 1e-3 * (pre ** 2).mean()
+            loss = loss - q_pi.mean() + 1e-3 * (pre**2).mean()
         return loss
 
     def step(loss_fn):
@@ -109,8 +109,10 @@ def framework_free_update():
                 nn.utils.clip_grad_norm_(m.parameters(), 0.5)
             opt.step()
             with torch.no_grad():
-                torch._foreach_lerp_([p for m in targets for p in m.parameters()],
-                                     [p for m in nets for p in m.parameters()], 0.01)
+                torch._foreach_lerp_(
+                    [p for m in targets for p in m.parameters()], [p for m in nets for p in m.parameters()], 0.01
+                )
+
         return update
 
     return losses, step
@@ -149,9 +151,13 @@ def main() -> None:
     torch.manual_seed(0)
     update_ms, compile_s = updates(args.updates)
     result = {
-        "date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()} ({os.cpu_count()} cores, {torch.get_num_threads()} torch thread)",
-        "repeats": args.updates, "matmul_gflops": matmul_gflops(), "critics_ms": critics_fwd_bwd(args.updates),
-        "update_ms": update_ms, "compile_s": compile_s,
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.machine()} ({os.cpu_count()} cores, {torch.get_num_threads()} torch thread)",
+        "repeats": args.updates,
+        "matmul_gflops": matmul_gflops(),
+        "critics_ms": critics_fwd_bwd(args.updates),
+        "update_ms": update_ms,
+        "compile_s": compile_s,
     }
     out = ROOT / "benchmarks" / "results" / "update_alternatives.json"
     out.write_text(json.dumps(result, indent=2) + "\n")

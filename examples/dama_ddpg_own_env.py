@@ -27,8 +27,10 @@ class MeetEnv(MultiAgentEnv):
         self.rng = np.random.default_rng()
 
     def _obs(self):
-        return {"a": np.array([self.x[0], self.x[1] - self.x[0]], np.float32),
-                "b": np.array([self.x[1], self.x[0] - self.x[1]], np.float32)}
+        return {
+            "a": np.array([self.x[0], self.x[1] - self.x[0]], np.float32),
+            "b": np.array([self.x[1], self.x[0] - self.x[1]], np.float32),
+        }
 
     def reset(self, *, seed=None, options=None):
         if seed is not None:
@@ -42,8 +44,7 @@ class MeetEnv(MultiAgentEnv):
         self.t += 1
         r = -abs(float(self.x[0] - self.x[1]))
         done = self.t >= 20
-        return (self._obs(), {"a": r, "b": r}, {"__all__": False},
-                {"a": done, "b": done, "__all__": done}, {})
+        return (self._obs(), {"a": r, "b": r}, {"__all__": False}, {"a": done, "b": done, "__all__": done}, {})
 
 
 def main(argv=None):
@@ -53,17 +54,21 @@ def main(argv=None):
 
     import ray
 
-    from rllib_damarl import DAMADDPGConfig
-
-    from rllib_damarl import with_delays
+    from rllib_damarl import DAMADDPGConfig, with_delays
 
     config = (
         DAMADDPGConfig()
         .environment(MeetEnv)
         .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda agent_id, *a, **kw: agent_id)
         .env_runners(num_env_runners=0, num_envs_per_env_runner=4, rollout_fragment_length=20)
-        .training(actor_lr=1e-3, critic_lr=1e-3, train_batch_size_per_learner=256, env_steps_per_update=4,
-                  num_steps_sampled_before_learning_starts=1000, exploration_anneal_timesteps=args.env_steps)
+        .training(
+            actor_lr=1e-3,
+            critic_lr=1e-3,
+            train_batch_size_per_learner=256,
+            env_steps_per_update=4,
+            num_steps_sampled_before_learning_starts=1000,
+            exploration_anneal_timesteps=args.env_steps,
+        )
         .reporting(min_sample_timesteps_per_iteration=2000)
     )
     config = with_delays(config, action_delay={"a": 2, "b": 0})

@@ -28,8 +28,7 @@ def main(argv=None):
         PPOConfig()
         .environment("my_delayed_spread")
         .multi_agent(policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda aid, *a, **kw: aid)
-        .env_runners(num_env_runners=0,
-                     env_to_module_connector=lambda env, spaces, device: PendingActions(**delays))
+        .env_runners(num_env_runners=0, env_to_module_connector=lambda env, spaces, device: PendingActions(**delays))
         .training(train_batch_size_per_learner=1000, minibatch_size=250, num_epochs=2)
     )
     ray.init(num_cpus=2, include_dashboard=False, configure_logging=False, ignore_reinit_error=True)

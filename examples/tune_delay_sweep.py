@@ -23,8 +23,7 @@ def main(argv=None):
     from ray import tune
 
     import rllib_damarl  # noqa: F401  (registers "DAMADDPG" and the env names)
-    from rllib_damarl import DAMADDPGConfig
-    from rllib_damarl import with_delays
+    from rllib_damarl import DAMADDPGConfig, with_delays
 
     config = (
         DAMADDPGConfig()
@@ -34,19 +33,28 @@ def main(argv=None):
         .training(exploration_anneal_timesteps=args.env_steps)
         .reporting(min_sample_timesteps_per_iteration=min(5000, args.env_steps))
     )
-    config = with_delays(config, action_delay=tune.grid_search([int(k) for k in args.delays.split(",")]),
-                         aware=tune.grid_search([True, False]))
+    config = with_delays(
+        config,
+        action_delay=tune.grid_search([int(k) for k in args.delays.split(",")]),
+        aware=tune.grid_search([True, False]),
+    )
     ray.init(num_cpus=2, include_dashboard=False, configure_logging=False, ignore_reinit_error=True)
     results = tune.Tuner(
         "DAMADDPG",
         param_space=config,
-        run_config=tune.RunConfig(name="delay_sweep", storage_path=str(Path(args.storage).resolve()),
-                                  stop={"num_env_steps_sampled_lifetime": args.env_steps}, verbose=1),
+        run_config=tune.RunConfig(
+            name="delay_sweep",
+            storage_path=str(Path(args.storage).resolve()),
+            stop={"num_env_steps_sampled_lifetime": args.env_steps},
+            verbose=1,
+        ),
     ).fit()
     for r in results:
         d = r.config["env_config"]
-        print(f"k={d['delays']['action_delay']} aware={d['aware']}: "
-              f"return {r.metrics['env_runners']['episode_return_mean']:.2f}")
+        print(
+            f"k={d['delays']['action_delay']} aware={d['aware']}: "
+            f"return {r.metrics['env_runners']['episode_return_mean']:.2f}"
+        )
     return results
 
 

@@ -31,9 +31,15 @@ def cmd_run(args) -> int:
     if args.time_limit is not None and args.address:
         raise CLIError("--time-limit is for local runs (a cluster's trials restart from scratch)")
     try:
-        failed = runner.run_campaigns(args.names, jobs=args.jobs, address=args.address, only=args.only,
-                                      limit=args.limit, resume_every_s=args.resume_every or None,
-                                      time_limit_s=None if args.time_limit is None else 60 * args.time_limit)
+        failed = runner.run_campaigns(
+            args.names,
+            jobs=args.jobs,
+            address=args.address,
+            only=args.only,
+            limit=args.limit,
+            resume_every_s=args.resume_every or None,
+            time_limit_s=None if args.time_limit is None else 60 * args.time_limit,
+        )
     except (FileNotFoundError, KeyError) as e:
         raise CLIError(str(e)) from None
     return 1 if failed else 0
@@ -43,14 +49,21 @@ def cmd_status(args) -> int:
     if args.name not in CAMPAIGNS:
         raise CLIError(f"unknown campaign {args.name!r}; choose from {sorted(CAMPAIGNS)}")
     st = runner.status(args.name)
-    print(f"campaign {args.name}: {st['finished']} finished, {st['running']} running, {st['pending']} pending"
-          + (f" ({st['resumable']} of them from a resume point)" if st["resumable"] else "")
-          + (f"; {st['mean_trial_wall_s'] / 60:.0f} min per trial on average" if st["mean_trial_wall_s"] else "")
-          + (f"; about {st['remaining_trial_s'] / 3600:.1f} trial-hours left (divide by --jobs)"
-             if st["remaining_trial_s"] else ""))
+    print(
+        f"campaign {args.name}: {st['finished']} finished, {st['running']} running, {st['pending']} pending"
+        + (f" ({st['resumable']} of them from a resume point)" if st["resumable"] else "")
+        + (f"; {st['mean_trial_wall_s'] / 60:.0f} min per trial on average" if st["mean_trial_wall_s"] else "")
+        + (
+            f"; about {st['remaining_trial_s'] / 3600:.1f} trial-hours left (divide by --jobs)"
+            if st["remaining_trial_s"]
+            else ""
+        )
+    )
     for cell, c in st["cells"].items():
-        print(f"  {cell}: {c['finished']} finished, {c['running']} running, {c['pending']} pending"
-              + (f" ({c['resumable']} from a resume point)" if c["resumable"] else ""))
+        print(
+            f"  {cell}: {c['finished']} finished, {c['running']} running, {c['pending']} pending"
+            + (f" ({c['resumable']} from a resume point)" if c["resumable"] else "")
+        )
     return 0
 
 
@@ -60,23 +73,35 @@ def cmd_report(args) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m reproduction",
-                                description="the paper's experiments as resumable campaigns (fig4, fig5, table2, "
-                                            "intersection, delay-models)")
+    p = argparse.ArgumentParser(
+        prog="python -m reproduction",
+        description="the paper's experiments as resumable campaigns (fig4, fig5, table2, intersection, delay-models)",
+    )
     sub = p.add_subparsers(dest="command", required=True)
-    cr = sub.add_parser("run", help="run every unfinished trial of a campaign (resumable); of several, one "
-                                    "campaign after another")
+    cr = sub.add_parser(
+        "run", help="run every unfinished trial of a campaign (resumable); of several, one campaign after another"
+    )
     cr.add_argument("names", nargs="+", metavar="NAME")
     cr.add_argument("--jobs", type=int, default=None, help="trials at a time (default: the CPU count)")
     cr.add_argument("--address", default=None, help="run on this Ray cluster (e.g. auto) instead of locally")
     cr.add_argument("--only", default=None, metavar="GLOB", help="only trials whose name matches, e.g. 'navigation-*'")
     cr.add_argument("--limit", type=int, default=None, help="start at most this many trials (of each campaign)")
-    cr.add_argument("--resume-every", type=float, default=600.0, metavar="SECONDS",
-                    help="a local trial saves a resume point this often (default 600; 0: never); a stopped run's "
-                         "next run continues its trials from there, bit for bit")
-    cr.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
-                    help="start no trial that would end later than this (by the wall times of finished ones); then "
-                         "stop the running ones at their resume points; with several campaigns, for all of them")
+    cr.add_argument(
+        "--resume-every",
+        type=float,
+        default=600.0,
+        metavar="SECONDS",
+        help="a local trial saves a resume point this often (default 600; 0: never); a stopped run's "
+        "next run continues its trials from there, bit for bit",
+    )
+    cr.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        metavar="MINUTES",
+        help="start no trial that would end later than this (by the wall times of finished ones); then "
+        "stop the running ones at their resume points; with several campaigns, for all of them",
+    )
     cr.set_defaults(func=cmd_run)
     cs = sub.add_parser("status", help="finished, running and pending trials of a campaign")
     cs.add_argument("name")

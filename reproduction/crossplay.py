@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from reproduction.trials import FINAL_EVAL_SEED, Trial, trials
 
@@ -25,8 +25,9 @@ def crossplay_path(delay_s: float, root: Path) -> Path:
     return root / "docs" / "data" / "reproduction" / "table2" / f"crossplay-{delay_s}s.json"
 
 
-def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int | None = None,
-                  defined: list[Trial] | None = None) -> list[Path]:
+def run_crossplay(
+    root: Path, log: Callable[[str], None] = print, episodes: int | None = None, defined: list[Trial] | None = None
+) -> list[Path]:
     """Writes the cross-play file of every delay whose trials have all finished, unless its file
     already holds exactly those runs."""
     import torch
@@ -48,10 +49,13 @@ def run_crossplay(root: Path, log: Callable[[str], None] = print, episodes: int 
         runs = [trained_from_record(t, json.loads(result_path(t, root).read_text()), root) for t in group]
         result = crossplay_runs(runs, episodes=episodes, seed=FINAL_EVAL_SEED)
         record = {
-            "delay_s": delay_s, "episodes": episodes, "seed": FINAL_EVAL_SEED,
+            "delay_s": delay_s,
+            "episodes": episodes,
+            "seed": FINAL_EVAL_SEED,
             "runs": [{"trial": t.name, "variant": t.labels["variant"], "seed": t.seed} for t in group],
             "matrix": result["matrix"],  # [predators' run][prey's run] -> {mean, std, metric}
-            "wall_s": round(time.time() - t0, 1), "git": git_state(root),
+            "wall_s": round(time.time() - t0, 1),
+            "git": git_state(root),
         }
         written.append(write_json(out, record))
         log(f"written: {out}")
@@ -76,8 +80,17 @@ def pair_records(root: Path) -> list[dict]:
         runs = data["runs"]
         for i, row in enumerate(data["matrix"]):
             for j, cell in enumerate(row):
-                out.append({"trial": {"labels": {"delay_s": data["delay_s"], "predators": runs[i]["variant"],
-                                                 "prey": runs[j]["variant"]}},
-                            "pair": (runs[i]["trial"], runs[j]["trial"]),
-                            "final_eval": {"touches_per_episode": {"mean": cell["mean"]}}})
+                out.append(
+                    {
+                        "trial": {
+                            "labels": {
+                                "delay_s": data["delay_s"],
+                                "predators": runs[i]["variant"],
+                                "prey": runs[j]["variant"],
+                            }
+                        },
+                        "pair": (runs[i]["trial"], runs[j]["trial"]),
+                        "final_eval": {"touches_per_episode": {"mean": cell["mean"]}},
+                    }
+                )
     return out

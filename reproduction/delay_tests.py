@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from reproduction.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, TEST_DELAYS, Trial, trials
 
@@ -22,8 +22,9 @@ def delay_tests_path(trial: Trial, root: Path) -> Path:
     return root / "docs" / "data" / "reproduction" / trial.campaign / "tests" / f"{trial.name}.json"
 
 
-def run_delay_tests(root: Path, log: Callable[[str], None] = print, episodes: int | None = None,
-                    defined: list[Trial] | None = None) -> list[Path]:
+def run_delay_tests(
+    root: Path, log: Callable[[str], None] = print, episodes: int | None = None, defined: list[Trial] | None = None
+) -> list[Path]:
     """Writes the test file of every finished run that has none."""
     import torch
 
@@ -42,9 +43,17 @@ def run_delay_tests(root: Path, log: Callable[[str], None] = print, episodes: in
         t0 = time.time()
         run = trained_from_record(trial, json.loads(result_path(trial, root).read_text()), root)
         result = robustness([run], delays, episodes=episodes, seed=FINAL_EVAL_SEED, labels=[trial.name])
-        record = {"trial": trial.name, "labels": trial.labels, "seed": trial.seed, "episodes": episodes,
-                  "test_seed": FINAL_EVAL_SEED, "test_delays": result["delays"], "returns": result["rows"][0],
-                  "wall_s": round(time.time() - t0, 1), "git": git_state(root)}
+        record = {
+            "trial": trial.name,
+            "labels": trial.labels,
+            "seed": trial.seed,
+            "episodes": episodes,
+            "test_seed": FINAL_EVAL_SEED,
+            "test_delays": result["delays"],
+            "returns": result["rows"][0],
+            "wall_s": round(time.time() - t0, 1),
+            "git": git_state(root),
+        }
         written.append(write_json(out, record))
         log(f"written: {out}")
     return written
@@ -57,6 +66,10 @@ def delay_test_records(root: Path) -> list[dict]:
     for path in sorted((root / "docs" / "data" / "reproduction" / "delay-models" / "tests").glob("*.json")):
         data = json.loads(path.read_text())
         for delay, cell in zip(data["test_delays"], data["returns"]):
-            out.append({"trial": {"labels": {**data["labels"], "test delay": delay}},
-                        "final_eval": {"team_return": {"mean": cell["mean"]}}})
+            out.append(
+                {
+                    "trial": {"labels": {**data["labels"], "test delay": delay}},
+                    "final_eval": {"team_return": {"mean": cell["mean"]}},
+                }
+            )
     return out

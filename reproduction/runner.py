@@ -34,8 +34,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from reproduction.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, Trial, kept_module, trials
 from rllib_damarl.integration.local_ray import start_local_ray
@@ -117,8 +118,13 @@ def _resume_point(trial: Trial, experiment: dict, workdir: Path, git: dict, log)
         shutil.rmtree(point, ignore_errors=True)
         return None
     same = json.loads(json.dumps({"trial": trial.spec(), "experiment": experiment}))
-    why = ("the trial's definition changed" if {k: progress.get(k) for k in same} != same else
-           f"it was saved by the code at {progress.get('git')}, this is {git}" if progress.get("git") != git else None)
+    why = (
+        "the trial's definition changed"
+        if {k: progress.get(k) for k in same} != same
+        else f"it was saved by the code at {progress.get('git')}, this is {git}"
+        if progress.get("git") != git
+        else None
+    )
     if why is not None:
         log(f"{trial.name}: not resuming from {point} ({why}): training from scratch")
         shutil.rmtree(point)
@@ -153,9 +159,16 @@ class TrialStopped(Exception):
     EXIT_CODE = 3  # of a trial process that stopped so
 
 
-def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = True,
-              resume_every_s: float | None = RESUME_EVERY_S, stop_on_signals: bool = False,
-              log: Callable[[str], None] = print) -> dict:
+def run_trial(
+    trial: Trial,
+    experiment: dict,
+    workdir: Path,
+    *,
+    own_ray: bool = True,
+    resume_every_s: float | None = RESUME_EVERY_S,
+    stop_on_signals: bool = False,
+    log: Callable[[str], None] = print,
+) -> dict:
     """Trains and evaluates one trial; returns its result record (see the module docstring).
 
     ``resume_every_s``: save a resume point after the first iteration that ends this many seconds
@@ -167,9 +180,13 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
     import ray
     import torch
 
+    from rllib_damarl.algorithms.dama_ddpg import (
+        COMPONENT_ENV_RUNNER_ENVS,
+        COMPONENT_JOINT_REPLAY_BUFFER,
+        JointEnvRunner,
+    )
     from rllib_damarl.analysis import evaluation
     from rllib_damarl.tune import experiment_file as ef
-    from rllib_damarl.algorithms.dama_ddpg import COMPONENT_ENV_RUNNER_ENVS, COMPONENT_JOINT_REPLAY_BUFFER, JointEnvRunner
 
     torch.set_num_threads(1)
     config = ef.build_config(trial.experiment, experiment)
@@ -199,9 +216,19 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
     def save_resume_point() -> None:
         nonlocal resume_every_s
         try:
-            _save_resume_point(algo, workdir, {
-                "trial": trial.spec(), "experiment": experiment, "git": git, "started": started,
-                "wall_s": round(time.time() - t0, 1), "curve": curve, "resumes": resumes})
+            _save_resume_point(
+                algo,
+                workdir,
+                {
+                    "trial": trial.spec(),
+                    "experiment": experiment,
+                    "git": git,
+                    "started": started,
+                    "wall_s": round(time.time() - t0, 1),
+                    "curve": curve,
+                    "resumes": resumes,
+                },
+            )
         except ValueError as e:  # e.g. an env that does not pickle: go on without resume points
             log(f"{trial.name}: no resume points: {e}")
             resume_every_s = None
@@ -210,20 +237,30 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
         algo = config.build_algo()
         if progress:
             algo.restore_from_path(str(_resume_dir(workdir) / "checkpoint"))
-            resumes.append({"env_steps": curve[-1]["env_steps"] if curve else 0, "wall_s": progress["wall_s"],
-                            "at": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+            resumes.append(
+                {
+                    "env_steps": curve[-1]["env_steps"] if curve else 0,
+                    "wall_s": progress["wall_s"],
+                    "at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                }
+            )
             log(f"{trial.name}: resumed at {resumes[-1]['env_steps']} env steps ({progress['wall_s']:.0f} s in)")
         saved_at = time.time()
         while True:
             result = algo.train()
             runners = result.get("env_runners", {})
-            row = {"iteration": int(result["training_iteration"]),
-                   "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
-                   "wall_s": round(time.time() - t0, 1),
-                   "train_return": _number(runners.get("episode_return_mean"))}
+            row = {
+                "iteration": int(result["training_iteration"]),
+                "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
+                "wall_s": round(time.time() - t0, 1),
+                "train_return": _number(runners.get("episode_return_mean")),
+            }
             # RLlib repeats the last evaluation's results in later iterations: take them when one ran.
-            evaluated = result.get("evaluation", {}).get("env_runners") if (
-                config.evaluation_interval and row["iteration"] % config.evaluation_interval == 0) else None
+            evaluated = (
+                result.get("evaluation", {}).get("env_runners")
+                if (config.evaluation_interval and row["iteration"] % config.evaluation_interval == 0)
+                else None
+            )
             if evaluated and "episode_return_mean" in evaluated:
                 row["eval_return"] = _number(evaluated["episode_return_mean"])
                 row.update({f"eval_{k}": v for k, v in _task_metrics(evaluated).items()})
@@ -234,13 +271,17 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
             if asked:
                 if resume_every_s is not None:
                     save_resume_point()
-                raise TrialStopped(f"{trial.name} stopped at {row['env_steps']} env steps"
-                                   + (" (resume point saved)" if resume_every_s is not None else ""))
+                raise TrialStopped(
+                    f"{trial.name} stopped at {row['env_steps']} env steps"
+                    + (" (resume point saved)" if resume_every_s is not None else "")
+                )
             if resume_every_s is not None and time.time() - saved_at >= resume_every_s:
                 save_resume_point()
                 saved_at = time.time()
-        checkpoint = algo.save_to_path(str(workdir / "checkpoint"), state=algo.get_state(
-            not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS]))
+        checkpoint = algo.save_to_path(
+            str(workdir / "checkpoint"),
+            state=algo.get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS]),
+        )
     finally:
         if algo is not None:
             algo.stop()
@@ -254,8 +295,11 @@ def run_trial(trial: Trial, experiment: dict, workdir: Path, *, own_ray: bool = 
         "experiment": experiment,
         "seed": trial.seed,
         "env_steps": curve[-1]["env_steps"],
-        "final_eval": {"episodes": FINAL_EVAL_EPISODES, "seed": FINAL_EVAL_SEED,
-                       **{k: v for k, v in final.items() if k not in ("checkpoint",)}},
+        "final_eval": {
+            "episodes": FINAL_EVAL_EPISODES,
+            "seed": FINAL_EVAL_SEED,
+            **{k: v for k, v in final.items() if k not in ("checkpoint",)},
+        },
         "curve": curve,
         "wall_s": round(time.time() - t0, 1),
         "train_wall_s": round(train_s, 1),
@@ -274,10 +318,18 @@ def machine() -> dict:
     the CPU and the instruction set torch dispatches to decide the updates' rounding."""
     import torch
 
-    model = next((line.split(":", 1)[1].strip() for line in _read_lines("/proc/cpuinfo")
-                  if line.startswith("model name")), platform.processor())
-    return {"host": socket.gethostname(), "cpus": os.cpu_count(), "platform": platform.platform(),
-            "cpu": model, "torch": torch.__version__, "torch_cpu_capability": torch.backends.cpu.get_cpu_capability()}
+    model = next(
+        (line.split(":", 1)[1].strip() for line in _read_lines("/proc/cpuinfo") if line.startswith("model name")),
+        platform.processor(),
+    )
+    return {
+        "host": socket.gethostname(),
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "cpu": model,
+        "torch": torch.__version__,
+        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+    }
 
 
 def _read_lines(path: str) -> list[str]:
@@ -346,16 +398,18 @@ def trained_from_record(trial: Trial, record: dict, root: Path):
     result file's experiment, its modules from the committed module directories."""
     from ray.rllib.core.rl_module.rl_module import RLModule
 
-    from rllib_damarl.tune import experiment_file as ef
     from rllib_damarl.analysis.evaluation import Trained
+    from rllib_damarl.tune import experiment_file as ef
 
     experiment = copy.deepcopy(record["experiment"])
     loads = experiment.get("config", {}).get("load_policies")
     if loads:  # recorded relative to the checkout
         experiment["config"]["load_policies"] = {pid: str(root / p) for pid, p in loads.items()}
     config = ef.build_config(trial.experiment, experiment)
-    modules = {pid: RLModule.from_checkpoint(str(root / kept_module(trial.campaign, trial.name, pid)))
-               for pid in trial.keep_modules}
+    modules = {
+        pid: RLModule.from_checkpoint(str(root / kept_module(trial.campaign, trial.name, pid)))
+        for pid in trial.keep_modules
+    }
     return Trained(config=config, modules=modules, path=root / kept_module(trial.campaign, trial.name, ""))
 
 
@@ -460,8 +514,9 @@ def is_running(trial: Trial, root: Path = ROOT) -> bool:
 def _write_marker(trial: Trial, root: Path, pid: int) -> Path:
     marker = _running_marker(trial, root)
     marker.parent.mkdir(parents=True, exist_ok=True)
-    marker.write_text(json.dumps({"pid": pid, "host": socket.gethostname(),
-                                  "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}))
+    marker.write_text(
+        json.dumps({"pid": pid, "host": socket.gethostname(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+    )
     return marker
 
 
@@ -480,8 +535,13 @@ def _trial_main(spec: str, root: str, resume_every_s: float | None = RESUME_EVER
     marker = _write_marker(trial, root_path, os.getpid())
     try:
         try:
-            record = run_trial(trial, experiment_of(trial, root_path), work_dir(trial, root_path),
-                               resume_every_s=resume_every_s, stop_on_signals=True)
+            record = run_trial(
+                trial,
+                experiment_of(trial, root_path),
+                work_dir(trial, root_path),
+                resume_every_s=resume_every_s,
+                stop_on_signals=True,
+            )
         except TrialStopped as e:
             print(e, flush=True)
             return TrialStopped.EXIT_CODE
@@ -500,9 +560,18 @@ def pending(campaign: str, root: Path = ROOT, only: str | None = None) -> list[T
     return [t for t in out if only is None or fnmatch.fnmatchcase(t.name, only)]
 
 
-def run(campaign: str, *, jobs: int | None = None, address: str | None = None, only: str | None = None,
-        root: Path = ROOT, limit: int | None = None, resume_every_s: float | None = RESUME_EVERY_S,
-        time_limit_s: float | None = None, log: Callable[[str], None] = print) -> int:
+def run(
+    campaign: str,
+    *,
+    jobs: int | None = None,
+    address: str | None = None,
+    only: str | None = None,
+    root: Path = ROOT,
+    limit: int | None = None,
+    resume_every_s: float | None = RESUME_EVERY_S,
+    time_limit_s: float | None = None,
+    log: Callable[[str], None] = print,
+) -> int:
     """Runs the campaign's unfinished trials (local ones from their resume points, see the module
     docstring; ``resume_every_s`` None: none); returns how many failed.
 
@@ -513,8 +582,10 @@ def run(campaign: str, *, jobs: int | None = None, address: str | None = None, o
     if resume_every_s is not None and resume_every_s < 0:
         raise ValueError(f"resume_every_s must be >= 0 or None, got {resume_every_s}")
     if time_limit_s is not None and (time_limit_s <= 0 or address):
-        raise ValueError(f"time_limit_s must be > 0 and is for local runs (no address), got {time_limit_s}"
-                         + (f" with address {address!r}" if address else ""))
+        raise ValueError(
+            f"time_limit_s must be > 0 and is for local runs (no address), got {time_limit_s}"
+            + (f" with address {address!r}" if address else "")
+        )
     deadline = None if time_limit_s is None else _clock() + time_limit_s
     todo = [t for t in pending(campaign, root, only) if not is_running(t, root)]
     if limit is not None:
@@ -522,14 +593,19 @@ def run(campaign: str, *, jobs: int | None = None, address: str | None = None, o
     jobs = jobs or os.cpu_count() or 1
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
-    log(f"campaign {campaign}: {len(todo)} trial(s) to run, {jobs} at a time"
-        + (f" on the Ray cluster at {address}" if address else ""))
+    log(
+        f"campaign {campaign}: {len(todo)} trial(s) to run, {jobs} at a time"
+        + (f" on the Ray cluster at {address}" if address else "")
+    )
     for t in todo:
         experiment_of(t, root)  # fail now, not hours later, on a broken tuned example
     failed = 0
     if todo:
-        failed = _run_on_cluster(todo, jobs, address, root, log) if address else _run_local(
-            todo, jobs, root, log, resume_every_s, deadline)
+        failed = (
+            _run_on_cluster(todo, jobs, address, root, log)
+            if address
+            else _run_local(todo, jobs, root, log, resume_every_s, deadline)
+        )
     if campaign == "table2":  # the cross-play of every delay whose trials have all finished
         from reproduction.crossplay import run_crossplay
 
@@ -541,8 +617,9 @@ def run(campaign: str, *, jobs: int | None = None, address: str | None = None, o
     return failed
 
 
-def run_campaigns(campaigns: list[str], *, time_limit_s: float | None = None, log: Callable[[str], None] = print,
-                  **kwargs) -> int:
+def run_campaigns(
+    campaigns: list[str], *, time_limit_s: float | None = None, log: Callable[[str], None] = print, **kwargs
+) -> int:
     """Runs the campaigns one after another, each as :func:`run` (the other keyword arguments go to
     every one); returns how many trials failed in all. A time limit spans them all: each campaign
     gets what is left of it when it begins (so one whose trials are shorter can still use the end of
@@ -562,8 +639,14 @@ def _terminate(signum, frame):
     raise SystemExit(128 + signum)  # so that the run's ``finally`` ends the trials it started
 
 
-def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: float | None = RESUME_EVERY_S,
-               deadline: float | None = None) -> int:
+def _run_local(
+    todo: list[Trial],
+    jobs: int,
+    root: Path,
+    log,
+    resume_every_s: float | None = RESUME_EVERY_S,
+    deadline: float | None = None,
+) -> int:
     import signal
 
     if threading.current_thread() is threading.main_thread():
@@ -589,18 +672,35 @@ def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: fl
                 if result_path(trial, root).exists() or is_running(trial, root):
                     continue  # another `run` of this campaign took it meanwhile
                 if deadline is not None:
-                    expected = time_left_s(trial, _finished_wall_times(trial.campaign, root), resume_progress(trial, root))
+                    expected = time_left_s(
+                        trial, _finished_wall_times(trial.campaign, root), resume_progress(trial, root)
+                    )
                     if expected is not None and _clock() + expected > deadline:
-                        log(f"not starting {trial.name}: it needs about {expected / 60:.0f} min, "
-                            f"{max(deadline - _clock(), 0) / 60:.0f} min are left")
+                        log(
+                            f"not starting {trial.name}: it needs about {expected / 60:.0f} min, "
+                            f"{max(deadline - _clock(), 0) / 60:.0f} min are left"
+                        )
                         continue
                 wd = work_dir(trial, root)
                 wd.mkdir(parents=True, exist_ok=True)
                 logfile = open(wd / "log.txt", "a")  # a resumed trial's log goes on
                 proc = subprocess.Popen(
-                    [sys.executable, "-m", "reproduction.runner", "--trial", json.dumps(trial.spec()),
-                     "--root", str(root), "--resume-every", str(-1 if resume_every_s is None else resume_every_s)],
-                    stdout=logfile, stderr=subprocess.STDOUT, cwd=root, env=_child_env())
+                    [
+                        sys.executable,
+                        "-m",
+                        "reproduction.runner",
+                        "--trial",
+                        json.dumps(trial.spec()),
+                        "--root",
+                        str(root),
+                        "--resume-every",
+                        str(-1 if resume_every_s is None else resume_every_s),
+                    ],
+                    stdout=logfile,
+                    stderr=subprocess.STDOUT,
+                    cwd=root,
+                    env=_child_env(),
+                )
                 _write_marker(trial, root, proc.pid)
                 running[trial.name] = (trial, proc, logfile)
                 log(f"started {trial.name} (pid {proc.pid}, log {wd / 'log.txt'})")
@@ -612,13 +712,21 @@ def _run_local(todo: list[Trial], jobs: int, root: Path, log, resume_every_s: fl
                 del running[name]
                 if proc.returncode == 0 and result_path(trial, root).exists():
                     record = json.loads(result_path(trial, root).read_text())
-                    log(f"finished {name} in {record['wall_s']:.0f} s: greedy team return "
-                        f"{record['final_eval']['team_return']['mean']:.2f}")
+                    log(
+                        f"finished {name} in {record['wall_s']:.0f} s: greedy team return "
+                        f"{record['final_eval']['team_return']['mean']:.2f}"
+                    )
                 elif proc.returncode == TrialStopped.EXIT_CODE:
                     progress = resume_progress(trial, root)
-                    log(f"stopped {name}" + (f" at {progress['curve'][-1]['env_steps']} env steps: the next run "
-                                             "continues it from its resume point" if progress and progress["curve"]
-                                             else ": the next run starts it again"))
+                    log(
+                        f"stopped {name}"
+                        + (
+                            f" at {progress['curve'][-1]['env_steps']} env steps: the next run "
+                            "continues it from its resume point"
+                            if progress and progress["curve"]
+                            else ": the next run starts it again"
+                        )
+                    )
                 else:
                     failed += 1
                     tail = (work_dir(trial, root) / "log.txt").read_text().strip().splitlines()[-3:]
@@ -647,11 +755,19 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log)
 
         trial = Trial.from_spec(spec)
         workdir = Path(tempfile.mkdtemp(prefix=f"damarl-{trial.name}-"))
-        record = run_trial(trial, _with_loaded_modules(experiment, loaded, workdir / "loaded"), workdir,
-                           own_ray=False, resume_every_s=None)  # a fresh temporary directory: nothing to resume
+        record = run_trial(
+            trial,
+            _with_loaded_modules(experiment, loaded, workdir / "loaded"),
+            workdir,
+            own_ray=False,
+            resume_every_s=None,
+        )  # a fresh temporary directory: nothing to resume
         # The checkpoint is on the worker's disk: send the kept modules' files.
-        record["modules_dir"] = _pack_dirs({pid: module_dir(record["checkpoint"], pid)
-                                            for pid in trial.keep_modules}) if trial.keep_modules else None
+        record["modules_dir"] = (
+            _pack_dirs({pid: module_dir(record["checkpoint"], pid) for pid in trial.keep_modules})
+            if trial.keep_modules
+            else None
+        )
         return record
 
     failed, git = 0, git_state(root)
@@ -732,8 +848,10 @@ def status(campaign: str, root: Path = ROOT) -> dict:
     walls = _finished_wall_times(campaign, root)
     left: list[float | None] = []
     for t in trials(campaign):
-        cell = cells.setdefault(" / ".join(f"{k}={v}" for k, v in t.labels.items()),
-                                {"finished": 0, "running": 0, "pending": 0, "resumable": 0})
+        cell = cells.setdefault(
+            " / ".join(f"{k}={v}" for k, v in t.labels.items()),
+            {"finished": 0, "running": 0, "pending": 0, "resumable": 0},
+        )
         if result_path(t, root).exists():
             cell["finished"] += 1
             continue
@@ -747,9 +865,13 @@ def status(campaign: str, root: Path = ROOT) -> dict:
     total = {k: sum(c[k] for c in cells.values()) for k in ("finished", "running", "pending", "resumable")}
     every = [w for ws in walls.values() for w in ws]
     mean = sum(every) / len(every) if every else None
-    return {"campaign": campaign, "cells": cells, **total,
-            "mean_trial_wall_s": round(mean, 1) if mean is not None else None,
-            "remaining_trial_s": round(sum(left), 1) if mean is not None else None}
+    return {
+        "campaign": campaign,
+        "cells": cells,
+        **total,
+        "mean_trial_wall_s": round(mean, 1) if mean is not None else None,
+        "remaining_trial_s": round(sum(left), 1) if mean is not None else None,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,7 +3,8 @@
 A trial is one training run of a tuned example (``tuned_examples/*.yaml``) at one point of its
 grid, with an explicit seed: the YAML holds the settings (the paper preset, dt, budget, evaluation),
 the trial only fixes the grid values and the seed, plus the campaign's overrides (e.g. the paper
-table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task, variant, delay, ...) say which cell of the report it belongs to.
+table's gamma and network sizes for Fig. 4's sensitivity row). Its labels (task, variant, delay, ...) say which
+cell of the report it belongs to.
 
     fig4          communication, navigation, predator-prey x DAMA / MA / DA / DDPG, k=1, 5 seeds;
                   predator-prey trains the predators against a fixed prey (as the paper's Fig. 4c):
@@ -60,7 +61,7 @@ class Trial:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_spec(cls, spec: dict) -> "Trial":
+    def from_spec(cls, spec: dict) -> Trial:
         return cls(**spec)
 
     def __hash__(self) -> int:
@@ -87,55 +88,113 @@ def fig4() -> list[Trial]:
     file = "tuned_examples/fig4_cooperative_tasks.yaml"
     tasks = {"communication": "cooperative-communication", "navigation": "cooperative-navigation"}
     # The fixed prey of Fig. 4c: the prey of a DDPG run (predators and prey trained together).
-    out = [Trial("fig4", PREY_SOURCE, file, "predator-prey", {"task": "predator-prey (prey source)", "variant": "DDPG"},
-                 {**_variant("DDPG"), "seed": 0}, keep_modules=["prey"])]
+    out = [
+        Trial(
+            "fig4",
+            PREY_SOURCE,
+            file,
+            "predator-prey",
+            {"task": "predator-prey (prey source)", "variant": "DDPG"},
+            {**_variant("DDPG"), "seed": 0},
+            keep_modules=["prey"],
+        )
+    ]
     for seed in range(5):  # seed-major: a partial campaign has every cell at some seeds
         for task, experiment in tasks.items():
             for variant in VARIANTS:
-                out.append(Trial("fig4", f"{task}-{variant}-s{seed}", file, experiment,
-                                 {"task": task, "variant": variant, "k": 1},
-                                 {**_variant(variant), "seed": seed}))
+                out.append(
+                    Trial(
+                        "fig4",
+                        f"{task}-{variant}-s{seed}",
+                        file,
+                        experiment,
+                        {"task": task, "variant": variant, "k": 1},
+                        {**_variant(variant), "seed": seed},
+                    )
+                )
         for variant in VARIANTS:  # predators of each variant against the frozen DDPG prey
             centralized, aware = VARIANTS[variant]
-            out.append(Trial("fig4", f"predator-prey-{variant}-s{seed}", file, "predator-prey",
-                             {"task": "predator-prey", "variant": variant, "k": 1},
-                             {"centralized_critic": centralized, "aware": {"predator": aware, "prey": False},
-                              "policy_overrides": {"prey": {"centralized_critic": False}},
-                              "policies_to_train": ["predator"],
-                              "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
-                             needs=[PREY_SOURCE]))
+            out.append(
+                Trial(
+                    "fig4",
+                    f"predator-prey-{variant}-s{seed}",
+                    file,
+                    "predator-prey",
+                    {"task": "predator-prey", "variant": variant, "k": 1},
+                    {
+                        "centralized_critic": centralized,
+                        "aware": {"predator": aware, "prey": False},
+                        "policy_overrides": {"prey": {"centralized_critic": False}},
+                        "policies_to_train": ["predator"],
+                        "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")},
+                        "seed": seed,
+                    },
+                    needs=[PREY_SOURCE],
+                )
+            )
     table = {"gamma": 0.99, "actor_hiddens": [128, 128], "critic_hiddens": [128, 128]}
     for seed in range(3):  # the paper's table (gamma 0.99, 2x128) where it differs from its code
         for variant in VARIANTS:
-            out.append(Trial("fig4", f"navigation-table-preset-{variant}-s{seed}", file, "cooperative-navigation",
-                             {"task": "navigation (gamma 0.99, 2x128)", "variant": variant, "k": 1},
-                             {**_variant(variant), "seed": seed, **table}))
+            out.append(
+                Trial(
+                    "fig4",
+                    f"navigation-table-preset-{variant}-s{seed}",
+                    file,
+                    "cooperative-navigation",
+                    {"task": "navigation (gamma 0.99, 2x128)", "variant": variant, "k": 1},
+                    {**_variant(variant), "seed": seed, **table},
+                )
+            )
     for seed in range(3):  # predator-prey at the table's settings: the predators' (the prey is the same module)
         for variant in VARIANTS:
             centralized, aware = VARIANTS[variant]
-            out.append(Trial("fig4", f"predator-prey-table-preset-{variant}-s{seed}", file, "predator-prey",
-                             {"task": PREDATOR_TABLE_TASK, "variant": variant, "k": 1},
-                             {"centralized_critic": centralized, "aware": {"predator": aware, "prey": False},
-                              "policy_overrides": {"predator": table, "prey": {"centralized_critic": False}},
-                              "policies_to_train": ["predator"],
-                              "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
-                             needs=[PREY_SOURCE]))
+            out.append(
+                Trial(
+                    "fig4",
+                    f"predator-prey-table-preset-{variant}-s{seed}",
+                    file,
+                    "predator-prey",
+                    {"task": PREDATOR_TABLE_TASK, "variant": variant, "k": 1},
+                    {
+                        "centralized_critic": centralized,
+                        "aware": {"predator": aware, "prey": False},
+                        "policy_overrides": {"predator": table, "prey": {"centralized_critic": False}},
+                        "policies_to_train": ["predator"],
+                        "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")},
+                        "seed": seed,
+                    },
+                    needs=[PREY_SOURCE],
+                )
+            )
     # Why the centralized predators trail: their critics without the fixed prey; their actor loss with
     # the other agents' current actions instead of the replayed ones.
-    ablations = {PREDATOR_CRITIC_TASK: ("predator-critic", {"critic_policies": ["predator"]}),
-                 CURRENT_ACTIONS_TASK: ("current-actions", {"actor_loss_others": "policy"})}
+    ablations = {
+        PREDATOR_CRITIC_TASK: ("predator-critic", {"critic_policies": ["predator"]}),
+        CURRENT_ACTIONS_TASK: ("current-actions", {"actor_loss_others": "policy"}),
+    }
     for task, (short, extra) in ablations.items():
         for seed in range(3):
             for variant in ("DAMA", "MA"):
                 centralized, aware = VARIANTS[variant]
-                out.append(Trial("fig4", f"predator-prey-{variant}-{short}-s{seed}", file, "predator-prey",
-                                 {"task": task, "variant": variant, "k": 1},
-                                 {"centralized_critic": centralized, **extra,
-                                  "aware": {"predator": aware, "prey": False},
-                                  "policy_overrides": {"prey": {"centralized_critic": False}},
-                                  "policies_to_train": ["predator"],
-                                  "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")}, "seed": seed},
-                                 needs=[PREY_SOURCE]))
+                out.append(
+                    Trial(
+                        "fig4",
+                        f"predator-prey-{variant}-{short}-s{seed}",
+                        file,
+                        "predator-prey",
+                        {"task": task, "variant": variant, "k": 1},
+                        {
+                            "centralized_critic": centralized,
+                            **extra,
+                            "aware": {"predator": aware, "prey": False},
+                            "policy_overrides": {"prey": {"centralized_critic": False}},
+                            "policies_to_train": ["predator"],
+                            "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")},
+                            "seed": seed,
+                        },
+                        needs=[PREY_SOURCE],
+                    )
+                )
     return out
 
 
@@ -147,11 +206,17 @@ def fig5() -> list[Trial]:
         for dt in (0.1, 0.2):
             for task, experiment in tasks.items():
                 for k in (0, 1, 2, 4, 7, 10):
-                    for variant in (("DAMA",) if k == 0 else ("DAMA", "MA")):
-                        out.append(Trial("fig5", f"{task}-dt{dt}-{variant if k else 'k0'}-k{k}-s{seed}", file,
-                                         experiment, {"task": task, "dt": dt, "variant": variant, "k": k},
-                                         {"env_config.dt": dt, "action_delay": k,
-                                          "aware": VARIANTS[variant][1], "seed": seed}))
+                    for variant in ("DAMA",) if k == 0 else ("DAMA", "MA"):
+                        out.append(
+                            Trial(
+                                "fig5",
+                                f"{task}-dt{dt}-{variant if k else 'k0'}-k{k}-s{seed}",
+                                file,
+                                experiment,
+                                {"task": task, "dt": dt, "variant": variant, "k": k},
+                                {"env_config.dt": dt, "action_delay": k, "aware": VARIANTS[variant][1], "seed": seed},
+                            )
+                        )
     return out
 
 
@@ -161,10 +226,17 @@ def table2() -> list[Trial]:
     for seed in range(5):  # seed-major
         for delay_s in (0.2, 0.4, 0.6):
             for variant in VARIANTS:
-                out.append(Trial("table2", f"predator-prey-{delay_s}s-{variant}-s{seed}", file, "table2-predator-prey",
-                                 {"task": "predator-prey", "delay_s": delay_s, "variant": variant},
-                                 {**_variant(variant), "action_delay_s": delay_s, "seed": seed},
-                                 keep_modules=["predator", "prey"]))  # for the cross-play, on any machine
+                out.append(
+                    Trial(
+                        "table2",
+                        f"predator-prey-{delay_s}s-{variant}-s{seed}",
+                        file,
+                        "table2-predator-prey",
+                        {"task": "predator-prey", "delay_s": delay_s, "variant": variant},
+                        {**_variant(variant), "action_delay_s": delay_s, "seed": seed},
+                        keep_modules=["predator", "prey"],
+                    )
+                )  # for the cross-play, on any machine
     return out
 
 
@@ -175,17 +247,26 @@ def intersection() -> list[Trial]:
         "TD3 extension": (("DAMA", "MA"), {}),
         "control: twin critics, no smoothing": (("MA",), {"twin_q": True, "target_action_noise": 0.0}),
     }
-    short = {"paper (single critics)": "paper", "TD3 extension": "td3", "control: twin critics, no smoothing": "control"}
+    short = {
+        "paper (single critics)": "paper",
+        "TD3 extension": "td3",
+        "control: twin critics, no smoothing": "control",
+    }
     out = []
     for seed in range(5):
         for delay_s in (0.4, 0.8):
             for algorithm, (variants, extra) in algorithms.items():
                 for variant in variants:
-                    out.append(Trial("intersection", f"{short[algorithm]}-{delay_s}s-{variant}-s{seed}", file,
-                                     "intersection-delays",
-                                     {"algorithm": algorithm, "delay_s": delay_s, "variant": variant},
-                                     {**extra, "action_delay_s": delay_s, "aware": VARIANTS[variant][1],
-                                      "seed": seed}))
+                    out.append(
+                        Trial(
+                            "intersection",
+                            f"{short[algorithm]}-{delay_s}s-{variant}-s{seed}",
+                            file,
+                            "intersection-delays",
+                            {"algorithm": algorithm, "delay_s": delay_s, "variant": variant},
+                            {**extra, "action_delay_s": delay_s, "aware": VARIANTS[variant][1], "seed": seed},
+                        )
+                    )
     return out
 
 
@@ -193,10 +274,14 @@ def intersection() -> list[Trial]:
 TRAINING_DELAYS = {
     "DAMA k=2": ("DAMA-k2", {"action_delay": 2, "aware": True}),
     "DAMA random k in [0, 4]": ("DAMA-random", {"action_delay": {"uniform": [0, 4]}, "aware": True}),
-    "DAMA random k in [0, 4], observe_delay": ("DAMA-random-observed", {
-        "action_delay": {"uniform": [0, 4]}, "aware": True, "observe_delay": True}),
-    "DAMA conservative [0, 4]": ("DAMA-conservative", {
-        "action_delay": {"uniform": [0, 4], "per": "step", "conservative": True}, "aware": True}),
+    "DAMA random k in [0, 4], observe_delay": (
+        "DAMA-random-observed",
+        {"action_delay": {"uniform": [0, 4]}, "aware": True, "observe_delay": True},
+    ),
+    "DAMA conservative [0, 4]": (
+        "DAMA-conservative",
+        {"action_delay": {"uniform": [0, 4], "per": "step", "conservative": True}, "aware": True},
+    ),
     "MA k=2": ("MA-k2", {"action_delay": 2, "aware": False}),
 }
 # The test delays of the delay-models campaign (``damarl robustness`` syntax): constant 0..6, the
@@ -209,14 +294,21 @@ def delay_models() -> list[Trial]:
     out = []  # by seed, observe_delay's runs last (the other four are the regimes to compare first)
     for label, (short, overrides) in TRAINING_DELAYS.items():
         for seed in range(3):
-            out.append(Trial("delay-models", f"navigation-{short}-s{seed}", file, "navigation-delay-models",
-                             {"task": "navigation", "training delay": label},
-                             {**overrides, "seed": seed}, keep_modules=["agent_0", "agent_1", "agent_2"]))
+            out.append(
+                Trial(
+                    "delay-models",
+                    f"navigation-{short}-s{seed}",
+                    file,
+                    "navigation-delay-models",
+                    {"task": "navigation", "training delay": label},
+                    {**overrides, "seed": seed},
+                    keep_modules=["agent_0", "agent_1", "agent_2"],
+                )
+            )
     return sorted(out, key=lambda t: ("observe_delay" in t.labels["training delay"], t.seed))
 
 
-CAMPAIGNS = {"fig4": fig4, "fig5": fig5, "table2": table2, "intersection": intersection,
-             "delay-models": delay_models}
+CAMPAIGNS = {"fig4": fig4, "fig5": fig5, "table2": table2, "intersection": intersection, "delay-models": delay_models}
 
 
 def trials(campaign: str) -> list[Trial]:

@@ -13,12 +13,13 @@ Public API:
 * :class:`EpisodeMetrics` - task metrics (e.g. predator-prey touches) in RLlib's results.
 * :func:`trial_name` - Tune trial names after the user's env (not ``damarl/delayed``).
 
-Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` and the env names ``damarl/mpe_speaker_listener``,
+Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` and the env names
+``damarl/mpe_speaker_listener``,
 ``damarl/mpe_spread``, ``damarl/mpe_tag``, ``damarl/stop_on_target`` and ``damarl/delayed``.
 """
 
 from rllib_damarl import _moved
-from rllib_damarl._version import __version__
+from rllib_damarl._version import __version__ as __version__
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG, DAMADDPGConfig, JointReplayBuffer
 from rllib_damarl.delays.config import AgentDelay, DelayConfig
 from rllib_damarl.delays.models import ConstantDelay, DelayModel, RandomDelay

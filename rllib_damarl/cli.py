@@ -1,7 +1,8 @@
 """The ``damarl`` command (also ``python -m rllib_damarl``).
 
     damarl examples
-    damarl train FILE.yaml|EXAMPLE [--stop KEY=VAL] [--set KEY=VAL ...] [--num-samples N] [--address ADDR] [--storage DIR]
+    damarl train FILE.yaml|EXAMPLE [--stop KEY=VAL] [--set KEY=VAL ...] [--num-samples N] [--address ADDR]
+                 [--storage DIR]
                  [--resume] [--show-config] [--verbose 0-3]
     damarl evaluate CHECKPOINT [--episodes N] [--action-delay D] [--observation-delay D] [--render OUT.gif] [--json OUT]
     damarl crossplay CKPT CKPT [CKPT ...] [--episodes N] [--out DIR]
@@ -25,21 +26,16 @@ from pathlib import Path
 from typing import Any
 
 from rllib_damarl._version import __version__
-from rllib_damarl.analysis import evaluation
-from rllib_damarl.analysis import plotting
-from rllib_damarl.analysis import robustness
-from rllib_damarl.analysis.evaluation import CheckpointError
+from rllib_damarl.analysis import evaluation, plotting, robustness
 from rllib_damarl.analysis.evaluation import CheckpointError, WorldError
 from rllib_damarl.delays.config import first_choice
 from rllib_damarl.integration.env_config import trial_name
 from rllib_damarl.integration.local_ray import start_local_ray
 from rllib_damarl.tune import experiment_file as ef
 from rllib_damarl.tune import tuned_examples
-from rllib_damarl.tune.callbacks import Interruption
-from rllib_damarl.tune.callbacks import ProgressTable
+from rllib_damarl.tune.callbacks import Interruption, ProgressTable
 from rllib_damarl.tune.experiment_file import ExperimentFileError
-from rllib_damarl.tune.stop_conditions import StopOn
-from rllib_damarl.tune.stop_conditions import check_stop
+from rllib_damarl.tune.stop_conditions import StopOn, check_stop
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # as a shell reports a process ended by Ctrl-C (128 + SIGINT)
@@ -81,8 +77,10 @@ def _check_reachable(address: str) -> None:
     try:
         socket.create_connection((host, int(port)), timeout=3).close()
     except OSError as e:
-        raise CLIError(f"--address {address}: no Ray cluster there ({e}); start one with `ray start --head`, "
-                       "or leave --address out for a local Ray") from None
+        raise CLIError(
+            f"--address {address}: no Ray cluster there ({e}); start one with `ray start --head`, "
+            "or leave --address out for a local Ray"
+        ) from None
 
 
 def cmd_train(args) -> int:
@@ -98,7 +96,7 @@ def cmd_train(args) -> int:
         exp = json.loads(json.dumps(exp))  # a private copy
         exp.setdefault("config", {})
         for key, value in set_overrides:
-            ef.set_dotted(exp["config"], key[len("config."):] if key.startswith("config.") else key, value)
+            ef.set_dotted(exp["config"], key[len("config.") :] if key.startswith("config.") else key, value)
         exp["stop"] = {**(exp.get("stop") or {}), **stop_overrides}
         if not exp["stop"]:
             raise CLIError(f"experiment {name!r} has no stop condition; give one in the file or with --stop KEY=VAL")
@@ -119,7 +117,6 @@ def cmd_train(args) -> int:
     import ray
     import torch
 
-
     torch.set_num_threads(1)
     if args.show_config:
         for name, _, config in plans:
@@ -133,8 +130,10 @@ def cmd_train(args) -> int:
         try:
             ray.init(address=args.address)
         except ConnectionError as e:
-            raise CLIError(f"--address {args.address}: no Ray cluster to connect to ({e}); start one with "
-                           "`ray start --head`, or leave --address out for a local Ray") from None
+            raise CLIError(
+                f"--address {args.address}: no Ray cluster to connect to ({e}); start one with "
+                "`ray start --head`, or leave --address out for a local Ray"
+            ) from None
     elif owns_ray:
         start_local_ray(args.num_cpus)
     storage = Path(args.storage).resolve()
@@ -144,8 +143,10 @@ def cmd_train(args) -> int:
         with interruption.handling_ctrl_c():
             summary = _run_plans(plans, args, storage, num_samples, interruption)
     except KeyboardInterrupt:  # the second Ctrl-C
-        print(f"damarl train: stopped at once; `damarl train {args.file} --resume` continues from the last "
-              "checkpoints", file=sys.stderr)
+        print(
+            f"damarl train: stopped at once; `damarl train {args.file} --resume` continues from the last checkpoints",
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     finally:
         if owns_ray:
@@ -153,9 +154,11 @@ def cmd_train(args) -> int:
     for row in summary:
         print(json.dumps(row))
     if interruption.requested:
-        print(f"damarl train: interrupted; every running trial saved a checkpoint. Continue with "
-              f"`damarl train {args.file} --resume{'' if args.storage == 'results' else ' --storage ' + args.storage}`",
-              file=sys.stderr)
+        print(
+            f"damarl train: interrupted; every running trial saved a checkpoint. Continue with "
+            f"`damarl train {args.file} --resume{'' if args.storage == 'results' else ' --storage ' + args.storage}`",
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     print(f"results: {storage}  (damarl plot {storage}/{plans[-1][0]})")
     return 1 if any(row["error"] for row in summary) else 0
@@ -164,7 +167,6 @@ def cmd_train(args) -> int:
 def _run_plans(plans, args, storage: Path, num_samples, interruption) -> list[dict]:
     """Runs (or with ``--resume`` restores and continues) each experiment with Tune; the trial summaries."""
     from ray import tune
-
 
     summary = []
     for name, exp, config in plans:
@@ -180,12 +182,18 @@ def _run_plans(plans, args, storage: Path, num_samples, interruption) -> list[di
             tuner = tune.Tuner(
                 exp["run"],
                 param_space=config,
-                tune_config=tune.TuneConfig(num_samples=num_samples or exp.get("num_samples", 1),
-                                            trial_name_creator=trial_name),
+                tune_config=tune.TuneConfig(
+                    num_samples=num_samples or exp.get("num_samples", 1), trial_name_creator=trial_name
+                ),
                 run_config=tune.RunConfig(
-                    name=name, stop=stopper, storage_path=str(storage), verbose=tune_verbose, callbacks=callbacks,
+                    name=name,
+                    stop=stopper,
+                    storage_path=str(storage),
+                    verbose=tune_verbose,
+                    callbacks=callbacks,
                     checkpoint_config=tune.CheckpointConfig(
-                        checkpoint_at_end=True, checkpoint_frequency=int(exp.get("checkpoint_freq", 0))),
+                        checkpoint_at_end=True, checkpoint_frequency=int(exp.get("checkpoint_freq", 0))
+                    ),
                 ),
             )
         results = tuner.fit()
@@ -202,12 +210,14 @@ def _trial_summary(experiment: str, result) -> dict:
     metrics = result.metrics or {}
     env_runners = metrics.get("env_runners", {})
     return {
-        "experiment": experiment, "trial": Path(result.path).name if result.path else None,
+        "experiment": experiment,
+        "trial": Path(result.path).name if result.path else None,
         "error": str(result.error).splitlines()[0] if result.error else None,
         "iterations": metrics.get("training_iteration"),
         "env_steps": env_runners.get("num_env_steps_sampled_lifetime"),
-        "return": metrics.get("evaluation", {}).get("env_runners", {}).get(
-            "episode_return_mean", env_runners.get("episode_return_mean")),
+        "return": metrics.get("evaluation", {})
+        .get("env_runners", {})
+        .get("episode_return_mean", env_runners.get("episode_return_mean")),
         "checkpoint": result.checkpoint.path if result.checkpoint else None,
     }
 
@@ -246,14 +256,19 @@ def cmd_evaluate(args) -> int:
             overrides[key] = value
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
-    for flag, path in (("--json", args.json), ("--render", args.render)):
+    for path in (args.json, args.render):
         if path:  # its directory now, not after the episodes
             Path(path).resolve().parent.mkdir(parents=True, exist_ok=True)
     import torch
 
     torch.set_num_threads(1)
-    result = evaluation.evaluate(args.checkpoint, episodes=args.episodes, delay_overrides=overrides or None,
-                                 seed=args.seed, render_to=args.render)
+    result = evaluation.evaluate(
+        args.checkpoint,
+        episodes=args.episodes,
+        delay_overrides=overrides or None,
+        seed=args.seed,
+        render_to=args.render,
+    )
     lines = [f"checkpoint {result['checkpoint']}: {result['episodes']} greedy episodes"]
     for key, v in result.items():
         if isinstance(v, dict) and "mean" in v:
@@ -283,8 +298,7 @@ def cmd_crossplay(args) -> int:
         raise CLIError(str(e)) from None
     metric = result["matrix"][0][0]["metric"]
     header = "| predators \\ prey | " + " | ".join(labels) + " |"
-    md = [f"{metric} (mean ± std over {args.episodes} greedy episodes)", "", header,
-          "|" + "---|" * (len(labels) + 1)]
+    md = [f"{metric} (mean ± std over {args.episodes} greedy episodes)", "", header, "|" + "---|" * (len(labels) + 1)]
     csv = ["predators,prey,mean,std"]
     for i, row in enumerate(result["matrix"]):
         md.append(f"| {labels[i]} | " + " | ".join(f"{c['mean']:.2f} ± {c['std']:.2f}" for c in row) + " |")
@@ -314,7 +328,6 @@ def cmd_robustness(args) -> int:
     try:
         result = robustness.robustness(args.checkpoints, delays, episodes=args.episodes, seed=args.seed, labels=labels)
     except ValueError as e:
-
         if isinstance(e, CheckpointError):
             raise
         raise CLIError(str(e)) from None
@@ -332,7 +345,10 @@ def cmd_plot(args) -> int:
     except FileNotFoundError as e:
         raise CLIError(str(e)) from None
     print(Path(written["markdown"]).read_text(), end="")
-    print(f"written: {written['learning_curves']}, {written['delay_sensitivity']}, {written['csv']}, {written['markdown']}")
+    print(
+        f"written: {written['learning_curves']}, {written['delay_sensitivity']}, {written['csv']}, "
+        f"{written['markdown']}"
+    )
     return 0
 
 
@@ -343,20 +359,33 @@ def parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="run the experiments of a YAML file or tuned example with Ray Tune")
     t.add_argument("file", help="a YAML file, or the name of a tuned example (damarl examples lists them)")
     t.add_argument("--stop", action="append", default=[], metavar="KEY=VAL", help="override a stop condition")
-    t.add_argument("--set", action="append", default=[], metavar="KEY=VAL",
-                   help="override a config key (dotted for nesting, e.g. env_config.N=4)")
+    t.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VAL",
+        help="override a config key (dotted for nesting, e.g. env_config.N=4)",
+    )
     t.add_argument("--experiment", help="run only this experiment of the file")
     t.add_argument("--num-samples", type=int, default=None, help="Tune samples (seeds) per grid point")
     t.add_argument("--address", default=None, help="an existing Ray cluster, e.g. auto (default: local Ray)")
     t.add_argument("--num-cpus", type=int, default=2, help="CPUs of the local Ray (default 2)")
     t.add_argument("--storage", default="results", help="Tune storage directory (default: results)")
-    t.add_argument("--verbose", type=int, default=1, choices=range(4),
-                   help="0: the final summary only; 1 (default): a line per trial iteration (env steps, training "
-                        "and greedy return, s/iter); 2: and Tune's status table; 3: and each trial's config")
+    t.add_argument(
+        "--verbose",
+        type=int,
+        default=1,
+        choices=range(4),
+        help="0: the final summary only; 1 (default): a line per trial iteration (env steps, training "
+        "and greedy return, s/iter); 2: and Tune's status table; 3: and each trial's config",
+    )
     t.add_argument("--show-config", action="store_true", help="print each experiment's non-default settings first")
-    t.add_argument("--resume", action="store_true",
-                   help="continue the experiments of a run that was interrupted (Ctrl-C) or failed, from the trials' "
-                        "last checkpoints; experiments with nothing to resume start afresh")
+    t.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the experiments of a run that was interrupted (Ctrl-C) or failed, from the trials' "
+        "last checkpoints; experiments with nothing to resume start afresh",
+    )
     t.set_defaults(func=cmd_train)
     ex = sub.add_parser("examples", help="list the tuned examples that ship with the package")
     ex.set_defaults(func=cmd_examples)
@@ -379,8 +408,12 @@ def parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_crossplay)
     rb = sub.add_parser("robustness", help="greedy return of checkpoints under test delays (robustness curves)")
     rb.add_argument("checkpoints", nargs="+")
-    rb.add_argument("--action-delay", action="append", metavar="DELAYS",
-                    help="test delays: 3, 0..8, 0,2,4, random:0-4 (per step), episode:0-4 (default 0..8)")
+    rb.add_argument(
+        "--action-delay",
+        action="append",
+        metavar="DELAYS",
+        help="test delays: 3, 0..8, 0,2,4, random:0-4 (per step), episode:0-4 (default 0..8)",
+    )
     rb.add_argument("--episodes", type=int, default=100)
     rb.add_argument("--seed", type=int, default=0)
     rb.add_argument("--labels", help="comma-separated names for the checkpoints")

@@ -24,8 +24,7 @@ IDLE_POLICY_RETURN = -76  # ... and of the no-op action in every step
 
 
 def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners: int, seed: int):
-    from rllib_damarl import DAMADDPGConfig
-    from rllib_damarl import with_delays
+    from rllib_damarl import DAMADDPGConfig, with_delays
 
     config = (
         DAMADDPGConfig()
@@ -33,8 +32,12 @@ def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners
         .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *args, **kwargs: aid)
         .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=8)
         .training(exploration_anneal_timesteps=env_steps)
-        .evaluation(evaluation_duration=50, evaluation_duration_unit="episodes", evaluation_num_env_runners=0,
-                    evaluation_config=DAMADDPGConfig.overrides(explore=False, num_envs_per_env_runner=1))
+        .evaluation(
+            evaluation_duration=50,
+            evaluation_duration_unit="episodes",
+            evaluation_num_env_runners=0,
+            evaluation_config=DAMADDPGConfig.overrides(explore=False, num_envs_per_env_runner=1),
+        )
         .reporting(min_sample_timesteps_per_iteration=5000)
         .debugging(seed=seed)
     )
@@ -48,7 +51,9 @@ def plot_curve(curve: list[dict], title: str, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot([c["env_steps"] for c in curve], [c["train_return"] for c in curve], label="training (exploring)", alpha=0.6)
+    ax.plot(
+        [c["env_steps"] for c in curve], [c["train_return"] for c in curve], label="training (exploring)", alpha=0.6
+    )
     ev = [c for c in curve if c.get("eval_return") is not None]
     ax.plot([c["env_steps"] for c in ev], [c["eval_return"] for c in ev], "o-", label="greedy evaluation")
     ax.axhline(RANDOM_POLICY_RETURN, color="grey", ls=":", label="random policy")
@@ -89,35 +94,57 @@ def main(argv: list[str] | None = None) -> dict:
     try:
         algo = build_config(args.action_delay, args.aware, args.env_steps, args.num_env_runners, args.seed).build_algo()
         variant = "DAMA" if args.aware else "MA"
-        print(f"{variant}-DDPG on damarl/mpe_spread, action delay {args.action_delay} step(s), "
-              f"actor inputs { {m: algo.get_module(m).observation_space.shape[0] for m in AGENTS} }", flush=True)
+        print(
+            f"{variant}-DDPG on damarl/mpe_spread, action delay {args.action_delay} step(s), "
+            f"actor inputs { {m: algo.get_module(m).observation_space.shape[0] for m in AGENTS} }",
+            flush=True,
+        )
         t0, curve, steps, next_eval = time.time(), [], 0, args.eval_every
         while steps < args.env_steps:
             result = algo.train()
             steps = int(result["env_runners"]["num_env_steps_sampled_lifetime"])
-            row = {"env_steps": steps, "train_return": result["env_runners"].get("episode_return_mean"),
-                   "critic_loss": result.get("learners", {}).get("agent_0", {}).get("critic_loss"),
-                   "eval_return": None, "wall_s": round(time.time() - t0, 1)}
+            row = {
+                "env_steps": steps,
+                "train_return": result["env_runners"].get("episode_return_mean"),
+                "critic_loss": result.get("learners", {}).get("agent_0", {}).get("critic_loss"),
+                "eval_return": None,
+                "wall_s": round(time.time() - t0, 1),
+            }
             if steps >= next_eval or steps >= args.env_steps:
                 row["eval_return"] = algo.evaluate()["env_runners"]["episode_return_mean"]
                 next_eval += args.eval_every
             curve.append(row)
             ev = f"  greedy eval {row['eval_return']:8.2f}" if row["eval_return"] is not None else ""
-            print(f"iter {len(curve):3d}  env steps {steps:7d}  train return {row['train_return']:8.2f}{ev}  "
-                  f"wall {row['wall_s']:6.1f} s", flush=True)
+            print(
+                f"iter {len(curve):3d}  env steps {steps:7d}  train return {row['train_return']:8.2f}{ev}  "
+                f"wall {row['wall_s']:6.1f} s",
+                flush=True,
+            )
         checkpoint = algo.save_to_path(str((out / "checkpoint").resolve()))
         algo.stop()
         wall = time.time() - t0
         (out / "learning_curve.json").write_text(json.dumps(curve, indent=1))
         plot_curve(curve, f"{variant}-DDPG, cooperative navigation, k={args.action_delay}", out / "learning_curve.png")
         evals = [c["eval_return"] for c in curve if c["eval_return"] is not None]
-        summary = {"variant": variant, "action_delay": args.action_delay, "seed": args.seed, "env_steps": steps,
-                   "first_eval_return": evals[0], "final_eval_return": evals[-1], "best_eval_return": max(evals),
-                   "wall_s": round(wall, 1), "checkpoint": str(checkpoint), "plot": str(out / "learning_curve.png")}
+        summary = {
+            "variant": variant,
+            "action_delay": args.action_delay,
+            "seed": args.seed,
+            "env_steps": steps,
+            "first_eval_return": evals[0],
+            "final_eval_return": evals[-1],
+            "best_eval_return": max(evals),
+            "wall_s": round(wall, 1),
+            "checkpoint": str(checkpoint),
+            "plot": str(out / "learning_curve.png"),
+        }
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
-        print(f"summary: {steps} env steps in {wall:.0f} s ({steps / wall:.0f} steps/s); greedy team return "
-              f"{evals[0]:.2f} -> {evals[-1]:.2f} (best {max(evals):.2f}; random policy about {RANDOM_POLICY_RETURN})\n"
-              f"checkpoint: {checkpoint}\nlearning curve: {out / 'learning_curve.png'}", flush=True)
+        print(
+            f"summary: {steps} env steps in {wall:.0f} s ({steps / wall:.0f} steps/s); greedy team return "
+            f"{evals[0]:.2f} -> {evals[-1]:.2f} (best {max(evals):.2f}; random policy about {RANDOM_POLICY_RETURN})\n"
+            f"checkpoint: {checkpoint}\nlearning curve: {out / 'learning_curve.png'}",
+            flush=True,
+        )
         return summary
     finally:
         if owns_ray:

@@ -11,6 +11,7 @@ os.environ.setdefault("RAY_DEDUP_LOGS", "0")
 def ray_session():
     """One local Ray instance (2 CPUs) for every test that needs it; shut down at the end."""
     import ray
+
     from rllib_damarl.integration.local_ray import start_local_ray
 
     start_local_ray(2, log_to_driver=False)

@@ -12,16 +12,17 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-from rllib_damarl import DAMADDPGConfig, cli
-
-from rllib_damarl import with_delays
+from rllib_damarl import DAMADDPGConfig, cli, with_delays
 from tests.probe_env import ProbeEnv
 
 
 # -- validate() -------------------------------------------------------------------------------------
 def game() -> DAMADDPGConfig:
-    return (DAMADDPGConfig().environment("damarl/stop_on_target", env_config={"num_agents": 2})
-            .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    return (
+        DAMADDPGConfig()
+        .environment("damarl/stop_on_target", env_config={"num_agents": 2})
+        .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+    )
 
 
 OVERRIDE = DAMADDPGConfig.overrides
@@ -51,8 +52,11 @@ CONFIG_CASES = [
     ({"critic_policies": "agent_0"}, r"critic_policies must be a non-empty list of policy ids or None, got 'agent_0'"),
     ({"actor_loss_others": "current"}, r"actor_loss_others must be 'replay' or 'policy', got 'current'"),
     ({"critic_policies": []}, r"critic_policies must be a non-empty list of policy ids or None, got \[\]"),
-    ({"critic_policies": ["agent_0", "prey"]}, r"critic_policies names unknown policies \['prey'\]; policies: "
-                                                r"\['agent_0', 'agent_1'\]"),
+    (
+        {"critic_policies": ["agent_0", "prey"]},
+        r"critic_policies names unknown policies \['prey'\]; policies: "
+        r"\['agent_0', 'agent_1'\]",
+    ),
 ]
 
 
@@ -85,18 +89,29 @@ class LockedEnv(ProbeEnv):
 def test_envs_in_checkpoints_need_the_lean_path_and_envs_that_pickle():
     from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
-    with pytest.raises(ValueError, match=r"store_envs_in_checkpoints needs the lean sampling path \(env_runner_cls "
-                                         r"JointEnvRunner, the default\), got env_runner_cls=.*MultiAgentEnvRunner"):
+    with pytest.raises(
+        ValueError,
+        match=r"store_envs_in_checkpoints needs the lean sampling path \(env_runner_cls "
+        r"JointEnvRunner, the default\), got env_runner_cls=.*MultiAgentEnvRunner",
+    ):
         game().training(store_envs_in_checkpoints=True).env_runners(env_runner_cls=MultiAgentEnvRunner).validate()
 
-    config = with_delays(DAMADDPGConfig().environment(LockedEnv).training(store_envs_in_checkpoints=True)
-              .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid), action_delay=1)
+    config = with_delays(
+        DAMADDPGConfig()
+        .environment(LockedEnv)
+        .training(store_envs_in_checkpoints=True)
+        .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid),
+        action_delay=1,
+    )
     runner = config.env_runner_cls(config=config)
     try:
-        with pytest.raises(ValueError, match=r"store_envs_in_checkpoints: the sub-env \(.*DelayedMultiAgentEnv > "
-                                             r"LockedEnv\) cannot be pickled \(TypeError: "
-                                             r"cannot pickle '_thread.lock' object\); turn training\(store_envs_in_"
-                                             r"checkpoints=False\) for this env"):
+        with pytest.raises(
+            ValueError,
+            match=r"store_envs_in_checkpoints: the sub-env \(.*DelayedMultiAgentEnv > "
+            r"LockedEnv\) cannot be pickled \(TypeError: "
+            r"cannot pickle '_thread.lock' object\); turn training\(store_envs_in_"
+            r"checkpoints=False\) for this env",
+        ):
             runner.get_sampling_state()
     finally:
         runner.stop()
@@ -108,17 +123,24 @@ def test_validate_rejects_action_spaces_the_actors_cannot_emit():
             super().__init__(config)
             self.action_spaces["a"] = gym.spaces.MultiDiscrete([2, 3])
 
-    config = (DAMADDPGConfig().environment(MultiDiscreteEnv, env_config={"kinds": {"a": ("box", 2), "b": ("box", 1)}})
-              .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    config = (
+        DAMADDPGConfig()
+        .environment(MultiDiscreteEnv, env_config={"kinds": {"a": ("box", 2), "b": ("box", 1)}})
+        .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+    )
     with pytest.raises(ValueError, match=r"agent 'a' has action space MultiDiscrete\(\[2 3\]\); DAMA-DDPG's actors"):
         config.validate()
 
 
 def test_delays_no_shorter_than_the_episode():
-    with pytest.raises(ValueError, match=r"agent 'agent_0': an action delay of 8 steps is not shorter than the "
-                                         r"episode \(8 steps\): none of its chosen actions would ever execute"):
-        with_delays(game().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}),
-                    action_delay=8)
+    with pytest.raises(
+        ValueError,
+        match=r"agent 'agent_0': an action delay of 8 steps is not shorter than the "
+        r"episode \(8 steps\): none of its chosen actions would ever execute",
+    ):
+        with_delays(
+            game().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}), action_delay=8
+        )
     with pytest.raises(ValueError, match=r"an observation delay of 30 steps is not shorter than the episode \(25"):
         with_delays(DAMADDPGConfig().environment("damarl/mpe_spread", env_config={"N": 2}), observation_delay=30)
 
@@ -185,16 +207,30 @@ def test_an_env_that_is_neither_registered_nor_importable(tmp_path, capsys, env,
 
 
 def test_train_names_the_tuned_examples_when_the_file_is_missing(tmp_path, capsys):
-    one_line_error(capsys, ["train", "quickstrat"], "no such file or tuned example: quickstrat; the tuned examples "
-                                                    "are delay_models, fig4_cooperative_tasks, ")
+    one_line_error(
+        capsys,
+        ["train", "quickstrat"],
+        "no such file or tuned example: quickstrat; the tuned examples are delay_models, fig4_cooperative_tasks, ",
+    )
 
 
 @pytest.mark.ray
 def test_a_stop_condition_on_an_unknown_metric_stops_with_an_error(ray_session, tmp_path, capsys):
     (tmp_path / "tiny.yaml").write_text(BASE)
-    one_line_error(capsys, ["train", str(tmp_path / "tiny.yaml"), "--storage", str(tmp_path / "r"), "--verbose", "0",
-                            "--stop", "bogus_metric=3"],
-                   "stop condition 'bogus_metric' is not in the training results")
+    one_line_error(
+        capsys,
+        [
+            "train",
+            str(tmp_path / "tiny.yaml"),
+            "--storage",
+            str(tmp_path / "r"),
+            "--verbose",
+            "0",
+            "--stop",
+            "bogus_metric=3",
+        ],
+        "stop condition 'bogus_metric' is not in the training results",
+    )
 
 
 # -- the command line: evaluate, crossplay, robustness -----------------------------------------------
@@ -206,15 +242,26 @@ def checkpoints(ray_session, tmp_path_factory):
     root = tmp_path_factory.mktemp("ckpts")
     settings = dict(train_batch_size_per_learner=8, num_steps_sampled_before_learning_starts=8, env_steps_per_update=8)
     games = {
-        "target": (DAMADDPGConfig().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}),
-                   ["agent_0", "agent_1"]),
-        "speaker": (DAMADDPGConfig().environment("damarl/mpe_speaker_listener", env_config={
-            "max_cycles": 8, "continuous_actions": {"speaker_0": False, "listener_0": True}}), ["listener_0", "speaker_0"]),
+        "target": (
+            DAMADDPGConfig().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}),
+            ["agent_0", "agent_1"],
+        ),
+        "speaker": (
+            DAMADDPGConfig().environment(
+                "damarl/mpe_speaker_listener",
+                env_config={"max_cycles": 8, "continuous_actions": {"speaker_0": False, "listener_0": True}},
+            ),
+            ["listener_0", "speaker_0"],
+        ),
     }
     for name, (config, agents) in games.items():
         config = config.multi_agent(policies=set(agents), policy_mapping_fn=lambda aid, *a, **k: aid)
-        config = with_delays(config.training(**settings).reporting(min_sample_timesteps_per_iteration=16)
-                             .env_runners(num_envs_per_env_runner=1, rollout_fragment_length=8), action_delay=1)
+        config = with_delays(
+            config.training(**settings)
+            .reporting(min_sample_timesteps_per_iteration=16)
+            .env_runners(num_envs_per_env_runner=1, rollout_fragment_length=8),
+            action_delay=1,
+        )
         algo = config.build_algo()
         algo.train()
         out[name] = algo.save_to_path(str(root / name))
@@ -249,10 +296,16 @@ def test_evaluate_json_into_a_new_directory_and_crossplay_errors(checkpoints, ca
     out = tmp_path / "new" / "dir" / "e.json"
     assert cli.main(["evaluate", checkpoints["target"], "--episodes", "1", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["episodes"] == 1
-    one_line_error(capsys, ["crossplay", checkpoints["target"], checkpoints["speaker"]],
-                   "crossplay needs checkpoints of one task (same env and env_config)")
-    one_line_error(capsys, ["crossplay", checkpoints["target"], checkpoints["target"]],
-                   "crossplay needs a task with predators (agents named adversary*) and prey")
+    one_line_error(
+        capsys,
+        ["crossplay", checkpoints["target"], checkpoints["speaker"]],
+        "crossplay needs checkpoints of one task (same env and env_config)",
+    )
+    one_line_error(
+        capsys,
+        ["crossplay", checkpoints["target"], checkpoints["target"]],
+        "crossplay needs a task with predators (agents named adversary*) and prey",
+    )
     one_line_error(capsys, ["robustness", checkpoints["target"], "--action-delay", "abc"], "bad test delay 'abc'")
 
 
@@ -262,11 +315,17 @@ def test_checkpoints_that_cannot_be_evaluated(ray_session, tmp_path, capsys, mon
 
     monkeypatch.setattr(sys, "path", list(sys.path))  # cli.main may add the current directory
 
-    ppo_config = (PPOConfig().environment("damarl/stop_on_target", env_config={"num_agents": 2})
-                  .multi_agent(policies={"shared"}, policy_mapping_fn=lambda aid, *a, **k: "shared"))
-    algo = (with_delays(ppo_config, action_delay=1)
-            .env_runners(num_env_runners=0).training(train_batch_size_per_learner=32, minibatch_size=16, num_epochs=1)
-            .build_algo())
+    ppo_config = (
+        PPOConfig()
+        .environment("damarl/stop_on_target", env_config={"num_agents": 2})
+        .multi_agent(policies={"shared"}, policy_mapping_fn=lambda aid, *a, **k: "shared")
+    )
+    algo = (
+        with_delays(ppo_config, action_delay=1)
+        .env_runners(num_env_runners=0)
+        .training(train_batch_size_per_learner=32, minibatch_size=16, num_epochs=1)
+        .build_algo()
+    )
     ppo = algo.save_to_path(str(tmp_path / "ppo"))
     algo.stop()
     one_line_error(capsys, ["evaluate", ppo], "is a PPO checkpoint; greedy evaluation here plays DAMA-DDPG checkpoints")
@@ -298,9 +357,13 @@ def test_a_non_finite_transition_never_enters_the_joint_buffer():
     from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointSamples
 
     def samples(field=None, value=np.nan):
-        cols = {Columns.OBS: np.zeros((3, 2, 4), np.float32), Columns.NEXT_OBS: np.zeros((3, 2, 4), np.float32),
-                Columns.ACTIONS: np.zeros((3, 2, 1), np.float32), Columns.REWARDS: np.zeros((3, 2), np.float32),
-                Columns.TERMINATEDS: np.zeros((3, 2), bool)}
+        cols = {
+            Columns.OBS: np.zeros((3, 2, 4), np.float32),
+            Columns.NEXT_OBS: np.zeros((3, 2, 4), np.float32),
+            Columns.ACTIONS: np.zeros((3, 2, 1), np.float32),
+            Columns.REWARDS: np.zeros((3, 2), np.float32),
+            Columns.TERMINATEDS: np.zeros((3, 2), bool),
+        }
         if field is not None:
             cols[field][1, 1] = value
         return JointSamples({"p": cols}, 3, 6)
@@ -318,15 +381,17 @@ def test_a_non_finite_transition_never_enters_the_joint_buffer():
 def test_non_finite_gradients_stop_the_run(ray_session):
     import torch
 
-    config = (with_delays(game().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}),
-                          action_delay=1)
-              .env_runners(num_envs_per_env_runner=1, rollout_fragment_length=8))
+    config = with_delays(
+        game().environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8}), action_delay=1
+    ).env_runners(num_envs_per_env_runner=1, rollout_fragment_length=8)
     algo = config.build_algo()
     try:
         learner = algo.learner_group._learner
         grads = {ref: torch.zeros_like(p) for ref, p in learner._params.items()}
         learner.apply_gradients(grads)  # finite: fine
-        ref = next(iter(learner.filter_param_dict_for_optimizer(grads, learner.get_optimizers_for_module("agent_1")[0][1])))
+        ref = next(
+            iter(learner.filter_param_dict_for_optimizer(grads, learner.get_optimizers_for_module("agent_1")[0][1]))
+        )
         grads[ref] = torch.full_like(grads[ref], float("nan"))
         with pytest.raises(FloatingPointError, match=r"non-finite gradients .* for agent_1 \((actor|critic)\)"):
             learner.apply_gradients(grads)

@@ -24,12 +24,18 @@ ROOT = Path(__file__).resolve().parents[1]
 # -- definitions ------------------------------------------------------------------------------------
 def test_campaigns_define_the_issues_trials():
     assert {c: len(trials.trials(c)) for c in trials.CAMPAIGNS} == {
-        "fig4": 1 + 5 * 12 + 12 + 12 + 6 + 6, "fig5": 220, "table2": 60, "intersection": 50, "delay-models": 5 * 3}
+        "fig4": 1 + 5 * 12 + 12 + 12 + 6 + 6,
+        "fig5": 220,
+        "table2": 60,
+        "intersection": 50,
+        "delay-models": 5 * 3,
+    }
     for campaign in trials.CAMPAIGNS:
         for t in trials.trials(campaign):
             assert isinstance(t.seed, int) and t.seed >= 0  # explicit seeds, never unseeded
-    assert all(runner.experiment_of(t)["stop"] == {"num_env_steps_sampled_lifetime": 750_000}
-               for t in trials.trials("table2"))  # 30,000 episodes
+    assert all(
+        runner.experiment_of(t)["stop"] == {"num_env_steps_sampled_lifetime": 750_000} for t in trials.trials("table2")
+    )  # 30,000 episodes
     fig5 = trials.trials("fig5")
     assert sum(t.labels["k"] == 0 for t in fig5) == 5 * 4  # k=0 once per panel and seed
 
@@ -135,14 +141,20 @@ def test_binomial_ci_is_clopper_pearson_and_keeps_zero_events_uncertain():
     inconclusive where the bootstrap's would be "holds"."""
     from rllib_damarl.analysis.stats import binomial_ci, bootstrap_ci
 
-    for (k, n), (low, high) in {(0, 10): (0.0, 0.308497), (4, 15): (0.077872, 0.551003),
-                                (1, 20): (0.001265, 0.248733), (10, 10): (0.691503, 1.0)}.items():
+    for (k, n), (low, high) in {
+        (0, 10): (0.0, 0.308497),
+        (4, 15): (0.077872, 0.551003),
+        (1, 20): (0.001265, 0.248733),
+        (10, 10): (0.691503, 1.0),
+    }.items():
         fraction, lo, hi = binomial_ci(k, n)
         assert fraction == k / n and lo == pytest.approx(low, abs=1e-6) and hi == pytest.approx(high, abs=1e-6)
     assert binomial_ci(3, 10, level=0.99)[1] < binomial_ci(3, 10)[1]  # a higher level, a wider interval
     assert report.verdict(binomial_ci(0, 10), binomial_ci(4, 15), higher_is_better=False) == "inconclusive"
-    assert report.verdict(bootstrap_ci([0.0] * 10), bootstrap_ci([1.0] * 4 + [0.0] * 11),
-                          higher_is_better=False) == "holds"
+    assert (
+        report.verdict(bootstrap_ci([0.0] * 10), bootstrap_ci([1.0] * 4 + [0.0] * 11), higher_is_better=False)
+        == "holds"
+    )
     for bad in ((3, 2, 0.95), (-1, 5, 0.95), (0, 0, 0.95), (1, 5, 1.0)):
         with pytest.raises(ValueError, match="0 <= events <= n"):
             binomial_ci(*bad)
@@ -150,24 +162,43 @@ def test_binomial_ci_is_clopper_pearson_and_keeps_zero_events_uncertain():
 
 def test_cell_tables_order_delays_numerically():
     """Rows run k=0, 1, 2, 10 (not the text order 0, 1, 10, 2), per task and dt."""
-    records = [{"trial": {"labels": {"task": task, "dt": 0.1, "k": k}}, "seed": 0,
-                "final_eval": {"team_return": {"mean": -float(k)}}}
-               for task in ("navigation", "communication") for k in (10, 2, 0, 1)]
+    records = [
+        {
+            "trial": {"labels": {"task": task, "dt": 0.1, "k": k}},
+            "seed": 0,
+            "final_eval": {"team_return": {"mean": -float(k)}},
+        }
+        for task in ("navigation", "communication")
+        for k in (10, 2, 0, 1)
+    ]
     for table in (report.cells_table, report.per_seed_table):
-        rows = [line.split(" | ")[:3] for line in table(report.Cells(records), ["task", "dt", "k"], ["team_return"])[2:]]
+        rows = [
+            line.split(" | ")[:3] for line in table(report.Cells(records), ["task", "dt", "k"], ["team_return"])[2:]
+        ]
         assert [(task.lstrip("| "), int(k)) for task, _, k in rows] == [
-            (task, k) for task in ("communication", "navigation") for k in (0, 1, 2, 10)]
+            (task, k) for task in ("communication", "navigation") for k in (0, 1, 2, 10)
+        ]
 
 
 def test_fig5_gap_and_its_growth(tmp_path):
     """Gap DAMA - MA per delay and gap(k=10) - gap(k=1): the difference of the seed means, with an
     interval once both variants have 2 seeds; a gap that widens from 1 to 9 "grows" (holds), and the
     plot draws the gap bars with those intervals."""
-    ret = {("DAMA", 1): [-10.0, -11.0], ("MA", 1): [-11.0, -12.0], ("DAMA", 10): [-20.0, -21.0],
-           ("MA", 10): [-29.0, -30.0]}
-    records = [{"trial": {"labels": {"task": "navigation", "dt": 0.2, "k": k, "variant": v}}, "seed": seed,
-                "final_eval": {"team_return": {"mean": x}}}
-               for (v, k), xs in ret.items() for seed, x in enumerate(xs)]
+    ret = {
+        ("DAMA", 1): [-10.0, -11.0],
+        ("MA", 1): [-11.0, -12.0],
+        ("DAMA", 10): [-20.0, -21.0],
+        ("MA", 10): [-29.0, -30.0],
+    }
+    records = [
+        {
+            "trial": {"labels": {"task": "navigation", "dt": 0.2, "k": k, "variant": v}},
+            "seed": seed,
+            "final_eval": {"team_return": {"mean": x}},
+        }
+        for (v, k), xs in ret.items()
+        for seed, x in enumerate(xs)
+    ]
     cells = report.Cells(records)
     gap, n = report.fig5_gap(cells, "navigation", 0.2, (1,))
     assert n == 2 and gap[0] == pytest.approx(1.0) and gap[1] <= 1.0 <= gap[2]
@@ -183,22 +214,34 @@ def test_late_swing_is_the_range_of_the_greedy_evaluations_in_the_last_40_percen
     """A run's late swing reads its curve's greedy evaluations from 60% of its env steps on (not the
     training returns, not earlier evaluations); the Fig. 5 table pools each variant's runs at k>=1 and
     shows k=0's run on its own."""
+
     def record(k, variant, evals, seed=0):
-        curve = [{"env_steps": 100 * (i + 1), "train_return": -1000.0, **({"eval_return": e} if e is not None else {})}
-                 for i, e in enumerate(evals)]
-        return {"trial": {"labels": {"task": "navigation", "dt": 0.2, "k": k, "variant": variant}}, "seed": seed,
-                "env_steps": 100 * len(evals), "curve": curve, "final_eval": {"team_return": {"mean": 0.0}}}
+        curve = [
+            {"env_steps": 100 * (i + 1), "train_return": -1000.0, **({"eval_return": e} if e is not None else {})}
+            for i, e in enumerate(evals)
+        ]
+        return {
+            "trial": {"labels": {"task": "navigation", "dt": 0.2, "k": k, "variant": variant}},
+            "seed": seed,
+            "env_steps": 100 * len(evals),
+            "curve": curve,
+            "final_eval": {"team_return": {"mean": 0.0}},
+        }
 
     # evaluations at 100..1000 env steps: the last 40% are those at 600..1000
     r = record(1, "DAMA", [-500.0, None, -10.0, None, -90.0, -40.0, None, -30.0, -45.0, -35.0])
     assert report.metric(r, report.LATE_SWING) == pytest.approx(15.0)  # -30 - (-45); -90 (at 500) is earlier
     assert report.metric(record(1, "DAMA", [None] * 8 + [-1.0, None]), report.LATE_SWING) is None
-    records = [record(1, "DAMA", [None] * 6 + [-1.0, -3.0, None, None], seed=0),
-               record(4, "DAMA", [None] * 6 + [-1.0, -5.0, None, None], seed=0),
-               record(1, "MA", [None] * 6 + [-1.0, -11.0, None, None], seed=0),
-               record(1, "MA", [None] * 6 + [-1.0, -21.0, None, None], seed=1),
-               record(0, "DAMA", [None] * 6 + [-1.0, -2.0, None, None], seed=0)]
-    row = next(line for line in report.fig5_swing_table(report.Cells(records)) if line.startswith("| navigation | 0.2 |"))
+    records = [
+        record(1, "DAMA", [None] * 6 + [-1.0, -3.0, None, None], seed=0),
+        record(4, "DAMA", [None] * 6 + [-1.0, -5.0, None, None], seed=0),
+        record(1, "MA", [None] * 6 + [-1.0, -11.0, None, None], seed=0),
+        record(1, "MA", [None] * 6 + [-1.0, -21.0, None, None], seed=1),
+        record(0, "DAMA", [None] * 6 + [-1.0, -2.0, None, None], seed=0),
+    ]
+    row = next(
+        line for line in report.fig5_swing_table(report.Cells(records)) if line.startswith("| navigation | 0.2 |")
+    )
     assert row == "| navigation | 0.2 | (1 seed) | 3.00 [2.00, 4.00] (n=2) | 15.00 [10.00, 20.00] (n=2) |"
     assert report.fig5_swing_table(report.Cells([])) == []
 
@@ -217,8 +260,15 @@ def test_crossed_bootstrap_resamples_each_sides_runs():
     for bad in (np.zeros(3), np.zeros((0, 2)), [[1.0, float("nan")]]):
         with pytest.raises(ValueError):
             bootstrap_crossed_ci(bad)
-    records = [{"trial": {"labels": {"predators": "DA", "prey": "DDPG"}}, "pair": (f"pred-{i}", f"prey-{j}"),
-                "final_eval": {"touches_per_episode": {"mean": m[i, j]}}} for i in range(3) for j in range(3)]
+    records = [
+        {
+            "trial": {"labels": {"predators": "DA", "prey": "DDPG"}},
+            "pair": (f"pred-{i}", f"prey-{j}"),
+            "final_eval": {"touches_per_episode": {"mean": m[i, j]}},
+        }
+        for i in range(3)
+        for j in range(3)
+    ]
     assert report.Cells(records).ci("touches_per_episode", predators="DA") == (mean, lo, hi)
     with pytest.raises(ValueError, match="not every pair of its 3 x 3 runs once"):
         report.Cells(records[:-1]).ci("touches_per_episode", predators="DA")
@@ -238,11 +288,20 @@ def test_verdict_rule():
 
 
 def _fake_record(t: Trial, value: float, env_steps: int = 625_000) -> dict:
-    return {"schema": runner.SCHEMA, "trial": t.spec(), "seed": t.seed, "env_steps": env_steps,
-            "final_eval": {"episodes": 100, "team_return": {"mean": value, "std": 1.0},
-                           "agent_returns": {"agent_0": {"mean": value, "std": 1.0}}},
-            "curve": [{"env_steps": s, "eval_return": value * s / env_steps} for s in (62_500, 625_000)],
-            "wall_s": 1800.0, "git": {"commit": "x", "dirty": False}}
+    return {
+        "schema": runner.SCHEMA,
+        "trial": t.spec(),
+        "seed": t.seed,
+        "env_steps": env_steps,
+        "final_eval": {
+            "episodes": 100,
+            "team_return": {"mean": value, "std": 1.0},
+            "agent_returns": {"agent_0": {"mean": value, "std": 1.0}},
+        },
+        "curve": [{"env_steps": s, "eval_return": value * s / env_steps} for s in (62_500, 625_000)],
+        "wall_s": 1800.0,
+        "git": {"commit": "x", "dirty": False},
+    }
 
 
 def test_report_verdicts_from_result_files(tmp_path):
@@ -262,27 +321,35 @@ def test_report_verdicts_from_result_files(tmp_path):
     page = report.report(root=tmp_path).read_text()
     assert "| fig4 | 97 | 20 |" in page
     assert "critics without the prey" not in page  # no ablation runs yet
-    nav = [line for line in page.splitlines() if line.startswith("| \"DAMA outperforms") and "| navigation |" in line]
+    nav = [line for line in page.splitlines() if line.startswith('| "DAMA outperforms') and "| navigation |" in line]
     assert len(nav) == 5 and all("**holds**" in line for line in nav)
     comm = [line for line in page.splitlines() if "| communication |" in line and "outperforms" in line]
     assert comm and all("**pending**" in line for line in comm)
-    assert ("**In short** (by the verdict rule, over the 36 comparisons of the table below): 5 hold, 31 pending."
-            in page)
+    assert "**In short** (by the verdict rule, over the 36 comparisons of the table below): 5 hold, 31 pending." in page
     assert "- **holds**: navigation (team_return): DAMA > MA, DAMA > DA, DAMA > DDPG, MA > DDPG, DA > DDPG\n" in page
     assert "where the centralized variants trail" not in page  # no predator-prey runs yet
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig4.png").is_file()
     assert report.VERDICT_RULE in page
-    assert ("Code: `abcdef0` (8 trials), `9876543` (8 trials), `9876543` with uncommitted changes (4 trials); "
-            "2 trials continued from resume points, bit for bit (" in page)
+    assert (
+        "Code: `abcdef0` (8 trials), `9876543` (8 trials), `9876543` with uncommitted changes (4 trials); "
+        "2 trials continued from resume points, bit for bit (" in page
+    )
 
 
 def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path):
     """Predators' summed return: the critic without the prey helps DAMA (holds), not MA (does not)."""
-    level = {("predator-prey", "DAMA"): 30.0, ("predator-prey", "MA"): 45.0, ("predator-prey", "DA"): 70.0,
-             ("predator-prey", "DDPG"): 50.0,
-             (trials.PREDATOR_CRITIC_TASK, "DAMA"): 60.0, (trials.PREDATOR_CRITIC_TASK, "MA"): 40.0,
-             (trials.CURRENT_ACTIONS_TASK, "DAMA"): 75.0, (trials.CURRENT_ACTIONS_TASK, "MA"): 55.0,
-             (trials.PREDATOR_TABLE_TASK, "DAMA"): 80.0, (trials.PREDATOR_TABLE_TASK, "DA"): 60.0}
+    level = {
+        ("predator-prey", "DAMA"): 30.0,
+        ("predator-prey", "MA"): 45.0,
+        ("predator-prey", "DA"): 70.0,
+        ("predator-prey", "DDPG"): 50.0,
+        (trials.PREDATOR_CRITIC_TASK, "DAMA"): 60.0,
+        (trials.PREDATOR_CRITIC_TASK, "MA"): 40.0,
+        (trials.CURRENT_ACTIONS_TASK, "DAMA"): 75.0,
+        (trials.CURRENT_ACTIONS_TASK, "MA"): 55.0,
+        (trials.PREDATOR_TABLE_TASK, "DAMA"): 80.0,
+        (trials.PREDATOR_TABLE_TASK, "DA"): 60.0,
+    }
     out = tmp_path / "docs" / "data" / "reproduction" / "fig4"
     out.mkdir(parents=True)
     for t in trials.trials("fig4"):
@@ -291,8 +358,10 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
             rec = _fake_record(t, 0.0)
             rec["final_eval"]["agent_returns"] = {"adversary_0": {"mean": level[key] + t.seed, "std": 1.0}}
             rec["final_eval"]["touches_per_episode"] = {"mean": level[key] / 10, "std": 0.1}
-            rec["curve"] = [{"env_steps": s, "eval_touches_per_episode": level[key] / 10 * s / 585_000 + t.seed}
-                            for s in (65_000, 130_000, 200_000, 585_000)]
+            rec["curve"] = [
+                {"env_steps": s, "eval_touches_per_episode": level[key] / 10 * s / 585_000 + t.seed}
+                for s in (65_000, 130_000, 200_000, 585_000)
+            ]
             (out / f"{t.name}.json").write_text(json.dumps(rec))
     page = report.report(root=tmp_path).read_text()
     # DA: touches 7 * s / 585k + seed (0, 1, 2: +1 on average), the last evaluation at or before each column
@@ -303,17 +372,23 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
     assert verdicts == ["**holds**", "**does not hold**", "**holds**", "**holds**"], rows
     # The findings in words: touches at 195k (the 130k evaluation: level / 10 * 130 / 585 + 1 on average),
     # the predators' returns (level + 1 on average) and the ablation's verdicts.
-    assert ("greedy touches at 195k env steps: DAMA 1.67, MA 2.00, against DA 2.56 and DDPG 2.11)" in page)
-    assert ("they end at a predator return of 61.00 (DAMA) and 41.00 (MA), against 31.00 and 46.00 with the prey "
-            "(better without it: holds, does not hold), and DA's 71.00 and DDPG's 51.00 (better than DAMA and MA "
-            "without the prey: holds, holds)" in page)
+    assert "greedy touches at 195k env steps: DAMA 1.67, MA 2.00, against DA 2.56 and DDPG 2.11)" in page
+    assert (
+        "they end at a predator return of 61.00 (DAMA) and 41.00 (MA), against 31.00 and 46.00 with the prey "
+        "(better without it: holds, does not hold), and DA's 71.00 and DDPG's 51.00 (better than DAMA and MA "
+        "without the prey: holds, holds)" in page
+    )
     assert "### Why the centralized predators trail: the other agents' current actions in the actor loss" in page
-    assert ("the centralized predators end at a predator return of 76.00 (DAMA) and 56.00 (MA), against 31.00 and "
-            "46.00 with the replayed actions (better: holds, holds); DA's 71.00 and DDPG's 51.00 against them: "
-            "does not hold, does not hold" in page)
+    assert (
+        "the centralized predators end at a predator return of 76.00 (DAMA) and 56.00 (MA), against 31.00 and "
+        "46.00 with the replayed actions (better: holds, holds); DA's 71.00 and DDPG's 51.00 against them: "
+        "does not hold, does not hold" in page
+    )
     assert "So the replayed actions are part of why the centralized critics' predators trail." in page
-    assert ("The paper table's settings (the predators at gamma 0.99 and 2x128) put DAMA above DA: predator "
-            "return DA 61.00, DAMA 81.00 (DAMA > DA: holds). ") in page
+    assert (
+        "The paper table's settings (the predators at gamma 0.99 and 2x128) put DAMA above DA: predator "
+        "return DA 61.00, DAMA 81.00 (DAMA > DA: holds). "
+    ) in page
 
 
 def test_report_reads_the_gradient_noise_experiment(tmp_path):
@@ -321,42 +396,77 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
     each decentralized variant's SNR is above its centralized twin's (here: DA above DAMA at the last point)."""
     assert report.gradient_noise_table(tmp_path) == []
     snr = {"DAMA": (1.0, 0.5), "MA": (1.0, 1.0), "DA": (1.1, 3.0), "DDPG": (1.2, 2.0)}
-    runs = [{"variant": v, "seed": seed, "at": [65_000, 195_000],
-             "points": [{"env_steps": a, "snr": x + 0.1 * seed, "mean_cosine": 0.5, "grad_norm": 0.01}
-                        for a, x in zip((65_000, 195_000), snr[v])]}
-            for v in snr for seed in range(3)]
+    runs = [
+        {
+            "variant": v,
+            "seed": seed,
+            "at": [65_000, 195_000],
+            "points": [
+                {"env_steps": a, "snr": x + 0.1 * seed, "mean_cosine": 0.5, "grad_norm": 0.01}
+                for a, x in zip((65_000, 195_000), snr[v])
+            ],
+        }
+        for v in snr
+        for seed in range(3)
+    ]
     path = tmp_path / report.GRADIENT_NOISE
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
     lines = report.gradient_noise_table(tmp_path)
-    assert ("DA's SNR above DAMA's: inconclusive at 65k, holds at 195k; DDPG's SNR above MA's: inconclusive at 65k, "
-            "holds at 195k; so the centralized critics' noisier actor gradient is one reason") in lines[0]
+    assert (
+        "DA's SNR above DAMA's: inconclusive at 65k, holds at 195k; DDPG's SNR above MA's: inconclusive at 65k, "
+        "holds at 195k; so the centralized critics' noisier actor gradient is one reason"
+    ) in lines[0]
     assert "| DA | 3 | 1.20 [1.10, 1.30] (n=3) | 3.10 [3.00, 3.20] (n=3) | 10.00 [10.00, 10.00] (n=3) |" in lines
     runs = [r for r in runs if r["variant"] != "DDPG" or r["seed"] == 0]  # DDPG: one seed, no verdict
-    runs = [{**r, "points": [r["points"][0], {**r["points"][1], "snr": 0.6}]} if r["variant"] == "DA" else r
-            for r in runs]
+    runs = [
+        {**r, "points": [r["points"][0], {**r["points"][1], "snr": 0.6}]} if r["variant"] == "DA" else r for r in runs
+    ]
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
     lines = report.gradient_noise_table(tmp_path)
     assert "DDPG's SNR above MA's: pending at 65k, pending at 195k" in lines[0]
     assert "noise of the actor gradient does not tell them apart at these seeds" in lines[0]
-    runs = [{**r, "points": [r["points"][0], {**r["points"][1], "snr": 3.0 + 0.1 * r["seed"]}]}
-            if r["variant"] == "DA" else r for r in runs]  # DA above DAMA again at 195k, DDPG still pending
+    runs = [
+        {**r, "points": [r["points"][0], {**r["points"][1], "snr": 3.0 + 0.1 * r["seed"]}]}
+        if r["variant"] == "DA"
+        else r
+        for r in runs
+    ]  # DA above DAMA again at 195k, DDPG still pending
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
-    assert ("noise of the actor gradient tells them apart only where DA's SNR is above DAMA's at 195k, and it is "
-            "not shown") in report.gradient_noise_table(tmp_path)[0]
+    assert (
+        "noise of the actor gradient tells them apart only where DA's SNR is above DAMA's at 195k, and it is not shown"
+    ) in report.gradient_noise_table(tmp_path)[0]
 
 
 def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
     """The same JSON's critic fit: held-out fraction unexplained per variant and point, and by the verdict
     rule (lower is better) whether each decentralized critic fits better than its centralized twin's;
     runs recorded without the fit give no fit table, and the SNR paragraph then names what is left."""
+
     def runs(held: dict) -> list[dict]:
-        return [{"variant": v, "seed": seed, "at": [65_000, 195_000],
-                 "points": [{"env_steps": a, "snr": 1.0 + 0.1 * seed, "mean_cosine": 0.5, "grad_norm": 0.01,
-                             **({} if x is None else {"heldout_unexplained": x + 0.01 * seed,
-                                                      "train_unexplained": 0.1 + 0.01 * seed})}
-                            for a, x in zip((65_000, 195_000), held[v])]}
-                for v in held for seed in range(3)]
+        return [
+            {
+                "variant": v,
+                "seed": seed,
+                "at": [65_000, 195_000],
+                "points": [
+                    {
+                        "env_steps": a,
+                        "snr": 1.0 + 0.1 * seed,
+                        "mean_cosine": 0.5,
+                        "grad_norm": 0.01,
+                        **(
+                            {}
+                            if x is None
+                            else {"heldout_unexplained": x + 0.01 * seed, "train_unexplained": 0.1 + 0.01 * seed}
+                        ),
+                    }
+                    for a, x in zip((65_000, 195_000), held[v])
+                ],
+            }
+            for v in held
+            for seed in range(3)
+        ]
 
     path = tmp_path / report.GRADIENT_NOISE
     path.parent.mkdir(parents=True)
@@ -364,50 +474,79 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
     lines = report.gradient_noise_table(tmp_path)
     assert not any("critic fit" in line for line in lines)
     assert "or a harder regression on three times the input." in lines[0]
-    path.write_text(json.dumps({"batches": 64, "runs": runs(
-        {"DAMA": (0.5, 0.6), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.2, 0.4)})}))
+    path.write_text(
+        json.dumps(
+            {"batches": 64, "runs": runs({"DAMA": (0.5, 0.6), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.2, 0.4)})}
+        )
+    )
     lines = report.gradient_noise_table(tmp_path)
     assert "or a harder regression" not in lines[0]
     (fit,) = [line for line in lines if line.startswith("**The predators' critic fit**")]
-    assert ("on the held-out episodes: DA's critic fits better than DAMA's: inconclusive at 65k, holds at 195k; "
-            "DDPG's critic fits better than MA's: holds at 65k, holds at 195k; on replay: DA's critic fits better "
-            "than DAMA's: inconclusive at 65k, inconclusive at 195k") in fit
+    assert (
+        "on the held-out episodes: DA's critic fits better than DAMA's: inconclusive at 65k, holds at 195k; "
+        "DDPG's critic fits better than MA's: holds at 65k, holds at 195k; on replay: DA's critic fits better "
+        "than DAMA's: inconclusive at 65k, inconclusive at 195k"
+    ) in fit
     assert "so the centralized critics fit the predators' values worse on episodes they were not trained on" in fit
-    assert ("| DA | 3 | 0.51 [0.50, 0.52] (n=3) | 0.31 [0.30, 0.32] (n=3) | 0.11 [0.10, 0.12] (n=3) "
-            "| 0.11 [0.10, 0.12] (n=3) |") in lines
-    path.write_text(json.dumps({"batches": 64, "runs": runs(
-        {"DAMA": (0.5, 0.2), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.5, 0.5)})}))
+    assert (
+        "| DA | 3 | 0.51 [0.50, 0.52] (n=3) | 0.31 [0.30, 0.32] (n=3) | 0.11 [0.10, 0.12] (n=3) "
+        "| 0.11 [0.10, 0.12] (n=3) |"
+    ) in lines
+    path.write_text(
+        json.dumps(
+            {"batches": 64, "runs": runs({"DAMA": (0.5, 0.2), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.5, 0.5)})}
+        )
+    )
     (fit,) = [line for line in report.gradient_noise_table(tmp_path) if "critic fit" in line]
     assert "held-out episodes: DA's critic fits better than DAMA's: inconclusive at 65k, does not hold at 195k" in fit
-    assert "so on held-out episodes the centralized critics fit at least as well, and a harder regression is not why" in fit
+    assert (
+        "so on held-out episodes the centralized critics fit at least as well, and a harder regression is not why"
+        in fit
+    )
     runs_ = runs({"DAMA": (0.5, 0.5), "MA": (0.5, 0.5), "DA": (0.5, 0.5), "DDPG": (0.5, 0.5)})
     for r in runs_:  # the same held-out fit; on replay DA fits better than DAMA at 195k
         r["points"][1]["train_unexplained"] = (0.6 if r["variant"] == "DAMA" else 0.3) + 0.01 * r["seed"]
     path.write_text(json.dumps({"batches": 64, "runs": runs_}))
     (fit,) = [line for line in report.gradient_noise_table(tmp_path) if "critic fit" in line]
-    assert ("so on held-out episodes the critics' fit does not tell the centralized and the decentralized ones apart "
-            "at these seeds (on their own replay, DA's critic fits better than DAMA's at 195k: ") in fit
+    assert (
+        "so on held-out episodes the critics' fit does not tell the centralized and the decentralized ones apart "
+        "at these seeds (on their own replay, DA's critic fits better than DAMA's at 195k: "
+    ) in fit
 
 
 def test_fig5_short_delays_say_why_ma_keeps_up():
     """Navigation at dt 0.1: MA's return is -10 at k=0..2 (the delay costs it nothing), DAMA's -14 at k=1 and
     k=2 and behind MA at every point along training at k=2 only: one finding for the panel, with the
     verdicts, and a learning row per cell (k=0 once, as both variants' run)."""
+
     def record(k, variant, final, evals, seed):
         steps = [25_000 * (i + 1) for i in range(len(evals))]  # evaluations at 25k..100k of 100k env steps
-        return {"trial": {"labels": {"task": "navigation", "dt": 0.1, "k": k, "variant": variant}}, "seed": seed,
-                "env_steps": 100_000, "curve": [{"env_steps": s, "eval_return": e} for s, e in zip(steps, evals)],
-                "final_eval": {"team_return": {"mean": final + 0.1 * seed}}}
+        return {
+            "trial": {"labels": {"task": "navigation", "dt": 0.1, "k": k, "variant": variant}},
+            "seed": seed,
+            "env_steps": 100_000,
+            "curve": [{"env_steps": s, "eval_return": e} for s, e in zip(steps, evals)],
+            "final_eval": {"team_return": {"mean": final + 0.1 * seed}},
+        }
 
-    records = [r for seed in range(3) for r in (
-        record(0, "DAMA", -10.0, [-30, -20, -15, -10], seed), record(1, "MA", -10.0, [-30, -20, -15, -10], seed),
-        record(2, "MA", -10.0, [-30, -20, -15, -10], seed), record(1, "DAMA", -14.0, [-25, -21, -16, -14], seed),
-        record(2, "DAMA", -14.0, [-35, -25, -20, -14], seed))]
+    records = [
+        r
+        for seed in range(3)
+        for r in (
+            record(0, "DAMA", -10.0, [-30, -20, -15, -10], seed),
+            record(1, "MA", -10.0, [-30, -20, -15, -10], seed),
+            record(2, "MA", -10.0, [-30, -20, -15, -10], seed),
+            record(1, "DAMA", -14.0, [-25, -21, -16, -14], seed),
+            record(2, "DAMA", -14.0, [-35, -25, -20, -14], seed),
+        )
+    ]
     lines = report.fig5_short_delays(report.Cells(records))
     (finding,) = [line for line in lines if line.startswith("**")]
-    assert finding.startswith("**navigation, dt 0.1 s: MA ends above DAMA at k=1, 2.** MA's greedy return at k=0 and "
-                              "there: -9.90, -9.90, -9.90 (k=0 > k=1 MA: inconclusive; k=0 > k=2 MA: inconclusive): "
-                              "so this much delay costs the delay-unaware policy no return")
+    assert finding.startswith(
+        "**navigation, dt 0.1 s: MA ends above DAMA at k=1, 2.** MA's greedy return at k=0 and "
+        "there: -9.90, -9.90, -9.90 (k=0 > k=1 MA: inconclusive; k=0 > k=2 MA: inconclusive): "
+        "so this much delay costs the delay-unaware policy no return"
+    )
     assert "(k=1: -13.90 against -9.90, k=2: -13.90 against -9.90)" in finding
     assert finding.endswith("MA is ahead at every point along training at k=2 (the seed means below).")
     rows = [line for line in lines if line.startswith("| navigation")]
@@ -422,54 +561,81 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     exception row does not hold, k=0 > k=10 holds, the gap grows); the intersection: DAMA succeeds
     about 90%, MA about 30%."""
     for campaign, value in (
-            ("fig5", lambda t: -10.0 - (1 if t.labels["variant"] == "DAMA" else 3) * t.labels["k"] + 0.2 * t.seed),
-            ("intersection", lambda t: 0.9 if t.labels["variant"] == "DAMA" else 0.3)):
+        ("fig5", lambda t: -10.0 - (1 if t.labels["variant"] == "DAMA" else 3) * t.labels["k"] + 0.2 * t.seed),
+        ("intersection", lambda t: 0.9 if t.labels["variant"] == "DAMA" else 0.3),
+    ):
         out = tmp_path / "docs" / "data" / "reproduction" / campaign
         out.mkdir(parents=True)
         for t in (t for t in trials.trials(campaign) if campaign != "fig5" or t.seed < 3):  # Fig. 5 at 3 of 5 seeds
             rec = _fake_record(t, value(t), env_steps=150_000)
             if campaign == "intersection":
                 s = value(t) + 0.01 * t.seed
-                rec["final_eval"].update({"success_rate": {"mean": s, "std": 0.0},
-                                          "crash_rate": {"mean": 1 - s, "std": 0.0}, "stuck_rate": {"mean": 0.0, "std": 0.0}})
+                rec["final_eval"].update(
+                    {
+                        "success_rate": {"mean": s, "std": 0.0},
+                        "crash_rate": {"mean": 1 - s, "std": 0.0},
+                        "stuck_rate": {"mean": 0.0, "std": 0.0},
+                    }
+                )
             (out / f"{t.name}.json").write_text(json.dumps(rec))
     page = report.report(root=tmp_path).read_text()
     assert "| fig5 | 220 | 132 |" in page and "| intersection | 50 | 50 |" in page
     fig5 = page.split("## Fig. 5", 1)[1].split("\n## ", 1)[0]
-    rows = [line for line in fig5.splitlines() if line.startswith("| \"")]
+    rows = [line for line in fig5.splitlines() if line.startswith('| "')]
     assert len(rows) == 4 * (5 + 2)  # per panel: DAMA vs MA at k=1..10, and k=0 vs k=10 for each
     exception = [line for line in rows if line.startswith(f"| {report.FIG5_EXCEPTION}")]
     assert len(exception) == 1 and "navigation, dt 0.1 s, k=1" in exception[0] and "**does not hold**" in exception[0]
     assert all("**holds**" in line for line in rows if line not in exception)
     assert "| navigation | 0.2 | 0 | DAMA | -9.80 [-10.00, -9.60] (n=3) |" in fig5  # k=0: one run of both
     # The gap DAMA - MA is 2k: 2 at k=1, 20 at k=10, growth 18 > 0 (the seeds' spread of 0.2 widens each interval).
-    assert ("| navigation | 0.1 | 2.00 [1.73, 2.27] (n=3) | 4.00 [3.73, 4.27] (n=3) | 8.00 [7.73, 8.27] (n=3) | "
-            "14.00 [13.73, 14.27] (n=3) | 20.00 [19.73, 20.27] (n=3) | 18.00 [17.67, 18.40] (n=3) | **holds** |") in fig5
+    assert (
+        "| navigation | 0.1 | 2.00 [1.73, 2.27] (n=3) | 4.00 [3.73, 4.27] (n=3) | 8.00 [7.73, 8.27] (n=3) | "
+        "14.00 [13.73, 14.27] (n=3) | 20.00 [19.73, 20.27] (n=3) | 18.00 [17.67, 18.40] (n=3) | **holds** |"
+    ) in fig5
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig5.png").is_file()
     inter = page.split("## The unsignalized intersection", 1)[1].split("\n## ", 1)[0]
     assert "over the 12 comparisons of the table below): 12 hold." in inter
     assert report.INT_SETTINGS in inter and "`twin_q: false`" in report.INT_SETTINGS  # what "paper" rows are
     assert "| TD3 extension | 0.8 | DAMA | 0.92 [0.91, 0.93] (n=5) | 0.08 [0.07, 0.09] (n=5) |" in inter
     # per seed, in %: seed s succeeds 90 + s (DAMA) or 30 + s (MA) of the 100 test episodes
-    assert "| TD3 extension | 0.8 | DAMA | 90 / 91 / 92 / 93 / 94 | 10 / 9 / 8 / 7 / 6 | 0 / 0 / 0 / 0 / 0 | 0, 1, 2, 3, 4 |" in inter
+    assert (
+        "| TD3 extension | 0.8 | DAMA | 90 / 91 / 92 / 93 / 94 | 10 / 9 / 8 / 7 / 6 | 0 / 0 / 0 / 0 / 0 | "
+        "0, 1, 2, 3, 4 |" in inter
+    )
     assert "| paper (single critics) | 0.4 | MA | 30 / 31 / 32 / 33 / 34 |" in inter
     # every MA run fails (success below 50%), no DAMA run does: the failed-run rows hold, with counts
     failed = [line for line in inter.splitlines() if line.startswith("| delay-aware runs fail less often |")]
     assert len(failed) == 6 and all("**holds**" in line for line in failed)
     # the exact binomial intervals of 0 of 20 and 30 of 30, not the bootstrap's [0, 0] and [1, 1]
-    assert ("| every algorithm, 0.4 and 0.8 s | failed_run (lower is better) | DAMA | 0.00 [0.00, 0.17] (n=20) | "
-            "MA | 1.00 [0.88, 1.00] (n=30) | **holds** |") in inter
+    assert (
+        "| every algorithm, 0.4 and 0.8 s | failed_run (lower is better) | DAMA | 0.00 [0.00, 0.17] (n=20) | "
+        "MA | 1.00 [0.88, 1.00] (n=30) | **holds** |"
+    ) in inter
     assert "every algorithm, 0.4 and 0.8 s: 0 of 20 against 30 of 30, p = 0.000." in inter
     assert "paper (single critics), 0.4 and 0.8 s: 0 of 10 against 10 of 10, p = 0.000;" in inter
-    assert "These are 6 tests of one post-hoc hypothesis: p < 0.05 in 6, below the Bonferroni level 0.05 / 6 = 0.008 in 6." in inter
+    assert (
+        "These are 6 tests of one post-hoc hypothesis: p < 0.05 in 6, below the Bonferroni level 0.05 / 6 = 0.008 in 6."
+        in inter
+    )
 
 
 def test_claims_in_words_name_what_tells_a_from_b():
-    c = report.Claim("q", "where", "team_return", {"task": "nav", "dt": 0.1, "k": 0},
-                     {"task": "nav", "dt": 0.1, "k": 10, "variant": "MA"})
+    c = report.Claim(
+        "q",
+        "where",
+        "team_return",
+        {"task": "nav", "dt": 0.1, "k": 0},
+        {"task": "nav", "dt": 0.1, "k": 10, "variant": "MA"},
+    )
     assert report.claim_in_words(c) == "k=0 > k=10 MA"
-    c = report.Claim("q", "where", "crash_rate", {"delay_s": 0.8, "variant": "DAMA"},
-                     {"delay_s": 0.8, "variant": "MA"}, higher_is_better=False)
+    c = report.Claim(
+        "q",
+        "where",
+        "crash_rate",
+        {"delay_s": 0.8, "variant": "DAMA"},
+        {"delay_s": 0.8, "variant": "MA"},
+        higher_is_better=False,
+    )
     assert report.claim_in_words(c) == "DAMA < MA"
     assert report.claim_in_words(report.Claim("q", "w", "success_rate", {"variant": "MA"}, 0.4, False)) == "MA < 0.4"
 
@@ -500,8 +666,10 @@ tiny:
 def tiny_campaign(tmp_path, monkeypatch):
     (tmp_path / "tuned_examples").mkdir()
     (tmp_path / "tuned_examples" / "tiny.yaml").write_text(TINY_YAML)
-    defined = [Trial("tiny", f"tiny-s{s}", "tuned_examples/tiny.yaml", "tiny", {"variant": "DAMA"}, {"seed": s})
-               for s in (0, 1)]
+    defined = [
+        Trial("tiny", f"tiny-s{s}", "tuned_examples/tiny.yaml", "tiny", {"variant": "DAMA"}, {"seed": s})
+        for s in (0, 1)
+    ]
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: list(defined))
     monkeypatch.setattr(runner, "FINAL_EVAL_EPISODES", 3)  # the in-process path; the children use 100
     return tmp_path, defined
@@ -541,14 +709,23 @@ def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
     assert again["final_eval"]["team_return"] == rec["final_eval"]["team_return"]  # seeded: reproducible
     assert paths[1].stat().st_mtime == mtime
     assert runner.status("tiny", root) | {"cells": None} == {
-        "campaign": "tiny", "cells": None, "finished": 2, "running": 0, "pending": 0, "resumable": 0,
+        "campaign": "tiny",
+        "cells": None,
+        "finished": 2,
+        "running": 0,
+        "pending": 0,
+        "resumable": 0,
         "mean_trial_wall_s": pytest.approx((again["wall_s"] + other["wall_s"]) / 2, abs=0.1),
-        "remaining_trial_s": 0}
+        "remaining_trial_s": 0,
+    }
 
 
 def test_status_estimates_the_time_left_from_finished_trials_of_the_same_experiment(tmp_path, monkeypatch):
-    defined = [Trial("est", f"{e}-s{s}", "x.yaml", e, {"task": e}, {"seed": s})
-               for e in ("slow", "fast", "new") for s in (0, 1, 2)]
+    defined = [
+        Trial("est", f"{e}-s{s}", "x.yaml", e, {"task": e}, {"seed": s})
+        for e in ("slow", "fast", "new")
+        for s in (0, 1, 2)
+    ]
     monkeypatch.setitem(trials.CAMPAIGNS, "est", lambda: list(defined))
     assert runner.status("est", tmp_path)["remaining_trial_s"] is None  # nothing to go by yet
     for name, wall in {"slow-s0": 300.0, "slow-s1": 500.0, "fast-s0": 100.0}.items():
@@ -558,8 +735,10 @@ def test_status_estimates_the_time_left_from_finished_trials_of_the_same_experim
     assert st["mean_trial_wall_s"] == 300.0 and st["remaining_trial_s"] == 400 + 2 * 100 + 3 * 300
     # A resume point 250 s into new-s0 leaves 50 s of it; one 500 s into fast-s1 leaves nothing.
     for name, done in {"new-s0": 250.0, "fast-s1": 500.0}.items():
-        runner.write_json(runner.work_dir(next(t for t in defined if t.name == name), tmp_path) / "resume"
-                          / "progress.json", {"wall_s": done, "curve": []})
+        runner.write_json(
+            runner.work_dir(next(t for t in defined if t.name == name), tmp_path) / "resume" / "progress.json",
+            {"wall_s": done, "curve": []},
+        )
     st = runner.status("est", tmp_path)
     assert st["resumable"] == 2 and st["cells"]["task=new"]["resumable"] == 1
     assert st["remaining_trial_s"] == 400 + 100 + 50 + 2 * 300
@@ -598,12 +777,20 @@ def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(ray_session, 
     from the resume point: the same learning curve and final evaluation as a run that never stopped
     and saved no resume points (10-step episodes on 2 envs: the resume point is mid-episode)."""
     root, _ = tiny_campaign
-    trial = Trial("tiny", "long-s0", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 0},
-                  stop={"num_env_steps_sampled_lifetime": 800})
+    trial = Trial(
+        "tiny",
+        "long-s0",
+        "tuned_examples/tiny.yaml",
+        "tiny",
+        {},
+        {"seed": 0},
+        stop={"num_env_steps_sampled_lifetime": 800},
+    )
     experiment = runner.experiment_of(trial, root)
     logs = []
-    plain = runner.run_trial(trial, experiment, tmp := root / "plain", own_ray=False, resume_every_s=None,
-                             log=logs.append)
+    plain = runner.run_trial(
+        trial, experiment, tmp := root / "plain", own_ray=False, resume_every_s=None, log=logs.append
+    )
     assert not (tmp / "resume").exists() and "resumed" not in plain
 
     reached, calls = runner.reached, []
@@ -654,8 +841,15 @@ def test_at_the_time_limit_running_trials_stop_with_their_resume_points(tiny_cam
     """The run's time limit passes while a long trial trains: it is asked to stop (SIGTERM), stops
     after the iteration in progress with a resume point, and the next run continues it."""
     root, _ = tiny_campaign
-    long = Trial("tiny", "long-s0", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 0},
-                 stop={"num_env_steps_sampled_lifetime": 10_000_000})
+    long = Trial(
+        "tiny",
+        "long-s0",
+        "tuned_examples/tiny.yaml",
+        "tiny",
+        {},
+        {"seed": 0},
+        stop={"num_env_steps_sampled_lifetime": 10_000_000},
+    )
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [long])
     logs = []
     log = runner.work_dir(long, root) / "log.txt"
@@ -769,9 +963,18 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
 
     (tmp_path / "tuned_examples").mkdir()
     (tmp_path / "tuned_examples" / "tag.yaml").write_text(TINY_TAG_YAML)
-    defined = [Trial("table2", f"tag-{v}-s0", "tuned_examples/tag.yaml", "tiny-tag",
-                     {"task": "predator-prey", "delay_s": 0.2, "variant": v},
-                     {**trials._variant(v), "seed": 0}, keep_modules=["predator", "prey"]) for v in ("DAMA", "DDPG")]
+    defined = [
+        Trial(
+            "table2",
+            f"tag-{v}-s0",
+            "tuned_examples/tag.yaml",
+            "tiny-tag",
+            {"task": "predator-prey", "delay_s": 0.2, "variant": v},
+            {**trials._variant(v), "seed": 0},
+            keep_modules=["predator", "prey"],
+        )
+        for v in ("DAMA", "DDPG")
+    ]
     monkeypatch.setitem(trials.CAMPAIGNS, "table2", lambda: list(defined))
     monkeypatch.setattr(crossplay, "CROSSPLAY_EPISODES", 2)
     assert runner.run("table2", jobs=2, root=tmp_path, log=lambda line: None) == 0
@@ -787,11 +990,17 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     assert [r["variant"] for r in data["runs"]] == ["DAMA", "DDPG"] and len(data["matrix"]) == 2
     assert all(c["metric"] == "touches_per_episode" for row in data["matrix"] for c in row)
     assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=defined) == []  # done once
-    more = defined + [dataclasses.replace(defined[0], name="tag-DAMA-s1", overrides={**defined[0].overrides, "seed": 1})]
+    more = defined + [
+        dataclasses.replace(defined[0], name="tag-DAMA-s1", overrides={**defined[0].overrides, "seed": 1})
+    ]
     runner.write_result(more[-1], json.loads(runner.result_path(defined[0], tmp_path).read_text()), tmp_path)
-    shutil.copytree(tmp_path / trials.kept_module("table2", defined[0].name, ""),
-                    tmp_path / trials.kept_module("table2", more[-1].name, ""))
-    assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=more) == [written[0]]  # a seed added: played again
+    shutil.copytree(
+        tmp_path / trials.kept_module("table2", defined[0].name, ""),
+        tmp_path / trials.kept_module("table2", more[-1].name, ""),
+    )
+    assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=more) == [
+        written[0]
+    ]  # a seed added: played again
     assert [r["trial"] for r in json.loads(written[0].read_text())["runs"]] == [t.name for t in more]
     assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=defined) == [written[0]]
     pairs = report.Cells(crossplay.pair_records(tmp_path))
@@ -815,8 +1024,13 @@ def test_table2_scale_compares_every_cell_with_the_papers():
             if d == 0.6 and (prey, pred) == ("DA", "DA"):
                 continue
             ours = (flipped[(prey, pred)] if d == 0.4 else v) / 10
-            records += [{"trial": {"labels": {"delay_s": d, "predators": pred, "prey": prey}},
-                         "final_eval": {"touches_per_episode": {"mean": ours + e}}} for e in (-0.01, 0.01)]
+            records += [
+                {
+                    "trial": {"labels": {"delay_s": d, "predators": pred, "prey": prey}},
+                    "final_eval": {"touches_per_episode": {"mean": ours + e}},
+                }
+                for e in (-0.01, 0.01)
+            ]
     lines = report.table2_scale(report.Cells(records))
     rows = [line for line in lines if line.startswith("| 0.")]
     assert rows[0] == "| 0.2 | 0.81 to 1.70 | 8.1 to 17.0 | 10.0 (10.0 to 10.0) | 1.00 |"
@@ -824,14 +1038,16 @@ def test_table2_scale_compares_every_cell_with_the_papers():
     assert len(rows) == 2
     assert report.table2_scale(report.Cells([])) == []
     words = report.table2_findings(report.Cells(records))[1]
-    assert ("are at 0.2 s, DAMA's against every prey, and the DDPG predators touch least against the DAMA prey; "
-            "at 0.4 s, ") in words and "at 0.6 s" not in words
+    assert (
+        "are at 0.2 s, DAMA's against every prey, and the DDPG predators touch least against the DAMA prey; at 0.4 s, "
+    ) in words and "at 0.6 s" not in words
     assert list(report._ranks([3.0, 1.0, 3.0, 2.0])) == [3.5, 1.0, 3.5, 2.0]
 
 
 @pytest.mark.ray
 def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_the_kept_ones(
-        ray_session, tmp_path, monkeypatch):
+    ray_session, tmp_path, monkeypatch
+):
     """`run --address`: each trial is a Ray task on any node. The driver sends the modules a trial
     starts from (fig4's frozen prey) and writes the result and the kept modules the worker sends
     back; the frozen prey plays with the source's weights, bit for bit."""
@@ -839,19 +1055,40 @@ def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_t
 
     (tmp_path / "tuned_examples").mkdir()
     (tmp_path / "tuned_examples" / "tag.yaml").write_text(TINY_TAG_YAML)
-    source = Trial("tiny", "prey-source", "tuned_examples/tag.yaml", "tiny-tag", {"variant": "DDPG"},
-                   {**trials._variant("DDPG"), "seed": 0}, keep_modules=["prey"])
-    predators = Trial("tiny", "predators", "tuned_examples/tag.yaml", "tiny-tag", {"variant": "DAMA"},
-                      {"seed": 1, "policies_to_train": ["predator"], "aware": {"predator": True, "prey": False},
-                       "policy_overrides": {"prey": {"centralized_critic": False}},
-                       "load_policies": {"prey": trials.kept_module("tiny", "prey-source", "prey")}},
-                      needs=["prey-source"])
+    source = Trial(
+        "tiny",
+        "prey-source",
+        "tuned_examples/tag.yaml",
+        "tiny-tag",
+        {"variant": "DDPG"},
+        {**trials._variant("DDPG"), "seed": 0},
+        keep_modules=["prey"],
+    )
+    predators = Trial(
+        "tiny",
+        "predators",
+        "tuned_examples/tag.yaml",
+        "tiny-tag",
+        {"variant": "DAMA"},
+        {
+            "seed": 1,
+            "policies_to_train": ["predator"],
+            "aware": {"predator": True, "prey": False},
+            "policy_overrides": {"prey": {"centralized_critic": False}},
+            "load_policies": {"prey": trials.kept_module("tiny", "prey-source", "prey")},
+        },
+        needs=["prey-source"],
+    )
     broken = Trial("tiny", "broken", "tuned_examples/tag.yaml", "tiny-tag", {}, {"seed": 0, "gamma": 7})
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [predators, source, broken])
     held, write_marker = [], runner._write_marker
-    monkeypatch.setattr(runner, "_write_marker", lambda t, r, pid: held.append((t.name, pid)) or write_marker(t, r, pid))
+    monkeypatch.setattr(
+        runner, "_write_marker", lambda t, r, pid: held.append((t.name, pid)) or write_marker(t, r, pid)
+    )
     written, portable = {}, runner.portable_paths  # the records as the workers returned them
-    monkeypatch.setattr(runner, "portable_paths", lambda rec, root: portable(written.setdefault(rec["trial"]["name"], rec), root))
+    monkeypatch.setattr(
+        runner, "portable_paths", lambda rec, root: portable(written.setdefault(rec["trial"]["name"], rec), root)
+    )
     logs = []
     assert runner.run("tiny", jobs=2, address="auto", root=tmp_path, log=logs.append) == 1, logs
     assert logs[0] == "campaign tiny: 3 trial(s) to run, 2 at a time on the Ray cluster at auto"
@@ -863,11 +1100,24 @@ def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_t
     kept = tmp_path / trials.kept_module("tiny", "prey-source", "prey")
     assert (kept / "module_state.pkl").is_file() and not (kept.parent / "_").exists()
     record = json.loads(runner.result_path(predators, tmp_path).read_text())
-    assert record["experiment"] == portable(  # the driver's paths, not the worker's
-        {"experiment": runner.experiment_of(predators, tmp_path)}, tmp_path)["experiment"]
-    assert record["experiment"]["config"]["load_policies"] == {"prey": trials.kept_module("tiny", "prey-source", "prey")}
+    assert (
+        record["experiment"]
+        == portable(  # the driver's paths, not the worker's
+            {"experiment": runner.experiment_of(predators, tmp_path)}, tmp_path
+        )["experiment"]
+    )
+    assert record["experiment"]["config"]["load_policies"] == {
+        "prey": trials.kept_module("tiny", "prey-source", "prey")
+    }
     assert record["checkpoint"] is None  # a worker's temporary directory: not recorded
-    played = Path(written["predators"]["checkpoint"]) / "learner_group" / "learner" / "rl_module" / "prey" / "module_state.pkl"
+    played = (
+        Path(written["predators"]["checkpoint"])
+        / "learner_group"
+        / "learner"
+        / "rl_module"
+        / "prey"
+        / "module_state.pkl"
+    )
     source_weights, played_weights = (pickle.loads(p.read_bytes()) for p in (kept / "module_state.pkl", played))
     assert source_weights.keys() == played_weights.keys()
     for name, value in source_weights.items():
@@ -897,13 +1147,25 @@ def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(
     (tmp_path / "tuned_examples" / "tiny.yaml").write_text(TINY_YAML)
     agents = ["agent_0", "agent_1"]
     defined = [
-        Trial("delay-models", "tiny-observed-s0", "tuned_examples/tiny.yaml", "tiny",
-              {"task": "navigation", "training delay": report.DM_OBS},
-              {"action_delay": {"uniform": [0, 2]}, "observe_delay": True, "seed": 0}, keep_modules=agents),
-        Trial("delay-models", "tiny-conservative-s0", "tuned_examples/tiny.yaml", "tiny",
-              {"task": "navigation", "training delay": report.DM_CONS},
-              {"action_delay": {"uniform": [0, 2], "per": "step", "conservative": True}, "seed": 0},
-              keep_modules=agents)]
+        Trial(
+            "delay-models",
+            "tiny-observed-s0",
+            "tuned_examples/tiny.yaml",
+            "tiny",
+            {"task": "navigation", "training delay": report.DM_OBS},
+            {"action_delay": {"uniform": [0, 2]}, "observe_delay": True, "seed": 0},
+            keep_modules=agents,
+        ),
+        Trial(
+            "delay-models",
+            "tiny-conservative-s0",
+            "tuned_examples/tiny.yaml",
+            "tiny",
+            {"task": "navigation", "training delay": report.DM_CONS},
+            {"action_delay": {"uniform": [0, 2], "per": "step", "conservative": True}, "seed": 0},
+            keep_modules=agents,
+        ),
+    ]
     monkeypatch.setitem(trials.CAMPAIGNS, "delay-models", lambda: list(defined))
     monkeypatch.setattr(delay_tests, "TEST_DELAYS", ["0,3", "random:0-2"])
     monkeypatch.setattr(delay_tests, "FINAL_EVAL_EPISODES", 2)

@@ -32,20 +32,29 @@ KINDS = {"a": ("box", 2), "b": ("discrete", 3)}  # a Box and a Discrete agent (G
 
 def game(store_buffer: bool = True, twin_q: bool = True) -> DAMADDPGConfig:
     """ProbeEnv (identical resets), 7-step episodes, one env: every iteration is two whole episodes."""
-    config = (DAMADDPGConfig()
-              .environment(ProbeEnv, env_config={"kinds": KINDS, "horizon": 7})
-              .multi_agent(policies={"pa", "pb"}, policy_mapping_fn=lambda aid, *a, **k: "p" + aid)
-              .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=7)
-              .training(train_batch_size_per_learner=16, num_steps_sampled_before_learning_starts=14,
-                        env_steps_per_update=7, replay_buffer_capacity=500, twin_q=twin_q,
-                        store_buffer_in_checkpoints=store_buffer,
-                        exploration_initial_scale=0.5, exploration_anneal_timesteps=200,
-                        critic_lr=[[0, 0.01], [70, 0.001]])
-              .reporting(min_sample_timesteps_per_iteration=14)
-              .debugging(seed=5))
+    config = (
+        DAMADDPGConfig()
+        .environment(ProbeEnv, env_config={"kinds": KINDS, "horizon": 7})
+        .multi_agent(policies={"pa", "pb"}, policy_mapping_fn=lambda aid, *a, **k: "p" + aid)
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=7)
+        .training(
+            train_batch_size_per_learner=16,
+            num_steps_sampled_before_learning_starts=14,
+            env_steps_per_update=7,
+            replay_buffer_capacity=500,
+            twin_q=twin_q,
+            store_buffer_in_checkpoints=store_buffer,
+            exploration_initial_scale=0.5,
+            exploration_anneal_timesteps=200,
+            critic_lr=[[0, 0.01], [70, 0.001]],
+        )
+        .reporting(min_sample_timesteps_per_iteration=14)
+        .debugging(seed=5)
+    )
     if twin_q:  # TD3's target policy smoothing on the Box policy: the learner's noise stream too
-        config = config.rl_module(algorithm_config_overrides_per_module={
-            "pa": DAMADDPGConfig.overrides(target_action_noise=0.2)})
+        config = config.rl_module(
+            algorithm_config_overrides_per_module={"pa": DAMADDPGConfig.overrides(target_action_noise=0.2)}
+        )
     return with_delays(config, action_delay={"pa": 2, "pb": 1})
 
 
@@ -54,20 +63,25 @@ def fingerprint(algo) -> dict:
     env runner's exploration streams, the buffer, the counters."""
     learner = algo.learner_group._learner
     pids = sorted(learner.module.keys())
-    weights = {f"{pid}/{k}": v.detach().numpy().copy() for pid in pids
-               for k, v in learner.module[pid].state_dict().items()}
+    weights = {
+        f"{pid}/{k}": v.detach().numpy().copy() for pid in pids for k, v in learner.module[pid].state_dict().items()
+    }
     moments = {}
     for name, opt in learner._named_optimizers.items():
         for i, s in enumerate(opt.state.values()):
             for k, v in s.items():
                 moments[f"{name}/{i}/{k}"] = np.asarray(v).copy()
     streams = algo.env_runner_group.foreach_env_runner(
-        lambda r: {f"{r.worker_index}/{pid}": r.module[pid].noise_rng.get_state().numpy().copy() for pid in pids})
-    return {"weights": weights, "moments": moments,
-            "noise": {k: v for runner in streams for k, v in runner.items()},  # every env runner's
-            "buffer": (len(algo.replay_buffer), algo.replay_buffer.pos),
-            "sampled": algo.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime")),
-            "updates": algo.metrics.peek("num_joint_updates_lifetime")}
+        lambda r: {f"{r.worker_index}/{pid}": r.module[pid].noise_rng.get_state().numpy().copy() for pid in pids}
+    )
+    return {
+        "weights": weights,
+        "moments": moments,
+        "noise": {k: v for runner in streams for k, v in runner.items()},  # every env runner's
+        "buffer": (len(algo.replay_buffer), algo.replay_buffer.pos),
+        "sampled": algo.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime")),
+        "updates": algo.metrics.peek("num_joint_updates_lifetime"),
+    }
 
 
 def assert_same(a: dict, b: dict) -> None:
@@ -91,8 +105,11 @@ def test_the_exploration_streams_travel_with_checkpoints_not_with_weight_syncs(r
         assert not torch.equal(runner.noise_rng.get_state(), learner.noise_rng.get_state())
         saved = fingerprint(algo)
         algo.save_to_path(str(tmp_path / "ckpt"))
-        obs = {Columns.OBS: torch.as_tensor(np.random.default_rng(0).normal(size=(5, runner.observation_space.shape[0])),
-                                            dtype=torch.float32)}
+        obs = {
+            Columns.OBS: torch.as_tensor(
+                np.random.default_rng(0).normal(size=(5, runner.observation_space.shape[0])), dtype=torch.float32
+            )
+        }
         before = runner.forward_exploration(obs, t=50)[Columns.ACTIONS]
     finally:
         algo.stop()
@@ -135,8 +152,13 @@ def test_n_iterations_save_restore_in_a_new_process_m_iterations_is_n_plus_m_bit
         expected = fingerprint(algo)
     finally:
         algo.stop()
-    proc = subprocess.run([sys.executable, "-c", CONTINUE, str(tmp_path / "ckpt"), "3", str(tmp_path / "out.pkl")],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", CONTINUE, str(tmp_path / "ckpt"), "3", str(tmp_path / "out.pkl")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     resumed = pickle.loads((tmp_path / "out.pkl").read_bytes())
     assert len(first) == 3 and resumed["returns"] == uninterrupted
@@ -147,17 +169,26 @@ def mid_episode_game(remote_runners: int = 0) -> DAMADDPGConfig:
     """Navigation with random delays (per step for agent_0, per episode for agent_1): random resets,
     random delays and, with 10-step episodes and 7-step fragments on 2 envs, iterations that end in
     the middle of episodes."""
-    config = (DAMADDPGConfig()
-              .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
-              .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid)
-              .env_runners(num_env_runners=remote_runners, num_envs_per_env_runner=2, rollout_fragment_length=7)
-              .training(train_batch_size_per_learner=16, num_steps_sampled_before_learning_starts=20,
-                        env_steps_per_update=5, replay_buffer_capacity=500, store_buffer_in_checkpoints=True,
-                        store_envs_in_checkpoints=True, exploration_anneal_timesteps=300)
-              .reporting(min_sample_timesteps_per_iteration=14)
-              .debugging(seed=11))
-    return with_delays(config, action_delay={"agent_0": {"uniform": [0, 3], "per": "step"},
-                                             "agent_1": {"uniform": [1, 2]}})
+    config = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
+        .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+        .env_runners(num_env_runners=remote_runners, num_envs_per_env_runner=2, rollout_fragment_length=7)
+        .training(
+            train_batch_size_per_learner=16,
+            num_steps_sampled_before_learning_starts=20,
+            env_steps_per_update=5,
+            replay_buffer_capacity=500,
+            store_buffer_in_checkpoints=True,
+            store_envs_in_checkpoints=True,
+            exploration_anneal_timesteps=300,
+        )
+        .reporting(min_sample_timesteps_per_iteration=14)
+        .debugging(seed=11)
+    )
+    return with_delays(
+        config, action_delay={"agent_0": {"uniform": [0, 3], "per": "step"}, "agent_1": {"uniform": [1, 2]}}
+    )
 
 
 def curve_of(algo, iterations: int) -> list:
@@ -167,8 +198,10 @@ def curve_of(algo, iterations: int) -> list:
         before = algo.replay_buffer.pos
         ret = algo.train()["env_runners"].get("episode_return_mean")
         ret = None if ret is None or np.isnan(ret) else ret  # NaN: no episode ended in the iteration
-        rows = {pid: {col: arr[before:algo.replay_buffer.pos].tolist() for col, arr in cols.items()}
-                for pid, cols in algo.replay_buffer.data.items()}
+        rows = {
+            pid: {col: arr[before : algo.replay_buffer.pos].tolist() for col, arr in cols.items()}
+            for pid, cols in algo.replay_buffer.data.items()
+        }
         out.append((ret, rows))
     return out
 
@@ -184,27 +217,34 @@ def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(ray_ses
     try:
         curve_of(algo, 3)
         lengths = algo.env_runner_group.foreach_env_runner(
-            lambda r: [s.length for s in r._summaries] if r.env is not None else [], local_env_runner=not remote_runners)
+            lambda r: [s.length for s in r._summaries] if r.env is not None else [], local_env_runner=not remote_runners
+        )
         assert any(0 < n < 10 for ns in lengths for n in ns), f"not mid-episode: {lengths}"
         algo.save_to_path(str(tmp_path / "ckpt"))
         uninterrupted = curve_of(algo, 4)
         expected = fingerprint(algo)
     finally:
         algo.stop()
-    proc = subprocess.run([sys.executable, "-c", CONTINUE, str(tmp_path / "ckpt"), "4", str(tmp_path / "out.pkl"),
-                           "curve"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", CONTINUE, str(tmp_path / "ckpt"), "4", str(tmp_path / "out.pkl"), "curve"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     resumed = pickle.loads((tmp_path / "out.pkl").read_bytes())
     assert resumed["returns"] == uninterrupted
     assert_same(resumed["fingerprint"], expected)
 
 
-def test_without_the_envs_a_restored_run_starts_new_episodes_and_not_components_leaves_parts_out(
-        ray_session, tmp_path):
+def test_without_the_envs_a_restored_run_starts_new_episodes_and_not_components_leaves_parts_out(ray_session, tmp_path):
     algo = mid_episode_game().build_algo()
     try:
         curve_of(algo, 2)
-        assert {COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS} <= set(algo.get_state(not_components=["learner_group"]))
+        assert {COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS} <= set(
+            algo.get_state(not_components=["learner_group"])
+        )
         lean = algo.get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS])
         assert not {COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS} & set(lean)
         algo.save_to_path(str(tmp_path / "ckpt"), state=lean)

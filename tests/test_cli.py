@@ -11,9 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rllib_damarl import DAMADDPGConfig, cli
-
-from rllib_damarl import with_delays
+from rllib_damarl import DAMADDPGConfig, cli, with_delays
 from rllib_damarl.tune import experiment_file as ef
 from rllib_damarl.tune import tuned_examples
 
@@ -23,8 +21,12 @@ TUNED = sorted(tuned_examples.DIRECTORY.glob("*.yaml"))
 
 def test_there_are_tuned_examples():
     names = {p.name for p in TUNED}
-    assert {"quickstart.yaml", "fig4_cooperative_tasks.yaml", "fig5_delay_sensitivity.yaml",
-            "table2_predator_prey.yaml"} <= names
+    assert {
+        "quickstart.yaml",
+        "fig4_cooperative_tasks.yaml",
+        "fig5_delay_sensitivity.yaml",
+        "table2_predator_prey.yaml",
+    } <= names
 
 
 @pytest.mark.parametrize("path", TUNED, ids=[p.name for p in TUNED])
@@ -83,7 +85,9 @@ def test_train_sweep_then_evaluate_then_plot(ray_session, tmp_path, capsys):
     assert cli.main(["train", write(tmp_path, TINY), "--storage", str(storage), "--verbose", "0"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     assert len(rows) == 2 and all(r["error"] is None and r["checkpoint"] for r in rows)
-    assert all(r["trial"].startswith("DAMADDPG_damarl_stop_on_target_") for r in rows)  # the user's env, not damarl/delayed
+    assert all(
+        r["trial"].startswith("DAMADDPG_damarl_stop_on_target_") for r in rows
+    )  # the user's env, not damarl/delayed
     relative = os.path.relpath(rows[0]["checkpoint"])  # relative paths work too
     assert cli.main(["evaluate", relative, "--episodes", "3", "--json", str(tmp_path / "e.json")]) == 0
     result = json.loads((tmp_path / "e.json").read_text())
@@ -99,10 +103,26 @@ def test_train_sweep_then_evaluate_then_plot(ray_session, tmp_path, capsys):
 
 @pytest.mark.ray
 def test_quickstart_trains_through_the_cli(ray_session, tmp_path):
-    args = ["train", "quickstart", "--storage", str(tmp_path), "--verbose", "0",
-            "--stop", "training_iteration=1", "--set", "min_sample_timesteps_per_iteration=500",
-            "--set", "evaluation_interval=1", "--set", "evaluation_duration=2", "--set", "train_batch_size_per_learner=64",
-            "--set", "num_steps_sampled_before_learning_starts=200"]
+    args = [
+        "train",
+        "quickstart",
+        "--storage",
+        str(tmp_path),
+        "--verbose",
+        "0",
+        "--stop",
+        "training_iteration=1",
+        "--set",
+        "min_sample_timesteps_per_iteration=500",
+        "--set",
+        "evaluation_interval=1",
+        "--set",
+        "evaluation_duration=2",
+        "--set",
+        "train_batch_size_per_learner=64",
+        "--set",
+        "num_steps_sampled_before_learning_starts=200",
+    ]
     assert cli.main(args) == 0
     assert list(tmp_path.glob("spread-dama-quickstart/*/checkpoint_*"))
 
@@ -140,19 +160,30 @@ def test_examples_lists_every_shipped_tuned_example(capsys):
 def test_tuned_examples_live_at_the_top_level_and_ship_as_package_data():
     assert tuned_examples.DIRECTORY == ROOT / "tuned_examples"  # in a checkout: the one copy
     text = (ROOT / "pyproject.toml").read_text()
-    assert '"rllib_damarl.tuned_examples" = "tuned_examples"' in text and '"rllib_damarl.tuned_examples" = ["*.yaml"]' in text
+    assert (
+        '"rllib_damarl.tuned_examples" = "tuned_examples"' in text
+        and '"rllib_damarl.tuned_examples" = ["*.yaml"]' in text
+    )
     assert not (ROOT / "rllib_damarl" / "tuned_examples").exists()  # no second copy
 
 
 def tag_checkpoint(tmp_path, name, centralized, aware):
-    cfg = (DAMADDPGConfig()
-           .environment("damarl/mpe_tag", env_config={"dt": 0.2})
-           .multi_agent(policies={"predator", "prey"},
-                        policy_mapping_fn=ef.PolicyMapping({"adversary_*": "predator", "agent_*": "prey"}))
-           .env_runners(num_env_runners=0, num_envs_per_env_runner=1)
-           .training(centralized_critic=centralized, train_batch_size_per_learner=32,
-                     num_steps_sampled_before_learning_starts=50, replay_buffer_capacity=1000)
-           .reporting(min_sample_timesteps_per_iteration=100))
+    cfg = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_tag", env_config={"dt": 0.2})
+        .multi_agent(
+            policies={"predator", "prey"},
+            policy_mapping_fn=ef.PolicyMapping({"adversary_*": "predator", "agent_*": "prey"}),
+        )
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1)
+        .training(
+            centralized_critic=centralized,
+            train_batch_size_per_learner=32,
+            num_steps_sampled_before_learning_starts=50,
+            replay_buffer_capacity=1000,
+        )
+        .reporting(min_sample_timesteps_per_iteration=100)
+    )
     algo = with_delays(cfg, action_delay_s=0.4, aware=aware).build_algo()
     try:
         algo.train()
@@ -177,15 +208,27 @@ def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "rllib_damarl", *args], capture_output=True, text=True, timeout=300)
 
 
-@pytest.mark.parametrize("yaml_text,needle", [
-    ("x:\n  env: damarl/nope\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n", "unknown env 'damarl/nope'"),
-    ("x:\n  env: damarl/mpe_spread\n  run: NoSuchAlgo\n  stop: {training_iteration: 1}\n", "unknown algorithm 'NoSuchAlgo'"),
-    ("x:\n  env: damarl/mpe_spread\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n  config: {bogus_key: 1}\n",
-     "unknown config key(s) ['bogus_key']"),
-    ("x: [unclosed\n", "malformed YAML"),
-    ("x:\n  env: damarl/mpe_spread\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n  config: {action_delay: -1}\n",
-     "agent 'agent_0'"),
-])
+@pytest.mark.parametrize(
+    "yaml_text,needle",
+    [
+        ("x:\n  env: damarl/nope\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n", "unknown env 'damarl/nope'"),
+        (
+            "x:\n  env: damarl/mpe_spread\n  run: NoSuchAlgo\n  stop: {training_iteration: 1}\n",
+            "unknown algorithm 'NoSuchAlgo'",
+        ),
+        (
+            "x:\n  env: damarl/mpe_spread\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n"
+            "  config: {bogus_key: 1}\n",
+            "unknown config key(s) ['bogus_key']",
+        ),
+        ("x: [unclosed\n", "malformed YAML"),
+        (
+            "x:\n  env: damarl/mpe_spread\n  run: DAMADDPG\n  stop: {training_iteration: 1}\n"
+            "  config: {action_delay: -1}\n",
+            "agent 'agent_0'",
+        ),
+    ],
+)
 def test_train_errors_are_one_line_and_exit_2(tmp_path, yaml_text, needle):
     proc = run_cli("train", write(tmp_path, yaml_text))
     assert proc.returncode == 2, proc.stderr
@@ -230,8 +273,23 @@ def test_examples_run_shortened(ray_session, tmp_path):
 def test_robustness_curves_under_constant_and_random_test_delays(ray_session, tmp_path, capsys):
     dama = tag_checkpoint(tmp_path, "dama", True, True)  # trained at 2 steps (0.4 s at dt 0.2)
     ma = tag_checkpoint(tmp_path, "ma", True, False)
-    code = cli.main(["robustness", dama, ma, "--labels", "DAMA,MA", "--action-delay", "0..3",
-                     "--action-delay", "random:0-4", "--episodes", "2", "--out", str(tmp_path / "r")])
+    code = cli.main(
+        [
+            "robustness",
+            dama,
+            ma,
+            "--labels",
+            "DAMA,MA",
+            "--action-delay",
+            "0..3",
+            "--action-delay",
+            "random:0-4",
+            "--episodes",
+            "2",
+            "--out",
+            str(tmp_path / "r"),
+        ]
+    )
     assert code == 0
     out = capsys.readouterr().out
     assert "| checkpoint | 0 | 1 | 2 | 3 | random:0-4 |" in out and "| DAMA |" in out and "| MA |" in out
@@ -240,20 +298,26 @@ def test_robustness_curves_under_constant_and_random_test_delays(ray_session, tm
     assert (tmp_path / "r" / "robustness.png").is_file()
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--action-delay", "abc"], "bad test delay 'abc'"),
-    (["--action-delay", "4..2"], "4..2"),
-    (["--episodes", "0"], "--episodes must be >= 1"),
-    (["--labels", "A,B"], "--labels has 2 names for 1 checkpoints"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--action-delay", "abc"], "bad test delay 'abc'"),
+        (["--action-delay", "4..2"], "4..2"),
+        (["--episodes", "0"], "--episodes must be >= 1"),
+        (["--labels", "A,B"], "--labels has 2 names for 1 checkpoints"),
+    ],
+)
 def test_robustness_errors(tmp_path, capsys, args, message):
     assert cli.main(["robustness", str(tmp_path), *args]) == 2
     assert message in capsys.readouterr().err
 
 
-INTERRUPTIBLE = TINY.replace("stop: {training_iteration: 2}", "stop: {training_iteration: 5}").replace(
-    "action_delay: {grid_search: [0, 2]}", "action_delay: 1").replace("evaluation_interval: 1", "evaluation_interval: 2").replace(
-    "min_sample_timesteps_per_iteration: 128", "min_sample_timesteps_per_iteration: 1024")  # seconds per iteration
+INTERRUPTIBLE = (
+    TINY.replace("stop: {training_iteration: 2}", "stop: {training_iteration: 5}")
+    .replace("action_delay: {grid_search: [0, 2]}", "action_delay: 1")
+    .replace("evaluation_interval: 1", "evaluation_interval: 2")
+    .replace("min_sample_timesteps_per_iteration: 128", "min_sample_timesteps_per_iteration: 1024")
+)  # seconds per iteration
 
 
 @pytest.mark.ray
@@ -295,8 +359,24 @@ def test_ctrl_c_checkpoints_and_resume_continues_without_duplicated_iterations(t
 
 @pytest.mark.ray
 def test_show_config_prints_the_settings_that_differ_from_the_defaults(ray_session, tmp_path, capsys):
-    assert cli.main(["train", write(tmp_path, TINY), "--show-config", "--verbose", "0", "--storage", str(tmp_path / "r"),
-                     "--set", "action_delay=1", "--stop", "training_iteration=1"]) == 0
+    assert (
+        cli.main(
+            [
+                "train",
+                write(tmp_path, TINY),
+                "--show-config",
+                "--verbose",
+                "0",
+                "--storage",
+                str(tmp_path / "r"),
+                "--set",
+                "action_delay=1",
+                "--stop",
+                "training_iteration=1",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out.splitlines()
     assert out[0] == "tiny: settings other than DAMADDPGConfig's defaults"
     assert "  train_batch_size_per_learner: 32" in out and "  seed: 0" in out

@@ -1,5 +1,6 @@
 """DAMA-DDPG: joint replay alignment, the losses and their gradients, TD3's twin critics and target
-smoothing, learning-rate schedules, Gumbel path, target updates, network sizes of every variant, checkpoints, remote runners, Tune, validation errors."""
+smoothing, learning-rate schedules, Gumbel path, target updates, network sizes of every variant, checkpoints,
+remote runners, Tune, validation errors."""
 
 from __future__ import annotations
 
@@ -21,36 +22,51 @@ PROBE_KINDS = {"a": ("box", 2), "b": ("discrete", 3), "c": ("box", 1)}
 def small(config: DAMADDPGConfig, **training) -> DAMADDPGConfig:
     return (
         config.env_runners(num_env_runners=0, num_envs_per_env_runner=2, rollout_fragment_length=10)
-        .training(**{"train_batch_size_per_learner": 32, "num_steps_sampled_before_learning_starts": 40,
-                     "env_steps_per_update": 10, "replay_buffer_capacity": 2000, **training})
+        .training(
+            **{
+                "train_batch_size_per_learner": 32,
+                "num_steps_sampled_before_learning_starts": 40,
+                "env_steps_per_update": 10,
+                "replay_buffer_capacity": 2000,
+                **training,
+            }
+        )
         .reporting(min_sample_timesteps_per_iteration=60)
         .debugging(seed=0)
     )
 
 
 def probe_config(**training):
-    cfg = (DAMADDPGConfig()
-           .environment(ProbeEnv, env_config={"kinds": PROBE_KINDS, "horizon": 7})
-           .multi_agent(policies={"pa", "pb", "pc"}, policy_mapping_fn=lambda aid, *a, **k: "p" + aid))
+    cfg = (
+        DAMADDPGConfig()
+        .environment(ProbeEnv, env_config={"kinds": PROBE_KINDS, "horizon": 7})
+        .multi_agent(policies={"pa", "pb", "pc"}, policy_mapping_fn=lambda aid, *a, **k: "p" + aid)
+    )
     return small(cfg, **training)
 
 
 def stop_config(**training):
-    cfg = (DAMADDPGConfig()
-           .environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8})
-           .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    cfg = (
+        DAMADDPGConfig()
+        .environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 8})
+        .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+    )
     return small(cfg, **training)
 
 
 def discrete_speaker_config() -> DAMADDPGConfig:
     """Speaker-listener with a Discrete speaker and a Box listener."""
-    return (DAMADDPGConfig()
-            .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
-            .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    return (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": {"speaker_0": False}})
+        .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+    )
 
 
 def tensor_batch(ma_batch):
-    return {pid: {k: torch.as_tensor(np.asarray(v)) for k, v in sb.items()} for pid, sb in ma_batch.policy_batches.items()}
+    return {
+        pid: {k: torch.as_tensor(np.asarray(v)) for k, v in sb.items()} for pid, sb in ma_batch.policy_batches.items()
+    }
 
 
 def test_joint_replay_rows_are_the_same_env_step(ray_session):
@@ -71,23 +87,28 @@ def test_joint_replay_rows_are_the_same_env_step(ray_session):
             enc = np.stack([encode(space, x) for x in b[Columns.ACTIONS][:, 0]])
             # Undelayed: the next observation reports the action just taken; reward 10*(t+1) + sum(enc).
             np.testing.assert_allclose(b[Columns.NEXT_OBS][:, 0, 1:], np.clip(enc, -1, 1), atol=1e-6)
-            np.testing.assert_allclose(b[Columns.REWARDS][:, 0], 10 * (b[Columns.OBS][:, 0, 0] + 1)
-                                       + np.clip(enc, -1, 1).sum(-1), rtol=1e-5)
+            np.testing.assert_allclose(
+                b[Columns.REWARDS][:, 0], 10 * (b[Columns.OBS][:, 0, 0] + 1) + np.clip(enc, -1, 1).sum(-1), rtol=1e-5
+            )
         assert 6 in set(t["pa"].tolist())  # the last (truncated) transition of an episode is kept
     finally:
         algo.stop()
 
 
 def test_joint_replay_buffer_wraps_around_its_capacity():
-    from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
     from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
+
+    from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
 
     def episode(start, length):
         ep = MultiAgentEpisode(agent_module_ids={"a": "p"})
         ep.add_env_reset(observations={"a": np.array([start], np.float32)})
         for t in range(start, start + length):
-            ep.add_env_step(observations={"a": np.array([t + 1], np.float32)}, actions={"a": np.array([t], np.float32)},
-                            rewards={"a": float(t)})
+            ep.add_env_step(
+                observations={"a": np.array([t + 1], np.float32)},
+                actions={"a": np.array([t], np.float32)},
+                rewards={"a": float(t)},
+            )
         return ep
 
     buf = JointReplayBuffer(5, {"p": ["a"]}, seed=0)
@@ -116,15 +137,16 @@ def reference_losses(module_of, batch, agents, gamma, reg, view=None, others="re
         order = [i] + [j for j in agents if j != i and (view is None or j in view[i])]
         m = module_of[i]
         with torch.no_grad():
-            y = batch[i][Columns.REWARDS][:, 0] + gamma * (1 - batch[i][Columns.TERMINATEDS][:, 0].float()) * \
-                m.target_critic(torch.cat([x2[j] for j in order] + [nxt[j] for j in order], -1)).squeeze(-1)
+            y = batch[i][Columns.REWARDS][:, 0] + gamma * (
+                1 - batch[i][Columns.TERMINATEDS][:, 0].float()
+            ) * m.target_critic(torch.cat([x2[j] for j in order] + [nxt[j] for j in order], -1)).squeeze(-1)
         q = m.critic(torch.cat([x[j] for j in order] + [act[j] for j in order], -1)).squeeze(-1)
         pre = m.actor(x[i])
         own = m.squash(pre)
         with torch.no_grad():
             other = act if others == "replay" else {j: module_of[j].squash(module_of[j].actor(x[j])) for j in agents}
         q_pi = m.critic(torch.cat([x[j] for j in order] + [own if j == i else other[j] for j in order], -1)).squeeze(-1)
-        out[i] = (((q - y) ** 2).mean(), -q_pi.mean() + reg * (pre ** 2).mean())
+        out[i] = (((q - y) ** 2).mean(), -q_pi.mean() + reg * (pre**2).mean())
     return out
 
 
@@ -191,9 +213,12 @@ def test_a_critic_over_some_policies_sees_their_agents_only(ray_session):
     """critic_policies: agent_0's and agent_1's critics see agents 0 and 1, agent_2's (an override
     back to the default) every agent; the gradients are those of the hand-written losses."""
     agents = ["agent_0", "agent_1", "agent_2"]
-    cfg = (DAMADDPGConfig().environment("damarl/mpe_spread")
-           .multi_agent(policies=set(agents), policy_mapping_fn=lambda aid, *a, **k: aid)
-           .rl_module(algorithm_config_overrides_per_module={"agent_2": DAMADDPGConfig.overrides(critic_policies=None)}))
+    cfg = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_spread")
+        .multi_agent(policies=set(agents), policy_mapping_fn=lambda aid, *a, **k: aid)
+        .rl_module(algorithm_config_overrides_per_module={"agent_2": DAMADDPGConfig.overrides(critic_policies=None)})
+    )
     algo = with_delays(small(cfg, critic_policies=["agent_0", "agent_1"]), action_delay=1).build_algo()
     try:
         learner = algo.learner_group._learner
@@ -217,8 +242,10 @@ def test_actor_loss_leaves_critic_weights_untouched(ray_session):
     algo = stop_config().build_algo()
     try:
         learner, _, grads = trained_gradients(algo)
-        before = {a: [p.detach().clone() for p in learner.module[a].unwrapped().critic.parameters()]
-                  for a in ("agent_0", "agent_1")}
+        before = {
+            a: [p.detach().clone() for p in learner.module[a].unwrapped().critic.parameters()]
+            for a in ("agent_0", "agent_1")
+        }
         for a in before:
             for name, optim in learner.get_optimizers_for_module(a):
                 if name == "actor":
@@ -274,7 +301,9 @@ def test_twin_critics_and_target_policy_smoothing(ray_session):
                 mod.target_noise_rng.set_state(rng_states[a])
                 noise = sigma * half * torch.randn(clean.shape, generator=mod.target_noise_rng)
                 assert (noise.abs() > clip * half).any()  # the clip below is exercised
-                noisy = torch.clamp(clean + torch.clamp(noise, -clip * half, clip * half), mod.action_low, mod.action_high)
+                noisy = torch.clamp(
+                    clean + torch.clamp(noise, -clip * half, clip * half), mod.action_low, mod.action_high
+                )
                 assert not torch.equal(noisy, clean) and ((noisy - clean).abs() <= clip * half + 1e-6).all()
                 nxt[a] = noisy[:, 0]
         for i in agents:
@@ -285,14 +314,16 @@ def test_twin_critics_and_target_policy_smoothing(ray_session):
                 q_next = torch.min(mod.target_critic(z2), mod.target_critic_2(z2)).squeeze(-1)
                 y = batch[i][Columns.REWARDS][:, 0] + 0.95 * (1 - batch[i][Columns.TERMINATEDS][:, 0].float()) * q_next
             z = torch.cat([x[j] for j in order] + [act[j] for j in order], -1)
-            critic_loss = ((mod.critic(z).squeeze(-1) - y) ** 2).mean() + ((mod.critic_2(z).squeeze(-1) - y) ** 2).mean()
+            critic_loss = ((mod.critic(z).squeeze(-1) - y) ** 2).mean() + (
+                (mod.critic_2(z).squeeze(-1) - y) ** 2
+            ).mean()
             pre = mod.actor(x[i])
             z_pi = torch.cat([x[j] for j in order] + [mod.squash(pre) if j == i else act[j] for j in order], -1)
-            actor_loss = -mod.critic(z_pi).mean() + 1e-3 * (pre ** 2).mean()
+            actor_loss = -mod.critic(z_pi).mean() + 1e-3 * (pre**2).mean()
             torch.testing.assert_close(got[i][0], critic_loss, rtol=1e-5, atol=1e-7)
             torch.testing.assert_close(got[i][1], actor_loss, rtol=1e-5, atol=1e-7)
         # The critic optimizer trains both critics; inference-only modules (env runners) hold neither.
-        (name, optim), = [(n, o) for n, o in learner.get_optimizers_for_module("agent_0") if n == "critic"]
+        ((name, optim),) = [(n, o) for n, o in learner.get_optimizers_for_module("agent_0") if n == "critic"]
         assert len(optim.param_groups[0]["params"]) == 2 * len(list(m["agent_0"].critic.parameters()))
         runner_module = algo.env_runner.module["agent_0"]
         assert not hasattr(runner_module, "critic_2") and not hasattr(runner_module, "target_critic_2")
@@ -347,8 +378,11 @@ def test_gumbel_path_for_discrete_actions(ray_session):
 
 @pytest.mark.parametrize("centralized,aware", [(True, True), (True, False), (False, True), (False, False)])
 def test_network_input_sizes_of_the_four_variants(ray_session, centralized, aware):
-    cfg = (DAMADDPGConfig().environment("damarl/mpe_spread")
-           .multi_agent(policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    cfg = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_spread")
+        .multi_agent(policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+    )
     cfg = with_delays(small(cfg, centralized_critic=centralized), action_delay=2, aware=aware)
     algo = cfg.build_algo()
     try:
@@ -365,11 +399,15 @@ def test_network_input_sizes_of_the_four_variants(ray_session, centralized, awar
 
 def tag_mixed_config(num_env_runners=0):
     """Three predators on one shared DAMA policy (0.4 s delay), a DDPG prey (undelayed, dt 0.2 s)."""
-    cfg = (DAMADDPGConfig()
-           .environment("damarl/mpe_tag", env_config={"dt": 0.2})
-           .multi_agent(policies={"predator", "prey"},
-                        policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey")
-           .rl_module(algorithm_config_overrides_per_module={"prey": DAMADDPGConfig.overrides(centralized_critic=False)}))
+    cfg = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_tag", env_config={"dt": 0.2})
+        .multi_agent(
+            policies={"predator", "prey"},
+            policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey",
+        )
+        .rl_module(algorithm_config_overrides_per_module={"prey": DAMADDPGConfig.overrides(centralized_critic=False)})
+    )
     cfg = small(cfg).env_runners(num_env_runners=num_env_runners)
     return with_delays(cfg, action_delay_s={"predator": 0.4}, aware={"prey": False})
 
@@ -399,7 +437,9 @@ def test_checkpoint_round_trip_continues_training(ray_session, tmp_path):
         for _ in range(2):
             algo.train()
         algo.save_to_path(str(tmp_path))
-        weights = {k: v.clone() for k, v in algo.learner_group._learner.module["agent_0"].unwrapped().state_dict().items()}
+        weights = {
+            k: v.clone() for k, v in algo.learner_group._learner.module["agent_0"].unwrapped().state_dict().items()
+        }
         size = len(algo.replay_buffer)
     finally:
         algo.stop()
@@ -429,8 +469,12 @@ def test_remote_env_runner_with_vectorised_envs(ray_session):
 
 
 def test_greedy_evaluation(ray_session):
-    cfg = stop_config().evaluation(evaluation_interval=1, evaluation_duration=4, evaluation_duration_unit="episodes",
-                                   evaluation_config=DAMADDPGConfig.overrides(explore=False))
+    cfg = stop_config().evaluation(
+        evaluation_interval=1,
+        evaluation_duration=4,
+        evaluation_duration_unit="episodes",
+        evaluation_config=DAMADDPGConfig.overrides(explore=False),
+    )
     algo = cfg.build_algo()
     try:
         result = algo.train()
@@ -443,8 +487,10 @@ def test_evaluate_without_an_interval_is_greedy_and_leaves_training_alone(ray_se
     """algo.evaluate() with no evaluation_interval runs on evaluation EnvRunners with the
     evaluation_config, never on the training runner (whose exploration stream stays untouched)."""
     cfg = stop_config(exploration_initial_scale=0.5).evaluation(
-        evaluation_duration=3, evaluation_duration_unit="episodes",
-        evaluation_config=DAMADDPGConfig.overrides(explore=False))
+        evaluation_duration=3,
+        evaluation_duration_unit="episodes",
+        evaluation_config=DAMADDPGConfig.overrides(explore=False),
+    )
     algo = cfg.build_algo()
     try:
         algo.train()
@@ -462,8 +508,11 @@ def test_tune_grid_search_over_delays(ray_session, tmp_path):
     from ray import tune
 
     cfg = with_delays(stop_config(), action_delay=tune.grid_search([0, 2]))
-    results = tune.Tuner(DAMADDPG, param_space=cfg, run_config=tune.RunConfig(
-        stop={"training_iteration": 2}, storage_path=str(tmp_path), verbose=0)).fit()
+    results = tune.Tuner(
+        DAMADDPG,
+        param_space=cfg,
+        run_config=tune.RunConfig(stop={"training_iteration": 2}, storage_path=str(tmp_path), verbose=0),
+    ).fit()
     assert not results.errors
     assert sorted(r.config["env_config"]["delays"]["action_delay"] for r in results) == [0, 2]
 
@@ -510,14 +559,19 @@ def test_exploration_noise_is_each_policys_own_stream(ray_session):
 
 
 def test_validation_errors():
-    base = (DAMADDPGConfig().environment("damarl/mpe_spread")
-            .multi_agent(policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda aid, *a, **k: aid))
+    base = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_spread")
+        .multi_agent(policies={"agent_0", "agent_1", "agent_2"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+    )
     with pytest.raises(ValueError, match=r"maps agent 'agent_2' to 'agent_2', which is not in config.policies"):
         DAMADDPGConfig().environment("damarl/mpe_spread").multi_agent(
-            policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid).validate()
+            policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid
+        ).validate()
     with pytest.raises(ValueError, match=r"policies \['ghost'\] have no agents"):
         DAMADDPGConfig().environment("damarl/mpe_spread").multi_agent(
-            policies={"agent_0", "agent_1", "agent_2", "ghost"}, policy_mapping_fn=lambda aid, *a, **k: aid).validate()
+            policies={"agent_0", "agent_1", "agent_2", "ghost"}, policy_mapping_fn=lambda aid, *a, **k: aid
+        ).validate()
     with pytest.raises(ValueError, match=r"tau must be a number > 0 and <= 1, got 0"):
         base.copy(copy_frozen=False).training(tau=0).validate()
     with pytest.raises(ValueError, match="minibatch_size"):
@@ -530,9 +584,14 @@ def test_validation_errors():
         base.copy(copy_frozen=False).training(target_action_noise=-0.1).validate()
     with pytest.raises(ValueError, match=r"target_action_noise_clip must be a number > 0, got 0"):
         base.copy(copy_frozen=False).training(target_action_noise_clip=0).validate()
-    team = (DAMADDPGConfig().environment("damarl/mpe_tag")
-            .multi_agent(policies={"predator", "prey"},
-                         policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey"))
+    team = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_tag")
+        .multi_agent(
+            policies={"predator", "prey"},
+            policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey",
+        )
+    )
     with pytest.raises(ValueError, match=r"share policy 'predator' but have different delays"):
         with_delays(team, action_delay={"adversary_0": 1, "adversary_1": 2})
     with pytest.raises(ValueError, match=r"agent 'speaker_0'.*Discrete actions cannot be blended"):

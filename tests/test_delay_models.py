@@ -9,11 +9,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tests.probe_env import ProbeEnv
 from rllib_damarl import DelayedMultiAgentEnv
+from rllib_damarl.delays.config import DelayConfig, default_initial_action
 from rllib_damarl.delays.models import ConstantDelay, RandomDelay, parse_model
 from rllib_damarl.delays.world import ACTION_DELAY, EXECUTED_ACTION, PENDING_ACTIONS
-from rllib_damarl.delays.config import DelayConfig, default_initial_action
+from tests.probe_env import ProbeEnv
 
 KINDS = {"a": ("box", 2), "b": ("discrete", 3)}
 
@@ -23,8 +23,10 @@ def play(world: DelayedMultiAgentEnv, steps: int, seed: int, action_seed: int = 
     the world reports, what the wrapped env executed, and the published pending actions."""
     rng = np.random.default_rng(action_seed)
     _, infos = world.reset(seed=seed)
-    rec = {a: {"chosen": [], "delays": [], "pending": [infos[a][PENDING_ACTIONS]], "claimed": []}
-           for a in world.possible_agents}
+    rec = {
+        a: {"chosen": [], "delays": [], "pending": [infos[a][PENDING_ACTIONS]], "claimed": []}
+        for a in world.possible_agents
+    }
     for _ in range(steps):
         actions = {}
         for a, sp in world.action_spaces.items():
@@ -64,8 +66,11 @@ def random_models(draw, per):
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(models=st.fixed_dictionaries({a: random_models("step") for a in KINDS}), seed=st.integers(0, 10_000),
-       horizon=st.integers(1, 14))
+@given(
+    models=st.fixed_dictionaries({a: random_models("step") for a in KINDS}),
+    seed=st.integers(0, 10_000),
+    horizon=st.integers(1, 14),
+)
 def test_per_step_random_delays_execute_the_most_recently_chosen_arrived_action(models, seed, horizon):
     world = DelayedMultiAgentEnv(ProbeEnv({"kinds": KINDS, "horizon": horizon}), action_delay=models)
     rec = play(world, horizon, seed)
@@ -77,7 +82,7 @@ def test_per_step_random_delays_execute_the_most_recently_chosen_arrived_action(
         assert all(same(e, c) for e, c in zip(expected, r["claimed"]))  # the audit says what ran
         # The delay-aware observation's width is fixed by the maximum: the last `high` chosen actions.
         for s, pending in enumerate(r["pending"]):
-            want = ([initial] * model.high + r["chosen"][:s])[-model.high:]
+            want = ([initial] * model.high + r["chosen"][:s])[-model.high :]
             assert len(pending) == model.high and all(same(p, w) for p, w in zip(pending, want))
 
 
@@ -107,8 +112,9 @@ def test_per_episode_random_delays_are_constant_within_an_episode(models, seed):
 
 def test_constant_delay_model_is_the_plain_number():
     plain = play(DelayedMultiAgentEnv(ProbeEnv({"kinds": KINDS, "horizon": 8}), action_delay=2), 8, seed=1)
-    model = play(DelayedMultiAgentEnv(ProbeEnv({"kinds": KINDS, "horizon": 8}), action_delay=ConstantDelay(2)), 8,
-                 seed=1)
+    model = play(
+        DelayedMultiAgentEnv(ProbeEnv({"kinds": KINDS, "horizon": 8}), action_delay=ConstantDelay(2)), 8, seed=1
+    )
     for a in KINDS:
         for key in ("executed", "pending", "claimed", "delays"):
             assert all(same(x, y) for x, y in zip(plain[a][key], model[a][key])), key
@@ -116,8 +122,9 @@ def test_constant_delay_model_is_the_plain_number():
 
 
 def test_conservative_mode_executes_the_constant_maximum():
-    conservative = DelayedMultiAgentEnv(ProbeEnv({"kinds": KINDS, "horizon": 10}),
-                                        action_delay=RandomDelay(0, 3, per="step", conservative=True))
+    conservative = DelayedMultiAgentEnv(
+        ProbeEnv({"kinds": KINDS, "horizon": 10}), action_delay=RandomDelay(0, 3, per="step", conservative=True)
+    )
     constant = DelayedMultiAgentEnv(ProbeEnv({"kinds": KINDS, "horizon": 10}), action_delay=3)
     a, b = play(conservative, 10, seed=5), play(constant, 10, seed=5)
     for aid in KINDS:
@@ -140,8 +147,9 @@ def test_shared_models_draw_one_delay_for_all_agents_and_seeds_reproduce():
 
 
 def test_categorical_table():
-    world = DelayedMultiAgentEnv(ProbeEnv({"kinds": KINDS, "horizon": 10}),
-                                 action_delay=RandomDelay(1, 3, per="step", probs=[0.0, 1.0, 0.0]))
+    world = DelayedMultiAgentEnv(
+        ProbeEnv({"kinds": KINDS, "horizon": 10}), action_delay=RandomDelay(1, 3, per="step", probs=[0.0, 1.0, 0.0])
+    )
     assert play(world, 10, seed=0)["a"]["delays"] == [2] * 10
 
 
@@ -152,22 +160,26 @@ def test_yaml_form_and_per_policy_keys():
     assert parse_model(3) == 3
     spaces = ProbeEnv({"kinds": KINDS}).action_spaces
     resolved = DelayConfig(action_delay={"p": {"uniform": [0, 3], "per": "step"}}).resolve(
-        ["a", "b"], spaces, {"a": "p", "b": "q"})
+        ["a", "b"], spaces, {"a": "p", "b": "q"}
+    )
     assert resolved["a"].model == RandomDelay(0, 3, per="step") and resolved["a"].pending_length == 3
     assert resolved["b"].model is None and resolved["b"].pending_length == 0
 
 
-@pytest.mark.parametrize("make, message", [
-    (lambda: RandomDelay(3, 1), r"low <= high.*empty range"),
-    (lambda: RandomDelay(-1, 2), r"low\) must be a whole number of steps >= 0"),
-    (lambda: RandomDelay(0, 2.5), r"high\) must be a whole number"),
-    (lambda: RandomDelay(0, 2, per="week"), "'episode' or 'step'"),
-    (lambda: RandomDelay(0, 2, probs=[0.5, 0.5]), "3 probabilities"),
-    (lambda: RandomDelay(0, 1, probs=[0.7, 0.7]), "summing to 1"),
-    (lambda: ConstantDelay(-1), "steps >= 0"),
-    (lambda: parse_model({"uniform": [0]}), r"\[low, high\]"),
-    (lambda: parse_model({"constant": 1, "per": "step"}), "only 'constant'"),
-])
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: RandomDelay(3, 1), r"low <= high.*empty range"),
+        (lambda: RandomDelay(-1, 2), r"low\) must be a whole number of steps >= 0"),
+        (lambda: RandomDelay(0, 2.5), r"high\) must be a whole number"),
+        (lambda: RandomDelay(0, 2, per="week"), "'episode' or 'step'"),
+        (lambda: RandomDelay(0, 2, probs=[0.5, 0.5]), "3 probabilities"),
+        (lambda: RandomDelay(0, 1, probs=[0.7, 0.7]), "summing to 1"),
+        (lambda: ConstantDelay(-1), "steps >= 0"),
+        (lambda: parse_model({"uniform": [0]}), r"\[low, high\]"),
+        (lambda: parse_model({"constant": 1, "per": "step"}), "only 'constant'"),
+    ],
+)
 def test_bad_models(make, message):
     with pytest.raises(ValueError, match=message):
         make()
@@ -181,7 +193,8 @@ def test_bad_uses_name_the_agent():
         DelayConfig(action_delay_s={"a": RandomDelay(0, 2)}, dt=0.1).resolve(["a", "b"], spaces)
     with pytest.raises(ValueError, match=r"share policy 'p' but have different delay models"):
         DelayConfig(action_delay={"a": RandomDelay(0, 2), "b": RandomDelay(0, 3)}).resolve(
-            ["a", "b"], {"a": spaces["b"], "b": spaces["b"]}, {"a": "p", "b": "p"})
+            ["a", "b"], {"a": spaces["b"], "b": spaces["b"]}, {"a": "p", "b": "p"}
+        )
 
 
 def test_yaml_random_delay_trains_through_the_lean_path():
@@ -189,9 +202,16 @@ def test_yaml_random_delay_trains_through_the_lean_path():
     and DAMA-DDPG's runner sees observations of the fixed width of the maximum (3 actions)."""
     from rllib_damarl.tune import experiment_file as ef
 
-    exp = {"env": "damarl/mpe_spread", "run": "DAMADDPG", "stop": {"training_iteration": 1},
-           "config": {"env_config": {"N": 2, "max_cycles": 10}, "action_delay": {"uniform": [0, 3], "per": "step"},
-                      "num_envs_per_env_runner": 2}}
+    exp = {
+        "env": "damarl/mpe_spread",
+        "run": "DAMADDPG",
+        "stop": {"training_iteration": 1},
+        "config": {
+            "env_config": {"N": 2, "max_cycles": 10},
+            "action_delay": {"uniform": [0, 3], "per": "step"},
+            "num_envs_per_env_runner": 2,
+        },
+    }
     config = ef.build_config("x", exp)
     runner = config.env_runner_cls(config=config)
     try:

@@ -45,12 +45,12 @@ def run_episode(env_cfg, k, d, init_spec, seed):
     probe = ProbeEnv(env_cfg)
     rng = np.random.default_rng(seed)
     init = {}
-    for a, how in init_spec.items():
+    for a in init_spec:
         sp = probe.action_spaces[a]
         sp.seed(int(rng.integers(1 << 30)))
         init[a] = sp.sample()
     env = DelayedMultiAgentEnv(probe, action_delay=k, observation_delay=d, initial_action=init or None)
-    for a, sp in probe.action_spaces.items():
+    for sp in probe.action_spaces.values():
         sp.seed(int(rng.integers(1 << 30)))
     obs, infos = env.reset(seed=seed)
     acting = set(obs)
@@ -115,8 +115,9 @@ def check_agent(env, probe, out, a, pad: int = 0):
     # 1. The world executed the oldest queued action (initial actions first).
     for j in range(L):
         want = expected_executed(delay, got["chosen"], j)
-        np.testing.assert_allclose(np.asarray(log["executed"][j], np.float64), np.asarray(want, np.float64),
-                                   rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(
+            np.asarray(log["executed"][j], np.float64), np.asarray(want, np.float64), rtol=1e-6, atol=1e-6
+        )
     ended = bool(log["flags"]) and any(log["flags"][-1])
     n_delivered = L + dd + pad if ended else L
     # 2. Observation s (after s of the agent's steps) is the raw observation from s - d steps ago,
@@ -145,8 +146,11 @@ def check_agent(env, probe, out, a, pad: int = 0):
     # 5. The executed action is in the infos of every simulated step.
     for s, info in enumerate(got["info"][1:], start=1):
         if s <= L:
-            np.testing.assert_allclose(np.asarray(info["executed_action"], np.float64),
-                                       np.asarray(log["executed"][s - 1], np.float64), atol=1e-6)
+            np.testing.assert_allclose(
+                np.asarray(info["executed_action"], np.float64),
+                np.asarray(log["executed"][s - 1], np.float64),
+                atol=1e-6,
+            )
         else:
             assert "executed_action" not in info
 
@@ -207,9 +211,15 @@ def test_zero_delay_is_the_identity_on_mpe():
             assert o1.keys() == o2.keys()
             for a in o1:
                 np.testing.assert_array_equal(o1[a], o2[a])
-            assert all({k: v for k, v in i2[a].items() if k not in ("pending_actions", "executed_action", "action_delay",
-                                                                  "pending_delays")} == i1[a]
-                       for a in i1)
+            assert all(
+                {
+                    k: v
+                    for k, v in i2[a].items()
+                    if k not in ("pending_actions", "executed_action", "action_delay", "pending_delays")
+                }
+                == i1[a]
+                for a in i1
+            )
             acts = {a: rng.uniform(0, 1, raw.action_spaces[a].shape).astype(np.float32) for a in o1}
             o1, r1, t1, tr1, i1 = raw.step(acts)
             o2, r2, t2, tr2, i2 = wrapped.step(acts)

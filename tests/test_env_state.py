@@ -8,9 +8,9 @@ import pickle
 import numpy as np
 import pytest
 
-from rllib_damarl.integration import env_state
 from rllib_damarl.delays.world import DelayedMultiAgentEnv
 from rllib_damarl.envs.mpe import MPEEnv
+from rllib_damarl.integration import env_state
 
 
 def same_continuation(a, b, steps: int, seed: int) -> bool:
@@ -22,8 +22,11 @@ def same_continuation(a, b, steps: int, seed: int) -> bool:
         actions = {}
         for aid in agents:
             space = a.get_action_space(aid)
-            actions[aid] = (int(rng.integers(space.n)) if hasattr(space, "n")
-                            else rng.uniform(space.low, space.high).astype(space.dtype))
+            actions[aid] = (
+                int(rng.integers(space.n))
+                if hasattr(space, "n")
+                else rng.uniform(space.low, space.high).astype(space.dtype)
+            )
         out_a, out_b = a.step(actions), b.step(actions)
         obs_a, obs_b = out_a[0], out_b[0]
         if obs_a.keys() != obs_b.keys() or any(obs_a[k].tobytes() != obs_b[k].tobytes() for k in obs_a):
@@ -41,8 +44,14 @@ def advanced(env, steps: int = 7):
     env.reset(seed=3)
     rng = np.random.default_rng(1)
     for _ in range(steps):
-        env.step({aid: rng.uniform(-1, 1, env.get_action_space(aid).shape).astype(np.float32).clip(
-            env.get_action_space(aid).low, env.get_action_space(aid).high) for aid in env.possible_agents})
+        env.step(
+            {
+                aid: rng.uniform(-1, 1, env.get_action_space(aid).shape)
+                .astype(np.float32)
+                .clip(env.get_action_space(aid).low, env.get_action_space(aid).high)
+                for aid in env.possible_agents
+            }
+        )
     return env
 
 
@@ -62,8 +71,12 @@ def test_plain_pickle_would_rebuild_mpe2s_env_from_its_constructor_arguments():
 
 
 def test_a_delayed_env_with_random_delays_continues_exactly():
-    env = advanced(DelayedMultiAgentEnv(MPEEnv("spread", N=2, max_cycles=10),
-                                        action_delay={"agent_0": {"uniform": [0, 3], "per": "step"}, "agent_1": 2}))
+    env = advanced(
+        DelayedMultiAgentEnv(
+            MPEEnv("spread", N=2, max_cycles=10),
+            action_delay={"agent_0": {"uniform": [0, 3], "per": "step"}, "agent_1": 2},
+        )
+    )
     copy = env_state.loads(env_state.dumps(env))
     assert same_continuation(env, copy, steps=35, seed=5)
 

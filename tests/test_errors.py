@@ -7,9 +7,7 @@ import numpy as np
 import pytest
 from ray.rllib.algorithms.ppo import PPOConfig
 
-from rllib_damarl import DelayConfig, DelayedMultiAgentEnv, MPEEnv, PendingActions
-
-from rllib_damarl import with_delays
+from rllib_damarl import DelayConfig, DelayedMultiAgentEnv, MPEEnv, PendingActions, with_delays
 from tests.probe_env import ProbeEnv
 
 KINDS = {"a": ("box", 2), "b": ("discrete", 3)}
@@ -90,8 +88,10 @@ def test_with_delays_checks_policy_sharing_and_awareness():
     base = (
         PPOConfig()
         .environment("damarl/mpe_tag")
-        .multi_agent(policies={"predator", "prey"},
-                     policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey")
+        .multi_agent(
+            policies={"predator", "prey"},
+            policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey",
+        )
     )
     with pytest.raises(ValueError, match=r"share policy 'predator'"):
         with_delays(base.copy(copy_frozen=False), action_delay={"adversary_0": 1, "adversary_1": 2})

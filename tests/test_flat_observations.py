@@ -8,9 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from rllib_damarl import PendingActions
-
-from rllib_damarl import with_delays
+from rllib_damarl import PendingActions, with_delays
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig, JointEnvRunner
 from tests.probe_env import ProbeEnv
 
@@ -25,8 +23,12 @@ class MixedObservationsEnv(ProbeEnv):
         super().__init__({"kinds": KINDS, "horizon": 6, **(config or {})})
         box = self.observation_spaces["a"]
         self.observation_spaces = {
-            "a": gym.spaces.Dict({"rest": gym.spaces.Box(box.low[1:], box.high[1:], dtype=np.float32),
-                                  "step": gym.spaces.Discrete(self.horizon + 1)}),
+            "a": gym.spaces.Dict(
+                {
+                    "rest": gym.spaces.Box(box.low[1:], box.high[1:], dtype=np.float32),
+                    "step": gym.spaces.Discrete(self.horizon + 1),
+                }
+            ),
             "b": gym.spaces.Discrete(self.horizon + 1),
         }
 
@@ -44,14 +46,19 @@ class MixedObservationsEnv(ProbeEnv):
 
 def test_pending_actions_flattens_dict_and_discrete_observations():
     env = MixedObservationsEnv()
-    conn = PendingActions(gym.spaces.Dict(env.observation_spaces), gym.spaces.Dict(env.action_spaces),
-                          action_delay={"a": 1, "b": 0})
+    conn = PendingActions(
+        gym.spaces.Dict(env.observation_spaces), gym.spaces.Dict(env.action_spaces), action_delay={"a": 1, "b": 0}
+    )
     spaces = conn.observation_space.spaces
     # a: Box(2) rest + one-hot step (7) + one pending Box(2) action; b: one-hot step only (undelayed)
     assert spaces["a"].shape == (2 + 7 + 2,) and spaces["b"].shape == (7,)
     assert conn.augmented_agents == {"a": 1}
-    x = conn.augment_from_info("a", {"step": 3, "rest": np.array([0.5, -0.5], np.float32)},
-                               {"pending_actions": (np.array([0.25, 0.75], np.float32),)}, at_reset=False)
+    x = conn.augment_from_info(
+        "a",
+        {"step": 3, "rest": np.array([0.5, -0.5], np.float32)},
+        {"pending_actions": (np.array([0.25, 0.75], np.float32),)},
+        at_reset=False,
+    )
     np.testing.assert_array_equal(x, [0.5, -0.5, 0, 0, 0, 1, 0, 0, 0, 0.25, 0.75])
     np.testing.assert_array_equal(conn.augment_from_info("b", 2, {}, at_reset=False), np.eye(7)[2])
 
@@ -62,22 +69,34 @@ def test_an_observation_space_without_a_flat_form_fails_in_with_delays():
             super().__init__(config)
             self.observation_spaces["b"] = gym.spaces.Sequence(gym.spaces.Discrete(3))
 
-    config = (DAMADDPGConfig().environment(SequenceObsEnv, env_config={"kinds": KINDS})
-              .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid))
-    with pytest.raises(ValueError, match=r"agent 'b': its observation space Sequence\(Discrete\(3\).*has no fixed-size "
-                                         r"flat form"):
+    config = (
+        DAMADDPGConfig()
+        .environment(SequenceObsEnv, env_config={"kinds": KINDS})
+        .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+    )
+    with pytest.raises(
+        ValueError,
+        match=r"agent 'b': its observation space Sequence\(Discrete\(3\).*has no fixed-size "
+        r"flat form",
+    ):
         with_delays(config, action_delay=1, aware={"b": False})
 
 
 def mixed_game(runner_cls, num_env_runners: int) -> DAMADDPGConfig:
-    config = (DAMADDPGConfig().environment(MixedObservationsEnv)
-              .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid)
-              .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=2, rollout_fragment_length=6,
-                           env_runner_cls=runner_cls)
-              .training(train_batch_size_per_learner=16, num_steps_sampled_before_learning_starts=12,
-                        env_steps_per_update=6)
-              .reporting(min_sample_timesteps_per_iteration=24)
-              .debugging(seed=1))
+    config = (
+        DAMADDPGConfig()
+        .environment(MixedObservationsEnv)
+        .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid)
+        .env_runners(
+            num_env_runners=num_env_runners,
+            num_envs_per_env_runner=2,
+            rollout_fragment_length=6,
+            env_runner_cls=runner_cls,
+        )
+        .training(train_batch_size_per_learner=16, num_steps_sampled_before_learning_starts=12, env_steps_per_update=6)
+        .reporting(min_sample_timesteps_per_iteration=24)
+        .debugging(seed=1)
+    )
     return with_delays(config, action_delay={"a": 2, "b": 1}, aware={"a": True, "b": False})
 
 

@@ -14,8 +14,9 @@ def opposite_pairs_first(env):
     """Scripted: south and north (no conflict between opposite left turns) go at once; west and
     east wait until both have finished, then go."""
     first_done = env.arrived[0] and env.arrived[2]
-    return {a: np.array([1.0 if i in (0, 2) or first_done else -1.0], np.float32)
-            for i, a in enumerate(env.possible_agents)}
+    return {
+        a: np.array([1.0 if i in (0, 2) or first_done else -1.0], np.float32) for i, a in enumerate(env.possible_agents)
+    }
 
 
 def constant_speed(env):
@@ -90,8 +91,9 @@ def test_optional_clock_and_terminal_time_out():
     assert trunc["__all__"] and not term["__all__"] and rew["veh_0"] == 0.0
     with pytest.raises(ValueError, match="timeout_reward .* needs observe_time=True"):
         IntersectionEnv({"timeout_reward": -1.0})
-    check_multiagent_environments(DelayedMultiAgentEnv(
-        IntersectionEnv({"observe_time": True, "timeout_reward": -1.0}), action_delay_s=0.4))
+    check_multiagent_environments(
+        DelayedMultiAgentEnv(IntersectionEnv({"observe_time": True, "timeout_reward": -1.0}), action_delay_s=0.4)
+    )
 
 
 @pytest.mark.parametrize("delayed", [False, True])
@@ -152,10 +154,29 @@ def test_learning_run_script_end_to_end(tmp_path):
 
     def launch(out: Path, curve_episodes: int, hash_seed: str):
         return subprocess.Popen(
-            [sys.executable, str(root / "experiments" / "intersection_learning.py"), "--variant", "MA", "--delay-s", "0.4",
-             "--steps", "2000", "--eval-every", "1000", "--curve-episodes", str(curve_episodes), "--eval-episodes", "2",
-             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env={**os.environ, "PYTHONHASHSEED": hash_seed})
+            [
+                sys.executable,
+                str(root / "experiments" / "intersection_learning.py"),
+                "--variant",
+                "MA",
+                "--delay-s",
+                "0.4",
+                "--steps",
+                "2000",
+                "--eval-every",
+                "1000",
+                "--curve-episodes",
+                str(curve_episodes),
+                "--eval-episodes",
+                "2",
+                "--out",
+                str(out),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONHASHSEED": hash_seed},
+        )
 
     runs = [launch(tmp_path, 1, "1"), launch(tmp_path / "again", 2, "2")]
     for run in runs:
@@ -170,18 +191,51 @@ def test_learning_run_script_end_to_end(tmp_path):
         assert sum(rates) == pytest.approx(1.0) and Path(record[which]["checkpoint"]).is_dir()
     assert [c["env_steps"] for c in again["curve"]] == [c["env_steps"] for c in record["curve"]]
     for aid in ("veh_0", "veh_3"):
-        weights = [pickle.loads((Path(r["final"]["checkpoint"]) / "learner_group" / "learner" / "rl_module" / aid
-                                 / "module_state.pkl").read_bytes()) for r in (record, again)]
+        weights = [
+            pickle.loads(
+                (
+                    Path(r["final"]["checkpoint"])
+                    / "learner_group"
+                    / "learner"
+                    / "rl_module"
+                    / aid
+                    / "module_state.pkl"
+                ).read_bytes()
+            )
+            for r in (record, again)
+        ]
         for name, value in weights[0].items():
             np.testing.assert_array_equal(value, weights[1][name])
-    plot = subprocess.run([sys.executable, str(root / "experiments" / "plot_intersection_learning.py"), str(tmp_path),
-                           str(tmp_path / "curves.png")], capture_output=True, text=True, timeout=300)
+    plot = subprocess.run(
+        [
+            sys.executable,
+            str(root / "experiments" / "plot_intersection_learning.py"),
+            str(tmp_path),
+            str(tmp_path / "curves.png"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert plot.returncode == 0, plot.stderr[-2000:]
     assert (tmp_path / "curves.png").stat().st_size > 0 and "| 0.4 s | MA | final |" in plot.stdout
     # The pending-action predictability diagnostic (docs/results.md) on the same checkpoint.
-    diag = subprocess.run([sys.executable, str(root / "experiments" / "pending_predictability.py"),
-                           record["final"]["checkpoint"], "--episodes", "4", "--exploration-scale", "0.2",
-                           "--out", str(tmp_path / "pred.json")], capture_output=True, text=True, timeout=300)
+    diag = subprocess.run(
+        [
+            sys.executable,
+            str(root / "experiments" / "pending_predictability.py"),
+            record["final"]["checkpoint"],
+            "--episodes",
+            "4",
+            "--exploration-scale",
+            "0.2",
+            "--out",
+            str(tmp_path / "pred.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert diag.returncode == 0, diag.stderr[-2000:]
     (row,) = json.loads((tmp_path / "pred.json").read_text())
     assert row["pending_slots"] == 2 and row["exploration_scale"] == 0.2  # 0.4 s at 5 Hz: 2 pending actions

@@ -13,9 +13,7 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-from rllib_damarl import EpisodeMetrics, RandomDelay
-
-from rllib_damarl import with_delays
+from rllib_damarl import EpisodeMetrics, RandomDelay, with_delays
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig, JointEnvRunner, JointReplayBuffer
 from tests.probe_env import ProbeEnv
 from tests.test_dama_ddpg import PROBE_KINDS, probe_config, tag_mixed_config
@@ -23,27 +21,43 @@ from tests.test_dama_ddpg import PROBE_KINDS, probe_config, tag_mixed_config
 pytestmark = pytest.mark.ray
 
 RUNNERS = (JointEnvRunner, MultiAgentEnvRunner)
-EPISODE_METRICS = ("episode_return_mean", "episode_len_mean", "episode_return_min", "episode_return_max",
-                   "num_episodes", "num_env_steps_sampled", "agent_episode_returns_mean",
-                   "module_episode_returns_mean", "num_agent_steps_sampled", "num_module_steps_sampled")
+EPISODE_METRICS = (
+    "episode_return_mean",
+    "episode_len_mean",
+    "episode_return_min",
+    "episode_return_max",
+    "num_episodes",
+    "num_env_steps_sampled",
+    "agent_episode_returns_mean",
+    "module_episode_returns_mean",
+    "num_agent_steps_sampled",
+    "num_module_steps_sampled",
+)
 
 
 OBSERVATION_DELAYS = {"pa": 0, "pb": 2, "pc": 1}
 
 
-def probe_game(ends: dict | None = None, observed: bool = False, observation_delay: dict | None = None) -> DAMADDPGConfig:
+def probe_game(
+    ends: dict | None = None, observed: bool = False, observation_delay: dict | None = None
+) -> DAMADDPGConfig:
     """Three agents (Box, Discrete, Box) on three policies, per-agent delays 2 / 1 / 0, 7-step
     episodes (truncated, or terminated at ``ends``), 3 envs, fragments that cut episodes.
     ``observed``: a per-step random delay in [0, 2] for the first agent and a per-episode one in
     [0, 3] for the second, both with ``observe_delay``."""
     env_config = {"kinds": PROBE_KINDS, "horizon": 7, **({"ends": ends} if ends else {})}
-    cfg = (probe_config(exploration_initial_scale=0.5)
-           .environment(ProbeEnv, env_config=env_config)
-           .env_runners(num_envs_per_env_runner=3, rollout_fragment_length=5)
-           .debugging(seed=3))
+    cfg = (
+        probe_config(exploration_initial_scale=0.5)
+        .environment(ProbeEnv, env_config=env_config)
+        .env_runners(num_envs_per_env_runner=3, rollout_fragment_length=5)
+        .debugging(seed=3)
+    )
     if observed:
-        return with_delays(cfg, action_delay={"pa": RandomDelay(0, 2, per="step"), "pb": RandomDelay(0, 3), "pc": 0},
-                           observe_delay={"pa": True, "pb": True})
+        return with_delays(
+            cfg,
+            action_delay={"pa": RandomDelay(0, 2, per="step"), "pb": RandomDelay(0, 3), "pc": 0},
+            observe_delay={"pa": True, "pb": True},
+        )
     return with_delays(cfg, action_delay={"pa": 2, "pb": 1, "pc": 0}, observation_delay=observation_delay)
 
 
@@ -55,25 +69,37 @@ def assert_rows_are_one_wall_step(buffer: JointReplayBuffer, observation_delay: 
     while padding."""
     d = {pid: observation_delay[pid] for pid in buffer.data}
     for row in range(len(buffer)):
-        cols = {pid: {c: buffer.data[pid][c][row, 0] for c in (Columns.OBS, Columns.NEXT_OBS, Columns.REWARDS)}
-                for pid in buffer.data}
+        cols = {
+            pid: {c: buffer.data[pid][c][row, 0] for c in (Columns.OBS, Columns.NEXT_OBS, Columns.REWARDS)}
+            for pid in buffer.data
+        }
 
         def fits(s: int) -> bool:
-            for pid, c in cols.items():
+            for pid, c in cols.items():  # noqa: B023 (cols of this iteration)
                 step = s + 1 - d[pid]
-                if c[Columns.OBS][0] != np.clip(s - d[pid], 0, horizon) or c[Columns.NEXT_OBS][0] != np.clip(step, 0, horizon):
+                if c[Columns.OBS][0] != np.clip(s - d[pid], 0, horizon) or c[Columns.NEXT_OBS][0] != np.clip(
+                    step, 0, horizon
+                ):
                     return False
-                if not (abs(c[Columns.REWARDS] - 10 * step) <= 3.5 if 1 <= step <= horizon else c[Columns.REWARDS] == 0):
+                if not (
+                    abs(c[Columns.REWARDS] - 10 * step) <= 3.5 if 1 <= step <= horizon else c[Columns.REWARDS] == 0
+                ):
                     return False
             return True
 
-        assert any(fits(s) for s in range(horizon + max(d.values()))), {pid: c[Columns.OBS][:1] for pid, c in cols.items()}
+        assert any(fits(s) for s in range(horizon + max(d.values()))), {
+            pid: c[Columns.OBS][:1] for pid, c in cols.items()
+        }
 
 
 def tag_game(exploration: float = 0.2) -> DAMADDPGConfig:
     """Predator-prey: three predators share one delayed, delay-aware policy; touches are logged."""
-    return (tag_mixed_config().env_runners(num_envs_per_env_runner=4, rollout_fragment_length=10)
-            .training(exploration_initial_scale=exploration).callbacks(EpisodeMetrics))
+    return (
+        tag_mixed_config()
+        .env_runners(num_envs_per_env_runner=4, rollout_fragment_length=10)
+        .training(exploration_initial_scale=exploration)
+        .callbacks(EpisodeMetrics)
+    )
 
 
 def sampled(config: DAMADDPGConfig, runner_cls, calls: int = 4):
@@ -107,17 +133,21 @@ def reduced(metrics: dict, key: str):
     return {k: v.peek() for k, v in value.items()} if isinstance(value, dict) else value.peek()
 
 
-@pytest.mark.parametrize("game", ["truncated", "terminated", "shared_policy", "observed_random_delays",
-                                  "observation_delays"])
+@pytest.mark.parametrize(
+    "game", ["truncated", "terminated", "shared_policy", "observed_random_delays", "observation_delays"]
+)
 def test_lean_and_standard_paths_sample_the_same_joint_transitions_and_metrics(ray_session, game):
     """Per-agent delays, a Discrete agent, episodes cut by fragments, truncation or termination,
     random warm-up, then exploration. With a shared policy the standard path orders the agents of
     one forward batch by a set's (per-process hash) order, so which agent gets which exploration
     noise draw differs between processes there; that game explores without noise here."""
-    config = {"truncated": lambda: probe_game(), "terminated": lambda: probe_game(ends={"a": 5, "b": 5, "c": 5}),
-              "shared_policy": lambda: tag_game(exploration=0.0),
-              "observed_random_delays": lambda: probe_game(observed=True),
-              "observation_delays": lambda: probe_game(observation_delay=OBSERVATION_DELAYS)}[game]()
+    config = {
+        "truncated": lambda: probe_game(),
+        "terminated": lambda: probe_game(ends={"a": 5, "b": 5, "c": 5}),
+        "shared_policy": lambda: tag_game(exploration=0.0),
+        "observed_random_delays": lambda: probe_game(observed=True),
+        "observation_delays": lambda: probe_game(observation_delay=OBSERVATION_DELAYS),
+    }[game]()
     (lean, m_lean, e_lean, n_lean), (std, m_std, e_std, n_std) = (sampled(config, cls) for cls in RUNNERS)
     assert_same_rows(lean, std)
     done = std.data[next(iter(std.data))][Columns.TERMINATEDS][: len(std)]
@@ -150,8 +180,10 @@ def test_a_seed_trains_identically_on_both_paths(ray_session):
             for _ in range(4):
                 result = algo.train()
             assert result["num_joint_updates_lifetime"] > 0
-            weights = {pid: {k: v.clone() for k, v in algo.learner_group._learner.module[pid].unwrapped()
-                             .state_dict().items()} for pid in ("pa", "pb", "pc")}
+            weights = {
+                pid: {k: v.clone() for k, v in algo.learner_group._learner.module[pid].unwrapped().state_dict().items()}
+                for pid in ("pa", "pb", "pc")
+            }
             runs.append((algo.replay_buffer, weights, result["env_runners"]["episode_return_mean"]))
         finally:
             algo.stop()
@@ -174,10 +206,14 @@ def test_joint_update_matches_rllibs_learner_update(ray_session):
         state = learner.get_state()
         batch = algo.replay_buffer.sample_columns(32)
         torch.manual_seed(0)  # the Discrete policy's Gumbel-softmax draws from torch's global RNG
-        learner.update(batch=MultiAgentBatch({pid: SampleBatch(cols) for pid, cols in batch.items()}, env_steps=32),
-                       timesteps={"num_env_steps_sampled_lifetime": 100})
-        by_rllib = {pid: {k: v.clone() for k, v in learner.module[pid].unwrapped().state_dict().items()}
-                    for pid in ("pa", "pb", "pc")}
+        learner.update(
+            batch=MultiAgentBatch({pid: SampleBatch(cols) for pid, cols in batch.items()}, env_steps=32),
+            timesteps={"num_env_steps_sampled_lifetime": 100},
+        )
+        by_rllib = {
+            pid: {k: v.clone() for k, v in learner.module[pid].unwrapped().state_dict().items()}
+            for pid in ("pa", "pb", "pc")
+        }
         learner.set_state(state)
         torch.manual_seed(0)
         results = learner.joint_update([batch], timesteps={"num_env_steps_sampled_lifetime": 100})
@@ -213,9 +249,12 @@ def test_sub_env_failures_on_the_lean_path(ray_session, restart):
     """With restart_failed_sub_environments the envs are recreated and sampling goes on (the
     unfinished episodes are dropped, as RLlib does); without it the error reaches the caller."""
     FlakyProbeEnv.steps = 0
-    cfg = (probe_config().environment(FlakyProbeEnv, env_config={"kinds": PROBE_KINDS, "horizon": 7, "fail_at": 20})
-           .env_runners(num_envs_per_env_runner=2, rollout_fragment_length=10)
-           .fault_tolerance(restart_failed_sub_environments=restart))
+    cfg = (
+        probe_config()
+        .environment(FlakyProbeEnv, env_config={"kinds": PROBE_KINDS, "horizon": 7, "fail_at": 20})
+        .env_runners(num_envs_per_env_runner=2, rollout_fragment_length=10)
+        .fault_tolerance(restart_failed_sub_environments=restart)
+    )
     runner = JointEnvRunner(config=with_delays(cfg, action_delay=1))
     try:
         if not restart:
@@ -252,11 +291,17 @@ class FailOnceProbeEnv(ProbeEnv):
 
 
 def failing_game(tmp_path, runner_cls, remote: int, restart: bool) -> DAMADDPGConfig:
-    cfg = (probe_config().environment(FailOnceProbeEnv, env_config={
-                "kinds": PROBE_KINDS, "horizon": 7, "fail_at": 30, "marker": str(tmp_path / "failed")})
-           .env_runners(num_env_runners=remote, num_envs_per_env_runner=2, rollout_fragment_length=10,
-                        env_runner_cls=runner_cls)
-           .fault_tolerance(restart_failed_env_runners=restart, delay_between_env_runner_restarts_s=0.0))
+    cfg = (
+        probe_config()
+        .environment(
+            FailOnceProbeEnv,
+            env_config={"kinds": PROBE_KINDS, "horizon": 7, "fail_at": 30, "marker": str(tmp_path / "failed")},
+        )
+        .env_runners(
+            num_env_runners=remote, num_envs_per_env_runner=2, rollout_fragment_length=10, env_runner_cls=runner_cls
+        )
+        .fault_tolerance(restart_failed_env_runners=restart, delay_between_env_runner_restarts_s=0.0)
+    )
     return with_delays(cfg, action_delay=1)
 
 
@@ -265,7 +310,9 @@ def test_a_crashing_env_s_own_message_reaches_the_user(ray_session, tmp_path, pa
     runner_cls = MultiAgentEnvRunner if path.startswith("standard") else JointEnvRunner
     algo = failing_game(tmp_path, runner_cls, remote=int(path.endswith("remote")), restart=False).build_algo()
     try:
-        with pytest.raises(Exception, match=r"the env failed: RuntimeError: the simulator lost its connection \(sensor 7\)"):
+        with pytest.raises(
+            Exception, match=r"the env failed: RuntimeError: the simulator lost its connection \(sensor 7\)"
+        ):
             for _ in range(5):
                 algo.train()
     finally:
@@ -316,7 +363,6 @@ def test_the_lean_path_needs_every_agent_at_every_step(ray_session):
         runner.stop()
 
 
-
 def test_the_lean_path_samples_with_its_modules_in_eval_mode(ray_session):
     """Switched once when the runner builds them, and still after it receives new weights."""
     runner = JointEnvRunner(config=probe_game())
@@ -328,6 +374,7 @@ def test_the_lean_path_samples_with_its_modules_in_eval_mode(ray_session):
         assert not any(m.training for m in runner.module._rl_modules.values())
     finally:
         runner.stop()
+
 
 @pytest.fixture
 def two_node_cluster(ray_session):
@@ -353,12 +400,14 @@ def two_node_cluster(ray_session):
 def test_lean_path_with_remote_env_runners_on_a_second_node(two_node_cluster):
     import ray
 
-    cfg = tag_game().env_runners(num_env_runners=1, num_cpus_per_env_runner=1,
-                                 custom_resources_per_env_runner={"second_node": 0.5})
+    cfg = tag_game().env_runners(
+        num_env_runners=1, num_cpus_per_env_runner=1, custom_resources_per_env_runner={"second_node": 0.5}
+    )
     algo = cfg.build_algo()
     try:
         nodes = algo.env_runner_group.foreach_env_runner(
-            lambda r: (type(r).__name__, ray.get_runtime_context().get_node_id()), local_env_runner=False)
+            lambda r: (type(r).__name__, ray.get_runtime_context().get_node_id()), local_env_runner=False
+        )
         assert nodes and all(cls == "JointEnvRunner" for cls, _ in nodes)
         assert {n for _, n in nodes} != {ray.get_runtime_context().get_node_id()}
         for _ in range(3):

@@ -23,11 +23,23 @@ def stop_on_target(aware: bool, seed: int) -> DAMADDPGConfig:
         .environment("damarl/stop_on_target", env_config={"num_agents": 2, "max_steps": 16})
         .multi_agent(policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **kw: aid)
         .env_runners(num_env_runners=0, num_envs_per_env_runner=4, rollout_fragment_length=16)
-        .training(actor_lr=1e-3, critic_lr=1e-3, gamma=0.9, train_batch_size_per_learner=256,
-                  env_steps_per_update=4, num_steps_sampled_before_learning_starts=1000,
-                  exploration_initial_scale=0.3, exploration_final_scale=0.05, exploration_anneal_timesteps=STEPS)
-        .evaluation(evaluation_duration=100, evaluation_duration_unit="episodes", evaluation_num_env_runners=0,
-                    evaluation_config=DAMADDPGConfig.overrides(explore=False, num_envs_per_env_runner=1))
+        .training(
+            actor_lr=1e-3,
+            critic_lr=1e-3,
+            gamma=0.9,
+            train_batch_size_per_learner=256,
+            env_steps_per_update=4,
+            num_steps_sampled_before_learning_starts=1000,
+            exploration_initial_scale=0.3,
+            exploration_final_scale=0.05,
+            exploration_anneal_timesteps=STEPS,
+        )
+        .evaluation(
+            evaluation_duration=100,
+            evaluation_duration_unit="episodes",
+            evaluation_num_env_runners=0,
+            evaluation_config=DAMADDPGConfig.overrides(explore=False, num_envs_per_env_runner=1),
+        )
         .reporting(min_sample_timesteps_per_iteration=2000)
         .debugging(seed=seed)
     )

@@ -21,8 +21,15 @@ def test_a_new_local_instance_never_a_running_cluster(fake_ray, monkeypatch):
     ray, calls, logs = fake_ray
     monkeypatch.setattr(ray, "init", lambda **kw: calls.append(kw))
     local_ray.start_local_ray(2, log_to_driver=False)
-    assert calls == [{"address": "local", "num_cpus": 2, "include_dashboard": False,
-                      "configure_logging": False, "log_to_driver": False}]
+    assert calls == [
+        {
+            "address": "local",
+            "num_cpus": 2,
+            "include_dashboard": False,
+            "configure_logging": False,
+            "log_to_driver": False,
+        }
+    ]
 
 
 def test_ray_starts_again_when_its_node_times_out_and_fails_at_once_on_other_errors(fake_ray, monkeypatch):

@@ -36,7 +36,7 @@ def test_agent_order_is_sorted(name):
 def test_episode_length_and_truncation():
     env = make("damarl/mpe_spread", max_cycles=5)
     env.reset(seed=0)
-    for t in range(5):
+    for _ in range(5):
         obs, rew, term, trunc, _ = env.step({a: env.action_spaces[a].sample() for a in env.possible_agents})
     assert trunc["__all__"] and not term["__all__"]
 
@@ -89,7 +89,7 @@ def test_touches_count_predator_prey_contacts_over_the_episode():
         env.reset(seed=ep)
         prey = env.world.agents[-1]
         adv_return = 0.0
-        for t in range(25):
+        for _ in range(25):
             # Predators rush the prey to make contacts likely.
             acts = {}
             for a, agent in zip(env.possible_agents, sorted(env.world.agents, key=lambda x: x.name)):
@@ -105,8 +105,12 @@ def test_touches_count_predator_prey_contacts_over_the_episode():
 
 
 def test_rllib_env_check_on_the_registered_delayed_env():
-    env = make("damarl/delayed", env="damarl/mpe_tag", env_config={"dt": 0.2},
-               delays={"action_delay_s": {"adversary_0": 0.4}, "observation_delay": 1})
+    env = make(
+        "damarl/delayed",
+        env="damarl/mpe_tag",
+        env_config={"dt": 0.2},
+        delays={"action_delay_s": {"adversary_0": 0.4}, "observation_delay": 1},
+    )
     assert env.delays["adversary_0"].action_steps == 2
     check_multiagent_environments(env)
 

@@ -51,8 +51,10 @@ def _play_both(scenario: str, cfg: dict, episodes: int, seed: int, spread: float
             seen["contacts"] += fast.touches()
             seen["penalty"] += scenario == "spread" and len(set(rewards.values())) > 1
             seen["outside"] += any(abs(e.state.p_pos).max() > 1.0 for e in fast.world.agents)
-            seen["fast"] += any(e.max_speed is not None and np.hypot(*e.state.p_vel) >= e.max_speed * (1 - 1e-9)
-                                for e in fast.world.agents)
+            seen["fast"] += any(
+                e.max_speed is not None and np.hypot(*e.state.p_vel) >= e.max_speed * (1 - 1e-9)
+                for e in fast.world.agents
+            )
         assert fast.episode_metrics() == ref.episode_metrics()
     assert _same(fast.step({}), ref.step({}))  # after the episode: nothing, as mpe2 returns it
     return seen
@@ -79,30 +81,49 @@ def test_mpe_step_is_mpe2s_step_bit_for_bit(scenario, cfg):
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(scenario=st.sampled_from(["spread", "tag", "speaker_listener"]), dt=st.sampled_from([0.05, 0.1, 0.2, 0.4]),
-       paper_dynamics=st.booleans(), seed=st.integers(0, 10_000), spread=st.floats(0.05, 2.0),
-       max_cycles=st.integers(1, 30))
+@given(
+    scenario=st.sampled_from(["spread", "tag", "speaker_listener"]),
+    dt=st.sampled_from([0.05, 0.1, 0.2, 0.4]),
+    paper_dynamics=st.booleans(),
+    seed=st.integers(0, 10_000),
+    spread=st.floats(0.05, 2.0),
+    max_cycles=st.integers(1, 30),
+)
 def test_mpe_step_property_same_as_mpe2(scenario, dt, paper_dynamics, seed, spread, max_cycles):
-    _play_both(scenario, {"dt": dt, "paper_dynamics": paper_dynamics, "max_cycles": max_cycles},
-               episodes=2, seed=seed, spread=spread)
+    _play_both(
+        scenario,
+        {"dt": dt, "paper_dynamics": paper_dynamics, "max_cycles": max_cycles},
+        episodes=2,
+        seed=seed,
+        spread=spread,
+    )
 
 
 def test_logaddexp0_is_numpys_logaddexp():
     rng = np.random.default_rng(0)
-    y = np.concatenate([rng.normal(0, 50, 20_000), rng.uniform(-800, 800, 20_000), rng.normal(0, 1, 20_000),
-                        [0.0, -0.0, 1e-300, -1e-300, 745.0, -745.0, np.inf, -np.inf]])
+    y = np.concatenate(
+        [
+            rng.normal(0, 50, 20_000),
+            rng.uniform(-800, 800, 20_000),
+            rng.normal(0, 1, 20_000),
+            [0.0, -0.0, 1e-300, -1e-300, 745.0, -745.0, np.inf, -np.inf],
+        ]
+    )
     ours = np.array([logaddexp0(float(v)) for v in y])
     assert ours.tobytes() == np.logaddexp(0.0, y).tobytes()
     assert np.isnan(logaddexp0(float("nan")))
 
 
-@pytest.mark.parametrize("scenario, cfg, reason", [
-    ("spread", {"curriculum": True}, "curriculum"),
-    ("spread", {"terminate_on_success": True}, "terminate_on_success"),
-    ("spread", {"benchmark_data": True}, "benchmark_data"),
-    ("spread", {"num_agent_neighbors": 1}, "num_agent_neighbors"),
-    ("tag", {"radius": 0.5}, "radius"),
-])
+@pytest.mark.parametrize(
+    "scenario, cfg, reason",
+    [
+        ("spread", {"curriculum": True}, "curriculum"),
+        ("spread", {"terminate_on_success": True}, "terminate_on_success"),
+        ("spread", {"benchmark_data": True}, "benchmark_data"),
+        ("spread", {"num_agent_neighbors": 1}, "num_agent_neighbors"),
+        ("tag", {"radius": 0.5}, "radius"),
+    ],
+)
 def test_what_mpe_step_does_not_support_steps_mpe2_itself(scenario, cfg, reason):
     env = MPEEnv(scenario, **cfg)
     assert not env.fast_step

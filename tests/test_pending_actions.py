@@ -10,9 +10,7 @@ from hypothesis import strategies as st
 from ray.rllib.algorithms.ppo import PPOConfig
 from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
-from rllib_damarl import DelayedMultiAgentEnv, PendingActions
-
-from rllib_damarl import with_delays
+from rllib_damarl import DelayedMultiAgentEnv, PendingActions, with_delays
 from rllib_damarl.delays.config import default_initial_action
 from rllib_damarl.delays.spaces import action_encoder
 from tests.probe_env import ProbeEnv, encode
@@ -69,14 +67,19 @@ def check_episode(chunks, k, init=None):
                 np.testing.assert_allclose(pend[0], obs[s + 1][1:raw_dim], atol=1e-6)
             if s >= 1 and k[aid]:
                 # The newest pending action is the action chosen one step earlier (env units).
-                np.testing.assert_allclose(pend[-1], encode(sp, np.clip(acts[s - 1], -1, 1)
-                                                            if sp.__class__.__name__ == "Box" else acts[s - 1]),
-                                           atol=1e-6)
+                np.testing.assert_allclose(
+                    pend[-1],
+                    encode(sp, np.clip(acts[s - 1], -1, 1) if sp.__class__.__name__ == "Box" else acts[s - 1]),
+                    atol=1e-6,
+                )
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(k=st.fixed_dictionaries({a: st.integers(0, 4) for a in KINDS}),
-       fragment=st.integers(1, 5), random_actions=st.booleans())
+@given(
+    k=st.fixed_dictionaries({a: st.integers(0, 4) for a in KINDS}),
+    fragment=st.integers(1, 5),
+    random_actions=st.booleans(),
+)
 def test_episodes_hold_augmented_observations_across_chunks(k, fragment, random_actions):
     """With the default lookback horizon of 1 and chunks as short as one step."""
     runner = MultiAgentEnvRunner(config=probe_config(k, fragment=fragment))
@@ -116,8 +119,8 @@ def test_policy_actions_enter_in_the_units_the_env_executes():
                 sp = ProbeEnv({"kinds": KINDS}).action_spaces[aid]
                 width = action_encoder(sp)[0]
                 for s in range(len(obs) - 1):
-                    pend = obs[s][1 + width:].reshape(k[aid], width)
-                    np.testing.assert_allclose(pend[0], obs[s + 1][1:1 + width], atol=1e-6)
+                    pend = obs[s][1 + width :].reshape(k[aid], width)
+                    np.testing.assert_allclose(pend[0], obs[s + 1][1 : 1 + width], atol=1e-6)
                     assert np.all(pend >= -1 - 1e-6) and np.all(pend <= 1 + 1e-6)
     finally:
         runner.stop()
@@ -163,8 +166,9 @@ def test_observation_space_bounds_cover_the_action_bounds():
     probe = ProbeEnv({"kinds": {"a": ("box", 2), "b": ("discrete", 3)}})
     import gymnasium as gym
 
-    conn = PendingActions(gym.spaces.Dict(probe.observation_spaces), gym.spaces.Dict(probe.action_spaces),
-                          action_delay=2)
+    conn = PendingActions(
+        gym.spaces.Dict(probe.observation_spaces), gym.spaces.Dict(probe.action_spaces), action_delay=2
+    )
     np.testing.assert_array_equal(conn.observation_space["a"].low[3:], [-1, -1, -1, -1])
     np.testing.assert_array_equal(conn.observation_space["b"].high[4:], np.ones(6))
     np.testing.assert_array_equal(conn.observation_space["b"].low[4:], np.zeros(6))
@@ -187,8 +191,9 @@ def test_connector_without_a_delayed_env_explains_itself():
         PPOConfig()
         .environment(ProbeEnv, env_config={"kinds": KINDS})
         .multi_agent(policies=set(KINDS), policy_mapping_fn=lambda aid, *a, **kw: aid)
-        .env_runners(num_env_runners=0,
-                     env_to_module_connector=lambda env, spaces, device: PendingActions(action_delay=1))
+        .env_runners(
+            num_env_runners=0, env_to_module_connector=lambda env, spaces, device: PendingActions(action_delay=1)
+        )
     )
     runner = MultiAgentEnvRunner(config=cfg)
     try:

@@ -31,16 +31,16 @@ def test_r2_sums_the_variances_over_each_slots_components():
 
 
 def test_a_navigation_checkpoint_with_two_pending_actions(ray_session, tmp_path):
-    from rllib_damarl import DAMADDPGConfig
-    from rllib_damarl import with_delays
+    from rllib_damarl import DAMADDPGConfig, with_delays
 
     config = (
         DAMADDPGConfig()
         .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
         .multi_agent(policies=["agent_0", "agent_1"], policy_mapping_fn=lambda aid, *a, **kw: aid)
         .env_runners(num_envs_per_env_runner=2)
-        .training(num_steps_sampled_before_learning_starts=100, train_batch_size_per_learner=32,
-                  env_steps_per_update=20)
+        .training(
+            num_steps_sampled_before_learning_starts=100, train_batch_size_per_learner=32, env_steps_per_update=20
+        )
         .reporting(min_sample_timesteps_per_iteration=200)
         .debugging(seed=0)
     )
@@ -51,8 +51,23 @@ def test_a_navigation_checkpoint_with_two_pending_actions(ray_session, tmp_path)
     finally:
         algo.stop()
     out = tmp_path / "pred.json"
-    run = subprocess.run([sys.executable, str(SCRIPT), checkpoint, "--episodes", "4", "--exploration-scale", "0", "0.1",
-                          "--out", str(out)], capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [
+            sys.executable,
+            str(SCRIPT),
+            checkpoint,
+            "--episodes",
+            "4",
+            "--exploration-scale",
+            "0",
+            "0.1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     rows = json.loads(out.read_text())
     assert [row["exploration_scale"] for row in rows] == [0.0, 0.1]  # one row per scale

@@ -6,12 +6,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from rllib_damarl import DAMADDPGConfig
-
-from rllib_damarl import with_delays
-from rllib_damarl.tune import experiment_file as ef
+from rllib_damarl import DAMADDPGConfig, with_delays
 from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import NUM_JOINT_UPDATES_LIFETIME
 from rllib_damarl.integration.policy_loading import LoadPolicies, module_dir
+from rllib_damarl.tune import experiment_file as ef
 
 AGENTS = ["agent_0", "agent_1"]
 
@@ -22,8 +20,12 @@ def tiny(seed: int = 0, **training):
         .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
         .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *a, **kw: aid)
         .env_runners(num_envs_per_env_runner=2)
-        .training(num_steps_sampled_before_learning_starts=100, train_batch_size_per_learner=32,
-                  env_steps_per_update=20, **training)
+        .training(
+            num_steps_sampled_before_learning_starts=100,
+            train_batch_size_per_learner=32,
+            env_steps_per_update=20,
+            **training,
+        )
         .reporting(min_sample_timesteps_per_iteration=200)
         .debugging(seed=seed)
     )
@@ -68,13 +70,17 @@ def test_load_policies_starts_a_policy_from_another_runs_checkpoint(ray_session,
         trained = learner_state(source, "agent_1")
     finally:
         source.stop()
-    algo = (tiny(seed=2).multi_agent(policies_to_train=["agent_0"])
-            .callbacks(on_algorithm_init=LoadPolicies({"agent_1": checkpoint})).build_algo())
+    algo = (
+        tiny(seed=2)
+        .multi_agent(policies_to_train=["agent_0"])
+        .callbacks(on_algorithm_init=LoadPolicies({"agent_1": checkpoint}))
+        .build_algo()
+    )
     try:
         assert same(learner_state(algo, "agent_1"), trained)
         assert not same(learner_state(algo, "agent_0"), learner_state(algo, "agent_1"))
         runner = runner_actor(algo, "agent_1")  # the env runner acts with the loaded actor
-        assert same(runner, {k[len("actor."):]: v for k, v in trained.items() if k.startswith("actor.")})
+        assert same(runner, {k[len("actor.") :]: v for k, v in trained.items() if k.startswith("actor.")})
         algo.train()
         algo.train()
         assert same(learner_state(algo, "agent_1"), trained)  # and it stays frozen
@@ -99,7 +105,9 @@ def test_load_policies_errors(tmp_path, ray_session):
 
 
 YAML_EXP = {
-    "env": "damarl/mpe_spread", "run": "DAMADDPG", "stop": {"training_iteration": 1},
+    "env": "damarl/mpe_spread",
+    "run": "DAMADDPG",
+    "stop": {"training_iteration": 1},
     "config": {"env_config": {"N": 2}, "action_delay": 1},
 }
 

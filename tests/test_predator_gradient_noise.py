@@ -59,13 +59,14 @@ def _trained(ray_session, measure_after: int | None, iterations: int = 3):
     after iteration ``measure_after``; its predator weights and an evaluation's return after them."""
     import torch
 
-    from rllib_damarl.tune import experiment_file as ef
     from reproduction.runner import experiment_of
     from reproduction.trials import trials
+    from rllib_damarl.tune import experiment_file as ef
 
     trial = next(t for t in trials("fig4") if t.name == "predator-prey-DAMA-s0")
-    algo = ef.build_config(trial.experiment, experiment_of(trial, gn.ROOT)).evaluation(
-        evaluation_duration=4).build_algo()
+    algo = (
+        ef.build_config(trial.experiment, experiment_of(trial, gn.ROOT)).evaluation(evaluation_duration=4).build_algo()
+    )
     try:
         for i in range(iterations):
             algo.train()

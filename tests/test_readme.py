@@ -47,8 +47,10 @@ def test_the_random_and_idle_policy_returns_the_readme_quotes():
 
     from rllib_damarl.demo import IDLE_POLICY_RETURN, RANDOM_POLICY_RETURN
 
-    assert f"random policy scores about\n{RANDOM_POLICY_RETURN}" in README.read_text() or \
-        f"random policy scores about {RANDOM_POLICY_RETURN}" in README.read_text().replace("\n", " ")
+    assert (
+        f"random policy scores about\n{RANDOM_POLICY_RETURN}" in README.read_text()
+        or f"random policy scores about {RANDOM_POLICY_RETURN}" in README.read_text().replace("\n", " ")
+    )
     random = team_return(lambda space, rng: rng.uniform(space.low, space.high).astype(np.float32))
     idle = team_return(lambda space, rng: np.zeros(space.shape, np.float32))
     assert abs(random - RANDOM_POLICY_RETURN) < 1.5 and abs(idle - IDLE_POLICY_RETURN) < 1.5, (random, idle)
@@ -61,8 +63,11 @@ def test_the_readme_quotes_the_demo_summary_as_measured():
 
     summary = json.loads((README.parent / "docs" / "data" / "demo" / "summary.json").read_text())
     text = " ".join(README.read_text().split())
-    found = re.search(r"summary: (\d+) env steps in (\d+) s \((\d+) steps/s\); greedy team return "
-                      r"(-?[\d.]+) -> (-?[\d.]+)", text)
+    found = re.search(
+        r"summary: (\d+) env steps in (\d+) s \((\d+) steps/s\); greedy team return "
+        r"(-?[\d.]+) -> (-?[\d.]+)",
+        text,
+    )
     assert found, "the README quotes no demo summary line"
     steps, wall, rate, first, final = found.groups()
     assert int(steps) == summary["env_steps"] == 150_000 and abs(int(wall) - summary["wall_s"]) <= 1

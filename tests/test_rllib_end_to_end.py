@@ -6,9 +6,7 @@ import numpy as np
 import pytest
 from ray.rllib.algorithms.ppo import PPOConfig
 
-from rllib_damarl import EpisodeMetrics
-
-from rllib_damarl import with_delays
+from rllib_damarl import EpisodeMetrics, with_delays
 
 pytestmark = pytest.mark.ray
 
@@ -28,8 +26,9 @@ def spread_ppo(num_env_runners):
 
 @pytest.mark.parametrize("num_env_runners", [0, 1])
 def test_ppo_trains_on_delayed_spread(ray_session, num_env_runners):
-    cfg = with_delays(spread_ppo(num_env_runners), action_delay={"agent_0": 1, "agent_1": 3},
-                      observation_delay={"agent_2": 1})
+    cfg = with_delays(
+        spread_ppo(num_env_runners), action_delay={"agent_0": 1, "agent_1": 3}, observation_delay={"agent_2": 1}
+    )
     algo = cfg.build_algo()
     try:
         for _ in range(2):
@@ -54,8 +53,10 @@ def test_heterogeneous_teams_on_remote_runners_with_touches_metric(ray_session):
     cfg = (
         PPOConfig()
         .environment("damarl/mpe_tag", env_config={"dt": 0.2})
-        .multi_agent(policies={"predator", "prey"},
-                     policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey")
+        .multi_agent(
+            policies={"predator", "prey"},
+            policy_mapping_fn=lambda aid, *a, **k: "predator" if aid.startswith("adversary") else "prey",
+        )
         .env_runners(num_env_runners=1, rollout_fragment_length=50)
         .training(train_batch_size_per_learner=100, minibatch_size=100, num_epochs=1)
         .callbacks(EpisodeMetrics)
@@ -75,8 +76,7 @@ def test_heterogeneous_teams_on_remote_runners_with_touches_metric(ray_session):
 def test_tune_grid_search_over_delays(ray_session, tmp_path):
     from ray import tune
 
-    cfg = with_delays(spread_ppo(0).env_runners(num_envs_per_env_runner=1),
-                      action_delay=tune.grid_search([0, 2]))
+    cfg = with_delays(spread_ppo(0).env_runners(num_envs_per_env_runner=1), action_delay=tune.grid_search([0, 2]))
     results = tune.Tuner(
         "PPO",
         param_space=cfg,
@@ -94,7 +94,8 @@ def test_env_config_changes_after_with_delays_take_effect():
     from rllib_damarl.integration.env_config import DelayedEnvConfig
 
     config = with_delays(
-        PPOConfig().environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 25})
+        PPOConfig()
+        .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 25})
         .multi_agent(policies={"p"}, policy_mapping_fn=lambda aid, *a, **kw: "p")
         .env_runners(num_env_runners=0, num_envs_per_env_runner=1),
         action_delay=1,
@@ -108,4 +109,6 @@ def test_env_config_changes_after_with_delays_take_effect():
     finally:
         runner.stop()
     assert [len(e) for e in episodes] == [10, 10]
-    assert len(next(iter(episodes[0].agent_episodes.values())).get_observations(0)) == 12 + 5  # N=2: 12 raw, still delay-aware
+    assert (
+        len(next(iter(episodes[0].agent_episodes.values())).get_observations(0)) == 12 + 5
+    )  # N=2: 12 raw, still delay-aware

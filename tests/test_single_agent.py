@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rllib_damarl import with_delays
-from rllib_damarl.integration.env_config import DelayedEnvConfig
 from rllib_damarl.delays.single_agent import AGENT, DELAYED_SINGLE_ENV, DelayedSingleAgentEnv
+from rllib_damarl.integration.env_config import DelayedEnvConfig
 
 
 def test_the_single_agent_world_executes_the_action_chosen_k_steps_earlier():
@@ -35,9 +35,14 @@ def test_sac_trains_on_a_delayed_single_agent_env_with_augmented_episodes(ray_se
     from ray.rllib.algorithms.sac import SACConfig
 
     config = with_delays(
-        SACConfig().environment("Pendulum-v1").env_runners(num_env_runners=0, rollout_fragment_length=50)
+        SACConfig()
+        .environment("Pendulum-v1")
+        .env_runners(num_env_runners=0, rollout_fragment_length=50)
         .training(num_steps_sampled_before_learning_starts=100, train_batch_size_per_learner=32)
-        .reporting(min_sample_timesteps_per_iteration=200).debugging(seed=0), action_delay=2)
+        .reporting(min_sample_timesteps_per_iteration=200)
+        .debugging(seed=0),
+        action_delay=2,
+    )
     algo = config.build_algo()
     try:
         result = algo.train()
@@ -57,9 +62,14 @@ def test_sac_trains_on_a_delayed_single_agent_env_with_augmented_episodes(ray_se
 def test_ppo_trains_on_a_remote_runner_with_action_and_observation_delays(ray_session):
     from ray.rllib.algorithms.ppo import PPOConfig
 
-    config = with_delays(PPOConfig().environment("CartPole-v1").env_runners(num_env_runners=1)
-                         .training(train_batch_size_per_learner=256, minibatch_size=64, num_epochs=1),
-                         action_delay=1, observation_delay=1)
+    config = with_delays(
+        PPOConfig()
+        .environment("CartPole-v1")
+        .env_runners(num_env_runners=1)
+        .training(train_batch_size_per_learner=256, minibatch_size=64, num_epochs=1),
+        action_delay=1,
+        observation_delay=1,
+    )
     algo = config.build_algo()
     try:
         result = algo.train()
@@ -74,11 +84,16 @@ def test_dama_ddpg_plays_a_single_agent_env_as_a_one_agent_game(ray_session):
     from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig
 
     config = with_delays(
-        DAMADDPGConfig().environment("Pendulum-v1")
+        DAMADDPGConfig()
+        .environment("Pendulum-v1")
         .multi_agent(policies={AGENT}, policy_mapping_fn=lambda aid, *a, **k: aid)
         .env_runners(num_envs_per_env_runner=1, rollout_fragment_length=50)
-        .training(train_batch_size_per_learner=32, num_steps_sampled_before_learning_starts=100, env_steps_per_update=50)
-        .reporting(min_sample_timesteps_per_iteration=200), action_delay=1)
+        .training(
+            train_batch_size_per_learner=32, num_steps_sampled_before_learning_starts=100, env_steps_per_update=50
+        )
+        .reporting(min_sample_timesteps_per_iteration=200),
+        action_delay=1,
+    )
     algo = config.build_algo()
     try:
         assert algo.train()["num_joint_updates_lifetime"] > 0

@@ -24,9 +24,20 @@ spec = importlib.util.spec_from_file_location("trial_profile", SCRIPT)
 trial_profile = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(trial_profile)
 
-CLASSES = {c.__name__: c for c in (Algorithm, MultiAgentEnvRunner, JointEnvRunner, JointReplayBuffer,
-                                   DAMADDPGTorchLearner, DAMADDPGTorchRLModule, DelayedMultiAgentEnv,
-                                   IntersectionEnv, MPEEnv)}
+CLASSES = {
+    c.__name__: c
+    for c in (
+        Algorithm,
+        MultiAgentEnvRunner,
+        JointEnvRunner,
+        JointReplayBuffer,
+        DAMADDPGTorchLearner,
+        DAMADDPGTorchRLModule,
+        DelayedMultiAgentEnv,
+        IntersectionEnv,
+        MPEEnv,
+    )
+}
 
 
 def test_every_function_it_names_exists():
@@ -41,10 +52,17 @@ def frame(name: str) -> str:
 
 
 def test_the_first_matching_category_wins_and_helper_threads_are_left_out():
-    update = [frame("Algorithm.step"), frame("DAMADDPGTorchLearner.joint_update"),
-              frame("DAMADDPGTorchLearner.compute_gradients")]
-    env = [frame("Algorithm.step"), frame("JointEnvRunner._sample"), frame("DelayedMultiAgentEnv.step"),
-           frame("MPEEnv.step")]
+    update = [
+        frame("Algorithm.step"),
+        frame("DAMADDPGTorchLearner.joint_update"),
+        frame("DAMADDPGTorchLearner.compute_gradients"),
+    ]
+    env = [
+        frame("Algorithm.step"),
+        frame("JointEnvRunner._sample"),
+        frame("DelayedMultiAgentEnv.step"),
+        frame("MPEEnv.step"),
+    ]
     assert trial_profile.classify(update) == "update: backward"
     assert trial_profile.classify(env) == "sampling: the env's own step"
     assert trial_profile.classify(env[:3]) == "sampling: the delayed env wrapper"
@@ -59,8 +77,9 @@ def test_it_prints_the_shares_of_a_saved_profile(tmp_path):
     raw = ";".join([frame("Algorithm.step"), frame("JointEnvRunner._act")]) + " 1\n" + frame("main") + " 3\n"
     saved = tmp_path / "stacks.txt.gz"
     saved.write_bytes(gzip.compress(raw.encode()))
-    out = subprocess.run([sys.executable, str(SCRIPT), "--raw", str(saved)], capture_output=True, text=True,
-                         check=True).stdout
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), "--raw", str(saved)], capture_output=True, text=True, check=True
+    ).stdout
     assert "4 main-thread samples" in out
     assert "| sampling: actor forwards, exploration | 25.0% |" in out
     assert "| outside training iterations | 75.0% |" in out

@@ -33,8 +33,12 @@ def build(variant: str, delay_s: float, seed: int, steps: int, sets: list[str]):
 
     name, exp = next(iter(ef.load(YAML).items()))
     cfg = exp["config"]
-    for key, value in [("action_delay_s", delay_s), ("aware", VARIANTS[variant]), ("seed", seed),
-                       ("exploration_anneal_timesteps", steps)] + [ef.parse_assignment(s) for s in sets]:
+    for key, value in [
+        ("action_delay_s", delay_s),
+        ("aware", VARIANTS[variant]),
+        ("seed", seed),
+        ("exploration_anneal_timesteps", steps),
+    ] + [ef.parse_assignment(s) for s in sets]:
         ef.set_dotted(cfg, key, value)
     cfg["evaluation_interval"] = None  # validation plays the saved checkpoints instead (main)
     return ef.build_config(name, exp), cfg
@@ -60,9 +64,8 @@ def main() -> None:
     import ray
     import torch
 
-    from rllib_damarl.integration.local_ray import start_local_ray
-
     from rllib_damarl.analysis.evaluation import evaluate
+    from rllib_damarl.integration.local_ray import start_local_ray
 
     torch.set_num_threads(1)
     config, cfg = build(args.variant, args.delay_s, args.seed, args.steps, args.set)
@@ -79,9 +82,15 @@ def main() -> None:
             checkpoint = algo.save_to_path(str(out / tag / f"step_{steps}"))
             with torch.random.fork_rng(devices=[]):  # validation leaves training's random streams alone
                 ev = evaluate(checkpoint, episodes=args.curve_episodes, seed=VALIDATION_SEED)
-            curve.append({"env_steps": steps, **{k: ev[f"{k}_rate"]["mean"] for k in OUTCOMES},
-                          "train": rates(result["env_runners"]), "wall_s": round(time.time() - t0, 1),
-                          "checkpoint": checkpoint})
+            curve.append(
+                {
+                    "env_steps": steps,
+                    **{k: ev[f"{k}_rate"]["mean"] for k in OUTCOMES},
+                    "train": rates(result["env_runners"]),
+                    "wall_s": round(time.time() - t0, 1),
+                    "checkpoint": checkpoint,
+                }
+            )
             print(json.dumps(curve[-1]), flush=True)
             next_eval += args.eval_every
     train_s = round(time.time() - t0, 1)
@@ -94,14 +103,28 @@ def main() -> None:
     tested = {}
     for name, point in (("final", curve[-1]), ("selected", best)):
         result = evaluate(point["checkpoint"], episodes=args.eval_episodes, seed=TEST_SEED)
-        tested[name] = {"env_steps": point["env_steps"], "checkpoint": point["checkpoint"],
-                        **{k: result[f"{k}_rate"]["mean"] for k in OUTCOMES}}
-    record = {"variant": args.variant, "delay_s": args.delay_s, "seed": args.seed, "steps": steps,
-              "overrides": args.set, "config": {k: v for k, v in cfg.items() if k not in ("evaluation_config",)},
-              **tested, "test_episodes": args.eval_episodes, "train_wall_s": train_s, "curve": curve}
+        tested[name] = {
+            "env_steps": point["env_steps"],
+            "checkpoint": point["checkpoint"],
+            **{k: result[f"{k}_rate"]["mean"] for k in OUTCOMES},
+        }
+    record = {
+        "variant": args.variant,
+        "delay_s": args.delay_s,
+        "seed": args.seed,
+        "steps": steps,
+        "overrides": args.set,
+        "config": {k: v for k, v in cfg.items() if k not in ("evaluation_config",)},
+        **tested,
+        "test_episodes": args.eval_episodes,
+        "train_wall_s": train_s,
+        "curve": curve,
+    }
     (out / f"{tag}.json").write_text(json.dumps(record, indent=1))
-    print(json.dumps({"tag": tag, "final": tested["final"], "selected": tested["selected"],
-                      "train_wall_s": train_s}), flush=True)
+    print(
+        json.dumps({"tag": tag, "final": tested["final"], "selected": tested["selected"], "train_wall_s": train_s}),
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,8 +46,8 @@ class Steps(NamedTuple):
 
 def collect(checkpoint: str, episodes: int, seed: int, exploration_scale: float = 0.0) -> Steps:
     """Every agent step of greedy (or, with ``exploration_scale``, noisy) episodes of a checkpoint."""
-    from rllib_damarl.delays.world import PENDING_ACTIONS
     from rllib_damarl.analysis.evaluation import GreedyAgents, load, make_world
+    from rllib_damarl.delays.world import PENDING_ACTIONS
 
     trained = load(checkpoint)
     world = make_world(trained)
@@ -78,8 +79,13 @@ def collect(checkpoint: str, episodes: int, seed: int, exploration_scale: float 
             obs = {aid: o for aid, o in obs.items() if not (term.get(aid) or trunc.get(aid))}
     world.close()
     action_size = int(np.prod(next(iter(world.action_spaces.values())).shape))
-    return Steps(*(np.stack(rows[k]) if k in ("obs", "pending", "greedy") else np.asarray(rows[k])
-                   for k in ("obs", "pending", "greedy", "episode", "policy")), action_size)
+    return Steps(
+        *(
+            np.stack(rows[k]) if k in ("obs", "pending", "greedy") else np.asarray(rows[k])
+            for k in ("obs", "pending", "greedy", "episode", "policy")
+        ),
+        action_size,
+    )
 
 
 def r2(y: np.ndarray, pred: np.ndarray, groups: int) -> np.ndarray:
@@ -90,8 +96,9 @@ def r2(y: np.ndarray, pred: np.ndarray, groups: int) -> np.ndarray:
     return 1.0 - residual / np.maximum(variance, 1e-12)
 
 
-def held_out_r2(x: np.ndarray, y: np.ndarray, slots: int, train: np.ndarray, policy: np.ndarray,
-                fit: Callable) -> tuple[np.ndarray, dict[str, float]]:
+def held_out_r2(
+    x: np.ndarray, y: np.ndarray, slots: int, train: np.ndarray, policy: np.ndarray, fit: Callable
+) -> tuple[np.ndarray, dict[str, float]]:
     """R^2 per slot on the held-out rows of one regression x -> y per policy (fitted on the ``train``
     rows), over all agents, and its mean per policy."""
     pred, by_policy = np.zeros_like(y[~train]), {}
@@ -114,8 +121,13 @@ def fit_mlp(x, y, x_test, steps: int = 3000, seed: int = 0):
     torch.manual_seed(seed)
     mean, std = x.mean(0), x.std(0) + 1e-6
     xt, yt = torch.as_tensor((x - mean) / std), torch.as_tensor(y)
-    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], 64), torch.nn.ReLU(), torch.nn.Linear(64, 64),
-                              torch.nn.ReLU(), torch.nn.Linear(64, y.shape[1]))
+    net = torch.nn.Sequential(
+        torch.nn.Linear(x.shape[1], 64),
+        torch.nn.ReLU(),
+        torch.nn.Linear(64, 64),
+        torch.nn.ReLU(),
+        torch.nn.Linear(64, y.shape[1]),
+    )
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     for _ in range(steps):
         idx = torch.randint(len(xt), (256,))
@@ -145,14 +157,22 @@ def main() -> None:
             steps = collect(ckpt, args.episodes, args.seed, scale)
             train = steps.episode < int(0.7 * args.episodes)
             slots = steps.pending.shape[1] // steps.action_size
-            row = {"checkpoint": ckpt, "exploration_scale": scale, "agent_steps": len(steps.obs),
-                   "pending_slots": slots, "action_size": steps.action_size}
+            row = {
+                "checkpoint": ckpt,
+                "exploration_scale": scale,
+                "agent_steps": len(steps.obs),
+                "pending_slots": slots,
+                "action_size": steps.action_size,
+            }
             for name, fit in (("linear", fit_linear), ("mlp", fit_mlp)):
                 per_slot, by_policy = held_out_r2(steps.obs, steps.pending, slots, train, steps.policy, fit)
                 ceiling, _ = held_out_r2(steps.obs, steps.greedy, 1, train, steps.policy, fit)
-                row[name] = {"r2_per_slot_oldest_first": [round(float(v), 3) for v in per_slot],
-                             "r2_mean": round(float(per_slot.mean()), 3), "r2_mean_per_policy": by_policy,
-                             "r2_greedy_action": round(float(ceiling[0]), 3)}
+                row[name] = {
+                    "r2_per_slot_oldest_first": [round(float(v), 3) for v in per_slot],
+                    "r2_mean": round(float(per_slot.mean()), 3),
+                    "r2_mean_per_policy": by_policy,
+                    "r2_greedy_action": round(float(ceiling[0]), 3),
+                }
             results.append(row)
             print(json.dumps(row), flush=True)
     if args.out:

@@ -2,7 +2,8 @@
 success and crash rates on the validation episodes along training, one line per seed, and prints the
 markdown table of the test episodes (final and selected checkpoint).
 
-    .venv/bin/python reproduction/experiments/plot_intersection_learning.py docs/data/intersection_learning docs/img/intersection_learning.png
+    .venv/bin/python reproduction/experiments/plot_intersection_learning.py docs/data/intersection_learning \
+        docs/img/intersection_learning.png
 """
 
 import json
@@ -30,14 +31,19 @@ def pct(values: list[float]) -> str:
 
 
 def table(runs: dict) -> str:
-    rows = ["| delay | variant | checkpoint | success % (per seed) | mean success | crash % (per seed) | mean crash | stuck mean |",
-            "|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| delay | variant | checkpoint | success % (per seed) | mean success | crash % (per seed) | mean crash "
+        "| stuck mean |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for (delay, variant), rs in sorted(runs.items(), key=lambda kv: (kv[0][0], kv[0][1] != "DAMA")):
         rs = sorted(rs, key=lambda r: r["seed"])
         for which in ("final", "selected"):
             s, c, k = ([r[which][m] for r in rs] for m in ("success", "crash", "stuck"))
-            rows.append(f"| {delay:g} s | {variant} | {which} | {pct(s)} | **{100 * np.mean(s):.0f}%** | {pct(c)} | "
-                        f"{100 * np.mean(c):.0f}% | {100 * np.mean(k):.0f}% |")
+            rows.append(
+                f"| {delay:g} s | {variant} | {which} | {pct(s)} | **{100 * np.mean(s):.0f}%** | {pct(c)} | "
+                f"{100 * np.mean(c):.0f}% | {100 * np.mean(k):.0f}% |"
+            )
     return "\n".join(rows)
 
 
@@ -51,8 +57,14 @@ def main(src: str, dst: str) -> None:
             for n, r in enumerate(sorted(runs.get((delay, variant), []), key=lambda r: r["seed"])):
                 x = [c["env_steps"] for c in r["curve"]]
                 for i, metric in enumerate(("success", "crash")):
-                    axes[i][j].plot(x, [100 * c[metric] for c in r["curve"]], color=colors[variant], alpha=0.8,
-                                    marker=".", label=variant if n == 0 else None)
+                    axes[i][j].plot(
+                        x,
+                        [100 * c[metric] for c in r["curve"]],
+                        color=colors[variant],
+                        alpha=0.8,
+                        marker=".",
+                        label=variant if n == 0 else None,
+                    )
         axes[0][j].set_title(f"action delay {delay:g} s")
         axes[1][j].set_xlabel("env steps")
     axes[0][0].set_ylabel("greedy success %")

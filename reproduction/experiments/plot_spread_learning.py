@@ -1,6 +1,7 @@
 """Plots the spread learning runs (reproduction/experiments/spread_learning.py JSONs): mean and min-max over seeds.
 
-    .venv/bin/python reproduction/experiments/plot_spread_learning.py docs/data/spread_learning docs/img/spread_k1_dama_vs_ma.png
+.venv/bin/python reproduction/experiments/plot_spread_learning.py docs/data/spread_learning \
+    docs/img/spread_k1_dama_vs_ma.png
 """
 
 import json

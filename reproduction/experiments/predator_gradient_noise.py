@@ -50,8 +50,11 @@ def gradient_stats(grads: np.ndarray) -> dict[str, float]:
     unit = grads / np.linalg.norm(grads, axis=1, keepdims=True)
     cos = unit @ unit.T
     n = len(grads)
-    return {"snr": float((mean ** 2).sum()) / noise, "mean_cosine": float((cos.sum() - n) / (n * (n - 1))),
-            "grad_norm": float(np.linalg.norm(grads, axis=1).mean())}
+    return {
+        "snr": float((mean**2).sum()) / noise,
+        "mean_cosine": float((cos.sum() - n) / (n * (n - 1))),
+        "grad_norm": float(np.linalg.norm(grads, axis=1).mean()),
+    }
 
 
 def actor_gradients(algo, policy: str, batches: int, batch_size: int = 1024) -> np.ndarray:
@@ -99,8 +102,9 @@ def td_errors(algo, policy: str, columns: dict) -> tuple[np.ndarray, np.ndarray]
 
     learner._log_losses = False
     with torch.no_grad(), mock.patch.object(F, "mse_loss", capture):
-        learner.compute_losses(fwd_out={pid: modules[pid]._forward_train(b) for pid, b in tensors.items()},
-                               batch=tensors)
+        learner.compute_losses(
+            fwd_out={pid: modules[pid]._forward_train(b) for pid, b in tensors.items()}, batch=tensors
+        )
     learner._losses.clear()
     learner._log_losses = True
     if len(captured) != len(trained):
@@ -125,11 +129,13 @@ def heldout_episodes(algo, episodes: int = 100) -> dict:
     algo.eval_env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
     runner = algo.eval_env_runner
     saved = runner.get_sampling_state()
-    held = JointReplayBuffer(episodes * 1000, algo.replay_buffer.agents_of_policy)  # room for episodes of up to 1000 steps
+    held = JointReplayBuffer(
+        episodes * 1000, algo.replay_buffer.agents_of_policy
+    )  # room for episodes of up to 1000 steps
     held.add(runner.sample(num_episodes=episodes, explore=False))
     runner.get_metrics()  # drop these episodes' metrics: the next evaluation reports its own only
     runner.set_sampling_state(saved)
-    return {pid: {col: arr[:held.size] for col, arr in cols.items()} for pid, cols in held.data.items()}
+    return {pid: {col: arr[: held.size] for col, arr in cols.items()} for pid, cols in held.data.items()}
 
 
 def critic_fit(algo, policy: str, batches: int, batch_size: int = 1024) -> dict[str, float]:
@@ -155,10 +161,10 @@ def run(variant: str, seed: int, at: list[int], batches: int) -> dict:
     import ray
     import torch
 
-    from rllib_damarl.tune import experiment_file as ef
     from reproduction.runner import experiment_of
     from reproduction.trials import trials
     from rllib_damarl.integration.local_ray import start_local_ray
+    from rllib_damarl.tune import experiment_file as ef
 
     torch.set_num_threads(1)
     trial = next(t for t in trials("fig4") if t.name == f"predator-prey-{variant}-s{seed}")
@@ -176,9 +182,14 @@ def run(variant: str, seed: int, at: list[int], batches: int) -> dict:
                 if steps >= target:
                     break
             with replay_sampling_kept(algo):
-                points.append({"env_steps": int(steps), "eval_touches_per_episode": touches,
-                               **gradient_stats(actor_gradients(algo, "predator", batches)),
-                               **critic_fit(algo, "predator", batches)})
+                points.append(
+                    {
+                        "env_steps": int(steps),
+                        "eval_touches_per_episode": touches,
+                        **gradient_stats(actor_gradients(algo, "predator", batches)),
+                        **critic_fit(algo, "predator", batches),
+                    }
+                )
         algo.stop()
     finally:
         ray.shutdown()
@@ -196,15 +207,19 @@ def main() -> None:
     rows = json.loads(args.out.read_text())["runs"] if args.out.exists() else []
     for seed in args.seeds:
         for variant in args.variants:
-            if any(r["variant"] == variant and r["seed"] == seed and r["at"] == sorted(args.at)
-                   and all(MEASURED <= set(point) for point in r["points"]) for r in rows):
+            if any(
+                r["variant"] == variant
+                and r["seed"] == seed
+                and r["at"] == sorted(args.at)
+                and all(MEASURED <= set(point) for point in r["points"])
+                for r in rows
+            ):
                 continue  # resumable: a finished run (with every measure) is kept
             row = run(variant, seed, args.at, args.batches)
             print(json.dumps(row), flush=True)
             rows = [r for r in rows if (r["variant"], r["seed"]) != (variant, seed)] + [row]
             args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(json.dumps({"batches": args.batches, "runs": rows},
-                                           indent=1) + "\n")
+            args.out.write_text(json.dumps({"batches": args.batches, "runs": rows}, indent=1) + "\n")
 
 
 if __name__ == "__main__":

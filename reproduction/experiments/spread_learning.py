@@ -29,9 +29,13 @@ def build(variant: str, delay: int, seed: int, steps: int, eval_episodes: int):
         .multi_agent(policies=agents, policy_mapping_fn=lambda aid, *a, **kw: aid)
         .env_runners(num_env_runners=0, num_envs_per_env_runner=8, rollout_fragment_length=25)
         .training(centralized_critic=centralized, exploration_anneal_timesteps=steps)
-        .evaluation(evaluation_interval=None, evaluation_duration=eval_episodes,
-                    evaluation_duration_unit="episodes", evaluation_num_env_runners=0,
-                    evaluation_config={"explore": False, "num_envs_per_env_runner": 1})
+        .evaluation(
+            evaluation_interval=None,
+            evaluation_duration=eval_episodes,
+            evaluation_duration_unit="episodes",
+            evaluation_num_env_runners=0,
+            evaluation_config={"explore": False, "num_envs_per_env_runner": 1},
+        )
         .reporting(min_sample_timesteps_per_iteration=5000)
         .debugging(seed=seed)
     )
@@ -63,17 +67,29 @@ def main() -> None:
         steps = int(result["env_runners"]["num_env_steps_sampled_lifetime"])
         if steps >= next_eval or steps >= args.steps:
             ev = algo.evaluate()["env_runners"]
-            curve.append({"env_steps": steps, "eval_return": ev["episode_return_mean"],
-                          "train_return": result["env_runners"].get("episode_return_mean"),
-                          "wall_s": round(time.time() - t0, 1)})
+            curve.append(
+                {
+                    "env_steps": steps,
+                    "eval_return": ev["episode_return_mean"],
+                    "train_return": result["env_runners"].get("episode_return_mean"),
+                    "wall_s": round(time.time() - t0, 1),
+                }
+            )
             print(json.dumps(curve[-1]), flush=True)
             next_eval += args.eval_every
     algo.stop()
     ray.shutdown()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    record = {"variant": args.variant, "delay": args.delay, "seed": args.seed, "steps": steps,
-              "final_eval_return": curve[-1]["eval_return"], "wall_s": round(time.time() - t0, 1), "curve": curve}
+    record = {
+        "variant": args.variant,
+        "delay": args.delay,
+        "seed": args.seed,
+        "steps": steps,
+        "final_eval_return": curve[-1]["eval_return"],
+        "wall_s": round(time.time() - t0, 1),
+        "curve": curve,
+    }
     (out / f"{args.variant}_k{args.delay}_s{args.seed}.json").write_text(json.dumps(record, indent=1))
 
 

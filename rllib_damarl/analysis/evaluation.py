@@ -14,9 +14,10 @@ That is the mismatch (robustness) evaluation.
 from __future__ import annotations
 
 import pickle
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -71,12 +72,16 @@ def load(path: str | Path) -> Trained:
         with open(ckpt / "class_and_ctor_args.pkl", "rb") as f:
             saved = pickle.load(f)
     except ModuleNotFoundError as e:  # e.g. the user's own env class
-        raise CheckpointError(f"{ckpt}: its config needs the module {e.name!r}, which cannot be imported here; run "
-                              "from the directory that holds it, or put it on PYTHONPATH") from None
+        raise CheckpointError(
+            f"{ckpt}: its config needs the module {e.name!r}, which cannot be imported here; run "
+            "from the directory that holds it, or put it on PYTHONPATH"
+        ) from None
     algo_cls = saved["class"]
     if not issubclass(algo_cls, DAMADDPG):
-        raise CheckpointError(f"{ckpt} is a {algo_cls.__name__} checkpoint; greedy evaluation here plays DAMA-DDPG "
-                              "checkpoints only (their actors' forward_inference returns actions)")
+        raise CheckpointError(
+            f"{ckpt} is a {algo_cls.__name__} checkpoint; greedy evaluation here plays DAMA-DDPG "
+            "checkpoints only (their actors' forward_inference returns actions)"
+        )
     config = algo_cls.get_default_config().update_from_dict(saved["ctor_args_and_kwargs"][0][0])
     modules = MultiRLModule.from_checkpoint(str(ckpt / "learner_group" / "learner" / "rl_module"))
     return Trained(config=config, modules=modules, path=ckpt)
@@ -101,7 +106,9 @@ def make_world(trained: Trained, delay_overrides: Mapping[str, Any] | None = Non
     try:
         base = make_env(base_spec, base_cfg)
     except (ValueError, TypeError) as e:
-        raise WorldError(f"cannot render {base_spec!r} ({e})" if render else f"cannot build {base_spec!r}: {e}") from None
+        raise WorldError(
+            f"cannot render {base_spec!r} ({e})" if render else f"cannot build {base_spec!r}: {e}"
+        ) from None
     try:
         return DelayedMultiAgentEnv(base, **delays, policy_of=policy_of)
     except ValueError as e:
@@ -112,8 +119,13 @@ def make_world(trained: Trained, delay_overrides: Mapping[str, Any] | None = Non
 class GreedyAgents:
     """Acts for every agent with its policy's greedy action on its (augmented) observation."""
 
-    def __init__(self, world: DelayedMultiAgentEnv, modules_of: Mapping[Any, Any], aware: Mapping[Any, bool],
-                 observe_delay: Mapping[Any, tuple[bool, float]] | None = None):
+    def __init__(
+        self,
+        world: DelayedMultiAgentEnv,
+        modules_of: Mapping[Any, Any],
+        aware: Mapping[Any, bool],
+        observe_delay: Mapping[Any, tuple[bool, float]] | None = None,
+    ):
         """``observe_delay``: agent -> (whether its policy observes the delays, the maximum delay it
         was trained with, by which they are divided)."""
         self.world = world
@@ -129,21 +141,28 @@ class GreedyAgents:
             slot = width + (1 if observed and width else 0)  # an action and, observed, its delay
             n = (trained_dim - raw_dim) // slot if slot else 0
             if raw_dim + n * slot != trained_dim:
-                raise ValueError(f"agent {aid!r}: the policy expects {trained_dim} inputs, the world gives "
-                                 f"{raw_dim} + pending actions of width {width}"
-                                 + (" and their delays" if observed else ""))
-            aug = augmentation_for(world.observation_spaces[aid], world.action_spaces[aid], n,
-                                   world.delays[aid].initial_action, aid, max(1.0, max_delay) if observed else None)
+                raise ValueError(
+                    f"agent {aid!r}: the policy expects {trained_dim} inputs, the world gives "
+                    f"{raw_dim} + pending actions of width {width}" + (" and their delays" if observed else "")
+                )
+            aug = augmentation_for(
+                world.observation_spaces[aid],
+                world.action_spaces[aid],
+                n,
+                world.delays[aid].initial_action,
+                aid,
+                max(1.0, max_delay) if observed else None,
+            )
             if aug is not None:
                 self.aug[aid] = aug
 
     @classmethod
-    def of(cls, trained: Trained, world: DelayedMultiAgentEnv) -> "GreedyAgents":
+    def of(cls, trained: Trained, world: DelayedMultiAgentEnv) -> GreedyAgents:
         """Every agent of ``world`` played by its policy in one checkpoint, aware as trained."""
         return cls.of_runs({a: trained for a in world.possible_agents}, world)
 
     @classmethod
-    def of_runs(cls, owner: Mapping[Any, Trained], world: DelayedMultiAgentEnv) -> "GreedyAgents":
+    def of_runs(cls, owner: Mapping[Any, Trained], world: DelayedMultiAgentEnv) -> GreedyAgents:
         """Each agent of ``world`` played by its policy in the run ``owner[agent]``, as trained."""
         agents = world.possible_agents
         aware, observed = {}, {}
@@ -152,8 +171,13 @@ class GreedyAgents:
             flags = run.flags(agents)
             aware[a] = flags[0][a]
             if flags[1][a]:
-                observed[a] = (True, DelayedEnvConfig.of(run.config).delays.with_dt(world.dt).resolve(
-                    agents, world.action_spaces, {b: run.policy_of(b) for b in agents})[a].action_steps)
+                observed[a] = (
+                    True,
+                    DelayedEnvConfig.of(run.config)
+                    .delays.with_dt(world.dt)
+                    .resolve(agents, world.action_spaces, {b: run.policy_of(b) for b in agents})[a]
+                    .action_steps,
+                )
         return cls(world, {a: owner[a].modules[owner[a].policy_of(a)] for a in agents}, aware, observed)
 
     def observe(self, aid, obs, info) -> np.ndarray:
@@ -183,8 +207,9 @@ class GreedyAgents:
         return actions
 
 
-def play(world: DelayedMultiAgentEnv, agents: GreedyAgents, episodes: int, seed: int = 0,
-         frames: list | None = None) -> list[dict]:
+def play(
+    world: DelayedMultiAgentEnv, agents: GreedyAgents, episodes: int, seed: int = 0, frames: list | None = None
+) -> list[dict]:
     """Greedy episodes; per episode the team return, each agent's return and the task metrics."""
     out = []
     for ep in range(episodes):
@@ -223,8 +248,13 @@ def summarize(episodes: list[dict]) -> dict:
     return summary
 
 
-def evaluate(checkpoint: str | Path, episodes: int = 100, delay_overrides: Mapping[str, Any] | None = None,
-             seed: int = 0, render_to: str | Path | None = None) -> dict:
+def evaluate(
+    checkpoint: str | Path,
+    episodes: int = 100,
+    delay_overrides: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    render_to: str | Path | None = None,
+) -> dict:
     """Greedy evaluation of a checkpoint; mean and std of the team return and task metrics."""
     trained = load(checkpoint)
     world = make_world(trained, delay_overrides, render=render_to is not None)
@@ -232,8 +262,10 @@ def evaluate(checkpoint: str | Path, episodes: int = 100, delay_overrides: Mappi
     frames: list | None = [] if render_to is not None else None
     result = summarize(play(world, agents, episodes, seed=seed, frames=frames))
     result["checkpoint"] = str(trained.path)
-    result["delays"] = {str(a): {"action_steps": d.action_steps, "observation_steps": d.observation_steps}
-                        for a, d in world.delays.items()}
+    result["delays"] = {
+        str(a): {"action_steps": d.action_steps, "observation_steps": d.observation_steps}
+        for a, d in world.delays.items()
+    }
     if frames:
         from PIL import Image
 
@@ -245,8 +277,9 @@ def evaluate(checkpoint: str | Path, episodes: int = 100, delay_overrides: Mappi
     return result
 
 
-def crossplay(checkpoints: list[str | Path], episodes: int = 50, seed: int = 0,
-              predator_prefix: str = "adversary") -> dict:
+def crossplay(
+    checkpoints: list[str | Path], episodes: int = 50, seed: int = 0, predator_prefix: str = "adversary"
+) -> dict:
     """Predators from checkpoint i against prey from checkpoint j (the paper's Table II), in the world
     (env and delays) of the predators' checkpoint. Returns the matrix of touches per episode.
 
@@ -267,8 +300,10 @@ def crossplay_runs(runs: list[Trained], episodes: int = 50, seed: int = 0, preda
     """:func:`crossplay` of runs already loaded."""
     tasks = {_task_of(r) for r in runs}
     if len(tasks) > 1:
-        raise ValueError("crossplay needs checkpoints of one task (same env and env_config); got "
-                         + "; ".join(f"{r.path.name}: {_task_of(r)[0]} {_task_of(r)[1]}" for r in runs))
+        raise ValueError(
+            "crossplay needs checkpoints of one task (same env and env_config); got "
+            + "; ".join(f"{r.path.name}: {_task_of(r)[0]} {_task_of(r)[1]}" for r in runs)
+        )
     matrix = []
     for pred in runs:
         row = []
@@ -277,8 +312,10 @@ def crossplay_runs(runs: list[Trained], episodes: int = 50, seed: int = 0, preda
             is_pred = {a: str(a).startswith(predator_prefix) for a in world.possible_agents}
             if not any(is_pred.values()) or all(is_pred.values()):
                 world.close()
-                raise ValueError(f"crossplay needs a task with predators (agents named {predator_prefix}*) and prey "
-                                 f"(predator-prey: damarl/mpe_tag); {_task_of(pred)[0]} has {world.possible_agents}")
+                raise ValueError(
+                    f"crossplay needs a task with predators (agents named {predator_prefix}*) and prey "
+                    f"(predator-prey: damarl/mpe_tag); {_task_of(pred)[0]} has {world.possible_agents}"
+                )
             agents = GreedyAgents.of_runs({a: pred if is_pred[a] else prey for a in world.possible_agents}, world)
             eps = play(world, agents, episodes, seed=seed)
             key = "touches_per_episode" if "touches_per_episode" in eps[0] else "team_return"

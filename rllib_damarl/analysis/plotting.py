@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rllib_damarl.tune import result_rows
 from rllib_damarl.integration.env_config import DelayedEnvConfig
+from rllib_damarl.tune import result_rows
 
 MEASURES = {"greedy": "greedy team return per episode", "training": "training team return per episode (exploring)"}
 
@@ -38,8 +38,11 @@ def _delay_label(params: dict) -> str:
         for key, unit in ((f"{kind}_delay", ""), (f"{kind}_delay_s", " s")):
             if key in delays and delays[key] not in (0, 0.0):
                 v = delays[key]
-                text = f"{v}{unit}" if not isinstance(v, dict) else (
-                    _readable(v) if not unit else _readable({k: f"{x} s" for k, x in v.items()}))
+                text = (
+                    f"{v}{unit}"
+                    if not isinstance(v, dict)
+                    else (_readable(v) if not unit else _readable({k: f"{x} s" for k, x in v.items()}))
+                )
                 parts.append(text if kind == "action" else f"observation {text}")
     return "; ".join(parts) or "0"
 
@@ -52,7 +55,9 @@ def _variant(params: dict, trial_dir: Path) -> str:
     aware = True if spec is None else spec.aware
     if isinstance(aware, dict):
         return "mixed"
-    return {(True, True): "DAMA", (True, False): "MA", (False, True): "DA", (False, False): "DDPG"}[(bool(centralized), bool(aware))]
+    return {(True, True): "DAMA", (True, False): "MA", (False, True): "DA", (False, False): "DDPG"}[
+        (bool(centralized), bool(aware))
+    ]
 
 
 def read_runs(results_dir: str | Path) -> list[dict]:
@@ -69,9 +74,17 @@ def read_runs(results_dir: str | Path) -> list[dict]:
         if not points:
             points, measure = result_rows.training_points(rows), "training"
         if points:
-            runs.append({"trial": str(trial), "variant": _variant(params, trial), "delay": _delay_label(params),
-                         "seed": params.get("seed"), "measure": measure,
-                         "steps": [p[0] for p in points], "returns": [p[1] for p in points]})
+            runs.append(
+                {
+                    "trial": str(trial),
+                    "variant": _variant(params, trial),
+                    "delay": _delay_label(params),
+                    "seed": params.get("seed"),
+                    "measure": measure,
+                    "steps": [p[0] for p in points],
+                    "returns": [p[1] for p in points],
+                }
+            )
     return runs
 
 
@@ -89,15 +102,29 @@ def summarize(runs: list[dict]) -> list[dict]:
     for r in runs:
         groups[(r["variant"], r["delay"], r["measure"])].append(r["returns"][-1])
     rows = []
-    for (variant, delay, measure), finals in sorted(groups.items(), key=lambda g: (g[0][0], _delay_order(g[0][1]), g[0][2])):
+    for (variant, delay, measure), finals in sorted(
+        groups.items(), key=lambda g: (g[0][0], _delay_order(g[0][1]), g[0][2])
+    ):
         v = np.array(finals)
-        rows.append({"variant": variant, "delay": delay, "measure": measure, "runs": len(v),
-                     "final_return_mean": float(v.mean()), "final_return_std": float(v.std())})
+        rows.append(
+            {
+                "variant": variant,
+                "delay": delay,
+                "measure": measure,
+                "runs": len(v),
+                "final_return_mean": float(v.mean()),
+                "final_return_std": float(v.std()),
+            }
+        )
     return rows
 
 
 def _y_label(measures: set[str]) -> str:
-    return MEASURES[next(iter(measures))] if len(measures) == 1 else "team return per episode (greedy or training: see legend)"
+    return (
+        MEASURES[next(iter(measures))]
+        if len(measures) == 1
+        else "team return per episode (greedy or training: see legend)"
+    )
 
 
 def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
@@ -145,9 +172,14 @@ def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
     for row in rows:
         by_variant[(row["variant"], row["measure"])].append(row)
     for (variant, measure), vrows in sorted(by_variant.items()):
-        ax.errorbar([position[r["delay"]] for r in vrows], [r["final_return_mean"] for r in vrows],
-                    yerr=[r["final_return_std"] for r in vrows], marker="o", capsize=3,
-                    label=variant + (f", {measure}" if len(measures) > 1 else ""))
+        ax.errorbar(
+            [position[r["delay"]] for r in vrows],
+            [r["final_return_mean"] for r in vrows],
+            yerr=[r["final_return_std"] for r in vrows],
+            marker="o",
+            capsize=3,
+            label=variant + (f", {measure}" if len(measures) > 1 else ""),
+        )
     if not numeric:  # per-agent or random delays: one labelled point each
         ax.set_xticks(range(len(labels)), labels, rotation=20, ha="right", fontsize=8)
     ax.set_xlabel("action delay (steps, or as labelled)")
@@ -160,12 +192,26 @@ def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
     plt.close(fig)
 
     csv = out / "summary.csv"
-    csv.write_text("variant,delay,measure,runs,final_return_mean,final_return_std\n" + "".join(
-        f"{r['variant']},\"{r['delay']}\",{r['measure']},{r['runs']},{r['final_return_mean']:.3f},{r['final_return_std']:.3f}\n"
-        for r in rows))
+    csv.write_text(
+        "variant,delay,measure,runs,final_return_mean,final_return_std\n"
+        + "".join(
+            f'{r["variant"]},"{r["delay"]}",{r["measure"]},{r["runs"]},{r["final_return_mean"]:.3f},{r["final_return_std"]:.3f}\n'
+            for r in rows
+        )
+    )
     md = out / "summary.md"
-    md.write_text("| variant | delay | return | runs | final return (mean ± std) |\n|---|---|---|---|---|\n" + "".join(
-        f"| {r['variant']} | {r['delay']} | {r['measure']} | {r['runs']} | {r['final_return_mean']:.2f} ± {r['final_return_std']:.2f} |\n"
-        for r in rows))
-    return {"learning_curves": str(curves), "delay_sensitivity": str(sensitivity), "csv": str(csv), "markdown": str(md),
-            "rows": rows}
+    md.write_text(
+        "| variant | delay | return | runs | final return (mean ± std) |\n|---|---|---|---|---|\n"
+        + "".join(
+            f"| {r['variant']} | {r['delay']} | {r['measure']} | {r['runs']} | "
+            f"{r['final_return_mean']:.2f} ± {r['final_return_std']:.2f} |\n"
+            for r in rows
+        )
+    )
+    return {
+        "learning_curves": str(curves),
+        "delay_sensitivity": str(sensitivity),
+        "csv": str(csv),
+        "markdown": str(md),
+        "rows": rows,
+    }

@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import csv
 import re
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from rllib_damarl.delays.models import RandomDelay
 from rllib_damarl.analysis.stats import bootstrap_ci
+from rllib_damarl.delays.models import RandomDelay
 
 
 def parse_delays(texts: Sequence[str]) -> list[Any]:
@@ -47,8 +48,10 @@ def parse_delays(texts: Sequence[str]) -> list[Any]:
             if re.fullmatch(r"\d+", part):
                 out.append(int(part))
                 continue
-            raise ValueError(f"bad test delay {part!r}: give steps (3), a range (0..6), a list (0,2,4), "
-                             "random:LOW-HIGH (per step) or episode:LOW-HIGH")
+            raise ValueError(
+                f"bad test delay {part!r}: give steps (3), a range (0..6), a list (0,2,4), "
+                "random:LOW-HIGH (per step) or episode:LOW-HIGH"
+            )
     if not out:
         raise ValueError("no test delays given")
     return out
@@ -74,8 +77,9 @@ def held(delay: Any, hold: int) -> Any:
     n = delay.high - delay.low + 1
     probs = np.full(n, 1.0 / n) if delay.probs is None else np.asarray(delay.probs)
     cut = hold - delay.low  # draws low..hold all execute at hold
-    return RandomDelay(hold, delay.high, per=delay.per, probs=[float(probs[: cut + 1].sum()), *probs[cut + 1:]],
-                       shared=delay.shared)
+    return RandomDelay(
+        hold, delay.high, per=delay.per, probs=[float(probs[: cut + 1].sum()), *probs[cut + 1 :]], shared=delay.shared
+    )
 
 
 def delays_as_met(world: Any, delay: Any) -> dict:
@@ -88,8 +92,13 @@ def delays_as_met(world: Any, delay: Any) -> dict:
     return out
 
 
-def robustness(checkpoints: Sequence[Any], delays: Sequence[Any], episodes: int = 100, seed: int = 0,
-               labels: Sequence[str] | None = None) -> dict:
+def robustness(
+    checkpoints: Sequence[Any],
+    delays: Sequence[Any],
+    episodes: int = 100,
+    seed: int = 0,
+    labels: Sequence[str] | None = None,
+) -> dict:
     """``{"labels", "delays", "rows"}``: rows[i][j] = {mean, low, high, std} of checkpoint i's greedy
     team return under test delay j. A checkpoint is a path or a loaded
     :class:`~rllib_damarl.analysis.evaluation.Trained`."""
@@ -97,8 +106,9 @@ def robustness(checkpoints: Sequence[Any], delays: Sequence[Any], episodes: int 
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    labels = list(labels) if labels else [Path(c.path if isinstance(c, Trained) else c).resolve().name
-                                          for c in checkpoints]
+    labels = (
+        list(labels) if labels else [Path(c.path if isinstance(c, Trained) else c).resolve().name for c in checkpoints]
+    )
     if len(labels) != len(checkpoints):
         raise ValueError(f"{len(labels)} labels for {len(checkpoints)} checkpoints")
     rows = []
@@ -147,8 +157,12 @@ def write(result: dict, out: str | Path) -> dict[str, Path]:
         for name, row in zip(result["labels"], result["rows"]):
             for d, c in zip(result["delays"], row):
                 w.writerow([name, d, f"{c['mean']:.4f}", f"{c['low']:.4f}", f"{c['high']:.4f}", f"{c['std']:.4f}"])
-    md = [f"Greedy team return, mean [95% CI] over {result['episodes']} episodes from seed {result['seed']}:", "",
-          "| checkpoint | " + " | ".join(result["delays"]) + " |", "|---|" + "---|" * len(result["delays"])]
+    md = [
+        f"Greedy team return, mean [95% CI] over {result['episodes']} episodes from seed {result['seed']}:",
+        "",
+        "| checkpoint | " + " | ".join(result["delays"]) + " |",
+        "|---|" + "---|" * len(result["delays"]),
+    ]
     for name, row in zip(result["labels"], result["rows"]):
         md.append(f"| {name} | " + " | ".join(f"{c['mean']:.2f} [{c['low']:.2f}, {c['high']:.2f}]" for c in row) + " |")
     paths["markdown"].write_text("\n".join(md) + "\n")

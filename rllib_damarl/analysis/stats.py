@@ -22,13 +22,15 @@ def bootstrap_ci(values, level: float = 0.95, resamples: int = 10_000, seed: int
     return float(v.mean()), float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
 
 
-def bootstrap_combination_ci(groups: list, weights: list[float], level: float = 0.95, resamples: int = 10_000,
-                             seed: int = 0) -> tuple[float, float, float]:
+def bootstrap_combination_ci(
+    groups: list, weights: list[float], level: float = 0.95, resamples: int = 10_000, seed: int = 0
+) -> tuple[float, float, float]:
     """(value, low, high) of ``sum(w * mean(group))`` over independent groups (e.g. a gap DAMA - MA:
     weights +1, -1), each group resampled on its own; the percentile bootstrap interval."""
     if len(groups) != len(weights) or not groups:
-        raise ValueError(f"bootstrap_combination_ci needs one weight per group, got {len(groups)} groups "
-                         f"and {len(weights)} weights")
+        raise ValueError(
+            f"bootstrap_combination_ci needs one weight per group, got {len(groups)} groups and {len(weights)} weights"
+        )
     rng = np.random.default_rng(seed)
     value, draws = 0.0, np.zeros(resamples)
     for values, w in zip(groups, weights):
@@ -41,8 +43,9 @@ def bootstrap_combination_ci(groups: list, weights: list[float], level: float = 
     return float(value), float(np.quantile(draws, alpha)), float(np.quantile(draws, 1.0 - alpha))
 
 
-def bootstrap_crossed_ci(matrix, level: float = 0.95, resamples: int = 10_000,
-                         seed: int = 0) -> tuple[float, float, float]:
+def bootstrap_crossed_ci(
+    matrix, level: float = 0.95, resamples: int = 10_000, seed: int = 0
+) -> tuple[float, float, float]:
     """(mean, low, high) of a crossed design's grand mean (``matrix[p, q]``: row unit p against
     column unit q, e.g. the predators of run p against the prey of run q): the two-way
     ("pigeonhole", Owen 2007) bootstrap, rows and columns resampled independently, so that a run
@@ -67,7 +70,9 @@ def fisher_exact_fewer(a_events: int, a_n: int, b_events: int, b_n: int) -> floa
     fall at random among the ``a_n + b_n`` units. Exact for any counts, where a bootstrap interval of
     a fraction of 0 events collapses to [0, 0]."""
     if not (0 <= a_events <= a_n and 0 <= b_events <= b_n) or a_n + b_n == 0:
-        raise ValueError(f"fisher_exact_fewer needs 0 <= events <= n per group, got {a_events}/{a_n} and {b_events}/{b_n}")
+        raise ValueError(
+            f"fisher_exact_fewer needs 0 <= events <= n per group, got {a_events}/{a_n} and {b_events}/{b_n}"
+        )
     n, k = a_n + b_n, a_events + b_events
     return float(sum(math.comb(k, x) * math.comb(n - k, a_n - x) for x in range(0, a_events + 1)) / math.comb(n, a_n))
 
@@ -82,7 +87,7 @@ def binomial_ci(events: int, n: int, level: float = 0.95) -> tuple[float, float,
     alpha = (1.0 - level) / 2.0
 
     def cdf(j: int, p: float) -> float:  # P(X <= j), decreasing in p
-        return sum(math.comb(n, x) * p ** x * (1 - p) ** (n - x) for x in range(j + 1))
+        return sum(math.comb(n, x) * p**x * (1 - p) ** (n - x) for x in range(j + 1))
 
     def solve(j: int, target: float) -> float:  # the p where cdf(j, p) falls to target (bisection)
         lo, hi = 0.0, 1.0

@@ -13,5 +13,13 @@ from rllib_damarl.delays.models import ConstantDelay, DelayModel, RandomDelay
 from rllib_damarl.delays.pending_actions import PendingActions
 from rllib_damarl.delays.world import DelayedMultiAgentEnv
 
-__all__ = ["AgentDelay", "ConstantDelay", "DelayConfig", "DelayModel", "DelaySpec", "DelayedMultiAgentEnv",
-           "PendingActions", "RandomDelay"]
+__all__ = [
+    "AgentDelay",
+    "ConstantDelay",
+    "DelayConfig",
+    "DelayModel",
+    "DelaySpec",
+    "DelayedMultiAgentEnv",
+    "PendingActions",
+    "RandomDelay",
+]

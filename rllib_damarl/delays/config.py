@@ -4,7 +4,8 @@
 
 Units. ``action_delay`` / ``observation_delay`` are in env steps (an int, or for action delays a
 float such as 1.5, or a delay model: :class:`~rllib_damarl.ConstantDelay`,
-:class:`~rllib_damarl.RandomDelay`, see :mod:`rllib_damarl.delays.models`); ``action_delay_s`` / ``observation_delay_s`` are in seconds and need ``dt``
+:class:`~rllib_damarl.RandomDelay`, see :mod:`rllib_damarl.delays.models`); ``action_delay_s`` /
+``observation_delay_s`` are in seconds and need ``dt``
 (seconds per env step) to resolve to steps. A value is either one number for every agent or a
 mapping whose keys are agent ids or policy ids (policy ids resolve through the agent-to-policy
 mapping; agents that share a policy must then share its delay). Agents not named get delay 0.
@@ -19,8 +20,9 @@ whole steps (rounded with ``rounding`` if given, an error otherwise).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Hashable, Literal, Mapping, Sequence, Union
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -29,7 +31,7 @@ from rllib_damarl.delays.models import ConstantDelay, DelayModel, RandomDelay, p
 
 AgentID = Hashable
 PolicyID = str
-DelayValue = Union[int, float, DelayModel, Mapping[Hashable, Union[int, float, DelayModel]]]
+DelayValue = int | float | DelayModel | Mapping[Hashable, int | float | DelayModel]
 Rounding = Literal["ceil", "floor", "nearest"]
 
 ROUNDING_MODES = ("ceil", "floor", "nearest")
@@ -93,8 +95,10 @@ class DelaySpec:
     def __post_init__(self):
         for aid, observed in self.observe_delay.items():
             if observed and not self.aware.get(aid, True):
-                raise ValueError(f"agent {aid!r}: observe_delay=True needs a delay-aware agent (its aware is False): "
-                                 "the delays are read beside the pending actions")
+                raise ValueError(
+                    f"agent {aid!r}: observe_delay=True needs a delay-aware agent (its aware is False): "
+                    "the delays are read beside the pending actions"
+                )
 
     def augmented_length(self, agent_id) -> int:
         """How many pending actions the agent's observation carries (0 if it is delay-unaware)."""
@@ -179,18 +183,23 @@ class DelayConfig:
                 raise ValueError(f"dt must be a positive number of seconds per env step, got {self.dt!r}")
         for kind in ("action", "observation"):
             if getattr(self, f"{kind}_delay") is not None and getattr(self, f"{kind}_delay_s") is not None:
-                raise ValueError(
-                    f"give {kind}_delay (steps) or {kind}_delay_s (seconds), not both"
-                )
+                raise ValueError(f"give {kind}_delay (steps) or {kind}_delay_s (seconds), not both")
 
     # -- (de)serialisation: the form that travels in env_config ----------------------------------
     def to_dict(self) -> dict:
-        keys = ("action_delay", "observation_delay", "action_delay_s", "observation_delay_s",
-                "dt", "initial_action", "rounding")
+        keys = (
+            "action_delay",
+            "observation_delay",
+            "action_delay_s",
+            "observation_delay_s",
+            "dt",
+            "initial_action",
+            "rounding",
+        )
         return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "DelayConfig":
+    def from_dict(cls, d: Mapping[str, Any]) -> DelayConfig:
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"unknown delay keys {sorted(unknown)}")
@@ -200,7 +209,7 @@ class DelayConfig:
         """True if any field is still a Tune search space (resolve only after Tune has sampled)."""
         return has_search_space(self.to_dict())
 
-    def with_dt(self, dt: float | None) -> "DelayConfig":
+    def with_dt(self, dt: float | None) -> DelayConfig:
         """Fills in ``dt`` from an env that declares its step length; a different explicit ``dt``
         is an error (one env, one clock)."""
         if dt is None:
@@ -238,13 +247,17 @@ class DelayConfig:
             space = action_spaces[aid]
             if not isinstance(space, SUPPORTED_ACTION_SPACES):
                 raise ValueError(
-                    f"agent {aid!r}: action space {space!r} is not supported "
-                    "(Box, Discrete or MultiDiscrete)"
+                    f"agent {aid!r}: action space {space!r} is not supported (Box, Discrete or MultiDiscrete)"
                 )
         act_steps = self._per_agent_steps("action", agents, policies)
         obs_steps = self._per_agent_steps("observation", agents, policies)
-        init = _per_agent_values(self.initial_action, "initial_action", agents, policies,
-                                 scalar_types=(int, float, np.number, np.ndarray, list, tuple))
+        init = _per_agent_values(
+            self.initial_action,
+            "initial_action",
+            agents,
+            policies,
+            scalar_types=(int, float, np.number, np.ndarray, list, tuple),
+        )
 
         resolved: dict[AgentID, AgentDelay] = {}
         for aid in agents:
@@ -253,12 +266,14 @@ class DelayConfig:
             if isinstance(k, RandomDelay):
                 model, k = k, float(k.high)
             if not _is_whole(k) and not isinstance(space, gym.spaces.Box):
-                k = self._round(k, f"agent {aid!r}: action delay of {k:g} steps is not a whole number "
-                                   f"of steps and {type(space).__name__} actions cannot be blended")
+                k = self._round(
+                    k,
+                    f"agent {aid!r}: action delay of {k:g} steps is not a whole number "
+                    f"of steps and {type(space).__name__} actions cannot be blended",
+                )
             d = obs_steps[aid]
             if not _is_whole(d):
-                d = self._round(d, f"agent {aid!r}: observation delay of {d:g} steps is not a whole "
-                                   "number of steps")
+                d = self._round(d, f"agent {aid!r}: observation delay of {d:g} steps is not a whole number of steps")
             if aid in init and init[aid] is not None:
                 a0 = _as_action(init[aid], space)
                 if not space.contains(a0):
@@ -282,8 +297,7 @@ class DelayConfig:
         if seconds_value is not None:
             if self.dt is None:
                 raise ValueError(
-                    f"{kind}_delay_s={seconds_value!r} is in seconds but no dt (seconds per env step) "
-                    "was given"
+                    f"{kind}_delay_s={seconds_value!r} is in seconds but no dt (seconds per env step) was given"
                 )
             name, raw, scale = f"{kind}_delay_s", seconds_value, 1.0 / self.dt
         else:
@@ -299,7 +313,9 @@ class DelayConfig:
                 v = v.steps
             if isinstance(v, RandomDelay):
                 if kind == "observation":
-                    raise ValueError(f"agent {aid!r}: {name}={v!r}: observation delays are constant (a number of steps)")
+                    raise ValueError(
+                        f"agent {aid!r}: {name}={v!r}: observation delays are constant (a number of steps)"
+                    )
                 if seconds_value is not None:
                     raise ValueError(f"agent {aid!r}: {name}={v!r}: random delays are given in steps (action_delay)")
                 out[aid] = v
@@ -374,8 +390,10 @@ def _check_shared_policies(resolved: dict[AgentID, AgentDelay], policies: dict) 
             continue
         ref, mine = resolved[first[pid]], resolved[aid]
         if ref.model != mine.model:
-            raise ValueError(f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but have different delay "
-                             f"models ({ref.model!r} vs {mine.model!r}); a policy has one delay")
+            raise ValueError(
+                f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but have different delay "
+                f"models ({ref.model!r} vs {mine.model!r}); a policy has one delay"
+            )
         if (ref.action_steps, ref.observation_steps) != (mine.action_steps, mine.observation_steps):
             raise ValueError(
                 f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but have different delays "
@@ -397,12 +415,16 @@ def check_episode_length(delays: Mapping[AgentID, AgentDelay], max_episode_steps
     for aid, d in delays.items():
         shortest = d.action_steps if d.model is None or d.model.conservative else d.model.low
         if shortest >= max_episode_steps:
-            raise ValueError(f"agent {aid!r}: an action delay of {shortest:g} steps is not shorter than the episode "
-                             f"({max_episode_steps} steps): none of its chosen actions would ever execute")
+            raise ValueError(
+                f"agent {aid!r}: an action delay of {shortest:g} steps is not shorter than the episode "
+                f"({max_episode_steps} steps): none of its chosen actions would ever execute"
+            )
         if d.observation_steps >= max_episode_steps:
-            raise ValueError(f"agent {aid!r}: an observation delay of {d.observation_steps} steps is not shorter than "
-                             f"the episode ({max_episode_steps} steps): it would never see an observation after "
-                             "the first")
+            raise ValueError(
+                f"agent {aid!r}: an observation delay of {d.observation_steps} steps is not shorter than "
+                f"the episode ({max_episode_steps} steps): it would never see an observation after "
+                "the first"
+            )
 
 
 def resolve_awareness(
@@ -429,23 +451,30 @@ def resolve_awareness(
     first: dict = {}
     for aid, pid in policies.items():
         if pid in first and out[first[pid]] != out[aid]:
-            raise ValueError(
-                f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but differ in {what}"
-            )
+            raise ValueError(f"agents {first[pid]!r} and {aid!r} share policy {pid!r} but differ in {what}")
         first.setdefault(pid, aid)
     return out
 
 
-def resolve_spec(delays: Mapping[AgentID, AgentDelay], aware: bool | Mapping[Hashable, bool],
-                 observe_delay: bool | Mapping[Hashable, bool], agents: Sequence[AgentID],
-                 policy_of: Mapping[AgentID, PolicyID] | None = None) -> DelaySpec:
+def resolve_spec(
+    delays: Mapping[AgentID, AgentDelay],
+    aware: bool | Mapping[Hashable, bool],
+    observe_delay: bool | Mapping[Hashable, bool],
+    agents: Sequence[AgentID],
+    policy_of: Mapping[AgentID, PolicyID] | None = None,
+) -> DelaySpec:
     """The :class:`DelaySpec` of resolved ``delays`` with ``aware`` and ``observe_delay`` resolved per agent."""
     return DelaySpec(delays, *resolve_flags(aware, observe_delay, agents, policy_of))
 
 
-def resolve_flags(aware: bool | Mapping[Hashable, bool], observe_delay: bool | Mapping[Hashable, bool],
-                  agents: Sequence[AgentID], policy_of: Mapping[AgentID, PolicyID] | None = None
-                  ) -> tuple[dict, dict]:
+def resolve_flags(
+    aware: bool | Mapping[Hashable, bool],
+    observe_delay: bool | Mapping[Hashable, bool],
+    agents: Sequence[AgentID],
+    policy_of: Mapping[AgentID, PolicyID] | None = None,
+) -> tuple[dict, dict]:
     """Per agent: (``aware``, ``observe_delay``) resolved (defaults True and False), checked per policy."""
-    return (resolve_awareness(aware, agents, policy_of),
-            resolve_awareness(observe_delay, agents, policy_of, name="observe_delay", default=False))
+    return (
+        resolve_awareness(aware, agents, policy_of),
+        resolve_awareness(observe_delay, agents, policy_of, name="observe_delay", default=False),
+    )

@@ -33,9 +33,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Literal, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
 
 import numpy as np
+from ray.rllib.utils.annotations import override
 
 MODEL_KEYS = {"constant", "uniform", "per", "probs", "conservative", "shared"}
 
@@ -54,11 +56,16 @@ class ConstantDelay(DelayModel):
     steps: float
 
     def __post_init__(self):
-        if isinstance(self.steps, bool) or not isinstance(self.steps, (int, float, np.number)) \
-                or not math.isfinite(self.steps) or self.steps < 0:
+        if (
+            isinstance(self.steps, bool)
+            or not isinstance(self.steps, (int, float, np.number))
+            or not math.isfinite(self.steps)
+            or self.steps < 0
+        ):
             raise ValueError(f"ConstantDelay(steps) needs a finite number of steps >= 0, got {self.steps!r}")
 
     @property
+    @override(DelayModel)
     def max_steps(self) -> float:
         return float(self.steps)
 
@@ -84,9 +91,16 @@ class RandomDelay(DelayModel):
         if self.probs is not None:
             p = np.asarray(self.probs, float)
             n = self.high - self.low + 1
-            if p.shape != (n,) or not np.isfinite(p).all() or (p < 0).any() or not math.isclose(p.sum(), 1.0, abs_tol=1e-6):
-                raise ValueError(f"RandomDelay(probs) must be {n} probabilities (one per delay {self.low}..{self.high}) "
-                                 f"summing to 1, got {list(self.probs)!r}")
+            if (
+                p.shape != (n,)
+                or not np.isfinite(p).all()
+                or (p < 0).any()
+                or not math.isclose(p.sum(), 1.0, abs_tol=1e-6)
+            ):
+                raise ValueError(
+                    f"RandomDelay(probs) must be {n} probabilities (one per delay {self.low}..{self.high}) "
+                    f"summing to 1, got {list(self.probs)!r}"
+                )
             object.__setattr__(self, "probs", tuple(float(x) for x in p))
         for name in ("conservative", "shared"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
@@ -95,6 +109,7 @@ class RandomDelay(DelayModel):
         object.__setattr__(self, "high", int(self.high))
 
     @property
+    @override(DelayModel)
     def max_steps(self) -> float:
         return float(self.high)
 
@@ -128,5 +143,9 @@ def parse_model(value: Any) -> Any:
 
 
 def is_model_mapping(value: Any) -> bool:
-    return isinstance(value, Mapping) and bool(value) and set(value) <= MODEL_KEYS and bool(
-        {"constant", "uniform"} & set(value))
+    return (
+        isinstance(value, Mapping)
+        and bool(value)
+        and set(value) <= MODEL_KEYS
+        and bool({"constant", "uniform"} & set(value))
+    )

@@ -30,15 +30,14 @@ are the augmented ones, and the observation spaces the RLModules see are updated
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from ray.rllib.connectors.connector_v2 import ConnectorV2
+from ray.rllib.utils.annotations import override
 
-from rllib_damarl.delays.keys import AGENT, PENDING_ACTIONS, PENDING_DELAYS
-from rllib_damarl.delays.world import DelayedMultiAgentEnv, find_delayed_env
-from rllib_damarl.delays.spaces import action_encoder
 from rllib_damarl.delays.config import (
     AgentID,
     DelayConfig,
@@ -48,6 +47,9 @@ from rllib_damarl.delays.config import (
     Rounding,
     resolve_spec,
 )
+from rllib_damarl.delays.keys import AGENT, PENDING_ACTIONS, PENDING_DELAYS
+from rllib_damarl.delays.spaces import action_encoder
+from rllib_damarl.delays.world import find_delayed_env
 
 
 def flat_observation_space(obs_space: gym.Space, aid: AgentID) -> gym.spaces.Box:
@@ -65,9 +67,11 @@ def flat_observation_space(obs_space: gym.Space, aid: AgentID) -> gym.spaces.Box
     except NotImplementedError:
         flat = None
     if not isinstance(flat, gym.spaces.Box) or not flat.shape:
-        raise ValueError(f"agent {aid!r}: its observation space {obs_space!r} has no fixed-size flat form, so "
-                         "neither pending actions nor a DAMA-DDPG actor can take it; give the env a Box, "
-                         "Discrete, MultiDiscrete, MultiBinary, Dict or Tuple observation space")
+        raise ValueError(
+            f"agent {aid!r}: its observation space {obs_space!r} has no fixed-size flat form, so "
+            "neither pending actions nor a DAMA-DDPG actor can take it; give the env a Box, "
+            "Discrete, MultiDiscrete, MultiBinary, Dict or Tuple observation space"
+        )
     return flat
 
 
@@ -78,8 +82,15 @@ class Augmentation:
 
     __slots__ = ("length", "obs_space", "flatten", "obs_dim", "width", "write", "space", "initial", "delay_scale")
 
-    def __init__(self, obs_space: gym.Space, act_space: gym.Space, length: int, initial: Any, aid: AgentID,
-                 delay_scale: float | None = None):
+    def __init__(
+        self,
+        obs_space: gym.Space,
+        act_space: gym.Space,
+        length: int,
+        initial: Any,
+        aid: AgentID,
+        delay_scale: float | None = None,
+    ):
         flat = flat_observation_space(obs_space, aid)
         self.obs_space, self.flatten = obs_space, flat is not obs_space
         obs_space = flat
@@ -90,10 +101,12 @@ class Augmentation:
         self.delay_scale = delay_scale  # None: the delays are not observed
         n_delays = 0 if delay_scale is None else length
         self.space = gym.spaces.Box(
-            low=np.concatenate([obs_space.low.reshape(-1).astype(np.float32), np.tile(low, length),
-                                np.zeros(n_delays, np.float32)]),
-            high=np.concatenate([obs_space.high.reshape(-1).astype(np.float32), np.tile(high, length),
-                                 np.ones(n_delays, np.float32)]),
+            low=np.concatenate(
+                [obs_space.low.reshape(-1).astype(np.float32), np.tile(low, length), np.zeros(n_delays, np.float32)]
+            ),
+            high=np.concatenate(
+                [obs_space.high.reshape(-1).astype(np.float32), np.tile(high, length), np.ones(n_delays, np.float32)]
+            ),
             dtype=np.float32,
         )
 
@@ -104,12 +117,18 @@ class Augmentation:
             lo = self.obs_dim + j * self.width
             self.write(a, out[lo : lo + self.width])
         if self.delay_scale is not None:
-            out[self.obs_dim + self.length * self.width:] = np.asarray(delays, np.float32) / self.delay_scale
+            out[self.obs_dim + self.length * self.width :] = np.asarray(delays, np.float32) / self.delay_scale
         return out
 
 
-def augmentation_for(obs_space: gym.Space, act_space: gym.Space, length: int, initial: Any, aid: AgentID,
-                     delay_scale: float | None = None) -> Augmentation | None:
+def augmentation_for(
+    obs_space: gym.Space,
+    act_space: gym.Space,
+    length: int,
+    initial: Any,
+    aid: AgentID,
+    delay_scale: float | None = None,
+) -> Augmentation | None:
     """The :class:`Augmentation` of an agent with ``length`` pending actions, or None where there is
     nothing to do (no pending actions and a Box observation: the observation passes as it is)."""
     if length == 0 and isinstance(obs_space, gym.spaces.Box):
@@ -123,7 +142,8 @@ class PendingActions(ConnectorV2):
     Takes the same delay keywords as :class:`~rllib_damarl.DelayedMultiAgentEnv` (so one delay
     configuration drives both), plus ``aware``: a bool, or a mapping from policy (or agent) ids to
     bools; delay-unaware agents keep their raw observation; and ``observe_delay`` (the same form,
-    for delay-aware agents): the delays of the pending actions too (see the module docstring). Or ``spec``: the delays already
+    for delay-aware agents): the delays of the pending actions too (see the module docstring). Or ``spec``: the
+    delays already
     resolved (a :class:`~rllib_damarl.delays.config.DelaySpec`, as :meth:`for_env` takes it from the
     delayed env; the keywords are then not read). Use it as::
 
@@ -170,7 +190,7 @@ class PendingActions(ConnectorV2):
         super().__init__(input_observation_space, input_action_space, **kwargs)
 
     @classmethod
-    def for_env(cls, env: Any) -> "PendingActions":
+    def for_env(cls, env: Any) -> PendingActions:
         """A connector configured from the delays and delay awareness recorded in the
         :class:`DelayedMultiAgentEnv` inside ``env`` (an env runner's vector env, or the delayed env)."""
         return cls(spec=find_delayed_env(env).delay_spec)
@@ -185,22 +205,29 @@ class PendingActions(ConnectorV2):
         ``delays``, as this connector writes it."""
         return self._augmentations[agent_id].augment(obs, pending, delays)
 
-
+    @override(ConnectorV2)
     def recompute_output_observation_space(self, input_observation_space, input_action_space):
         if not isinstance(input_action_space, gym.spaces.Dict):  # a single-agent env runner: the one agent
             return self.recompute_output_observation_space(
-                gym.spaces.Dict({AGENT: input_observation_space}), gym.spaces.Dict({AGENT: input_action_space}))[AGENT]
+                gym.spaces.Dict({AGENT: input_observation_space}), gym.spaces.Dict({AGENT: input_action_space})
+            )[AGENT]
         agents = list(input_action_space.spaces)
         act_spaces = dict(input_action_space.spaces)
-        spec = self.spec or resolve_spec(self.delay_config.resolve(agents, act_spaces, self.policy_of),
-                                         self.aware, self.observe_delay, agents, self.policy_of)
+        spec = self.spec or resolve_spec(
+            self.delay_config.resolve(agents, act_spaces, self.policy_of),
+            self.aware,
+            self.observe_delay,
+            agents,
+            self.policy_of,
+        )
         delays = spec.delays
         self._augmentations = {}
         out = {}
         for aid, obs_space in input_observation_space.spaces.items():
             scale = max(1.0, delays[aid].action_steps) if spec.observes_delay(aid) else None
-            aug = augmentation_for(obs_space, act_spaces[aid], spec.augmented_length(aid),
-                                   delays[aid].initial_action, aid, scale)
+            aug = augmentation_for(
+                obs_space, act_spaces[aid], spec.augmented_length(aid), delays[aid].initial_action, aid, scale
+            )
             if aug is None:
                 out[aid] = obs_space
                 continue
@@ -244,8 +271,10 @@ class PendingActions(ConnectorV2):
         if aug.delay_scale is not None:
             delays = info.get(PENDING_DELAYS)
             if delays is None or len(delays) != aug.length:
-                raise ValueError(f"agent {agent_id!r}: observe_delay needs infos['{PENDING_DELAYS}'] with "
-                                 f"{aug.length} delays from the DelayedMultiAgentEnv, got {delays!r}")
+                raise ValueError(
+                    f"agent {agent_id!r}: observe_delay needs infos['{PENDING_DELAYS}'] with "
+                    f"{aug.length} delays from the DelayedMultiAgentEnv, got {delays!r}"
+                )
         return aug.augment(obs, pending, delays)
 
     def __call__(self, *, rl_module, batch, episodes, explore=None, shared_data=None, **kwargs):
@@ -257,8 +286,6 @@ class PendingActions(ConnectorV2):
             obs = sa.get_observations(-1)
             if np.shape(obs) == aug.space.shape:  # already augmented (final obs of a done episode)
                 continue
-            sa.set_observations(at_indices=-1,
-                                new_data=self.augment_from_info(aid, obs, sa.get_infos(-1), sa.t == 0))
+            sa.set_observations(at_indices=-1, new_data=self.augment_from_info(aid, obs, sa.get_infos(-1), sa.t == 0))
             sa.observation_space = aug.space
         return batch
-

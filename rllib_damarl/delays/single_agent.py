@@ -11,14 +11,15 @@ On a multi-agent config (DAMA-DDPG) a single-agent env is a one-agent game.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
+from ray.rllib.utils.annotations import override
 
 from rllib_damarl.delays.keys import AGENT
 from rllib_damarl.delays.world import DelayedMultiAgentEnv
-
 
 
 class SingleAgentAsMultiAgent(MultiAgentEnv):
@@ -35,18 +36,27 @@ class SingleAgentAsMultiAgent(MultiAgentEnv):
         self.dt = getattr(env.unwrapped, "dt", None)
         self.render_mode = getattr(env, "render_mode", None)
 
+    @override(MultiAgentEnv)
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         return {AGENT: obs}, {AGENT: info}
 
+    @override(MultiAgentEnv)
     def step(self, action_dict: Mapping[Any, Any]):
         obs, reward, terminated, truncated, info = self.env.step(action_dict[AGENT])
-        return ({AGENT: obs}, {AGENT: reward}, {AGENT: terminated, "__all__": terminated},
-                {AGENT: truncated, "__all__": truncated}, {AGENT: info})
+        return (
+            {AGENT: obs},
+            {AGENT: reward},
+            {AGENT: terminated, "__all__": terminated},
+            {AGENT: truncated, "__all__": truncated},
+            {AGENT: info},
+        )
 
+    @override(MultiAgentEnv)
     def render(self):
         return self.env.render()
 
+    @override(MultiAgentEnv)
     def close(self):
         self.env.close()
 
@@ -63,17 +73,26 @@ class DelayedSingleAgentEnv(gym.Env):
         self.action_space = world.action_spaces[AGENT]
         self.render_mode = getattr(world.env, "render_mode", None)  # the one-agent game's
 
+    @override(gym.Env)
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, infos = self.env.reset(seed=seed, options=options)
         return obs[AGENT], infos[AGENT]
 
+    @override(gym.Env)
     def step(self, action):
         obs, rewards, terminateds, truncateds, infos = self.env.step({AGENT: action})
-        return (obs[AGENT], rewards[AGENT], bool(terminateds["__all__"]), bool(truncateds["__all__"]),
-                infos.get(AGENT, {}))
+        return (
+            obs[AGENT],
+            rewards[AGENT],
+            bool(terminateds["__all__"]),
+            bool(truncateds["__all__"]),
+            infos.get(AGENT, {}),
+        )
 
+    @override(gym.Env)
     def render(self):
         return self.env.render()
 
+    @override(gym.Env)
     def close(self):
         self.env.close()

@@ -3,7 +3,8 @@ module: it imports nothing from the package)."""
 
 from __future__ import annotations
 
-from typing import Any, Callable, Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np

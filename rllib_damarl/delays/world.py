@@ -41,11 +41,13 @@ Actions are copied on arrival; stored copies are read-only and the wrapped env g
 from __future__ import annotations
 
 from collections import deque
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
+from ray.rllib.utils.annotations import override
 
 from rllib_damarl.delays.config import (
     AgentDelay,
@@ -111,15 +113,33 @@ class _Draws:
 class _AgentChannel:
     """An agent's link to the world: its chosen-action history and its observation inbox."""
 
-    __slots__ = ("whole", "fraction", "d", "dtype", "history", "inbox", "first_obs", "carry_reward",
-                 "steps", "received", "ended", "draws", "delay", "chosen", "in_flight", "latched", "sent_delays",
-                 "final")
+    __slots__ = (
+        "whole",
+        "fraction",
+        "d",
+        "dtype",
+        "history",
+        "inbox",
+        "first_obs",
+        "carry_reward",
+        "steps",
+        "received",
+        "ended",
+        "draws",
+        "delay",
+        "chosen",
+        "in_flight",
+        "latched",
+        "sent_delays",
+        "final",
+    )
 
     def __init__(self, delay: AgentDelay, space: gym.Space, first_obs: Any, draws: _Draws | None = None):
         self.whole, self.fraction, self.d = delay.whole_steps, delay.fraction, delay.observation_steps
         self.dtype = space.dtype
-        self.history: deque = deque([_frozen_copy(delay.initial_action)] * delay.pending_length,
-                                    maxlen=delay.pending_length)
+        self.history: deque = deque(
+            [_frozen_copy(delay.initial_action)] * delay.pending_length, maxlen=delay.pending_length
+        )
         self.sent_delays: deque = deque([0] * delay.pending_length, maxlen=delay.pending_length)  # per history slot
         self.inbox: deque[_Delivery] = deque()
         self.first_obs = first_obs
@@ -172,8 +192,9 @@ class _AgentChannel:
     def receive(self, obs, reward, terminated, truncated, info) -> None:
         """Queues the world's output of the agent's next step, due ``d`` steps later."""
         self.received += 1
-        self.inbox.append(_Delivery(obs, reward + self.carry_reward, terminated, truncated, info,
-                                    self.received + self.d))
+        self.inbox.append(
+            _Delivery(obs, reward + self.carry_reward, terminated, truncated, info, self.received + self.d)
+        )
         self.carry_reward = 0.0
 
     def deliver(self) -> _Delivery:
@@ -283,6 +304,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         self._channels[aid] = ch
         return ch
 
+    @override(MultiAgentEnv)
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Resets the wrapped env and every queue. A seed also seeds the agents' action spaces, so
         random (warm-up) actions are reproducible."""
@@ -298,11 +320,15 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         out_infos = {k: v for k, v in infos.items() if k not in obs}
         for aid, o in obs.items():
             ch = self._open_channel(aid, o)
-            out_infos[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history),
-                              PENDING_DELAYS: tuple(ch.sent_delays)}
+            out_infos[aid] = {
+                **infos.get(aid, {}),
+                PENDING_ACTIONS: tuple(ch.history),
+                PENDING_DELAYS: tuple(ch.sent_delays),
+            }
         self.agents = list(self._channels)
         return dict(obs), out_infos
 
+    @override(MultiAgentEnv)
     def step(self, action_dict: Mapping[AgentID, Any]):
         channels = self._channels
         executed: dict[AgentID, Any] = {}
@@ -328,8 +354,11 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 if ch is None:  # an agent that appears later: a fresh queue, its first obs now
                     ch = self._open_channel(aid, o)
                     out_obs[aid], out_rew[aid] = o, rew.get(aid, 0.0)
-                    out_info[aid] = {**infos.get(aid, {}), PENDING_ACTIONS: tuple(ch.history),
-                                     PENDING_DELAYS: tuple(ch.sent_delays)}
+                    out_info[aid] = {
+                        **infos.get(aid, {}),
+                        PENDING_ACTIONS: tuple(ch.history),
+                        PENDING_DELAYS: tuple(ch.sent_delays),
+                    }
                     continue
                 n_seen += 1
                 te, tr = bool(term.get(aid, False)), bool(trunc.get(aid, False))
@@ -352,13 +381,16 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 ch.ended = te or tr
                 stepped.append(aid)
             if len(obs) != len(rew) or n_seen != n_open:
-                self._settle_agents_without_obs(obs, rew, term, trunc, all_term, all_trunc, out_rew, out_term,
-                                                out_trunc, stepped)
+                self._settle_agents_without_obs(
+                    obs, rew, term, trunc, all_term, all_trunc, out_rew, out_term, out_trunc, stepped
+                )
             if all_term or all_trunc:
                 self._env_done = True
                 self._all_flags = (all_term, all_trunc)
         if self._env_done or n_seen != n_open:  # agents flushing their observation delay deliver too
-            stepped.extend(aid for aid, ch in channels.items() if ch.ended and aid not in stepped and aid not in closing)
+            stepped.extend(
+                aid for aid, ch in channels.items() if ch.ended and aid not in stepped and aid not in closing
+            )
 
         for aid in stepped:
             ch = channels[aid]
@@ -393,8 +425,9 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         self.agents = list(channels)
         return out_obs, out_rew, out_term, out_trunc, out_info
 
-    def _settle_agents_without_obs(self, obs, rew, term, trunc, all_term, all_trunc, out_rew, out_term, out_trunc,
-                                   stepped):
+    def _settle_agents_without_obs(
+        self, obs, rew, term, trunc, all_term, all_trunc, out_rew, out_term, out_trunc, stepped
+    ):
         """Rewards and done flags for agents that got no observation this step (turn-based envs,
         or an agent ended without a final observation)."""
         for aid, r in rew.items():
@@ -423,9 +456,11 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 ch.ended = True
                 stepped.append(aid)
 
+    @override(MultiAgentEnv)
     def render(self):
         return self.env.render()
 
+    @override(MultiAgentEnv)
     def close(self):
         self.env.close()
 

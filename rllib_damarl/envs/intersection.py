@@ -28,7 +28,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -36,6 +37,7 @@ from highway_env.envs.intersection_env import IntersectionEnv as _HighwayInterse
 from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
+from ray.rllib.utils.annotations import override
 
 from rllib_damarl.delays.spaces import seed_action_spaces
 
@@ -67,12 +69,14 @@ class RouteFollowingVehicle(ControlledVehicle):
         self.sim_dt = sim_dt
         self.command = 0.0
 
+    @override(ControlledVehicle)
     def act(self, action: Any = None) -> None:
         if isinstance(action, dict):
             self.command = float(action["acceleration"])
         self.follow_road()
-        steering = float(np.clip(self.steering_control(self.target_lane_index),
-                                 -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))
+        steering = float(
+            np.clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        )
         acceleration = max(self.command, -self.speed / self.sim_dt)  # brake to a stop, never reverse
         Vehicle.act(self, {"steering": steering, "acceleration": acceleration})
 
@@ -80,9 +84,11 @@ class RouteFollowingVehicle(ControlledVehicle):
 class _Scene(_HighwayIntersection):
     """highway-env's intersection (road network, physics, rendering), stepped by IntersectionEnv."""
 
+    @override(_HighwayIntersection)
     def define_spaces(self) -> None:  # spaces and vehicles are IntersectionEnv's
         self.observation_type = self.action_type = None
 
+    @override(_HighwayIntersection)
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """The empty road only; IntersectionEnv places the vehicles."""
         if seed is not None:
@@ -100,28 +106,38 @@ class IntersectionEnv(MultiAgentEnv):
         config = dict(config or {})
         unknown = set(config) - set(DEFAULTS)
         if unknown:
-            raise ValueError(f"unknown env_config keys {sorted(unknown)} for damarl/intersection; "
-                             f"it takes {sorted(DEFAULTS)}")
+            raise ValueError(
+                f"unknown env_config keys {sorted(unknown)} for damarl/intersection; it takes {sorted(DEFAULTS)}"
+            )
         self.cfg = {**DEFAULTS, **config}
         if self.cfg["simulation_frequency"] % self.cfg["policy_frequency"]:
             raise ValueError("simulation_frequency must be a multiple of policy_frequency")
         if self.cfg["timeout_reward"] is not None and not self.cfg["observe_time"]:
-            raise ValueError("timeout_reward makes the time-out a terminal failure, which needs "
-                             "observe_time=True (without the clock the agents cannot see it coming)")
+            raise ValueError(
+                "timeout_reward makes the time-out a terminal failure, which needs "
+                "observe_time=True (without the clock the agents cannot see it coming)"
+            )
         self.dt = 1.0 / self.cfg["policy_frequency"]
         self.max_episode_steps = int(round(self.cfg["duration"] * self.cfg["policy_frequency"]))
         self.frames = self.cfg["simulation_frequency"] // self.cfg["policy_frequency"]
-        self.scene = _Scene(render_mode=self.cfg["render_mode"], config={
-            "simulation_frequency": self.cfg["simulation_frequency"],
-            "policy_frequency": self.cfg["policy_frequency"],
-            "initial_vehicle_count": 0, "spawn_probability": 0.0, "controlled_vehicles": N_VEHICLES,
-            "duration": self.cfg["duration"], "offscreen_rendering": True,
-        })
+        self.scene = _Scene(
+            render_mode=self.cfg["render_mode"],
+            config={
+                "simulation_frequency": self.cfg["simulation_frequency"],
+                "policy_frequency": self.cfg["policy_frequency"],
+                "initial_vehicle_count": 0,
+                "spawn_probability": 0.0,
+                "controlled_vehicles": N_VEHICLES,
+                "duration": self.cfg["duration"],
+                "offscreen_rendering": True,
+            },
+        )
         self.possible_agents = [f"veh_{i}" for i in range(N_VEHICLES)]
         self.agents = []
         obs_size = 4 * N_VEHICLES + int(bool(self.cfg["observe_time"]))
-        self.observation_spaces = {a: gym.spaces.Box(-np.inf, np.inf, (obs_size,), np.float32)
-                                   for a in self.possible_agents}
+        self.observation_spaces = {
+            a: gym.spaces.Box(-np.inf, np.inf, (obs_size,), np.float32) for a in self.possible_agents
+        }
         self.action_spaces = {a: gym.spaces.Box(-1.0, 1.0, (1,), np.float32) for a in self.possible_agents}
         self.outcome: str | None = None
 
@@ -134,8 +150,13 @@ class IntersectionEnv(MultiAgentEnv):
             lane = scene.road.network.get_lane((f"o{k}", f"ir{k}", 0))
             distance = float(np.clip(rng.normal(mean, std), 20.0, 90.0))
             s = lane.length - (distance - 11.0)  # the inner node lies 11 m from the centre
-            v = RouteFollowingVehicle(scene.road, lane.position(s, 0.0), heading=lane.heading_at(s),
-                                      speed=self.cfg["initial_speed"], sim_dt=1.0 / self.cfg["simulation_frequency"])
+            v = RouteFollowingVehicle(
+                scene.road,
+                lane.position(s, 0.0),
+                heading=lane.heading_at(s),
+                speed=self.cfg["initial_speed"],
+                sim_dt=1.0 / self.cfg["simulation_frequency"],
+            )
             v.plan_route_to(f"o{(k + 1) % N_VEHICLES}")
             v.route_length = distance - 11.0 + scene.road.network.get_lane(v.route[1]).length + EXIT_DISTANCE
             scene.road.vehicles.append(v)
@@ -144,12 +165,18 @@ class IntersectionEnv(MultiAgentEnv):
 
     def _progress(self) -> float:
         """Mean over vehicles of the fraction of the route from spawn to arrival covered."""
-        return float(np.mean([1.0 if done else min(d / v.route_length, 1.0)
-                              for v, d, done in zip(self.vehicles, self.travelled, self.arrived)]))
+        return float(
+            np.mean(
+                [
+                    1.0 if done else min(d / v.route_length, 1.0)
+                    for v, d, done in zip(self.vehicles, self.travelled, self.arrived)
+                ]
+            )
+        )
 
     def _observe(self) -> dict[str, np.ndarray]:
         rows = np.array([[*v.position / 100.0, *v.velocity / 20.0] for v in self.vehicles], np.float32)
-        for i, v in enumerate(self.vehicles):
+        for i in range(len(self.vehicles)):
             if self.arrived[i]:
                 rows[i] = self._arrival_rows[i]
         obs = {a: np.roll(rows, -i, axis=0).reshape(-1) for i, a in enumerate(self.possible_agents)}
@@ -163,6 +190,7 @@ class IntersectionEnv(MultiAgentEnv):
         return "il" in from_node and "o" in to_node and v.lane.local_coordinates(v.position)[0] >= EXIT_DISTANCE
 
     # -- MultiAgentEnv ----------------------------------------------------------------------------
+    @override(MultiAgentEnv)
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.scene.np_random = np.random.default_rng(seed)
@@ -177,6 +205,7 @@ class IntersectionEnv(MultiAgentEnv):
         self.agents = list(self.possible_agents)
         return self._observe(), {a: {} for a in self.agents}
 
+    @override(MultiAgentEnv)
     def step(self, action_dict: Mapping[str, Any]):
         for i, a in enumerate(self.possible_agents):
             if not self.arrived[i]:
@@ -216,16 +245,23 @@ class IntersectionEnv(MultiAgentEnv):
         agents = self.possible_agents
         infos = {a: {"outcome": self.outcome} for a in agents} if self.outcome else {}
         self.agents = [] if (terminated or truncated) else list(agents)
-        return (obs, {a: reward for a in agents}, {**{a: terminated for a in agents}, "__all__": terminated},
-                {**{a: truncated for a in agents}, "__all__": truncated}, infos)
+        return (
+            obs,
+            {a: reward for a in agents},
+            {**{a: terminated for a in agents}, "__all__": terminated},
+            {**{a: truncated for a in agents}, "__all__": truncated},
+            infos,
+        )
 
     def episode_metrics(self) -> dict[str, float]:
         if self.outcome is None:
             return {}
         return {f"{o}_rate": float(self.outcome == o) for o in ("success", "crash", "stuck")}
 
+    @override(MultiAgentEnv)
     def render(self):
         return self.scene.render()
 
+    @override(MultiAgentEnv)
     def close(self):
         self.scene.close()

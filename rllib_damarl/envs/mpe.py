@@ -35,14 +35,16 @@ from __future__ import annotations
 import functools
 import importlib
 import inspect
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
+from ray.rllib.utils.annotations import override
 
-from rllib_damarl.envs.mpe_step import MPEStep, unsupported
 from rllib_damarl.delays.spaces import seed_action_spaces
+from rllib_damarl.envs.mpe_step import MPEStep, unsupported
 
 SCENARIOS = {
     "speaker_listener": "mpe2.simple_speaker_listener.simple_speaker_listener",
@@ -111,7 +113,9 @@ class MPEEnv(MultiAgentEnv):
         if self.paper_dynamics:
             # a partial, not a bound method: a world pickles (checkpoints of envs mid-episode)
             self.world.integrate_state = functools.partial(_paper_integrate_state, self.world)
-        self._mpe_step = MPEStep(self.raw_env, self.paper_dynamics) if fast_step and unsupported(self.raw_env) is None else None
+        self._mpe_step = (
+            MPEStep(self.raw_env, self.paper_dynamics) if fast_step and unsupported(self.raw_env) is None else None
+        )
         self.fast_step = self._mpe_step is not None
 
         self.possible_agents = sorted(self.par_env.possible_agents)
@@ -120,7 +124,9 @@ class MPEEnv(MultiAgentEnv):
         if isinstance(continuous_actions, Mapping):
             bad = set(continuous_actions) - set(self.possible_agents)
             if bad:
-                raise ValueError(f"continuous_actions names unknown agents {sorted(bad)}; agents: {self.possible_agents}")
+                raise ValueError(
+                    f"continuous_actions names unknown agents {sorted(bad)}; agents: {self.possible_agents}"
+                )
             continuous = {a: bool(continuous_actions.get(a, True)) for a in self.possible_agents}
         else:
             continuous = {a: bool(continuous_actions) for a in self.possible_agents}
@@ -144,6 +150,7 @@ class MPEEnv(MultiAgentEnv):
             return v
         return np.clip(np.asarray(a, np.float32), space.low, space.high)
 
+    @override(MultiAgentEnv)
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             seed_action_spaces(self.action_spaces, self.possible_agents, seed)
@@ -155,6 +162,7 @@ class MPEEnv(MultiAgentEnv):
         self._was_reset = True
         return {a: obs[a] for a in self.agents}, {a: dict(infos.get(a, {})) for a in self.agents}
 
+    @override(MultiAgentEnv)
     def step(self, action_dict: Mapping[str, Any]):
         actions = {a: self._to_env_action(a, u) for a, u in action_dict.items()}
         obs, rew, term, trunc, infos = self._fast_cycle(actions) if self.fast_step else self._cycle(actions)
@@ -207,8 +215,7 @@ class MPEEnv(MultiAgentEnv):
             return {}, {}, {}, {}, {}
         obs, rewards, truncated = self._mpe_step.step(actions)
         names = self._mpe_step.names
-        return (obs, rewards, dict.fromkeys(names, False), dict.fromkeys(names, truncated),
-                {aid: {} for aid in names})
+        return (obs, rewards, dict.fromkeys(names, False), dict.fromkeys(names, truncated), {aid: {} for aid in names})
 
     def touches(self) -> int:
         """Predator-prey contacts in the current state (sum over predator-prey pairs)."""
@@ -228,9 +235,11 @@ class MPEEnv(MultiAgentEnv):
             return {"touches_per_episode": float(self.episode_touches)}
         return {}
 
+    @override(MultiAgentEnv)
     def render(self):
         return self.par_env.render()
 
+    @override(MultiAgentEnv)
     def close(self):
         self.par_env.close()
 

@@ -36,7 +36,7 @@ stands in the way; :class:`~rllib_damarl.envs.mpe.MPEEnv` then steps mpe2 itself
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -100,8 +100,7 @@ class MPEStep:
         self.sensitivity = [5.0 if a.accel is None else a.accel for a in world.agents]
         colliding = [i for i, e in enumerate(self.entities) if e.collide]
         # the pairs mpe2 visits (a < b, both colliding) whose force reaches a movable entity
-        self.pairs = [(a, b) for a in colliding for b in colliding
-                      if b > a and (self.movable[a] or self.movable[b])]
+        self.pairs = [(a, b) for a in colliding for b in colliding if b > a and (self.movable[a] or self.movable[b])]
         self.zeros_c = np.zeros(world.dim_c)
         self.t = 0
         self.px: list[float] = []
@@ -239,8 +238,13 @@ class MPEStep:
     def contacts(self) -> dict[tuple[int, int], bool]:
         """simple_tag's ``is_collision`` for every (prey, predator) pair of agent indices."""
         predator = [getattr(a, "adversary", False) for a in self.agents]
-        return {(g, p): self._dist(g, p) < self.sizes[g] + self.sizes[p]
-                for g in range(len(predator)) if not predator[g] for p in range(len(predator)) if predator[p]}
+        return {
+            (g, p): self._dist(g, p) < self.sizes[g] + self.sizes[p]
+            for g in range(len(predator))
+            if not predator[g]
+            for p in range(len(predator))
+            if predator[p]
+        }
 
     def _tag_rewards(self) -> dict[str, float]:
         predators = [i for i, a in enumerate(self.agents) if a.adversary]
@@ -277,7 +281,9 @@ class MPEStep:
     def _speaker_listener_observation(self, i: int) -> np.ndarray:
         agent = self.agents[i]
         if not agent.movable:  # the speaker: its goal's colour
-            return (agent.goal_b.color if agent._goal_b is not None else np.zeros(self.world.dim_color)).astype(np.float32)
+            return (agent.goal_b.color if agent._goal_b is not None else np.zeros(self.world.dim_color)).astype(
+                np.float32
+            )
         x, y = self.px[i], self.py[i]
         obs = [self.vx[i], self.vy[i]]
         for lm in range(len(self.agents), len(self.entities)):

@@ -15,11 +15,13 @@ delay-unaware one (MA) by a clear margin for k >= 2 -- the CI learning test chec
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
+from ray.rllib.utils.annotations import override
 
 from rllib_damarl.delays.spaces import seed_action_spaces
 
@@ -30,8 +32,10 @@ class StopOnTargetEnv(MultiAgentEnv):
         config = dict(config or {})
         unknown = set(config) - {"num_agents", "max_steps", "step_size"}
         if unknown:
-            raise ValueError(f"unknown env_config keys {sorted(unknown)} for damarl/stop_on_target; "
-                             "it takes num_agents, max_steps, step_size")
+            raise ValueError(
+                f"unknown env_config keys {sorted(unknown)} for damarl/stop_on_target; "
+                "it takes num_agents, max_steps, step_size"
+            )
         self.num_agents_ = int(config.get("num_agents", 2))
         self.max_episode_steps = int(config.get("max_steps", 16))
         self.step_size = float(config.get("step_size", 0.5))
@@ -46,6 +50,7 @@ class StopOnTargetEnv(MultiAgentEnv):
     def _obs(self):
         return {a: np.array([self.offset[i]], np.float32) for i, a in enumerate(self.possible_agents)}
 
+    @override(MultiAgentEnv)
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
@@ -55,6 +60,7 @@ class StopOnTargetEnv(MultiAgentEnv):
         self.agents = list(self.possible_agents)
         return self._obs(), {a: {} for a in self.agents}
 
+    @override(MultiAgentEnv)
     def step(self, action_dict: Mapping[str, Any]):
         for i, a in enumerate(self.possible_agents):
             u = float(np.clip(np.asarray(action_dict[a]).reshape(-1)[0], -1.0, 1.0))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ray.rllib.callbacks.callbacks import RLlibCallback
+from ray.rllib.utils.annotations import override
 
 from rllib_damarl.delays.world import find_env
 
@@ -14,6 +15,7 @@ class EpisodeMetrics(RLlibCallback):
     evaluation; the metric counts only steps the world really simulated (not observation-delay
     flush steps)."""
 
+    @override(RLlibCallback)
     def on_episode_end(self, *, episode, env_runner=None, metrics_logger=None, env=None, env_index=0, **kwargs):
         if env is None or metrics_logger is None:
             return

@@ -23,7 +23,8 @@ there). The six names are taken: a user env option named ``env``, ``env_config``
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from rllib_damarl.delays.config import AgentID, DelayConfig, PolicyID
 
@@ -44,27 +45,41 @@ class DelayedEnvConfig:
     observe_delay: bool | Mapping[Any, bool] = False
 
     def to_env_config(self) -> dict:
-        return {"env": self.env, "env_config": dict(self.env_config), "delays": self.delays.to_dict(),
-                "policy_of": None if self.policy_of is None else dict(self.policy_of), "aware": self.aware,
-                "observe_delay": self.observe_delay}
+        return {
+            "env": self.env,
+            "env_config": dict(self.env_config),
+            "delays": self.delays.to_dict(),
+            "policy_of": None if self.policy_of is None else dict(self.policy_of),
+            "aware": self.aware,
+            "observe_delay": self.observe_delay,
+        }
 
     @classmethod
-    def from_env_config(cls, env_config: Mapping[str, Any]) -> "DelayedEnvConfig":
+    def from_env_config(cls, env_config: Mapping[str, Any]) -> DelayedEnvConfig:
         if "env" not in env_config:
-            raise ValueError(f"the env_config of {DELAYED_ENV!r} needs 'env' (the env to delay); got "
-                             f"{sorted(map(str, env_config))}: build it with with_delays(config, ...)")
+            raise ValueError(
+                f"the env_config of {DELAYED_ENV!r} needs 'env' (the env to delay); got "
+                f"{sorted(map(str, env_config))}: build it with with_delays(config, ...)"
+            )
         later = {k: v for k, v in env_config.items() if k not in KEYS}  # changes made after with_delays
-        return cls(env=env_config["env"], env_config={**dict(env_config.get("env_config") or {}), **later},
-                   delays=DelayConfig.from_dict(env_config.get("delays") or {}),
-                   policy_of=env_config.get("policy_of"), aware=env_config.get("aware", True),
-                   observe_delay=env_config.get("observe_delay", False))
+        return cls(
+            env=env_config["env"],
+            env_config={**dict(env_config.get("env_config") or {}), **later},
+            delays=DelayConfig.from_dict(env_config.get("delays") or {}),
+            policy_of=env_config.get("policy_of"),
+            aware=env_config.get("aware", True),
+            observe_delay=env_config.get("observe_delay", False),
+        )
 
     @classmethod
-    def of(cls, config: Any) -> "DelayedEnvConfig | None":
+    def of(cls, config: Any) -> DelayedEnvConfig | None:
         """The delayed-env config of an AlgorithmConfig (or of Tune's params dict), None if its env
         is not the delayed env."""
-        env, env_config = ((config.get("env"), config.get("env_config")) if isinstance(config, Mapping)
-                           else (config.env, config.env_config))
+        env, env_config = (
+            (config.get("env"), config.get("env_config"))
+            if isinstance(config, Mapping)
+            else (config.env, config.env_config)
+        )
         return cls.from_env_config(env_config or {}) if env in (DELAYED_ENV, DELAYED_SINGLE_ENV) else None
 
 

@@ -4,7 +4,8 @@ gymnasium id, a class or a creator callable."""
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 from ray.rllib.env.env_context import EnvContext
@@ -32,8 +33,13 @@ def make_delayed_env(env_config: Mapping[str, Any]) -> DelayedMultiAgentEnv:
     """The creator behind ``"damarl/delayed"`` (what :func:`~rllib_damarl.with_delays` configures);
     ``env_config`` is laid out as :class:`~rllib_damarl.integration.env_config.DelayedEnvConfig` says."""
     spec = DelayedEnvConfig.from_env_config(env_config)
-    return DelayedMultiAgentEnv(make_env(spec.env, spec.env_config, env_config), **spec.delays.to_dict(),
-                                policy_of=spec.policy_of, aware=spec.aware, observe_delay=spec.observe_delay)
+    return DelayedMultiAgentEnv(
+        make_env(spec.env, spec.env_config, env_config),
+        **spec.delays.to_dict(),
+        policy_of=spec.policy_of,
+        aware=spec.aware,
+        observe_delay=spec.observe_delay,
+    )
 
 
 def make_delayed_single_env(env_config: Mapping[str, Any]) -> DelayedSingleAgentEnv:
@@ -98,8 +104,9 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
         return instance
     if isinstance(instance, gym.Env):  # a single-agent env: a one-agent game
         return SingleAgentAsMultiAgent(instance)
-    raise ValueError(f"env {env!r} built a {type(instance).__name__}, neither a ray.rllib.env.MultiAgentEnv nor a "
-                     "gymnasium.Env")
+    raise ValueError(
+        f"env {env!r} built a {type(instance).__name__}, neither a ray.rllib.env.MultiAgentEnv nor a gymnasium.Env"
+    )
 
 
 def resolve_env_name(env: str) -> str:
@@ -114,9 +121,11 @@ def resolve_env_name(env: str) -> str:
     if _global_registry.contains(ENV_CREATOR, env) or is_gymnasium_id(env):
         return env
     names = [n for n in registered_env_names() if n not in (DELAYED_ENV, DELAYED_SINGLE_ENV)]  # not wrappers
-    raise ValueError(f"unknown env {env!r}: give a registered env name ({', '.join(names)}), a gymnasium id, "
-                     "or module:Class (a MultiAgentEnv class or env creator); or register it with "
-                     "ray.tune.registry.register_env")
+    raise ValueError(
+        f"unknown env {env!r}: give a registered env name ({', '.join(names)}), a gymnasium id, "
+        "or module:Class (a MultiAgentEnv class or env creator); or register it with "
+        "ray.tune.registry.register_env"
+    )
 
 
 def register_import(name: str) -> str:
@@ -150,4 +159,3 @@ def is_gymnasium_id(name: str) -> bool:
     except gym.error.Error:
         return False
     return True
-

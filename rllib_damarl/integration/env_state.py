@@ -6,7 +6,8 @@ env is a *new* one (a fresh world, fresh random generators), not the one that wa
 :func:`dumps` pickles every ``EzPickle`` object by its attributes instead, as any other object;
 :func:`loads` is ``pickle.loads``. Render resources pickle as new ones: a pygame ``Surface`` as a
 blank surface of its size (a render buffer: the next render draws it again), a pygame ``freetype``
-font as the same font file at the same size (as None once freetype was quit: it was unusable). An env that holds what cannot be pickled (a
+font as the same font file at the same size (as None once freetype was quit: it was unusable). An env that holds
+what cannot be pickled (a
 simulator's C handle, a window, a socket) raises the pickling error.
 """
 

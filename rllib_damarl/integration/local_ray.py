@@ -10,13 +10,15 @@ be provided") or run on someone else's cluster. To use a running cluster, pass i
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 START_ATTEMPTS = 3
 
 
-def start_local_ray(num_cpus: int, *, attempts: int = START_ATTEMPTS, log: Callable[[str], None] = print,
-                    **kwargs: Any) -> None:
+def start_local_ray(
+    num_cpus: int, *, attempts: int = START_ATTEMPTS, log: Callable[[str], None] = print, **kwargs: Any
+) -> None:
     """``ray.init`` of a new local instance with ``num_cpus`` CPUs, no dashboard and Ray's logging
     left alone (``kwargs`` go to ``ray.init``). Ray 2.61 gives a new node a fixed 30 s to register;
     on a machine busy with other runs (several starting at once) that can pass, and ``ray.init``

@@ -17,8 +17,8 @@ saved RLModule directory of that policy (``.../learner_group/learner/rl_module/p
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 from ray.rllib.core import COMPONENT_LEARNER, COMPONENT_LEARNER_GROUP, COMPONENT_RL_MODULE
 
@@ -68,11 +68,11 @@ class LoadPolicies:
     def __call__(self, *, algorithm, **kwargs) -> None:
         unknown = set(self.checkpoints) - set(algorithm.config.policies)
         if unknown:
-            raise ValueError(f"load_policies names unknown policies {sorted(unknown)}; "
-                             f"policies: {sorted(algorithm.config.policies)}")
+            raise ValueError(
+                f"load_policies names unknown policies {sorted(unknown)}; policies: {sorted(algorithm.config.policies)}"
+            )
         for pid, path in self.checkpoints.items():
-            algorithm.restore_from_path(module_dir(path, pid),
-                                        component=str(MODULES / pid))
+            algorithm.restore_from_path(module_dir(path, pid), component=str(MODULES / pid))
         for group in (algorithm.env_runner_group, getattr(algorithm, "eval_env_runner_group", None)):
             if group is not None:
                 group.sync_weights(from_worker_or_learner_group=algorithm.learner_group, inference_only=True)

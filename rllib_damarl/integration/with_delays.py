@@ -12,7 +12,8 @@ It wires both halves from the same :class:`~rllib_damarl.delays.config.DelayConf
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
 
@@ -22,9 +23,9 @@ from rllib_damarl.delays.config import (
     DelayValue,
     PolicyID,
     Rounding,
+    check_episode_length,
     first_choice,
     has_search_space,
-    check_episode_length,
     resolve_awareness,
     resolve_spec,
 )
@@ -104,7 +105,8 @@ def with_delays(
     id); ``aware`` is a bool or per policy/agent: a delay-unaware policy sees the raw observation
     while its agents are still delayed. ``observe_delay`` (bool or per policy/agent, for
     delay-aware ones) adds the delay each pending action was sent with, for delays that vary (see
-    :class:`~rllib_damarl.PendingActions`). Delays, ``aware`` and ``observe_delay`` may be Tune search spaces. Concrete values are validated now (one probe env is built
+    :class:`~rllib_damarl.PendingActions`). Delays, ``aware`` and ``observe_delay`` may be Tune search spaces.
+    Concrete values are validated now (one probe env is built
     to learn the agents and action spaces); Tune search spaces are validated when Tune has sampled
     them, in each trial's envs.
 
@@ -137,8 +139,12 @@ def with_delays(
     finally:
         probe.close()
     policy_of = policy_mapping(config, agents)
-    if not delays.has_search_space() and not has_search_space(base_cfg) and not has_search_space(aware) \
-            and not has_search_space(observe_delay):
+    if (
+        not delays.has_search_space()
+        and not has_search_space(base_cfg)
+        and not has_search_space(aware)
+        and not has_search_space(observe_delay)
+    ):
         # Validate now; the env's own dt is applied again by each env (it may be swept by Tune).
         resolved = delays.with_dt(probe_dt).resolve(agents, action_spaces, policy_of)
         check_episode_length(resolved, probe_length)
@@ -156,7 +162,5 @@ def with_delays(
     config.environment(env=DELAYED_SINGLE_ENV if single else DELAYED_ENV)  # single: a gymnasium env again
     # Replaced, not merged (RLlib's environment() merges): later env_config changes land beside it.
     config.env_config = DelayedEnvConfig(base_env, base_cfg, delays, policy_of, aware, observe_delay).to_env_config()
-    config.env_runners(
-        env_to_module_connector=DelayAwareConnectorFactory(previous=config._env_to_module_connector)
-    )
+    config.env_runners(env_to_module_connector=DelayAwareConnectorFactory(previous=config._env_to_module_connector))
     return config

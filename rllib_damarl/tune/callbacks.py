@@ -16,8 +16,10 @@ import contextlib
 import os
 import signal
 import sys
-from typing import Iterator, TextIO
+from collections.abc import Iterator
+from typing import TextIO
 
+from ray.rllib.utils.annotations import override
 from ray.tune import Callback
 from ray.tune.result import SHOULD_CHECKPOINT
 
@@ -37,6 +39,7 @@ class ProgressTable(Callback):
     def _print(self, text: str) -> None:
         print(text, file=self.out or sys.stdout, flush=True)
 
+    @override(Callback)
     def on_trial_result(self, iteration: int, trials: list, trial, result: dict, **info) -> None:
         if self._lines % self.header_every == 0:
             self._print(self.HEADER)
@@ -47,13 +50,17 @@ class ProgressTable(Callback):
         def number(value, width: int, digits: int = 2) -> str:
             return f"{value:>{width}.{digits}f}" if value is not None else f"{'-':>{width}}"
 
-        self._print(f"{_short(trial):<36} {result.get('training_iteration', 0):>5} "
-                    f"{int(steps) if steps is not None else '-':>10} {number(train, 13)} {number(greedy, 14)} "
-                    f"{number(result.get('time_this_iter_s'), 7, 1)}")
+        self._print(
+            f"{_short(trial):<36} {result.get('training_iteration', 0):>5} "
+            f"{int(steps) if steps is not None else '-':>10} {number(train, 13)} {number(greedy, 14)} "
+            f"{number(result.get('time_this_iter_s'), 7, 1)}"
+        )
 
+    @override(Callback)
     def on_trial_complete(self, iteration: int, trials: list, trial, **info) -> None:
         self._print(f"{_short(trial)}: finished")
 
+    @override(Callback)
     def on_trial_error(self, iteration: int, trials: list, trial, **info) -> None:
         error = getattr(trial, "error_file", None)
         self._print(f"{_short(trial)}: FAILED" + (f" (see {error})" if error else ""))
@@ -79,7 +86,7 @@ class Interruption(Callback):
         self.requested = True
 
     @contextlib.contextmanager
-    def handling_ctrl_c(self) -> Iterator["Interruption"]:
+    def handling_ctrl_c(self) -> Iterator[Interruption]:
         """Within: SIGINT is ours, not Tune's (``TUNE_DISABLE_SIGINT_HANDLER``); the first Ctrl-C is
         graceful, a second one a KeyboardInterrupt. The previous handler is back afterwards. Main thread only."""
         previous_handler = signal.getsignal(signal.SIGINT)
@@ -87,8 +94,12 @@ class Interruption(Callback):
 
         def first(signum, frame):
             self.request()
-            print("\ninterrupted: each running trial saves a checkpoint after its current iteration, then the run "
-                  "stops (resume with --resume; Ctrl-C again to quit now)", file=sys.stderr, flush=True)
+            print(
+                "\ninterrupted: each running trial saves a checkpoint after its current iteration, then the run "
+                "stops (resume with --resume; Ctrl-C again to quit now)",
+                file=sys.stderr,
+                flush=True,
+            )
             signal.signal(signal.SIGINT, signal.default_int_handler)
 
         os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"
@@ -102,14 +113,17 @@ class Interruption(Callback):
             else:
                 os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = previous_env
 
+    @override(Callback)
     def on_trial_result(self, iteration: int, trials: list, trial, result: dict, **info) -> None:
         if self.requested:
             result[SHOULD_CHECKPOINT] = True  # Tune reads it after the callbacks (callbacks may edit results)
 
+    @override(Callback)
     def on_checkpoint(self, iteration: int, trials: list, trial, checkpoint, **info) -> None:
         if self.requested:
             self.checkpointed.add(trial.trial_id)
 
+    @override(Callback)
     def on_step_end(self, iteration: int, trials: list, **info) -> None:
         if not self.requested or self._stopping:
             return
@@ -119,4 +133,3 @@ class Interruption(Callback):
 
     def __getstate__(self) -> dict:  # Tune pickles run_config callbacks into its experiment state
         return {"requested": False, "checkpointed": set(), "_stopping": False}
-

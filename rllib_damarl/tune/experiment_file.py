@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import copy
 import fnmatch
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 from ray.rllib.algorithms.algorithm import Algorithm
@@ -45,10 +46,28 @@ from rllib_damarl.integration.with_delays import with_delays
 from rllib_damarl.tune import tuned_examples
 from rllib_damarl.tune.registration import ensure_registered
 
-DELAY_KEYS = ("action_delay", "observation_delay", "action_delay_s", "observation_delay_s",
-              "initial_action", "rounding", "dt", "aware", "observe_delay")
-EXPERIMENT_KEYS = {"env", "run", "stop", "config", "num_samples", "storage_path", "checkpoint_freq",
-                   "checkpoint_at_end", "max_failures"}
+DELAY_KEYS = (
+    "action_delay",
+    "observation_delay",
+    "action_delay_s",
+    "observation_delay_s",
+    "initial_action",
+    "rounding",
+    "dt",
+    "aware",
+    "observe_delay",
+)
+EXPERIMENT_KEYS = {
+    "env",
+    "run",
+    "stop",
+    "config",
+    "num_samples",
+    "storage_path",
+    "checkpoint_freq",
+    "checkpoint_at_end",
+    "max_failures",
+}
 
 
 class ExperimentFileError(ValueError):
@@ -82,8 +101,10 @@ def locate(file: str | Path) -> Path:
     try:
         return tuned_examples.path_of(str(file))
     except KeyError:
-        raise ExperimentFileError(f"no such file or tuned example: {file}; the tuned examples are "
-                                  f"{', '.join(tuned_examples.names())} (damarl examples)") from None
+        raise ExperimentFileError(
+            f"no such file or tuned example: {file}; the tuned examples are "
+            f"{', '.join(tuned_examples.names())} (damarl examples)"
+        ) from None
 
 
 def load(file: str | Path) -> dict[str, dict]:
@@ -103,8 +124,9 @@ def load(file: str | Path) -> dict[str, dict]:
             raise ExperimentFileError(f"{path}: experiment {name!r} must be a mapping with env, run, stop, config")
         unknown = set(exp) - EXPERIMENT_KEYS
         if unknown:
-            raise ExperimentFileError(f"{path}: experiment {name!r} has unknown keys {sorted(unknown)}; "
-                                      f"allowed: {sorted(EXPERIMENT_KEYS)}")
+            raise ExperimentFileError(
+                f"{path}: experiment {name!r} has unknown keys {sorted(unknown)}; allowed: {sorted(EXPERIMENT_KEYS)}"
+            )
         for key in ("env", "run"):
             if key not in exp and not (key == "env" and "env" in (exp.get("config") or {})):
                 raise ExperimentFileError(f"{path}: experiment {name!r} has no {key!r}")
@@ -143,8 +165,10 @@ def algorithm_class(run: str):
     elif isinstance(run, str) and run in ALGORITHMS:
         cls = ALGORITHMS[run]()[0]
     else:
-        raise ExperimentFileError(f"unknown algorithm {run!r}: not a registered trainable "
-                                  "(DAMADDPG, PPO, SAC, ... or a name given to ray.tune.register_trainable)")
+        raise ExperimentFileError(
+            f"unknown algorithm {run!r}: not a registered trainable "
+            "(DAMADDPG, PPO, SAC, ... or a name given to ray.tune.register_trainable)"
+        )
     if not (isinstance(cls, type) and issubclass(cls, Algorithm)):
         raise ExperimentFileError(f"{run!r} is a Tune trainable but not an RLlib Algorithm")
     return cls
@@ -154,8 +178,9 @@ def resolve_env(name: str, env: Any) -> str:
     """The env of experiment ``name`` as :func:`rllib_damarl.integration.env_factory.resolve_env_name` resolves it
     (a registered name, ``module:Class`` or a gymnasium id)."""
     if not isinstance(env, str):
-        raise ExperimentFileError(f"experiment {name!r}: env must be a name (a registered env, a gymnasium id or "
-                                  f"module:Class), got {env!r}")
+        raise ExperimentFileError(
+            f"experiment {name!r}: env must be a name (a registered env, a gymnasium id or module:Class), got {env!r}"
+        )
     try:
         return resolve_env_name(env)
     except ValueError as e:
@@ -189,22 +214,34 @@ def build_config(name: str, exp: Mapping[str, Any]):
         probe.close()
         mapping = {a: a for a in agents}
     if not isinstance(mapping, Mapping):
-        raise ExperimentFileError(f"experiment {name!r}: policy_mapping must be a mapping of agent ids or patterns to policies")
+        raise ExperimentFileError(
+            f"experiment {name!r}: policy_mapping must be a mapping of agent ids or patterns to policies"
+        )
     policies = list(policies) if policies is not None else sorted(set(mapping.values()))
-    for key, named in (("policy_overrides", overrides), ("policies_to_train", to_train or []),
-                       ("load_policies", load_policies or {})):
+    for key, named in (
+        ("policy_overrides", overrides),
+        ("policies_to_train", to_train or []),
+        ("load_policies", load_policies or {}),
+    ):
         if isinstance(named, str) or not hasattr(named, "__iter__"):
-            raise ExperimentFileError(f"experiment {name!r}: {key} must be a list or mapping of policy ids, got {named!r}")
+            raise ExperimentFileError(
+                f"experiment {name!r}: {key} must be a list or mapping of policy ids, got {named!r}"
+            )
         bad = set(named) - set(policies)
         if bad:
-            raise ExperimentFileError(f"experiment {name!r}: {key} name unknown policies {sorted(bad)}; "
-                                      f"policies: {sorted(policies)}")
+            raise ExperimentFileError(
+                f"experiment {name!r}: {key} name unknown policies {sorted(bad)}; policies: {sorted(policies)}"
+            )
     try:
-        config.multi_agent(policies=policies, policy_mapping_fn=PolicyMapping(mapping),
-                           **({} if to_train is None else {"policies_to_train": list(to_train)}))
+        config.multi_agent(
+            policies=policies,
+            policy_mapping_fn=PolicyMapping(mapping),
+            **({} if to_train is None else {"policies_to_train": list(to_train)}),
+        )
         if overrides:
-            config.rl_module(algorithm_config_overrides_per_module={
-                pid: config.overrides(**o) for pid, o in overrides.items()})
+            config.rl_module(
+                algorithm_config_overrides_per_module={pid: config.overrides(**o) for pid, o in overrides.items()}
+            )
         config.update_from_dict(cfg)
         if config.callbacks_class is not None and config.callbacks_class.__name__ == "RLlibCallback":
             config.callbacks(EpisodeMetrics)

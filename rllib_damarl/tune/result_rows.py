@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 GREEDY_RETURN = ("evaluation", "env_runners", "episode_return_mean")
 TRAINING_RETURN = ("env_runners", "episode_return_mean")

@@ -10,9 +10,11 @@ which any condition's value is >= its bound.
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from ray import tune
+from ray.rllib.utils.annotations import override
 
 
 class UnknownStopMetric(KeyError):
@@ -30,8 +32,9 @@ def check_stop(stop: Mapping[str, Any]) -> dict:
         if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not math.isfinite(bound):
             raise ValueError(f"stop condition {key}={bound!r}: the bound must be a number")
         if bound <= 0:
-            raise ValueError(f"stop condition {key}={bound!r}: the bound must be > 0 (the run would stop "
-                             "before training)")
+            raise ValueError(
+                f"stop condition {key}={bound!r}: the bound must be > 0 (the run would stop before training)"
+            )
         out[str(key)] = bound
     return out
 
@@ -58,8 +61,10 @@ def reached(result: Mapping, stop: Mapping[str, Any]) -> bool:
     values = {key: lookup(result, key) for key in stop}
     missing = [key for key, value in values.items() if value is None]
     if missing:
-        raise UnknownStopMetric(f"stop condition {missing[0]!r} is not in the training results (they have e.g. "
-                       "training_iteration, num_env_steps_sampled_lifetime, env_runners/episode_return_mean)")
+        raise UnknownStopMetric(
+            f"stop condition {missing[0]!r} is not in the training results (they have e.g. "
+            "training_iteration, num_env_steps_sampled_lifetime, env_runners/episode_return_mean)"
+        )
     return any(values[key] >= bound for key, bound in stop.items())
 
 
@@ -79,5 +84,6 @@ class StopOn(tune.Stopper):
             self.error = e
             return True
 
+    @override(tune.Stopper)
     def stop_all(self) -> bool:
         return self.error is not None

@@ -35,11 +35,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-
 from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+from ray.rllib.utils.annotations import override
 from ray.rllib.utils.metrics import (
     ENV_RUNNER_RESULTS,
     ENV_RUNNER_SAMPLING_TIMER,
@@ -115,19 +115,29 @@ def _setting_errors(c: Any) -> list[str]:
             ok = v <= high
         if not ok:
             kind = "a whole number" if integer else "a number"
-            bounds = (f" {'>' if low_open else '>='} {low}" if low is not None else "") + \
-                     (f" and <= {high}" if high is not None else "")
+            bounds = (f" {'>' if low_open else '>='} {low}" if low is not None else "") + (
+                f" and <= {high}" if high is not None else ""
+            )
             errors.append(f"{name} must be {kind}{bounds}, got {v!r}")
 
     for name in ("actor_lr", "critic_lr"):
         v = getattr(c, name)
         if isinstance(v, (list, tuple)):  # a schedule: [[timestep, value], ...] from timestep 0
-            ok = len(v) > 0 and all(isinstance(p, (list, tuple)) and len(p) == 2 and _is_int(p[0]) and p[0] >= 0
-                                    and _is_number(p[1]) and p[1] > 0 for p in v)
+            ok = len(v) > 0 and all(
+                isinstance(p, (list, tuple))
+                and len(p) == 2
+                and _is_int(p[0])
+                and p[0] >= 0
+                and _is_number(p[1])
+                and p[1] > 0
+                for p in v
+            )
             ok = ok and v[0][0] == 0 and all(a[0] < b[0] for a, b in zip(v, v[1:]))
             if not ok:
-                errors.append(f"{name} schedule must be [[timestep, lr], ...] starting at timestep 0, timesteps "
-                              f"increasing, every lr > 0; got {v!r}")
+                errors.append(
+                    f"{name} schedule must be [[timestep, lr], ...] starting at timestep 0, timesteps "
+                    f"increasing, every lr > 0; got {v!r}"
+                )
         elif not _is_number(v) or v <= 0:
             errors.append(f"{name} must be a positive number or a schedule, got {v!r}")
     if c.seed is not None and not _is_int(c.seed):
@@ -155,8 +165,10 @@ def _setting_errors(c: Any) -> list[str]:
     if v is not None and (not isinstance(v, (list, tuple)) or not v or not all(isinstance(p, str) for p in v)):
         errors.append(f"critic_policies must be a non-empty list of policy ids or None, got {v!r}")
     elif v is not None and c.policies and set(v) - set(c.policies):
-        errors.append(f"critic_policies names unknown policies {sorted(set(v) - set(c.policies))}; "
-                      f"policies: {sorted(map(str, c.policies))}")
+        errors.append(
+            f"critic_policies names unknown policies {sorted(set(v) - set(c.policies))}; "
+            f"policies: {sorted(map(str, c.policies))}"
+        )
     if c.actor_loss_others not in ("replay", "policy"):
         errors.append(f"actor_loss_others must be 'replay' or 'policy', got {c.actor_loss_others!r}")
     for name in ("actor_hiddens", "critic_hiddens"):
@@ -223,7 +235,8 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.min_time_s_per_iteration = 0
         self.min_sample_timesteps_per_iteration = 2500
 
-    def multi_agent(self, *, policies=NotProvided, **kwargs) -> "DAMADDPGConfig":
+    @override(AlgorithmConfig)
+    def multi_agent(self, *, policies=NotProvided, **kwargs) -> DAMADDPGConfig:
         """As :meth:`AlgorithmConfig.multi_agent`, but the policies are kept sorted by id: modules
         are built (and their weights drawn from the seeded RNG) in ``config.policies`` order, and a
         ``set`` of ids iterates in a per-process hash order, so the same seed would build different
@@ -233,6 +246,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             self.policies = dict(sorted(self.policies.items(), key=lambda item: str(item[0])))
         return self
 
+    @override(AlgorithmConfig)
     def training(
         self,
         *,
@@ -258,7 +272,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         store_buffer_in_checkpoints: bool = NotProvided,
         store_envs_in_checkpoints: bool = NotProvided,
         **kwargs,
-    ) -> "DAMADDPGConfig":
+    ) -> DAMADDPGConfig:
         """DAMA-DDPG's training settings (plus AlgorithmConfig's: gamma, grad_clip,
         train_batch_size_per_learner, ...).
 
@@ -301,14 +315,25 @@ class DAMADDPGConfig(AlgorithmConfig):
         """
         super().training(**kwargs)
         for name, value in dict(
-            actor_lr=actor_lr, critic_lr=critic_lr, tau=tau, replay_buffer_capacity=replay_buffer_capacity,
+            actor_lr=actor_lr,
+            critic_lr=critic_lr,
+            tau=tau,
+            replay_buffer_capacity=replay_buffer_capacity,
             env_steps_per_update=env_steps_per_update,
             num_steps_sampled_before_learning_starts=num_steps_sampled_before_learning_starts,
-            actor_hiddens=actor_hiddens, critic_hiddens=critic_hiddens,
-            exploration_initial_scale=exploration_initial_scale, exploration_final_scale=exploration_final_scale,
-            exploration_anneal_timesteps=exploration_anneal_timesteps, gumbel_tau=gumbel_tau,
-            actor_regularization=actor_regularization, centralized_critic=centralized_critic,
-            critic_policies=critic_policies, actor_loss_others=actor_loss_others, twin_q=twin_q, target_action_noise=target_action_noise, target_action_noise_clip=target_action_noise_clip,
+            actor_hiddens=actor_hiddens,
+            critic_hiddens=critic_hiddens,
+            exploration_initial_scale=exploration_initial_scale,
+            exploration_final_scale=exploration_final_scale,
+            exploration_anneal_timesteps=exploration_anneal_timesteps,
+            gumbel_tau=gumbel_tau,
+            actor_regularization=actor_regularization,
+            centralized_critic=centralized_critic,
+            critic_policies=critic_policies,
+            actor_loss_others=actor_loss_others,
+            twin_q=twin_q,
+            target_action_noise=target_action_noise,
+            target_action_noise_clip=target_action_noise_clip,
             store_buffer_in_checkpoints=store_buffer_in_checkpoints,
             store_envs_in_checkpoints=store_envs_in_checkpoints,
         ).items():
@@ -334,6 +359,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             out[pid].append(aid)
         return out
 
+    @override(AlgorithmConfig)
     def validate(self) -> None:
         super().validate()
         errors = []
@@ -341,23 +367,32 @@ class DAMADDPGConfig(AlgorithmConfig):
             errors.append("DAMA-DDPG runs on the new API stack only")
         errors += _setting_errors(self)
         if not errors and self.replay_buffer_capacity < self.train_batch_size_per_learner:
-            errors.append(f"replay_buffer_capacity ({self.replay_buffer_capacity}) is smaller than the batch "
-                          f"size ({self.train_batch_size_per_learner})")
+            errors.append(
+                f"replay_buffer_capacity ({self.replay_buffer_capacity}) is smaller than the batch "
+                f"size ({self.train_batch_size_per_learner})"
+            )
         if self.minibatch_size is not None and self.minibatch_size != self.train_batch_size_per_learner:
-            errors.append("minibatch_size: DAMA-DDPG updates on whole joint batches (per-module shuffling "
-                          "would break their time alignment); leave it unset")
+            errors.append(
+                "minibatch_size: DAMA-DDPG updates on whole joint batches (per-module shuffling "
+                "would break their time alignment); leave it unset"
+            )
         if self.num_learners > 1:
             errors.append("num_learners > 1 is not supported yet (one local or remote learner)")
         if self.store_envs_in_checkpoints is True and not (
-                isinstance(self.env_runner_cls, type) and issubclass(self.env_runner_cls, JointEnvRunner)):
-            errors.append(f"store_envs_in_checkpoints needs the lean sampling path (env_runner_cls JointEnvRunner, "
-                          f"the default), got env_runner_cls={self.env_runner_cls!r}")
+            isinstance(self.env_runner_cls, type) and issubclass(self.env_runner_cls, JointEnvRunner)
+        ):
+            errors.append(
+                f"store_envs_in_checkpoints needs the lean sampling path (env_runner_cls JointEnvRunner, "
+                f"the default), got env_runner_cls={self.env_runner_cls!r}"
+            )
         overrides = self.algorithm_config_overrides_per_module or {}
         if self.policies and overrides:
             unknown = sorted(map(str, set(overrides) - set(self.policies)))
             if unknown:
-                errors.append(f"algorithm_config_overrides_per_module names unknown policies {unknown}; "
-                              f"policies: {sorted(map(str, self.policies))}")
+                errors.append(
+                    f"algorithm_config_overrides_per_module names unknown policies {unknown}; "
+                    f"policies: {sorted(map(str, self.policies))}"
+                )
         for pid, values in overrides.items():
             with_overrides = self.copy(copy_frozen=False).update_from_dict(dict(values))
             errors += [f"policy {pid!r}: {e}" for e in _setting_errors(with_overrides)]
@@ -368,22 +403,30 @@ class DAMADDPGConfig(AlgorithmConfig):
 
     def _validate_game(self) -> None:
         if not self.is_multi_agent:
-            raise ValueError("DAMADDPGConfig: DAMA-DDPG is multi-agent: give config.multi_agent(policies=..., "
-                             "policy_mapping_fn=...), e.g. one policy per agent")
+            raise ValueError(
+                "DAMADDPGConfig: DAMA-DDPG is multi-agent: give config.multi_agent(policies=..., "
+                "policy_mapping_fn=...), e.g. one policy per agent"
+            )
         game = self.game_agents()
         for aid, space in self._probed():
             if not isinstance(space, (gym.spaces.Box, gym.spaces.Discrete)):
-                raise ValueError(f"DAMADDPGConfig: agent {aid!r} has action space {space!r}; DAMA-DDPG's actors "
-                                 "emit Box (continuous) or Discrete actions (flatten others, e.g. MultiDiscrete "
-                                 "into one Discrete)")
+                raise ValueError(
+                    f"DAMADDPGConfig: agent {aid!r} has action space {space!r}; DAMA-DDPG's actors "
+                    "emit Box (continuous) or Discrete actions (flatten others, e.g. MultiDiscrete "
+                    "into one Discrete)"
+                )
         for aid, pid in game:
             if pid not in self.policies:
-                raise ValueError(f"DAMADDPGConfig: policy_mapping_fn maps agent {aid!r} to {pid!r}, which is not "
-                                 f"in config.policies {sorted(map(str, self.policies))}")
+                raise ValueError(
+                    f"DAMADDPGConfig: policy_mapping_fn maps agent {aid!r} to {pid!r}, which is not "
+                    f"in config.policies {sorted(map(str, self.policies))}"
+                )
         unused = set(self.policies) - {pid for _, pid in game}
         if unused:
-            raise ValueError(f"DAMADDPGConfig: policies {sorted(unused)} have no agents in the env; every policy "
-                             "needs at least one agent")
+            raise ValueError(
+                f"DAMADDPGConfig: policies {sorted(unused)} have no agents in the env; every policy "
+                "needs at least one agent"
+            )
         spec = DelayedEnvConfig.of(self)
         if spec is not None:  # re-check the delays (Tune may have sampled them) per policy
             if not has_search_space(spec.to_env_config()):
@@ -395,22 +438,28 @@ class DAMADDPGConfig(AlgorithmConfig):
                     base.close()
 
     # -- RLlib hooks ----------------------------------------------------------------------------
+    @override(AlgorithmConfig)
     def get_config_for_module(self, module_id):
         """As RLlib's, but also on a frozen config (RLlib 2.61 copies it frozen, then fails to apply
         the per-module overrides): the override copy is built unfrozen, then frozen."""
         if module_id in self.algorithm_config_overrides_per_module and module_id not in self._per_module_overrides:
-            config = self.copy(copy_frozen=False).update_from_dict(self.algorithm_config_overrides_per_module[module_id])
+            config = self.copy(copy_frozen=False).update_from_dict(
+                self.algorithm_config_overrides_per_module[module_id]
+            )
             if self._is_frozen:
                 config.freeze()
             self._per_module_overrides[module_id] = config
         return super().get_config_for_module(module_id)
 
+    @override(AlgorithmConfig)
     def get_default_rl_module_spec(self) -> RLModuleSpec:
         return RLModuleSpec(module_class=DAMADDPGTorchRLModule)
 
+    @override(AlgorithmConfig)
     def get_default_learner_class(self):
         return DAMADDPGTorchLearner
 
+    @override(AlgorithmConfig)
     def get_multi_rl_module_spec(self, **kwargs):
         """Each module's model_config gets its (per-policy) network and exploration settings and, on the
         learner, the game's agents and its critic's input size (computed from the connector-transformed,
@@ -421,12 +470,17 @@ class DAMADDPGConfig(AlgorithmConfig):
             c = self.get_config_for_module(pid)
             s.model_config = dict(
                 s.model_config or {},
-                actor_hiddens=list(c.actor_hiddens), critic_hiddens=list(c.critic_hiddens),
-                gumbel_tau=c.gumbel_tau, exploration_initial_scale=c.exploration_initial_scale,
+                actor_hiddens=list(c.actor_hiddens),
+                critic_hiddens=list(c.critic_hiddens),
+                gumbel_tau=c.gumbel_tau,
+                exploration_initial_scale=c.exploration_initial_scale,
                 exploration_final_scale=c.exploration_final_scale,
                 exploration_anneal_timesteps=c.exploration_anneal_timesteps,
-                torch_num_threads=c.torch_num_threads, noise_stream=stream, twin_q=c.twin_q,
-                target_action_noise=c.target_action_noise, target_action_noise_clip=c.target_action_noise_clip,
+                torch_num_threads=c.torch_num_threads,
+                noise_stream=stream,
+                twin_q=c.twin_q,
+                target_action_noise=c.target_action_noise,
+                target_action_noise_clip=c.target_action_noise_clip,
             )
         if kwargs.get("inference_only") or any(s.observation_space is None for s in specs.values()):
             return spec
@@ -443,16 +497,20 @@ class DAMADDPGConfig(AlgorithmConfig):
             s.model_config["game_agents"] = game_rows
             # every agent j of the policy gets the same width: its own agent plus the others in view
             seen = critic_view(pid, c)
-            s.model_config["critic_input_dim"] = sum(obs_w[q] + act_w[q] for _, q in game if seen is None or q in seen) \
-                if c.centralized_critic else obs_w[pid] + act_w[pid]
+            s.model_config["critic_input_dim"] = (
+                sum(obs_w[q] + act_w[q] for _, q in game if seen is None or q in seen)
+                if c.centralized_critic
+                else obs_w[pid] + act_w[pid]
+            )
         return spec
 
 
 def _exploration_stream_states(runner) -> tuple[int, dict]:
     """(the env runner's index, its modules' exploration noise generator states)."""
     module = runner.module
-    return runner.worker_index, {mid: module[mid].noise_rng.get_state().numpy() for mid in module.keys()
-                                 if hasattr(module[mid], "noise_rng")}
+    return runner.worker_index, {
+        mid: module[mid].noise_rng.get_state().numpy() for mid in module.keys() if hasattr(module[mid], "noise_rng")
+    }
 
 
 def _sampling_state(runner) -> tuple[int, bytes | None]:
@@ -483,16 +541,19 @@ class DAMADDPG(Algorithm):
     update of every policy per ``env_steps_per_update`` sampled env steps -> weight sync."""
 
     @classmethod
+    @override(Algorithm)
     def get_default_config(cls) -> DAMADDPGConfig:
         return DAMADDPGConfig()
 
     @classmethod
+    @override(Algorithm)
     def _should_create_evaluation_env_runners(cls, eval_config) -> bool:
         """Always. RLlib creates evaluation EnvRunners only for an ``evaluation_interval`` or remote
         evaluation runners; otherwise ``evaluate()`` samples on the *training* EnvRunner with the
         training settings (exploring, cutting short its episodes), ignoring ``evaluation_config``."""
         return True
 
+    @override(Algorithm)
     def setup(self, config) -> None:
         super().setup(config)
         self.replay_buffer = JointReplayBuffer(
@@ -509,6 +570,7 @@ class DAMADDPG(Algorithm):
             self._refilling = False
         return sampled < start or self._refilling
 
+    @override(Algorithm)
     def training_step(self) -> None:
         cfg = self.config
         sampled = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
@@ -516,8 +578,12 @@ class DAMADDPG(Algorithm):
         with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
             try:
                 episodes, env_runner_results = synchronous_parallel_sample(
-                    worker_set=self.env_runner_group, concat=True, sample_timeout_s=cfg.sample_timeout_s,
-                    random_actions=warm_up, _uses_new_env_runners=True, _return_metrics=True,
+                    worker_set=self.env_runner_group,
+                    concat=True,
+                    sample_timeout_s=cfg.sample_timeout_s,
+                    random_actions=warm_up,
+                    _uses_new_env_runners=True,
+                    _return_metrics=True,
                 )
             except RuntimeError as e:  # RLlib's env runner raises a bare RuntimeError from the env's error
                 cause = e.__cause__
@@ -537,7 +603,8 @@ class DAMADDPG(Algorithm):
         timesteps = {
             NUM_ENV_STEPS_SAMPLED_LIFETIME: sampled,
             NUM_AGENT_STEPS_SAMPLED_LIFETIME: self.metrics.peek(
-                (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}),
+                (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}
+            ),
         }
         with self.metrics.log_time((TIMERS, LEARNER_UPDATE_TIMER)):
             batches = [self.replay_buffer.sample_columns(cfg.total_train_batch_size) for _ in range(n_updates)]
@@ -545,7 +612,8 @@ class DAMADDPG(Algorithm):
         self.metrics.log_value(NUM_JOINT_UPDATES_LIFETIME, n_updates, reduce="lifetime_sum")
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
             self.env_runner_group.sync_weights(
-                from_worker_or_learner_group=self.learner_group, policies=list(cfg.policies), inference_only=True)
+                from_worker_or_learner_group=self.learner_group, policies=list(cfg.policies), inference_only=True
+            )
 
     def update_learners(self, batches: list[dict], timesteps: dict) -> list[dict]:
         """One joint update per batch (in one call of the learner's ``joint_update``, local or
@@ -563,6 +631,7 @@ class DAMADDPG(Algorithm):
     # and (through the modules' get_state) the exploration and learner noise generators; optionally,
     # the env runners' sub-envs (JointEnvRunner.get_sampling_state). RLlib's ``not_components``
     # leaves out any of these keys.
+    @override(Algorithm)
     def get_state(self, components=None, *, not_components=None, **kwargs):
         state = super().get_state(components, not_components=not_components, **kwargs)
 
@@ -581,27 +650,39 @@ class DAMADDPG(Algorithm):
             state[COMPONENT_ENV_RUNNER_ENVS] = {i: s for i, s in saved if s is not None}
         return state
 
+    @override(Algorithm)
     def set_state(self, state) -> None:
         super().set_state(state)
         self._env_steps_not_trained = state.get(COMPONENT_ENV_STEPS_NOT_TRAINED, self._env_steps_not_trained)
         if COMPONENT_EXPLORATION_NOISE in state:
             found = self.env_runner_group.foreach_env_runner(
-                functools.partial(_set_exploration_stream_states, streams=state[COMPONENT_EXPLORATION_NOISE]))
+                functools.partial(_set_exploration_stream_states, streams=state[COMPONENT_EXPLORATION_NOISE])
+            )
             if not all(found):
-                logger.warning("DAMA-DDPG restored into more env runners than it saved: runners without a saved "
-                               "exploration noise stream start theirs from their seed")
+                logger.warning(
+                    "DAMA-DDPG restored into more env runners than it saved: runners without a saved "
+                    "exploration noise stream start theirs from their seed"
+                )
         if COMPONENT_ENV_RUNNER_ENVS in state:
             found = self.env_runner_group.foreach_env_runner(
-                functools.partial(_set_sampling_state, states=state[COMPONENT_ENV_RUNNER_ENVS]))
+                functools.partial(_set_sampling_state, states=state[COMPONENT_ENV_RUNNER_ENVS])
+            )
             if not all(found):
-                logger.warning("DAMA-DDPG restored into env runners that it saved no sub-envs of: those start "
-                               "new episodes (seeded from config.seed)")
+                logger.warning(
+                    "DAMA-DDPG restored into env runners that it saved no sub-envs of: those start "
+                    "new episodes (seeded from config.seed)"
+                )
         if COMPONENT_JOINT_REPLAY_BUFFER in state:
             self.replay_buffer.set_state(state[COMPONENT_JOINT_REPLAY_BUFFER])
-        elif COMPONENT_ENV_STEPS_NOT_TRAINED in state and len(self.replay_buffer) == 0 \
-                and self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0) > 0:
+        elif (
+            COMPONENT_ENV_STEPS_NOT_TRAINED in state
+            and len(self.replay_buffer) == 0
+            and self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0) > 0
+        ):
             self._refilling = True
-            logger.warning("DAMA-DDPG restored without its replay buffer (training(store_buffer_in_checkpoints=True) "
-                           "keeps it): warming up again with uniform random actions until the buffer holds "
-                           f"num_steps_sampled_before_learning_starts={self.config.num_steps_sampled_before_learning_starts} "
-                           "env steps, then training resumes")
+            logger.warning(
+                "DAMA-DDPG restored without its replay buffer (training(store_buffer_in_checkpoints=True) "
+                "keeps it): warming up again with uniform random actions until the buffer holds "
+                f"num_steps_sampled_before_learning_starts={self.config.num_steps_sampled_before_learning_starts} "
+                "env steps, then training resumes"
+            )

@@ -50,6 +50,7 @@ from ray.rllib.callbacks.utils import make_callback
 from ray.rllib.core.columns import Columns
 from ray.rllib.env.env_runner import NUM_ENV_STEP_FAILURES_LIFETIME
 from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
+from ray.rllib.utils.annotations import override
 from ray.rllib.utils.metrics import (
     ENV_STEP_TIMER,
     NUM_AGENT_STEPS_SAMPLED,
@@ -64,16 +65,18 @@ from ray.rllib.utils.metrics import (
 )
 
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import COLUMNS, JointSamples
-from rllib_damarl.integration import env_state
 from rllib_damarl.delays.pending_actions import PendingActions
+from rllib_damarl.integration import env_state
 from rllib_damarl.integration.with_delays import DelayAwareConnectorFactory, policy_id_of
 
 logger = logging.getLogger(__name__)
 
 _EVERY_AGENT = "DAMA-DDPG's joint transitions need every agent to act at every env step of an episode"
 
-STANDARD_PATH_HINT = ("use the standard sampling path: config.env_runners(env_runner_cls="
-                      "ray.rllib.env.multi_agent_env_runner.MultiAgentEnvRunner)")
+STANDARD_PATH_HINT = (
+    "use the standard sampling path: config.env_runners(env_runner_cls="
+    "ray.rllib.env.multi_agent_env_runner.MultiAgentEnvRunner)"
+)
 
 
 class EpisodeSummary:
@@ -138,28 +141,35 @@ class JointEnvRunner(MultiAgentEnvRunner):
             return
         e2m, m2e = self.config._env_to_module_connector, self.config._module_to_env_connector
         if e2m is not None and not (isinstance(e2m, DelayAwareConnectorFactory) and e2m.previous is None):
-            raise ValueError(f"JointEnvRunner runs no env-to-module connector pieces besides PendingActions "
-                             f"(got {e2m!r}); {STANDARD_PATH_HINT}")
+            raise ValueError(
+                f"JointEnvRunner runs no env-to-module connector pieces besides PendingActions "
+                f"(got {e2m!r}); {STANDARD_PATH_HINT}"
+            )
         if m2e is not None:
-            raise ValueError(f"JointEnvRunner runs no module-to-env connector pieces (got {m2e!r}); "
-                             f"{STANDARD_PATH_HINT}")
-        self._pending_actions = next(
-            (c for c in self._env_to_module.connectors if isinstance(c, PendingActions)), None)
+            raise ValueError(
+                f"JointEnvRunner runs no module-to-env connector pieces (got {m2e!r}); {STANDARD_PATH_HINT}"
+            )
+        self._pending_actions = next((c for c in self._env_to_module.connectors if isinstance(c, PendingActions)), None)
         possible = sorted(self.env.envs[0].unwrapped.possible_agents, key=str)
         self._agents = possible
         policy_of = {aid: policy_id_of(self.config, aid) for aid in possible}
         self._policies = [
-            _Policy(pid, [a for a in possible if policy_of[a] == pid],
-                    self.env.envs[0].unwrapped.get_action_space(next(a for a in possible if policy_of[a] == pid)),
-                    self.config.clip_actions)
+            _Policy(
+                pid,
+                [a for a in possible if policy_of[a] == pid],
+                self.env.envs[0].unwrapped.get_action_space(next(a for a in possible if policy_of[a] == pid)),
+                self.config.clip_actions,
+            )
             for pid in sorted(set(policy_of.values()), key=str)
         ]
         self._step_callbacks = bool(self.config.callbacks_on_episode_step) or any(
-            type(cb).on_episode_step is not RLlibCallback.on_episode_step for cb in self._callbacks)
+            type(cb).on_episode_step is not RLlibCallback.on_episode_step for cb in self._callbacks
+        )
         self._obs: list[dict | None] = []  # per sub-env: agent -> current (augmented) observation
         self._summaries: list[EpisodeSummary | None] = []
         self._autoreset = np.zeros(0, bool)
 
+    @override(MultiAgentEnvRunner)
     def make_module(self):
         """RLlib's modules, switched to eval mode once: ``_act`` calls their ``_forward_*`` methods
         directly, where ``TorchRLModule.forward_*`` would switch to eval and back on every call (the
@@ -168,6 +178,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
         if self.module is not None:
             self.module.foreach_module(lambda mid, m: m.eval(), return_dict=False)
 
+    @override(MultiAgentEnvRunner)
     def apply(self, func, *args, **kwargs):
         """RLlib's remote entry point. Without ``restart_failed_env_runners`` an error is raised to
         the driver, with its message (RLlib's own ``apply`` ends the process, and the driver then
@@ -190,24 +201,35 @@ class JointEnvRunner(MultiAgentEnvRunner):
         if self.env is None:
             return None
         try:
-            return env_state.dumps({"envs": list(self.env.envs), "obs": self._obs, "summaries": self._summaries,
-                                    "autoreset": self._autoreset, "needs_initial_reset": self._needs_initial_reset})
+            return env_state.dumps(
+                {
+                    "envs": list(self.env.envs),
+                    "obs": self._obs,
+                    "summaries": self._summaries,
+                    "autoreset": self._autoreset,
+                    "needs_initial_reset": self._needs_initial_reset,
+                }
+            )
         except Exception as e:  # noqa: BLE001 - pickle raises many types
             chain, env = [], self.env.envs[0]
             while env is not None and len(chain) < 10:  # the wrappers down to the user's env
                 chain.append(type(env).__name__)
                 env = getattr(env, "env", None)
-            raise ValueError(f"store_envs_in_checkpoints: the sub-env ({' > '.join(chain)}) cannot be "
-                             f"pickled ({type(e).__name__}: {e}); turn training(store_envs_in_checkpoints=False) "
-                             "for this env") from e
+            raise ValueError(
+                f"store_envs_in_checkpoints: the sub-env ({' > '.join(chain)}) cannot be "
+                f"pickled ({type(e).__name__}: {e}); turn training(store_envs_in_checkpoints=False) "
+                "for this env"
+            ) from e
 
     def set_sampling_state(self, state: bytes) -> None:
         """Replaces the sub-envs and the loop's view of them by a :meth:`get_sampling_state`'s: the
         next ``sample()`` continues their episodes (or resets them) as the saved runner would have."""
         saved = env_state.loads(state)
         if len(saved["envs"]) != self.num_envs:
-            raise ValueError(f"the checkpoint holds {len(saved['envs'])} sub-envs, this env runner has "
-                             f"{self.num_envs} (num_envs_per_env_runner must match to restore the envs)")
+            raise ValueError(
+                f"the checkpoint holds {len(saved['envs'])} sub-envs, this env runner has "
+                f"{self.num_envs} (num_envs_per_env_runner must match to restore the envs)"
+            )
         for i, env in enumerate(saved["envs"]):
             self.env.envs[i].close()
             self.env.envs[i] = env
@@ -223,8 +245,10 @@ class JointEnvRunner(MultiAgentEnvRunner):
         pa = self._pending_actions
         if pa is None:
             return {aid: np.asarray(o, np.float32).reshape(-1) for aid, o in obs.items()}
-        return {aid: np.asarray(pa.augment_from_info(aid, o, infos.get(aid, {}), at_reset), np.float32).reshape(-1)
-                for aid, o in obs.items()}
+        return {
+            aid: np.asarray(pa.augment_from_info(aid, o, infos.get(aid, {}), at_reset), np.float32).reshape(-1)
+            for aid, o in obs.items()
+        }
 
     def _begin_episode(self, i: int, obs: dict, infos: dict) -> None:
         self._obs[i] = self._observe(obs, infos, at_reset=True)
@@ -243,14 +267,24 @@ class JointEnvRunner(MultiAgentEnvRunner):
         self._needs_initial_reset = False
 
     def _episode_callback(self, which: str, i: int) -> None:
-        make_callback(which, callbacks_objects=self._callbacks,
-                      callbacks_functions=getattr(self.config, f"callbacks_{which}"),
-                      kwargs=dict(episode=self._summaries[i], env_runner=self, metrics_logger=self.metrics,
-                                  env=self.env.unwrapped, rl_module=self.module, env_index=i))
+        make_callback(
+            which,
+            callbacks_objects=self._callbacks,
+            callbacks_functions=getattr(self.config, f"callbacks_{which}"),
+            kwargs=dict(
+                episode=self._summaries[i],
+                env_runner=self,
+                metrics_logger=self.metrics,
+                env=self.env.unwrapped,
+                rl_module=self.module,
+                env_index=i,
+            ),
+        )
 
     # -- actions ----------------------------------------------------------------------------------
-    def _act(self, acting: list[int], obs: dict[str, np.ndarray], explore: bool, random_actions: bool,
-             t: int) -> dict[str, np.ndarray]:
+    def _act(
+        self, acting: list[int], obs: dict[str, np.ndarray], explore: bool, random_actions: bool, t: int
+    ) -> dict[str, np.ndarray]:
         """policy -> chosen actions (len(acting), agents of the policy, ...), in env units: one
         forward per policy over ``obs[policy]`` (len(acting), agents of the policy, obs width)."""
         out = {}
@@ -268,6 +302,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
         return out
 
     # -- the sampling loop ------------------------------------------------------------------------
+    @override(MultiAgentEnvRunner)
     def _sample(self, *, num_timesteps=None, num_episodes=None, explore, random_actions=False, force_reset=False):
         if force_reset or num_episodes is not None or self._needs_initial_reset:
             self._reset_all()
@@ -281,11 +316,17 @@ class JointEnvRunner(MultiAgentEnvRunner):
             acting = [i for i in range(self.num_envs) if not self._autoreset[i]]
             step = None
             if acting:
-                obs = {p.pid: np.stack([np.stack([self._obs[i][a] for a in p.agents]) for i in acting])
-                       for p in self._policies}
+                obs = {
+                    p.pid: np.stack([np.stack([self._obs[i][a] for a in p.agents]) for i in acting])
+                    for p in self._policies
+                }
                 t = (self.num_env_steps_sampled_lifetime // n_runners + env_ts) * n_runners
-                step = _Step(acting, obs, self._act(acting, obs, explore, random_actions, t),
-                             [self._summaries[i].id_ for i in acting])
+                step = _Step(
+                    acting,
+                    obs,
+                    self._act(acting, obs, explore, random_actions, t),
+                    [self._summaries[i].id_ for i in acting],
+                )
             try:
                 ended = self._step_envs(step)
             except _EnvStepFailure:  # envs recreated: keep the episodes that had ended, start afresh
@@ -311,13 +352,18 @@ class JointEnvRunner(MultiAgentEnvRunner):
             steps = [s.only(kept) for s in steps if kept.intersection(s.episode_ids)]
         return [self._joint_samples(steps, finished)]
 
-    def _step_envs(self, step: "_Step | None") -> list[int]:
+    def _step_envs(self, step: _Step | None) -> list[int]:
         """Steps every acting sub-env (the others reset) and fills the step's record; returns the
         sub-envs whose episode ended."""
         ended, env_step_s = [], 0.0
-        sent = {} if step is None else {  # what the env gets: the chosen actions, clipped into the bounds
-            p.pid: step.actions[p.pid] if p.low is None else np.clip(step.actions[p.pid], p.low, p.high)
-            for p in self._policies}
+        sent = (
+            {}
+            if step is None
+            else {  # what the env gets: the chosen actions, clipped into the bounds
+                p.pid: step.actions[p.pid] if p.low is None else np.clip(step.actions[p.pid], p.low, p.high)
+                for p in self._policies
+            }
+        )
         for i, env in enumerate(self.env.envs):
             if self._autoreset[i]:
                 obs, infos = self._try(env.reset)
@@ -326,7 +372,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
             k = step.acting.index(i)
             action_dict = {a: sent[p.pid][k, j] for p in self._policies for j, a in enumerate(p.agents)}
             start = time.perf_counter()
-            obs, rewards, terms, truncs, infos = self._try(lambda: env.step(action_dict))
+            obs, rewards, terms, truncs, infos = self._try(lambda: env.step(action_dict))  # noqa: B023 (called at once)
             env_step_s += time.perf_counter() - start
             summary = self._summaries[i]
             summary.length += 1
@@ -362,8 +408,10 @@ class JointEnvRunner(MultiAgentEnvRunner):
             self.metrics.log_value(NUM_ENV_STEP_FAILURES_LIFETIME, 1, reduce="lifetime_sum")
             if not self.config.restart_failed_sub_environments:
                 logger.exception("JointEnvRunner: an env step failed and restart_failed_sub_environments is False")
-                raise RuntimeError(f"the env failed: {type(e).__name__}: {e} (fault_tolerance("
-                                   "restart_failed_sub_environments=True) recreates failed envs)") from e
+                raise RuntimeError(
+                    f"the env failed: {type(e).__name__}: {e} (fault_tolerance("
+                    "restart_failed_sub_environments=True) recreates failed envs)"
+                ) from e
             logger.exception(f"JointEnvRunner: an env step failed; recreating the envs. The error: {e}")
             self.make_env()
             raise _EnvStepFailure from e
@@ -374,11 +422,16 @@ class JointEnvRunner(MultiAgentEnvRunner):
         for p in self._policies:
             modules[p.pid] = sum(s.agent_returns[a] for a in p.agents)
         self._episode_callback("on_episode_end", i)
-        self._log_episode_metrics(s.length, s.get_return(), s.get_duration_s(),
-                                  {str(a): r for a, r in s.agent_returns.items()}, modules,
-                                  {str(a): s.length for a in self._agents})
+        self._log_episode_metrics(
+            s.length,
+            s.get_return(),
+            s.get_duration_s(),
+            {str(a): r for a, r in s.agent_returns.items()},
+            modules,
+            {str(a): s.length for a in self._agents},
+        )
 
-    def _joint_samples(self, steps: list["_Step"], finished: list[str]) -> JointSamples:
+    def _joint_samples(self, steps: list[_Step], finished: list[str]) -> JointSamples:
         """The recorded steps as joint rows, in the standard path's buffer order (episodes that
         ended, in the order they ended, then the ongoing ones by sub-env)."""
         rank = {eid: r for r, eid in enumerate(finished)}
@@ -387,8 +440,10 @@ class JointEnvRunner(MultiAgentEnvRunner):
         if n == 0:
             return JointSamples({}, 0, 0)
         order = np.argsort(np.asarray(keys), kind="stable")
-        out = {p.pid: {col: np.concatenate([s.column(col)[p.pid] for s in steps])[order] for col in COLUMNS}
-               for p in self._policies}
+        out = {
+            p.pid: {col: np.concatenate([s.column(col)[p.pid] for s in steps])[order] for col in COLUMNS}
+            for p in self._policies
+        }
         self._log_steps(n)
         return JointSamples(out, n, n * len(self._agents))
 
@@ -400,8 +455,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
                 self.metrics.log_value((NUM_AGENT_STEPS_SAMPLED, str(a)), n, reduce="sum")
                 self.metrics.log_value((NUM_AGENT_STEPS_SAMPLED_LIFETIME, str(a)), n, reduce="lifetime_sum")
             self.metrics.log_value((NUM_MODULE_STEPS_SAMPLED, p.pid), n * len(p.agents), reduce="sum")
-            self.metrics.log_value((NUM_MODULE_STEPS_SAMPLED_LIFETIME, p.pid), n * len(p.agents),
-                                   reduce="lifetime_sum")
+            self.metrics.log_value((NUM_MODULE_STEPS_SAMPLED_LIFETIME, p.pid), n * len(p.agents), reduce="lifetime_sum")
         self._log_env_steps(metric=self._metrics_num_env_steps_sampled, num_steps=n)
 
 
@@ -421,14 +475,23 @@ class _Step:
         self.terminateds = {pid: np.zeros(o.shape[:2], bool) for pid, o in obs.items()}
 
     def column(self, col: str) -> dict:
-        return {Columns.OBS: self.obs, Columns.ACTIONS: self.actions, Columns.REWARDS: self.rewards,
-                Columns.NEXT_OBS: self.next_obs, Columns.TERMINATEDS: self.terminateds}[col]
+        return {
+            Columns.OBS: self.obs,
+            Columns.ACTIONS: self.actions,
+            Columns.REWARDS: self.rewards,
+            Columns.NEXT_OBS: self.next_obs,
+            Columns.TERMINATEDS: self.terminateds,
+        }[col]
 
-    def only(self, episode_ids: set) -> "_Step":
+    def only(self, episode_ids: set) -> _Step:
         """The rows of the given episodes only."""
         keep = np.asarray([e in episode_ids for e in self.episode_ids])
-        out = _Step([i for i, k in zip(self.acting, keep) if k], {p: v[keep] for p, v in self.obs.items()},
-                    {p: v[keep] for p, v in self.actions.items()}, [e for e in self.episode_ids if e in episode_ids])
+        out = _Step(
+            [i for i, k in zip(self.acting, keep) if k],
+            {p: v[keep] for p, v in self.obs.items()},
+            {p: v[keep] for p, v in self.actions.items()},
+            [e for e in self.episode_ids if e in episode_ids],
+        )
         out.rewards = {p: v[keep] for p, v in self.rewards.items()}
         out.next_obs = {p: v[keep] for p, v in self.next_obs.items()}
         out.terminateds = {p: v[keep] for p, v in self.terminateds.items()}

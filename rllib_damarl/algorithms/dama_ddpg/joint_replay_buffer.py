@@ -13,7 +13,8 @@ of an agent that terminated (truncated episodes bootstrap, so they need no flag)
 
 from __future__ import annotations
 
-from typing import Any, Hashable, Mapping, Sequence
+from collections.abc import Hashable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from ray.rllib.core.columns import Columns
@@ -98,8 +99,10 @@ class JointReplayBuffer:
                 row, slot = (int(i[0]) for i in np.nonzero(bad))
                 raise ValueError(
                     f"agent {self.agents_of_policy[pid][slot]!r} (policy {pid!r}): a non-finite {col} "
-                    f"({np.asarray(values[row, slot]).tolist()}) at env step {row} of a sampled chunk; the joint replay buffer "
-                    "refuses it (the losses would turn NaN): check the env's rewards and observations")
+                    f"({np.asarray(values[row, slot]).tolist()}) at env step {row} of a sampled chunk; "
+                    "the joint replay buffer "
+                    "refuses it (the losses would turn NaN): check the env's rewards and observations"
+                )
 
     def _episode_columns(self, ep: Any) -> dict[str, dict[str, np.ndarray]]:
         """A MultiAgentEpisode chunk as joint columns ``(L, agents of the policy, ...)``."""
@@ -117,21 +120,25 @@ class JointReplayBuffer:
                 obs = np.asarray(sa.get_observations(slice(0, L + 1)), np.float32).reshape(L + 1, -1)
                 term = np.zeros(L, bool)
                 term[-1] = sa.is_terminated
-                per_agent.append({
-                    Columns.OBS: obs[:-1],
-                    Columns.NEXT_OBS: obs[1:],
-                    Columns.ACTIONS: np.asarray(sa.get_actions(slice(0, L))),
-                    Columns.REWARDS: np.asarray(sa.get_rewards(slice(0, L)), np.float32),
-                    Columns.TERMINATEDS: term,
-                })
+                per_agent.append(
+                    {
+                        Columns.OBS: obs[:-1],
+                        Columns.NEXT_OBS: obs[1:],
+                        Columns.ACTIONS: np.asarray(sa.get_actions(slice(0, L))),
+                        Columns.REWARDS: np.asarray(sa.get_rewards(slice(0, L)), np.float32),
+                        Columns.TERMINATEDS: term,
+                    }
+                )
             out[pid] = {col: np.stack([a[col] for a in per_agent], axis=1) for col in COLUMNS}
         return out
 
     def _write(self, columns: dict[str, dict[str, np.ndarray]], n: int) -> None:
         """Writes n joint rows, in pieces so that more rows than the capacity wrap correctly."""
         if self.data is None:
-            self.data = {pid: {col: np.zeros((self.capacity,) + arr.shape[1:], dtype=arr.dtype)
-                               for col, arr in cols.items()} for pid, cols in columns.items()}
+            self.data = {
+                pid: {col: np.zeros((self.capacity,) + arr.shape[1:], dtype=arr.dtype) for col, arr in cols.items()}
+                for pid, cols in columns.items()
+            }
         start = 0
         while start < n:
             k = min(n - start, self.capacity - self.pos)
@@ -144,8 +151,9 @@ class JointReplayBuffer:
 
     def sample(self, batch_size: int) -> MultiAgentBatch:
         """B joint transitions, drawn uniformly with replacement; one index vector for all policies."""
-        return MultiAgentBatch({pid: SampleBatch(cols) for pid, cols in self.sample_columns(batch_size).items()},
-                               env_steps=batch_size)
+        return MultiAgentBatch(
+            {pid: SampleBatch(cols) for pid, cols in self.sample_columns(batch_size).items()}, env_steps=batch_size
+        )
 
     def sample_columns(self, batch_size: int) -> dict[str, dict[str, np.ndarray]]:
         """As :meth:`sample` (the same draw), as plain arrays: policy id -> column -> ``(B, agents, ...)``."""
@@ -157,18 +165,28 @@ class JointReplayBuffer:
     def get_state(self) -> dict:
         """The filled rows only (a buffer not yet full saves no empty capacity), the write position
         and the sampling generator."""
-        data = None if self.data is None else {
-            pid: {col: arr[: self.size] for col, arr in cols.items()} for pid, cols in self.data.items()}
+        data = (
+            None
+            if self.data is None
+            else {pid: {col: arr[: self.size] for col, arr in cols.items()} for pid, cols in self.data.items()}
+        )
         return {"size": self.size, "pos": self.pos, "data": data, "rng": self.rng.bit_generator.state}
 
     def set_state(self, state: dict) -> None:
         size, data = int(state["size"]), state["data"]
         if size > self.capacity:
-            raise ValueError(f"the saved replay buffer holds {size} rows, more than this buffer's capacity "
-                             f"{self.capacity} (replay_buffer_capacity must be at least the saved run's)")
-        self.data = None if data is None else {
-            pid: {col: np.zeros((self.capacity,) + arr.shape[1:], arr.dtype) for col, arr in cols.items()}
-            for pid, cols in data.items()}
+            raise ValueError(
+                f"the saved replay buffer holds {size} rows, more than this buffer's capacity "
+                f"{self.capacity} (replay_buffer_capacity must be at least the saved run's)"
+            )
+        self.data = (
+            None
+            if data is None
+            else {
+                pid: {col: np.zeros((self.capacity,) + arr.shape[1:], arr.dtype) for col, arr in cols.items()}
+                for pid, cols in data.items()
+            }
+        )
         for pid, cols in (data or {}).items():
             for col, arr in cols.items():
                 self.data[pid][col][:size] = arr[:size]

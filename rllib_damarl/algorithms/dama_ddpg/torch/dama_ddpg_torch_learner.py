@@ -44,6 +44,7 @@ import torch.nn.functional as F
 from ray.rllib.core import ALL_MODULES
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.torch.torch_learner import TorchLearner
+from ray.rllib.utils.annotations import override
 from ray.rllib.utils.metrics import (
     NUM_ENV_STEPS_TRAINED,
     NUM_ENV_STEPS_TRAINED_LIFETIME,
@@ -52,14 +53,15 @@ from ray.rllib.utils.metrics import (
 )
 
 from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
-    critic_view,
     ACTOR_PRE,
     PI_ACTION,
     TARGET_NEXT_ACTION,
+    critic_view,
 )
 
 
 class DAMADDPGTorchLearner(TorchLearner):
+    @override(TorchLearner)
     def build(self) -> None:
         super().build()
         self.module.foreach_module(lambda mid, m: m.unwrapped().make_target_networks())
@@ -70,7 +72,7 @@ class DAMADDPGTorchLearner(TorchLearner):
         self._log_losses = True  # joint_update logs the losses of its last update only
         self._critic_columns = self._critic_input_columns()
 
-    def _critic_input_columns(self) -> dict[tuple[str, int], tuple["_Columns", tuple[int, int]]]:
+    def _critic_input_columns(self) -> dict[tuple[str, int], tuple[_Columns, tuple[int, int]]]:
         """(policy, agent index) -> (columns of J that make z_j, (start, width) of a_j in z_j).
 
         ``J = [x_1..x_N, a_1..a_N]`` in game order; ``z_j = [x_j, x_others.., a_j, a_others..]``
@@ -93,30 +95,41 @@ class DAMADDPGTorchLearner(TorchLearner):
             out[(pid, j)] = (_Columns(cols, sum(obs_w) + sum(act_w)), (own_at, act_w[j]))
         return out
 
+    @override(TorchLearner)
     def configure_optimizers_for_module(self, module_id, config=None) -> None:
         module = self.module[module_id].unwrapped()
-        for name, nets, lr in (("actor", [module.actor], config.actor_lr), ("critic", module.critics(), config.critic_lr)):
+        for name, nets, lr in (
+            ("actor", [module.actor], config.actor_lr),
+            ("critic", module.critics(), config.critic_lr),
+        ):
             params = [p for net in nets for p in self.get_parameters(net)]
-            self.register_optimizer(module_id=module_id, optimizer_name=name,
-                                    optimizer=torch.optim.Adam(params, fused=True), params=params,
-                                    lr_or_lr_schedule=lr)
+            self.register_optimizer(
+                module_id=module_id,
+                optimizer_name=name,
+                optimizer=torch.optim.Adam(params, fused=True),
+                params=params,
+                lr_or_lr_schedule=lr,
+            )
 
     @staticmethod
+    @override(TorchLearner)
     def _set_optimizer_lr(optimizer: torch.optim.Optimizer, lr) -> None:
         """As RLlib's, but as a Python float: RLlib's schedules hand over a tensor, which a
         non-capturable fused or foreach Adam refuses ("lr as a Tensor is not supported ...")."""
         for g in optimizer.param_groups:
             g["lr"] = float(lr)
 
+    @override(TorchLearner)
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
         raise NotImplementedError("DAMA-DDPG's losses are joint over all policies: see compute_losses()")
 
+    @override(TorchLearner)
     def compute_losses(self, *, fwd_out, batch):
         modules = {pid: self.module[pid].unwrapped() for pid in batch}
         agents = self._agents
         # Per agent j, tensors of shape (B, ...): x_j, x'_j, a_j (critic units), a'_j = mu'(x'_j), mu(x_j), pre_j.
         x, x_next, a, a_next, pi, pre = ([] for _ in range(6))
-        for aid, pid, i in agents:
+        for _, pid, i in agents:
             b, out, m = batch[pid], fwd_out[pid], modules[pid]
             x.append(b[Columns.OBS][:, i].float())
             x_next.append(b[Columns.NEXT_OBS][:, i].float())
@@ -161,11 +174,13 @@ class DAMADDPGTorchLearner(TorchLearner):
             if self._log_losses:
                 self.metrics.log_dict(
                     {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": q.mean(), "target_mean": y.mean()},
-                    key=pid, window=1,
+                    key=pid,
+                    window=1,
                 )
             losses[pid] = critic_loss + actor_loss  # RLlib's total_loss log only; gradients come from _losses
         return losses
 
+    @override(TorchLearner)
     def compute_gradients(self, loss_per_module, **kwargs):
         """Critic parameters get the gradient of the critic losses only, actor parameters that of the
         actor losses only. Policy p's losses involve no other policy's trainable parameters (the
@@ -185,6 +200,7 @@ class DAMADDPGTorchLearner(TorchLearner):
         self._losses.clear()
         return grads
 
+    @override(TorchLearner)
     def postprocess_gradients(self, gradients_dict):
         """RLlib's clipping, with global-norm clipping (the preset) done per optimizer in a few
         fused ops: ``coef = clip / max(norm + 1e-6, clip)``, each norm as RLlib computes it
@@ -196,16 +212,21 @@ class DAMADDPGTorchLearner(TorchLearner):
             if not cfg.grad_clip:
                 continue
             for name, optim in self.get_optimizers_for_module(pid):
-                grads = [g for g in self.filter_param_dict_for_optimizer(gradients_dict, optim).values() if g is not None]
+                grads = [
+                    g for g in self.filter_param_dict_for_optimizer(gradients_dict, optim).values() if g is not None
+                ]
                 if not grads:
                     continue
                 norm = torch.stack(torch._foreach_norm(grads)).nan_to_num(neginf=-10e8, posinf=10e8).norm()
                 norm = norm.nan_to_num(neginf=-10e8, posinf=10e8)
-                torch._foreach_mul_(grads, torch.clamp(cfg.grad_clip / torch.clamp(norm + 1e-6, min=cfg.grad_clip), max=1.0))
+                torch._foreach_mul_(
+                    grads, torch.clamp(cfg.grad_clip / torch.clamp(norm + 1e-6, min=cfg.grad_clip), max=1.0)
+                )
                 if self._log_losses:
                     self.metrics.log_value((pid, f"gradients_{name}_global_norm"), norm, window=1)
         return gradients_dict
 
+    @override(TorchLearner)
     def apply_gradients(self, gradients_dict) -> None:
         """RLlib's, with one finiteness check for all gradients. A non-finite gradient (its loss
         turned NaN or inf) is an error naming the policies and optimizers: RLlib would set it to
@@ -218,12 +239,16 @@ class DAMADDPGTorchLearner(TorchLearner):
         finite = torch.isfinite(torch.stack(torch._foreach_norm(grads)))
         if not bool(finite.all()):
             bad = {ref for ref, ok in zip(gradients_dict, finite.tolist()) if not ok}
-            where = sorted(f"{pid} ({name})" for pid in self.module.keys()
-                           for name, optim in self.get_optimizers_for_module(pid)
-                           if bad & set(self.filter_param_dict_for_optimizer(gradients_dict, optim)))
+            where = sorted(
+                f"{pid} ({name})"
+                for pid in self.module.keys()
+                for name, optim in self.get_optimizers_for_module(pid)
+                if bad & set(self.filter_param_dict_for_optimizer(gradients_dict, optim))
+            )
             raise FloatingPointError(
                 f"DAMA-DDPG: non-finite gradients (the loss turned NaN or inf) for {', '.join(where)}; the run "
-                "stops rather than train on them: check learning rates, reward scale and gumbel_tau")
+                "stops rather than train on them: check learning rates, reward scale and gumbel_tau"
+            )
         if self._lr_scheduler_classes is not None:
             return super().apply_gradients(gradients_dict)
         for ref, g in gradients_dict.items():
@@ -243,8 +268,10 @@ class DAMADDPGTorchLearner(TorchLearner):
             m.train()  # what RLlib's forward_train does first, once here
         for k, batch in enumerate(batches):
             self._log_losses = k == len(batches) - 1
-            tensors = {pid: {col: torch.from_numpy(np.asarray(v)) for col, v in cols.items()}
-                       for pid, cols in _policy_batches(batch).items()}
+            tensors = {
+                pid: {col: torch.from_numpy(np.asarray(v)) for col, v in cols.items()}
+                for pid, cols in _policy_batches(batch).items()
+            }
             self.before_gradient_based_update(timesteps=timesteps)
             fwd = {pid: modules[pid]._forward_train(b) for pid, b in tensors.items()}
             loss_per_module = self.compute_losses(fwd_out=fwd, batch=tensors)
@@ -260,6 +287,7 @@ class DAMADDPGTorchLearner(TorchLearner):
         return self.metrics.reduce()
 
     @torch.no_grad()
+    @override(TorchLearner)
     def after_gradient_based_update(self, *, timesteps):
         super().after_gradient_based_update(timesteps=timesteps)
         for pid, module in self.module._rl_modules.items():

@@ -30,6 +30,7 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.utils import make_target_network
 from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, TargetNetworkAPI
 from ray.rllib.core.rl_module.torch.torch_rl_module import TorchRLModule
+from ray.rllib.utils.annotations import override
 
 ACTOR_PRE = "actor_pre"  # actor pre-activations (logits for Discrete), for the regularizer
 PI_ACTION = "pi_action"  # mu(x) as the critic sees it (differentiable; straight-through one-hot)
@@ -68,6 +69,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
     critic_input_dim (learner only), gumbel_tau, exploration_initial_scale,
     exploration_final_scale, exploration_anneal_timesteps, noise_stream (the policy's index)."""
 
+    @override(TorchRLModule)
     def setup(self):
         mc = self.model_config
         # Small MLPs: one intra-op thread per process (more threads on few cores is erratic and slow,
@@ -89,8 +91,10 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         self.twin_q = bool(mc.get("twin_q", False))
         self.target_action_noise = float(mc.get("target_action_noise", 0.0))
         if self.target_action_noise > 0 and self.discrete:
-            raise ValueError("target_action_noise (target policy smoothing) needs Box actions; "
-                             f"this policy's action space is {self.action_space!r}")
+            raise ValueError(
+                "target_action_noise (target policy smoothing) needs Box actions; "
+                f"this policy's action space is {self.action_space!r}"
+            )
         if not self.inference_only:
             self.critic = mlp(int(mc["critic_input_dim"]), list(mc["critic_hiddens"]), 1)
             if self.twin_q:
@@ -99,9 +103,11 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         # seeds it with config.seed + the env runner's index) and the policy's index: exploration
         # does not depend on what else draws from torch's global RNG, nor on the order policies act.
         self.noise_rng = torch.Generator().manual_seed(
-            (torch.initial_seed() + 1_000_003 * (1 + int(mc.get("noise_stream", 0)))) % 2**63)
+            (torch.initial_seed() + 1_000_003 * (1 + int(mc.get("noise_stream", 0)))) % 2**63
+        )
 
     # -- TargetNetworkAPI ---------------------------------------------------------------------
+    @override(TargetNetworkAPI)
     def make_target_networks(self) -> None:
         self.target_actor = make_target_network(self.actor)
         self.target_critic = make_target_network(self.critic)
@@ -110,7 +116,8 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         # The learner's own stream for target policy smoothing and the actor loss's Gumbel-softmax
         # samples (seeded like the exploration noise).
         self.target_noise_rng = torch.Generator().manual_seed(
-            (torch.initial_seed() + 7_000_003 * (1 + int(self.model_config.get("noise_stream", 0)))) % 2**63)
+            (torch.initial_seed() + 7_000_003 * (1 + int(self.model_config.get("noise_stream", 0)))) % 2**63
+        )
 
     def critics(self) -> list[nn.Module]:
         """The trained critics: ``[critic]``, or ``[critic, critic_2]`` with ``twin_q``."""
@@ -119,9 +126,11 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
     def target_critics(self) -> list[nn.Module]:
         return [self.target_critic, self.target_critic_2] if self.twin_q else [self.target_critic]
 
+    @override(TargetNetworkAPI)
     def get_target_network_pairs(self):
         return [(self.actor, self.target_actor)] + list(zip(self.critics(), self.target_critics()))
 
+    @override(TargetNetworkAPI)
     def forward_target(self, batch: dict[str, Any]) -> dict[str, Any]:
         """mu'(x') as the critic sees it; with target policy smoothing, plus clipped Gaussian noise."""
         action = self._critic_action(self.target_actor(batch[Columns.NEXT_OBS]), target=True)
@@ -134,6 +143,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         return {TARGET_NEXT_ACTION: action}
 
     # -- state: the learner's random stream travels with checkpoints, not with weight syncs ------
+    @override(TorchRLModule)
     def get_state(self, components=None, *, not_components=None, inference_only: bool = False, **kwargs):
         """The weights; unless ``inference_only`` (a weight sync to env runners), also the state of
         the learner's noise stream (target smoothing, Gumbel samples), so that a restored run draws
@@ -144,6 +154,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
             state[LEARNER_NOISE_RNG_STATE] = self.target_noise_rng.get_state().numpy()
         return state
 
+    @override(TorchRLModule)
     def set_state(self, state) -> None:
         state = dict(state)
         stream = state.pop(LEARNER_NOISE_RNG_STATE, None)
@@ -152,6 +163,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
             self.target_noise_rng.set_state(torch.as_tensor(np.asarray(stream), dtype=torch.uint8))
 
     # -- InferenceOnlyAPI: what env runners do not get ------------------------------------------
+    @override(InferenceOnlyAPI)
     def get_non_inference_attributes(self) -> list[str]:
         return ["critic", "critic_2", "target_critic", "target_critic_2", "target_actor"]
 
@@ -178,12 +190,14 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         return actions.float()
 
     # -- forward passes -------------------------------------------------------------------------
+    @override(TorchRLModule)
     def _forward_inference(self, batch, **kwargs):
         with torch.no_grad():
             pre = self.actor(batch[Columns.OBS].float())
             action = pre.argmax(-1) if self.discrete else self.squash(pre)
         return {Columns.ACTIONS: action}
 
+    @override(TorchRLModule)
     def _forward_exploration(self, batch, t: int | None = None, **kwargs):
         mc = self.model_config
         with torch.no_grad():
@@ -192,14 +206,16 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
                 gumbel = -torch.empty_like(pre).exponential_(generator=self.noise_rng).log()
                 return {Columns.ACTIONS: (pre + gumbel).argmax(-1)}
             action = self.squash(pre)
-            scale = exploration_scale(t, mc["exploration_initial_scale"], mc["exploration_final_scale"],
-                                      mc["exploration_anneal_timesteps"])
+            scale = exploration_scale(
+                t, mc["exploration_initial_scale"], mc["exploration_final_scale"], mc["exploration_anneal_timesteps"]
+            )
             if scale > 0:
                 half_range = 0.5 * (self.action_high - self.action_low)
                 action = action + scale * half_range * torch.randn(action.shape, generator=self.noise_rng)
                 action = torch.max(torch.min(action, self.action_high), self.action_low)
         return {Columns.ACTIONS: action}
 
+    @override(TorchRLModule)
     def _forward_train(self, batch, **kwargs):
         pre = self.actor(batch[Columns.OBS].float())
         out = {ACTOR_PRE: pre, PI_ACTION: self._critic_action(pre)}
