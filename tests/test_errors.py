@@ -180,3 +180,22 @@ def test_bad_mpe_env_config():
 def test_unknown_delay_keys_in_env_config():
     with pytest.raises(ValueError, match=r"unknown delay keys \['action_lag'\]"):
         DelayConfig.from_dict({"action_lag": 1})
+
+
+def test_a_misspelt_delay_keyword_names_the_known_ones_in_every_entry_point():
+    known = r"the delay keywords are \['action_delay', 'observation_delay', 'action_delay_s'"
+    with pytest.raises(ValueError, match=r"unknown delay keys \['action_dealy'\]; " + known):
+        DelayedMultiAgentEnv(probe(), action_dealy=1)
+    with pytest.raises(ValueError, match=r"unknown delay keys \['action_dealy'\]"):
+        PendingActions(action_dealy=1)
+    with pytest.raises(ValueError, match=r"unknown delay keys \['action_dealy'\]"):
+        with_delays(PPOConfig().environment("damarl/mpe_spread"), action_dealy=1)
+
+
+def test_the_delay_keywords_are_the_delay_config_fields():
+    import dataclasses
+
+    from rllib_damarl.delays.config import DELAY_KEYWORDS, DelayKeywords
+
+    assert DELAY_KEYWORDS == tuple(f.name for f in dataclasses.fields(DelayConfig))
+    assert tuple(DelayKeywords.__annotations__) == DELAY_KEYWORDS  # the **kwargs type lists the same, in order

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Hashable, Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from dataclasses import dataclass, field, fields
+from typing import Any, Literal, TypedDict
 
 import gymnasium as gym
 import numpy as np
@@ -187,22 +187,15 @@ class DelayConfig:
 
     # -- (de)serialisation: the form that travels in env_config ----------------------------------
     def to_dict(self) -> dict:
-        keys = (
-            "action_delay",
-            "observation_delay",
-            "action_delay_s",
-            "observation_delay_s",
-            "dt",
-            "initial_action",
-            "rounding",
-        )
-        return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
+        return {k: getattr(self, k) for k in DELAY_KEYWORDS if getattr(self, k) is not None}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> DelayConfig:
-        unknown = set(d) - set(cls.__dataclass_fields__)
+        """From the delay keywords (what :class:`DelayedMultiAgentEnv`, :class:`PendingActions`,
+        ``with_delays`` and a YAML's config take); an unknown keyword is an error naming the known ones."""
+        unknown = set(d) - set(DELAY_KEYWORDS)
         if unknown:
-            raise ValueError(f"unknown delay keys {sorted(unknown)}")
+            raise ValueError(f"unknown delay keys {sorted(unknown)}; the delay keywords are {list(DELAY_KEYWORDS)}")
         return cls(**d)
 
     def has_search_space(self) -> bool:
@@ -335,6 +328,22 @@ class DelayConfig:
         if self.rounding == "floor":
             return math.floor(steps + _WHOLE_TOL)
         return int(math.floor(steps + 0.5))
+
+
+DELAY_KEYWORDS = tuple(f.name for f in fields(DelayConfig))  # the one list of the delay keywords
+
+
+class DelayKeywords(TypedDict, total=False):
+    """The delay keywords as ``**kwargs`` (``Unpack[DelayKeywords]``) of every entry point that takes
+    them; each becomes the :class:`DelayConfig` field of that name."""
+
+    action_delay: DelayValue | None  # steps: one value, or per agent / policy id; or a delay model
+    observation_delay: DelayValue | None  # whole steps, likewise
+    action_delay_s: DelayValue | None  # the same in seconds (needs the env's ``dt``)
+    observation_delay_s: DelayValue | None
+    dt: float | None  # seconds per env step, where the env declares none
+    initial_action: Any  # what fills each action queue at reset: one action, or per agent
+    rounding: Rounding | None  # "ceil" | "floor" | "nearest": fractional delays that cannot be blended
 
 
 def _is_whole(x: float) -> bool:

@@ -37,14 +37,14 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.connectors.connector_v2 import ConnectorV2
 from ray.rllib.utils.annotations import override
+from typing_extensions import Unpack
 
 from rllib_damarl.delays.config import (
     AgentID,
     DelayConfig,
+    DelayKeywords,
     DelaySpec,
-    DelayValue,
     PolicyID,
-    Rounding,
     resolve_spec,
 )
 from rllib_damarl.delays.keys import AGENT, PENDING_ACTIONS, PENDING_DELAYS
@@ -159,35 +159,20 @@ class PendingActions(ConnectorV2):
         input_observation_space: gym.Space | None = None,
         input_action_space: gym.Space | None = None,
         *,
-        action_delay: DelayValue | None = None,
-        observation_delay: DelayValue | None = None,
-        action_delay_s: DelayValue | None = None,
-        observation_delay_s: DelayValue | None = None,
-        initial_action: Any = None,
-        dt: float | None = None,
-        rounding: Rounding | None = None,
         aware: bool | Mapping[Any, bool] = True,
         observe_delay: bool | Mapping[Any, bool] = False,
         policy_of: Mapping[AgentID, PolicyID] | None = None,
         spec: DelaySpec | None = None,
-        **kwargs,
+        **delays: Unpack[DelayKeywords],
     ):
         # Attributes first: the base class recomputes the output spaces as soon as it has input spaces.
         self.spec = spec
-        self.delay_config = DelayConfig(
-            action_delay=action_delay,
-            observation_delay=observation_delay,
-            action_delay_s=action_delay_s,
-            observation_delay_s=observation_delay_s,
-            initial_action=initial_action,
-            dt=dt,
-            rounding=rounding,
-        )
+        self.delay_config = DelayConfig.from_dict(delays)
         self.aware = aware
         self.observe_delay = observe_delay
         self.policy_of = dict(policy_of) if policy_of else None
         self._augmentations: dict[AgentID, Augmentation] = {}
-        super().__init__(input_observation_space, input_action_space, **kwargs)
+        super().__init__(input_observation_space, input_action_space)
 
     @classmethod
     def for_env(cls, env: Any) -> PendingActions:

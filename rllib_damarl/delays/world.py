@@ -48,14 +48,14 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 from ray.rllib.utils.annotations import override
+from typing_extensions import Unpack
 
 from rllib_damarl.delays.config import (
     AgentDelay,
     AgentID,
     DelayConfig,
-    DelayValue,
+    DelayKeywords,
     PolicyID,
-    Rounding,
     check_episode_length,
     resolve_spec,
 )
@@ -214,13 +214,13 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
 
     Args:
         env: the wrapped multi-agent env.
-        action_delay: steps (int, or a float for Box actions), for all agents or per agent id
-            (or per policy id, with ``policy_of``).
-        observation_delay: whole steps, for all agents or per agent / policy.
-        action_delay_s, observation_delay_s: the same in seconds; need ``dt``.
-        initial_action: the action that fills each queue at reset, one for all agents or per agent.
-        dt: seconds per env step. If ``env`` has a ``dt`` attribute it is used (and must agree).
-        rounding: "ceil" | "floor" | "nearest" for fractional delays that cannot be blended.
+        **delays: the delay keywords (:class:`~rllib_damarl.delays.config.DelayKeywords`):
+            ``action_delay`` in steps (int, or a float for Box actions) or a delay model, for all agents
+            or per agent id (or per policy id, with ``policy_of``); ``observation_delay`` in whole
+            steps; ``action_delay_s`` / ``observation_delay_s`` the same in seconds (need ``dt``;
+            an env with a ``dt`` attribute gives it, and a ``dt`` given must agree); ``initial_action``
+            (fills each queue at reset: one action, or per agent); ``rounding`` ("ceil" | "floor" |
+            "nearest") for fractional delays that cannot be blended.
         policy_of: agent id -> policy id, to key delays by policy.
         aware: which agents (or policies) see their pending actions. The world does not use it; it
             is resolved here, with the delays, into :attr:`delay_spec` (a :class:`DelaySpec`), which the
@@ -236,16 +236,10 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         self,
         env: MultiAgentEnv,
         *,
-        action_delay: DelayValue | None = None,
-        observation_delay: DelayValue | None = None,
-        action_delay_s: DelayValue | None = None,
-        observation_delay_s: DelayValue | None = None,
-        initial_action: Any = None,
-        dt: float | None = None,
-        rounding: Rounding | None = None,
         policy_of: Mapping[AgentID, PolicyID] | None = None,
         aware: bool | Mapping[Any, bool] = True,
         observe_delay: bool | Mapping[Any, bool] = False,
+        **delays: Unpack[DelayKeywords],
     ):
         super().__init__()
         if not isinstance(env, MultiAgentEnv):
@@ -254,15 +248,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         self.possible_agents = list(env.possible_agents or env.agents)
         self.observation_spaces = {a: env.get_observation_space(a) for a in self.possible_agents}
         self.action_spaces = {a: env.get_action_space(a) for a in self.possible_agents}
-        self.delay_config = DelayConfig(
-            action_delay=action_delay,
-            observation_delay=observation_delay,
-            action_delay_s=action_delay_s,
-            observation_delay_s=observation_delay_s,
-            initial_action=initial_action,
-            dt=dt,
-            rounding=rounding,
-        ).with_dt(getattr(env, "dt", None))
+        self.delay_config = DelayConfig.from_dict(delays).with_dt(getattr(env, "dt", None))
         self.policy_of = dict(policy_of) if policy_of else None
         self.delays: dict[AgentID, AgentDelay] = self.delay_config.resolve(
             self.possible_agents, self.action_spaces, self.policy_of

@@ -16,13 +16,13 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
+from typing_extensions import Unpack
 
 from rllib_damarl.delays.config import (
     AgentID,
     DelayConfig,
-    DelayValue,
+    DelayKeywords,
     PolicyID,
-    Rounding,
     check_episode_length,
     first_choice,
     has_search_space,
@@ -88,15 +88,9 @@ def policy_mapping(config: AlgorithmConfig, agents: list) -> dict[AgentID, Polic
 def with_delays(
     config: AlgorithmConfig,
     *,
-    action_delay: DelayValue | None = None,
-    observation_delay: DelayValue | None = None,
-    initial_action: Any = None,
     aware: bool | Mapping[Any, bool] = True,
     observe_delay: bool | Mapping[Any, bool] = False,
-    dt: float | None = None,
-    action_delay_s: DelayValue | None = None,
-    observation_delay_s: DelayValue | None = None,
-    rounding: Rounding | None = None,
+    **delays: Unpack[DelayKeywords],
 ) -> AlgorithmConfig:
     """Applies delays to ``config`` (in place, returned for chaining). Call it after
     ``environment(...)`` and ``multi_agent(...)``.
@@ -118,15 +112,7 @@ def with_delays(
         raise ValueError("call config.environment(env=...) before with_delays(config, ...)")
     if config.env in (DELAYED_ENV, DELAYED_SINGLE_ENV):
         raise ValueError("with_delays was already applied to this config; apply it once, with all delays")
-    delays = DelayConfig(
-        action_delay=action_delay,
-        observation_delay=observation_delay,
-        action_delay_s=action_delay_s,
-        observation_delay_s=observation_delay_s,
-        initial_action=initial_action,
-        dt=dt,
-        rounding=rounding,
-    )
+    delays = DelayConfig.from_dict(delays)
     base_env, base_cfg = config.env, dict(config.env_config or {})
     probe = make_env(base_env, first_choice(base_cfg))
     try:

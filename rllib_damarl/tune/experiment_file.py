@@ -38,7 +38,7 @@ from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.algorithms.registry import ALGORITHMS
 from ray.tune.registry import TRAINABLE_CLASS, _global_registry
 
-from rllib_damarl.delays.config import first_choice
+from rllib_damarl.delays.config import DELAY_KEYWORDS, first_choice
 from rllib_damarl.integration.callbacks import EpisodeMetrics
 from rllib_damarl.integration.env_factory import make_env, resolve_env_name
 from rllib_damarl.integration.policy_loading import LoadPolicies
@@ -46,17 +46,7 @@ from rllib_damarl.integration.with_delays import with_delays
 from rllib_damarl.tune import tuned_examples
 from rllib_damarl.tune.registration import ensure_registered
 
-DELAY_KEYS = (
-    "action_delay",
-    "observation_delay",
-    "action_delay_s",
-    "observation_delay_s",
-    "initial_action",
-    "rounding",
-    "dt",
-    "aware",
-    "observe_delay",
-)
+DELAY_KEYS = (*DELAY_KEYWORDS, "aware", "observe_delay")  # a YAML config's delay fields
 EXPERIMENT_KEYS = {
     "env",
     "run",
