@@ -18,6 +18,8 @@ import json
 import time
 from pathlib import Path
 
+from rllib_damarl.analysis.plotting import pyplot
+
 AGENTS = ["agent_0", "agent_1", "agent_2"]
 RANDOM_POLICY_RETURN = -79  # team return per episode of uniform random actions (tests/test_readme.py measures it)
 IDLE_POLICY_RETURN = -76  # ... and of the no-op action in every step
@@ -45,10 +47,7 @@ def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners
 
 
 def plot_curve(curve: list[dict], title: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from rllib_damarl import with_delays
-from rllib_damarl.delays.single_agent import AGENT, DELAYED_SINGLE_ENV, DelayedSingleAgentEnv
-from rllib_damarl.integration.env_config import DelayedEnvConfig
+from rllib_damarl.delays.keys import AGENT
+from rllib_damarl.integration.env_config import DELAYED_SINGLE_ENV, DelayedEnvConfig
+from rllib_damarl.integration.env_factory import make_delayed_single_env
 
 
 def test_the_single_agent_world_executes_the_action_chosen_k_steps_earlier():
@@ -17,7 +18,7 @@ def test_the_single_agent_world_executes_the_action_chosen_k_steps_earlier():
 
     config = with_delays(PPOConfig().environment("Pendulum-v1"), action_delay=2)
     assert config.env == DELAYED_SINGLE_ENV and DelayedEnvConfig.of(config).env == "Pendulum-v1"
-    env = DelayedSingleAgentEnv.from_env_config(config.env_config)
+    env = make_delayed_single_env(config.env_config)
     obs, info = env.reset(seed=0)
     assert obs.shape == (3,) and len(info["pending_actions"]) == 2
     chosen = [np.array([v], np.float32) for v in (0.5, -1.0, 1.5, 2.0)]

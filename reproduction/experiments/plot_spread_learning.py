@@ -9,11 +9,11 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+
+from rllib_damarl.analysis.plotting import pyplot
+
+plt = pyplot()
 
 
 def main(src: str, dst: str) -> None:

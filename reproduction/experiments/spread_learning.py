@@ -14,7 +14,7 @@ import json
 import time
 from pathlib import Path
 
-VARIANTS = {"DAMA": (True, True), "MA": (True, False), "DA": (False, True), "DDPG": (False, False)}
+from rllib_damarl.algorithms.dama_ddpg.variants import VARIANTS
 
 
 def build(variant: str, delay: int, seed: int, steps: int, eval_episodes: int):

@@ -25,10 +25,9 @@ import torch
 from ray.rllib.core.columns import Columns
 
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG
-from rllib_damarl.delays.config import resolve_flags
+from rllib_damarl.delays.config import DelayConfig, DelaySpec, resolve_spec
 from rllib_damarl.delays.keys import PENDING_ACTIONS, PENDING_DELAYS
-from rllib_damarl.delays.pending_actions import augmentation_for, flat_observation_space
-from rllib_damarl.delays.spaces import action_encoder
+from rllib_damarl.delays.pending_actions import augmentation_for
 from rllib_damarl.delays.world import DelayedMultiAgentEnv, find_env
 from rllib_damarl.integration.env_config import DelayedEnvConfig
 from rllib_damarl.integration.env_factory import make_env
@@ -51,17 +50,20 @@ class Trained:
     def policy_of(self, agent_id) -> str:
         return policy_id_of(self.config, agent_id)
 
-    def aware(self) -> bool | Mapping:
+    def delay_spec(self, world: DelayedMultiAgentEnv) -> DelaySpec:
+        """The delays, awareness and ``observe_delay`` this run trained with, resolved for the agents
+        of ``world`` (whose delays may differ: a test delay); no delays if it trained without."""
+        agents = list(world.possible_agents)
+        policy_of = {a: self.policy_of(a) for a in agents}
         spec = DelayedEnvConfig.of(self.config)
-        return True if spec is None else spec.aware
-
-    def observe_delay(self) -> bool | Mapping:
-        spec = DelayedEnvConfig.of(self.config)
-        return False if spec is None else spec.observe_delay
-
-    def flags(self, agents) -> tuple[dict, dict]:
-        """Per agent of ``agents``: (aware, observe_delay) as trained."""
-        return resolve_flags(self.aware(), self.observe_delay(), agents, {a: self.policy_of(a) for a in agents})
+        delays = DelayConfig() if spec is None else spec.delays.with_dt(world.dt)
+        return resolve_spec(
+            delays.resolve(agents, world.action_spaces, policy_of),
+            True if spec is None else spec.aware,
+            False if spec is None else spec.observe_delay,
+            agents,
+            policy_of,
+        )
 
 
 def load(path: str | Path) -> Trained:
@@ -119,40 +121,31 @@ def make_world(trained: Trained, delay_overrides: Mapping[str, Any] | None = Non
 class GreedyAgents:
     """Acts for every agent with its policy's greedy action on its (augmented) observation."""
 
-    def __init__(
-        self,
-        world: DelayedMultiAgentEnv,
-        modules_of: Mapping[Any, Any],
-        aware: Mapping[Any, bool],
-        observe_delay: Mapping[Any, tuple[bool, float]] | None = None,
-    ):
-        """``observe_delay``: agent -> (whether its policy observes the delays, the maximum delay it
-        was trained with, by which they are divided)."""
+    def __init__(self, world: DelayedMultiAgentEnv, modules_of: Mapping[Any, Any], trained: Mapping[Any, DelaySpec]):
+        """``trained``: per agent, the :class:`DelaySpec` its policy's run trained with (how many
+        pending actions it sees, whether and by what its delays are divided), which the world's
+        delays need not match."""
         self.world = world
         self.modules_of = dict(modules_of)
         self.aug = {}
-        observe_delay = observe_delay or {}
         for aid in world.possible_agents:
-            module = self.modules_of[aid]
-            trained_dim = int(np.prod(module.observation_space.shape))
-            raw_dim = int(np.prod(flat_observation_space(world.observation_spaces[aid], aid).shape))
-            observed, max_delay = observe_delay.get(aid, (False, 0.0))
-            width = action_encoder(world.action_spaces[aid])[0] if aware.get(aid, True) else 0
-            slot = width + (1 if observed and width else 0)  # an action and, observed, its delay
-            n = (trained_dim - raw_dim) // slot if slot else 0
-            if raw_dim + n * slot != trained_dim:
-                raise ValueError(
-                    f"agent {aid!r}: the policy expects {trained_dim} inputs, the world gives "
-                    f"{raw_dim} + pending actions of width {width}" + (" and their delays" if observed else "")
-                )
+            spec = trained[aid]
             aug = augmentation_for(
                 world.observation_spaces[aid],
                 world.action_spaces[aid],
-                n,
+                spec.augmented_length(aid),
                 world.delays[aid].initial_action,
                 aid,
-                max(1.0, max_delay) if observed else None,
+                spec.delay_scale(aid),
             )
+            trained_dim = int(np.prod(self.modules_of[aid].observation_space.shape))
+            given = world.observation_spaces[aid] if aug is None else aug.space
+            if int(np.prod(given.shape)) != trained_dim:
+                raise ValueError(
+                    f"agent {aid!r}: the policy expects {trained_dim} inputs, the world gives "
+                    f"{int(np.prod(given.shape))} (its observation and {spec.augmented_length(aid)} pending actions"
+                    + (" and their delays)" if spec.observes_delay(aid) else ")")
+                )
             if aug is not None:
                 self.aug[aid] = aug
 
@@ -164,21 +157,12 @@ class GreedyAgents:
     @classmethod
     def of_runs(cls, owner: Mapping[Any, Trained], world: DelayedMultiAgentEnv) -> GreedyAgents:
         """Each agent of ``world`` played by its policy in the run ``owner[agent]``, as trained."""
-        agents = world.possible_agents
-        aware, observed = {}, {}
-        for a in agents:
-            run = owner[a]
-            flags = run.flags(agents)
-            aware[a] = flags[0][a]
-            if flags[1][a]:
-                observed[a] = (
-                    True,
-                    DelayedEnvConfig.of(run.config)
-                    .delays.with_dt(world.dt)
-                    .resolve(agents, world.action_spaces, {b: run.policy_of(b) for b in agents})[a]
-                    .action_steps,
-                )
-        return cls(world, {a: owner[a].modules[owner[a].policy_of(a)] for a in agents}, aware, observed)
+        specs = {id(run): run.delay_spec(world) for run in owner.values()}
+        return cls(
+            world,
+            {a: run.modules[run.policy_of(a)] for a, run in owner.items()},
+            {a: specs[id(run)] for a, run in owner.items()},
+        )
 
     def observe(self, aid, obs, info) -> np.ndarray:
         if aid not in self.aug:

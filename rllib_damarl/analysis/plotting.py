@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rllib_damarl.algorithms.dama_ddpg.variants import variant_name
 from rllib_damarl.integration.env_config import DelayedEnvConfig
 from rllib_damarl.tune import result_rows
 
@@ -55,9 +56,7 @@ def _variant(params: dict, trial_dir: Path) -> str:
     aware = True if spec is None else spec.aware
     if isinstance(aware, dict):
         return "mixed"
-    return {(True, True): "DAMA", (True, False): "MA", (False, True): "DA", (False, False): "DDPG"}[
-        (bool(centralized), bool(aware))
-    ]
+    return variant_name(centralized, aware)
 
 
 def read_runs(results_dir: str | Path) -> list[dict]:
@@ -127,12 +126,20 @@ def _y_label(measures: set[str]) -> str:
     )
 
 
-def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
-    """Writes learning_curves.png, delay_sensitivity.png, summary.csv and summary.md; returns their paths."""
+def pyplot():
+    """matplotlib's ``pyplot`` on the Agg backend (files, no display), imported on first use: the
+    one place that picks the backend."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot(results_dir: str | Path, out_dir: str | Path | None = None) -> dict:
+    """Writes learning_curves.png, delay_sensitivity.png, summary.csv and summary.md; returns their paths."""
+    plt = pyplot()
 
     runs = read_runs(results_dir)
     if not runs:

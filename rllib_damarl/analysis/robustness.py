@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from rllib_damarl.analysis.plotting import pyplot
 from rllib_damarl.analysis.stats import bootstrap_ci
 from rllib_damarl.delays.models import RandomDelay
 
@@ -131,10 +132,7 @@ def robustness(
 
 def write(result: dict, out: str | Path) -> dict[str, Path]:
     """robustness.png (return vs test delay, one line per checkpoint, 95% bands), .csv and .md."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -108,6 +108,11 @@ class DelaySpec:
         """Whether the agent's observation also carries the delay of each pending action."""
         return bool(self.observe_delay.get(agent_id, False)) and self.augmented_length(agent_id) > 0
 
+    def delay_scale(self, agent_id) -> float | None:
+        """What the agent's observed delays are divided by (its maximum delay, at least 1); None if it
+        does not observe them."""
+        return max(1.0, self.delays[agent_id].action_steps) if self.observes_delay(agent_id) else None
+
 
 def default_initial_action(space: gym.Space) -> Any:
     """The no-op that fills the queue at reset: zeros clipped into Box bounds, 0 for Discrete."""

@@ -209,9 +209,13 @@ class PendingActions(ConnectorV2):
         self._augmentations = {}
         out = {}
         for aid, obs_space in input_observation_space.spaces.items():
-            scale = max(1.0, delays[aid].action_steps) if spec.observes_delay(aid) else None
             aug = augmentation_for(
-                obs_space, act_spaces[aid], spec.augmented_length(aid), delays[aid].initial_action, aid, scale
+                obs_space,
+                act_spaces[aid],
+                spec.augmented_length(aid),
+                delays[aid].initial_action,
+                aid,
+                spec.delay_scale(aid),
             )
             if aug is None:
                 out[aid] = obs_space

@@ -75,6 +75,9 @@ def _frozen_copy(action: Any) -> Any:
     return arr
 
 
+_NOT_EXECUTED = object()  # no action of the agent ran in this step (it is flushing its outputs)
+
+
 def _fresh(action: Any) -> Any:
     return action.copy() if type(action) is np.ndarray else action
 
@@ -197,6 +200,19 @@ class _AgentChannel:
         )
         self.carry_reward = 0.0
 
+    def audited(self, info: Mapping, *, stepped: bool = True, executed: Any = _NOT_EXECUTED) -> dict:
+        """``info`` with the world's audit keys for this agent: after a step the action ``executed``
+        (if one ran) and the delay of the action just chosen; always its pending actions and their
+        delays (see the module docstring)."""
+        out = dict(info)
+        if stepped:
+            if executed is not _NOT_EXECUTED:
+                out[EXECUTED_ACTION] = executed
+            out[ACTION_DELAY] = self.delay
+        out[PENDING_ACTIONS] = tuple(self.history)
+        out[PENDING_DELAYS] = tuple(self.sent_delays)
+        return out
+
     def deliver(self) -> _Delivery:
         """Takes one wrapper step and returns its output: the oldest queued output if it is due,
         else the end padding (its final output again, reward 0) once it has one, else the start
@@ -306,11 +322,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
         out_infos = {k: v for k, v in infos.items() if k not in obs}
         for aid, o in obs.items():
             ch = self._open_channel(aid, o)
-            out_infos[aid] = {
-                **infos.get(aid, {}),
-                PENDING_ACTIONS: tuple(ch.history),
-                PENDING_DELAYS: tuple(ch.sent_delays),
-            }
+            out_infos[aid] = ch.audited(infos.get(aid, {}), stepped=False)
         self.agents = list(self._channels)
         return dict(obs), out_infos
 
@@ -340,11 +352,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                 if ch is None:  # an agent that appears later: a fresh queue, its first obs now
                     ch = self._open_channel(aid, o)
                     out_obs[aid], out_rew[aid] = o, rew.get(aid, 0.0)
-                    out_info[aid] = {
-                        **infos.get(aid, {}),
-                        PENDING_ACTIONS: tuple(ch.history),
-                        PENDING_DELAYS: tuple(ch.sent_delays),
-                    }
+                    out_info[aid] = ch.audited(infos.get(aid, {}), stepped=False)
                     continue
                 n_seen += 1
                 te, tr = bool(term.get(aid, False)), bool(trunc.get(aid, False))
@@ -352,12 +360,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
                     te, tr = all_term, all_trunc and not all_term
                 if ch.d == 0:  # no observation delay: the output passes straight through
                     out_obs[aid], out_rew[aid] = o, rew.get(aid, 0.0)
-                    info = out_info[aid] = dict(infos.get(aid) or {})
-                    if aid in executed:
-                        info[EXECUTED_ACTION] = executed[aid]
-                    info[ACTION_DELAY] = ch.delay
-                    info[PENDING_ACTIONS] = tuple(ch.history)
-                    info[PENDING_DELAYS] = tuple(ch.sent_delays)
+                    out_info[aid] = ch.audited(infos.get(aid) or {}, executed=executed.get(aid, _NOT_EXECUTED))
                     out_term[aid], out_trunc[aid] = te, tr
                     if te or tr:
                         ch.ended = True
@@ -382,12 +385,7 @@ class DelayedMultiAgentEnv(MultiAgentEnv):
             ch = channels[aid]
             due = ch.deliver()
             out_obs[aid], out_rew[aid] = due.obs, due.reward
-            info = out_info[aid] = dict(due.info)
-            if aid in executed:
-                info[EXECUTED_ACTION] = executed[aid]
-            info[ACTION_DELAY] = ch.delay
-            info[PENDING_ACTIONS] = tuple(ch.history)
-            info[PENDING_DELAYS] = tuple(ch.sent_delays)
+            out_info[aid] = ch.audited(due.info, executed=executed.get(aid, _NOT_EXECUTED))
             if ch.ended and not ch.inbox:
                 out_term[aid], out_trunc[aid] = due.terminated, due.truncated
                 closing.append(aid)

@@ -1,4 +1,5 @@
-"""DAMA-DDPG: config, algorithm, lean env runner, torch learner and RLModule, joint replay buffer."""
+"""DAMA-DDPG: config, algorithm, lean env runner, torch learner and RLModule, joint replay buffer, and the
+paper's four variants as switches."""
 
 from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import (
     COMPONENT_ENV_RUNNER_ENVS,
@@ -10,6 +11,7 @@ from rllib_damarl.algorithms.dama_ddpg.dama_ddpg import (
 )
 from rllib_damarl.algorithms.dama_ddpg.joint_env_runner import EpisodeSummary, JointEnvRunner
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer, JointSamples
+from rllib_damarl.algorithms.dama_ddpg.variants import VARIANTS, variant_name
 
 __all__ = [
     "COMPONENT_ENV_RUNNER_ENVS",
@@ -22,4 +24,6 @@ __all__ = [
     "JointEnvRunner",
     "JointReplayBuffer",
     "JointSamples",
+    "VARIANTS",
+    "variant_name",
 ]
