@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from reproduction import report, runner
+from reproduction import report, scheduler, status
+from reproduction.training import RESUME_EVERY_S
 from reproduction.trials import CAMPAIGNS
 from rllib_damarl.cli import EXIT_USAGE, CLIError
 
@@ -31,7 +32,7 @@ def cmd_run(args) -> int:
     if args.time_limit is not None and args.address:
         raise CLIError("--time-limit is for local runs (a cluster's trials restart from scratch)")
     try:
-        failed = runner.run_campaigns(
+        failed = scheduler.run_campaigns(
             args.names,
             jobs=args.jobs,
             address=args.address,
@@ -48,7 +49,7 @@ def cmd_run(args) -> int:
 def cmd_status(args) -> int:
     if args.name not in CAMPAIGNS:
         raise CLIError(f"unknown campaign {args.name!r}; choose from {sorted(CAMPAIGNS)}")
-    st = runner.status(args.name)
+    st = status.status(args.name)
     print(
         f"campaign {args.name}: {st['finished']} finished, {st['running']} running, {st['pending']} pending"
         + (f" ({st['resumable']} of them from a resume point)" if st["resumable"] else "")
@@ -89,9 +90,9 @@ def parser() -> argparse.ArgumentParser:
     cr.add_argument(
         "--resume-every",
         type=float,
-        default=600.0,
+        default=RESUME_EVERY_S,
         metavar="SECONDS",
-        help="a local trial saves a resume point this often (default 600; 0: never); a stopped run's "
+        help=f"a local trial saves a resume point this often (default {RESUME_EVERY_S:g}; 0: never); a stopped run's "
         "next run continues its trials from there, bit for bit",
     )
     cr.add_argument(

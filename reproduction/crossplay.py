@@ -12,17 +12,18 @@ a cell (predators' variant, prey's variant) as the mean over its seed pairs.
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from pathlib import Path
 
+from reproduction.records import play_finished, result_path, results_dir
 from reproduction.trials import FINAL_EVAL_SEED, Trial, trials
+from rllib_damarl.analysis.evaluation import Trained, crossplay_runs
 
 CROSSPLAY_EPISODES = 50
 
 
 def crossplay_path(delay_s: float, root: Path) -> Path:
-    return root / "docs" / "data" / "reproduction" / "table2" / f"crossplay-{delay_s}s.json"
+    return results_dir("table2", root) / f"crossplay-{delay_s}s.json"
 
 
 def run_crossplay(
@@ -30,14 +31,19 @@ def run_crossplay(
 ) -> list[Path]:
     """Writes the cross-play file of every delay whose trials have all finished, unless its file
     already holds exactly those runs."""
-    import torch
-
-    from reproduction.runner import git_state, result_path, trained_from_record, write_json
-    from rllib_damarl.analysis.evaluation import crossplay_runs
-
-    torch.set_num_threads(1)
     episodes = episodes or CROSSPLAY_EPISODES
     defined = defined if defined is not None else trials("table2")
+
+    def play(group: list[Trial], runs: list[Trained]) -> dict:
+        return {
+            "delay_s": group[0].labels["delay_s"],
+            "episodes": episodes,
+            "seed": FINAL_EVAL_SEED,
+            "runs": [{"trial": t.name, "variant": t.labels["variant"], "seed": t.seed} for t in group],
+            # [predators' run][prey's run] -> {mean, std, metric}
+            "matrix": crossplay_runs(runs, episodes=episodes, seed=FINAL_EVAL_SEED)["matrix"],
+        }
+
     written = []
     for delay_s in sorted({t.labels["delay_s"] for t in defined}):
         group = [t for t in defined if t.labels["delay_s"] == delay_s]
@@ -45,20 +51,7 @@ def run_crossplay(
         if _played(out) == [t.name for t in group] or not all(result_path(t, root).exists() for t in group):
             continue
         log(f"cross-play at {delay_s} s: {len(group)} x {len(group)} runs, {episodes} episodes each")
-        t0 = time.time()
-        runs = [trained_from_record(t, json.loads(result_path(t, root).read_text()), root) for t in group]
-        result = crossplay_runs(runs, episodes=episodes, seed=FINAL_EVAL_SEED)
-        record = {
-            "delay_s": delay_s,
-            "episodes": episodes,
-            "seed": FINAL_EVAL_SEED,
-            "runs": [{"trial": t.name, "variant": t.labels["variant"], "seed": t.seed} for t in group],
-            "matrix": result["matrix"],  # [predators' run][prey's run] -> {mean, std, metric}
-            "wall_s": round(time.time() - t0, 1),
-            "git": git_state(root),
-        }
-        written.append(write_json(out, record))
-        log(f"written: {out}")
+        written.append(play_finished(out, group, play, root, log))
     return written
 
 
@@ -75,7 +68,7 @@ def pair_records(root: Path) -> list[dict]:
     delay_s / predators / prey, metric ``touches_per_episode``, and ``pair`` (the two runs' trial
     names: the report's intervals resample the runs, not the pairs)."""
     out = []
-    for path in sorted((root / "docs" / "data" / "reproduction" / "table2").glob("crossplay-*s.json")):
+    for path in sorted(results_dir("table2", root).glob("crossplay-*s.json")):
         data = json.loads(path.read_text())
         runs = data["runs"]
         for i, row in enumerate(data["matrix"]):

@@ -11,39 +11,30 @@ report reads a cell (training delay, test delay) as the mean over the seeds of t
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from pathlib import Path
 
+from reproduction.records import play_finished, result_path, results_dir
 from reproduction.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, TEST_DELAYS, Trial, trials
+from rllib_damarl.analysis.evaluation import Trained
+from rllib_damarl.analysis.robustness import parse_delays, robustness
 
 
 def delay_tests_path(trial: Trial, root: Path) -> Path:
-    return root / "docs" / "data" / "reproduction" / trial.campaign / "tests" / f"{trial.name}.json"
+    return results_dir(trial.campaign, root) / "tests" / f"{trial.name}.json"
 
 
 def run_delay_tests(
     root: Path, log: Callable[[str], None] = print, episodes: int | None = None, defined: list[Trial] | None = None
 ) -> list[Path]:
     """Writes the test file of every finished run that has none."""
-    import torch
-
-    from reproduction.runner import git_state, result_path, trained_from_record, write_json
-    from rllib_damarl.analysis.robustness import parse_delays, robustness
-
-    torch.set_num_threads(1)
     episodes = episodes or FINAL_EVAL_EPISODES
     delays = parse_delays(TEST_DELAYS)
-    written = []
-    for trial in defined if defined is not None else trials("delay-models"):
-        out = delay_tests_path(trial, root)
-        if out.exists() or not result_path(trial, root).exists():
-            continue
-        log(f"testing {trial.name} under {len(delays)} test delays, {episodes} episodes each")
-        t0 = time.time()
-        run = trained_from_record(trial, json.loads(result_path(trial, root).read_text()), root)
-        result = robustness([run], delays, episodes=episodes, seed=FINAL_EVAL_SEED, labels=[trial.name])
-        record = {
+
+    def play(tested: list[Trial], runs: list[Trained]) -> dict:
+        (trial,) = tested
+        result = robustness(runs, delays, episodes=episodes, seed=FINAL_EVAL_SEED, labels=[trial.name])
+        return {
             "trial": trial.name,
             "labels": trial.labels,
             "seed": trial.seed,
@@ -51,11 +42,15 @@ def run_delay_tests(
             "test_seed": FINAL_EVAL_SEED,
             "test_delays": result["delays"],
             "returns": result["rows"][0],
-            "wall_s": round(time.time() - t0, 1),
-            "git": git_state(root),
         }
-        written.append(write_json(out, record))
-        log(f"written: {out}")
+
+    written = []
+    for trial in defined if defined is not None else trials("delay-models"):
+        out = delay_tests_path(trial, root)
+        if out.exists() or not result_path(trial, root).exists():
+            continue
+        log(f"testing {trial.name} under {len(delays)} test delays, {episodes} episodes each")
+        written.append(play_finished(out, [trial], play, root, log))
     return written
 
 
@@ -63,7 +58,7 @@ def delay_test_records(root: Path) -> list[dict]:
     """Every (run, test delay) of the test files as report records: the run's labels plus
     ``test delay``, metric ``team_return``."""
     out = []
-    for path in sorted((root / "docs" / "data" / "reproduction" / "delay-models" / "tests").glob("*.json")):
+    for path in sorted((results_dir("delay-models", root) / "tests").glob("*.json")):
         data = json.loads(path.read_text())
         for delay, cell in zip(data["test_delays"], data["returns"]):
             out.append(

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from reproduction import __main__ as campaign_cli
-from reproduction import report, runner, trials
+from reproduction import markers, packing, records, report, resume, scheduler, status, training, trials
 from reproduction.trials import Trial
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,7 +34,7 @@ def test_campaigns_define_the_issues_trials():
         for t in trials.trials(campaign):
             assert isinstance(t.seed, int) and t.seed >= 0  # explicit seeds, never unseeded
     assert all(
-        runner.experiment_of(t)["stop"] == {"num_env_steps_sampled_lifetime": 750_000} for t in trials.trials("table2")
+        records.experiment_of(t)["stop"] == {"num_env_steps_sampled_lifetime": 750_000} for t in trials.trials("table2")
     )  # 30,000 episodes
     fig5 = trials.trials("fig5")
     assert sum(t.labels["k"] == 0 for t in fig5) == 5 * 4  # k=0 once per panel and seed
@@ -52,13 +52,13 @@ def test_fig4_predators_train_against_the_frozen_prey_of_one_ddpg_run():
     assert all(t.overrides["actor_loss_others"] == "policy" and "critic_policies" not in t.overrides for t in current)
     from rllib_damarl.tune import experiment_file as ef
 
-    config = ef.build_config(ablation[0].experiment, runner.experiment_of(ablation[0]))
+    config = ef.build_config(ablation[0].experiment, records.experiment_of(ablation[0]))
     assert config.critic_policies == ["predator"] and config.get_config_for_module("prey").centralized_critic is False
-    config = ef.build_config(current[0].experiment, runner.experiment_of(current[0]))
+    config = ef.build_config(current[0].experiment, records.experiment_of(current[0]))
     assert config.actor_loss_others == "policy" and config.critic_policies is None
     table = [t for t in fig4.values() if t.labels.get("task") == trials.PREDATOR_TABLE_TASK]
     assert len(table) == 12
-    config = ef.build_config(table[0].experiment, runner.experiment_of(table[0]))
+    config = ef.build_config(table[0].experiment, records.experiment_of(table[0]))
     predator, prey = config.get_config_for_module("predator"), config.get_config_for_module("prey")
     assert (predator.gamma, predator.actor_hiddens, predator.critic_hiddens) == (0.99, [128, 128], [128, 128])
     assert (prey.gamma, prey.actor_hiddens, prey.critic_hiddens) == (0.95, [64, 64], [64, 64])  # the frozen module's
@@ -78,7 +78,7 @@ def test_every_kind_of_trial_builds_from_its_tuned_example(campaign):
         if kind in seen or t.needs:  # dependent trials need their source's module on disk
             continue
         seen.add(kind)
-        exp = runner.experiment_of(t)
+        exp = records.experiment_of(t)
         config = ef.build_config(t.experiment, exp)
         assert config.seed == t.seed
         for key, value in t.overrides.items():
@@ -289,7 +289,7 @@ def test_verdict_rule():
 
 def _fake_record(t: Trial, value: float, env_steps: int = 625_000) -> dict:
     return {
-        "schema": runner.SCHEMA,
+        "schema": records.SCHEMA,
         "trial": t.spec(),
         "seed": t.seed,
         "env_steps": env_steps,
@@ -671,18 +671,18 @@ def tiny_campaign(tmp_path, monkeypatch):
         for s in (0, 1)
     ]
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: list(defined))
-    monkeypatch.setattr(runner, "FINAL_EVAL_EPISODES", 3)  # the in-process path; the children use 100
+    monkeypatch.setattr(training, "FINAL_EVAL_EPISODES", 3)  # the in-process path; the children use 100
     return tmp_path, defined
 
 
 def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
     root, defined = tiny_campaign
     logs = []
-    assert runner.run("tiny", jobs=2, root=root, log=logs.append) == 0
-    paths = [runner.result_path(t, root) for t in defined]
+    assert scheduler.run("tiny", jobs=2, root=root, log=logs.append) == 0
+    paths = [records.result_path(t, root) for t in defined]
     assert all(p.is_file() for p in paths), logs
     rec = json.loads(paths[0].read_text())
-    assert rec["schema"] == runner.SCHEMA and rec["seed"] == 0 and rec["trial"]["name"] == "tiny-s0"
+    assert rec["schema"] == records.SCHEMA and rec["seed"] == 0 and rec["trial"]["name"] == "tiny-s0"
     assert rec["env_steps"] >= 400 and rec["experiment"]["config"]["seed"] == 0
     assert rec["final_eval"]["episodes"] == trials.FINAL_EVAL_EPISODES
     assert rec["final_eval"]["seed"] == trials.FINAL_EVAL_SEED
@@ -699,16 +699,16 @@ def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
     # A second run skips the finished trials; a missing result is run again, alone.
     mtime = paths[1].stat().st_mtime
     logs.clear()
-    assert runner.run("tiny", jobs=2, root=root, log=logs.append) == 0
+    assert scheduler.run("tiny", jobs=2, root=root, log=logs.append) == 0
     assert logs == ["campaign tiny: 0 trial(s) to run, 2 at a time"]
     paths[0].unlink()
-    st = runner.status("tiny", root)  # the missing trial will take what the finished one took
+    st = status.status("tiny", root)  # the missing trial will take what the finished one took
     assert st["pending"] == 1 and st["remaining_trial_s"] == pytest.approx(other["wall_s"], abs=0.1)
-    assert runner.run("tiny", jobs=1, root=root, log=logs.append) == 0
+    assert scheduler.run("tiny", jobs=1, root=root, log=logs.append) == 0
     again = json.loads(paths[0].read_text())
     assert again["final_eval"]["team_return"] == rec["final_eval"]["team_return"]  # seeded: reproducible
     assert paths[1].stat().st_mtime == mtime
-    assert runner.status("tiny", root) | {"cells": None} == {
+    assert status.status("tiny", root) | {"cells": None} == {
         "campaign": "tiny",
         "cells": None,
         "finished": 2,
@@ -727,34 +727,34 @@ def test_status_estimates_the_time_left_from_finished_trials_of_the_same_experim
         for s in (0, 1, 2)
     ]
     monkeypatch.setitem(trials.CAMPAIGNS, "est", lambda: list(defined))
-    assert runner.status("est", tmp_path)["remaining_trial_s"] is None  # nothing to go by yet
+    assert status.status("est", tmp_path)["remaining_trial_s"] is None  # nothing to go by yet
     for name, wall in {"slow-s0": 300.0, "slow-s1": 500.0, "fast-s0": 100.0}.items():
-        runner.write_result(next(t for t in defined if t.name == name), {"wall_s": wall}, tmp_path)
-    st = runner.status("est", tmp_path)
+        records.write_result(next(t for t in defined if t.name == name), {"wall_s": wall}, tmp_path)
+    st = status.status("est", tmp_path)
     # slow-s2: 400 (its experiment's mean); fast-s1, fast-s2: 100 each; new-*: 300 each (the mean of all).
     assert st["mean_trial_wall_s"] == 300.0 and st["remaining_trial_s"] == 400 + 2 * 100 + 3 * 300
     # A resume point 250 s into new-s0 leaves 50 s of it; one 500 s into fast-s1 leaves nothing.
     for name, done in {"new-s0": 250.0, "fast-s1": 500.0}.items():
-        runner.write_json(
-            runner.work_dir(next(t for t in defined if t.name == name), tmp_path) / "resume" / "progress.json",
+        records.write_json(
+            records.work_dir(next(t for t in defined if t.name == name), tmp_path) / "resume" / "progress.json",
             {"wall_s": done, "curve": []},
         )
-    st = runner.status("est", tmp_path)
+    st = status.status("est", tmp_path)
     assert st["resumable"] == 2 and st["cells"]["task=new"]["resumable"] == 1
     assert st["remaining_trial_s"] == 400 + 100 + 50 + 2 * 300
 
 
 def test_running_markers_of_live_processes_block_stale_ones_do_not(tiny_campaign):
     root, defined = tiny_campaign
-    marker = runner.work_dir(defined[0], root) / "running.json"
+    marker = records.work_dir(defined[0], root) / "running.json"
     marker.parent.mkdir(parents=True)
     import socket
 
     marker.write_text(json.dumps({"pid": os.getpid(), "host": socket.gethostname()}))
-    assert runner.is_running(defined[0], root)
-    assert runner.status("tiny", root)["running"] == 1
+    assert markers.is_running(defined[0], root)
+    assert status.status("tiny", root)["running"] == 1
     marker.write_text(json.dumps({"pid": 2**22 + 12345, "host": socket.gethostname()}))  # no such process
-    assert not runner.is_running(defined[0], root)
+    assert not markers.is_running(defined[0], root)
 
 
 def test_a_failing_trial_is_reported_and_leaves_no_result(tiny_campaign, monkeypatch):
@@ -762,10 +762,10 @@ def test_a_failing_trial_is_reported_and_leaves_no_result(tiny_campaign, monkeyp
     broken = Trial("tiny", "broken", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 0, "gamma": 7})
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [broken])
     logs = []
-    assert runner.run("tiny", jobs=1, root=root, log=logs.append) == 1
+    assert scheduler.run("tiny", jobs=1, root=root, log=logs.append) == 1
     assert any(line.startswith("FAILED broken") for line in logs)
-    assert not runner.result_path(broken, root).exists()
-    assert not (runner.work_dir(broken, root) / "running.json").exists()
+    assert not records.result_path(broken, root).exists()
+    assert not (records.work_dir(broken, root) / "running.json").exists()
 
 
 class Interrupted(Exception):
@@ -786,14 +786,14 @@ def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(ray_session, 
         {"seed": 0},
         stop={"num_env_steps_sampled_lifetime": 800},
     )
-    experiment = runner.experiment_of(trial, root)
+    experiment = records.experiment_of(trial, root)
     logs = []
-    plain = runner.run_trial(
+    plain = training.run_trial(
         trial, experiment, tmp := root / "plain", own_ray=False, resume_every_s=None, log=logs.append
     )
     assert not (tmp / "resume").exists() and "resumed" not in plain
 
-    reached, calls = runner.reached, []
+    reached, calls = training.reached, []
 
     def stops_at_the_third(result, stop):
         calls.append(1)
@@ -801,14 +801,14 @@ def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(ray_session, 
             raise Interrupted
         return reached(result, stop)
 
-    monkeypatch.setattr(runner, "reached", stops_at_the_third)
-    wd = runner.work_dir(trial, root)
+    monkeypatch.setattr(training, "reached", stops_at_the_third)
+    wd = records.work_dir(trial, root)
     with pytest.raises(Interrupted):
-        runner.run_trial(trial, experiment, wd, own_ray=False, resume_every_s=0.0, log=logs.append)
+        training.run_trial(trial, experiment, wd, own_ray=False, resume_every_s=0.0, log=logs.append)
     progress = json.loads((wd / "resume" / "progress.json").read_text())
     assert [row["iteration"] for row in progress["curve"]] == [1, 2]
-    monkeypatch.setattr(runner, "reached", reached)
-    resumed = runner.run_trial(trial, experiment, wd, own_ray=False, resume_every_s=0.0, log=logs.append)
+    monkeypatch.setattr(training, "reached", reached)
+    resumed = training.run_trial(trial, experiment, wd, own_ray=False, resume_every_s=0.0, log=logs.append)
     assert f"long-s0: resumed at {progress['curve'][-1]['env_steps']} env steps" in " ".join(logs)
     assert resumed["resumed"][0]["env_steps"] == progress["curve"][-1]["env_steps"]
 
@@ -822,19 +822,19 @@ def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(ray_session, 
     # A resume point of other code (or another trial definition) is not continued: from scratch.
     (wd / "resume" / "progress.json").write_text(json.dumps({**progress, "git": {"commit": "0" * 40, "dirty": False}}))
     logs.clear()
-    assert runner._resume_point(trial, experiment, wd, runner.git_state(root), logs.append) is None
+    assert resume.resume_point(trial, experiment, wd, records.git_state(root), logs.append) is None
     assert "not resuming from" in logs[0] and "training from scratch" in logs[0] and not (wd / "resume").exists()
 
 
 def test_a_time_limit_starts_no_trial_that_would_not_end_in_time(tiny_campaign):
     root, defined = tiny_campaign
-    runner.write_result(defined[1], {"wall_s": 1200.0}, root)  # trials of this experiment take 20 min
+    records.write_result(defined[1], {"wall_s": 1200.0}, root)  # trials of this experiment take 20 min
     logs = []
-    assert runner.run("tiny", jobs=1, root=root, time_limit_s=600, log=logs.append) == 0
+    assert scheduler.run("tiny", jobs=1, root=root, time_limit_s=600, log=logs.append) == 0
     assert "not starting tiny-s0: it needs about 20 min, 10 min are left" in logs
-    assert not runner.result_path(defined[0], root).exists()
+    assert not records.result_path(defined[0], root).exists()
     with pytest.raises(ValueError, match=r"time_limit_s must be > 0 and is for local runs"):
-        runner.run("tiny", root=root, time_limit_s=0)
+        scheduler.run("tiny", root=root, time_limit_s=0)
 
 
 def test_at_the_time_limit_running_trials_stop_with_their_resume_points(tiny_campaign, monkeypatch):
@@ -852,7 +852,7 @@ def test_at_the_time_limit_running_trials_stop_with_their_resume_points(tiny_cam
     )
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [long])
     logs = []
-    log = runner.work_dir(long, root) / "log.txt"
+    log = records.work_dir(long, root) / "log.txt"
 
     def started_training() -> bool:
         return log.exists() and '"iteration": 1,' in log.read_text()
@@ -860,7 +860,7 @@ def test_at_the_time_limit_running_trials_stop_with_their_resume_points(tiny_cam
     import threading
 
     passed = threading.Event()  # the time limit: it passes once the trial has trained an iteration
-    monkeypatch.setattr(runner, "_clock", lambda: time.time() + (10**6 if passed.is_set() else 0))
+    monkeypatch.setattr(scheduler, "_clock", lambda: time.time() + (10**6 if passed.is_set() else 0))
 
     def pass_the_limit_once_it_trains():
         give_up = time.time() + 240
@@ -869,14 +869,14 @@ def test_at_the_time_limit_running_trials_stop_with_their_resume_points(tiny_cam
         passed.set()
 
     threading.Thread(target=pass_the_limit_once_it_trains, daemon=True).start()
-    assert runner.run("tiny", jobs=1, root=root, time_limit_s=3600, resume_every_s=600, log=logs.append) == 0
+    assert scheduler.run("tiny", jobs=1, root=root, time_limit_s=3600, resume_every_s=600, log=logs.append) == 0
     assert any(line.startswith("time limit: stopping long-s0") for line in logs), logs
     stopped = [line for line in logs if line.startswith("stopped long-s0 at ")]
     assert stopped and stopped[0].endswith("env steps: the next run continues it from its resume point"), logs
-    progress = runner.resume_progress(long, root)
-    assert progress["curve"] and not runner.result_path(long, root).exists()
+    progress = resume.resume_progress(long, root)
+    assert progress["curve"] and not records.result_path(long, root).exists()
     assert "resume point saved" in log.read_text()
-    assert runner.status("tiny", root)["resumable"] == 1
+    assert status.status("tiny", root)["resumable"] == 1
 
 
 def test_trials_wait_for_what_they_need(tiny_campaign, monkeypatch):
@@ -885,7 +885,7 @@ def test_trials_wait_for_what_they_need(tiny_campaign, monkeypatch):
     missing = Trial("tiny", "missing", "tuned_examples/tiny.yaml", "tiny", {}, {"seed": 0, "gamma": 7})
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [needy, missing])
     logs = []
-    assert runner.run("tiny", jobs=2, root=root, log=logs.append) == 2  # the source fails: its user is skipped
+    assert scheduler.run("tiny", jobs=2, root=root, log=logs.append) == 2  # the source fails: its user is skipped
     assert any(line.startswith("SKIPPED needy") for line in logs)
     assert not any(line.startswith("started needy") for line in logs)
 
@@ -899,24 +899,24 @@ def test_campaigns_run_one_after_another_within_one_time_limit(monkeypatch):
         now[0] += 400.0  # each campaign runs 400 s
         return 1 if campaign == "b" else 0
 
-    monkeypatch.setattr(runner, "_clock", lambda: now[0])
-    monkeypatch.setattr(runner, "run", fake_run)
+    monkeypatch.setattr(scheduler, "_clock", lambda: now[0])
+    monkeypatch.setattr(scheduler, "run", fake_run)
     logs = []
-    assert runner.run_campaigns(["a", "b", "c"], time_limit_s=1000, jobs=2, log=logs.append) == 1
+    assert scheduler.run_campaigns(["a", "b", "c"], time_limit_s=1000, jobs=2, log=logs.append) == 1
     assert [(c, t) for c, t, _ in calls] == [("a", 1000), ("b", 600), ("c", 200)] and calls[0][2] == {"jobs": 2}
     calls.clear()
-    assert runner.run_campaigns(["a", "b", "c", "d"], time_limit_s=700, log=logs.append) == 1
+    assert scheduler.run_campaigns(["a", "b", "c", "d"], time_limit_s=700, log=logs.append) == 1
     assert [(c, t) for c, t, _ in calls] == [("a", 700), ("b", 300)]
     assert logs[-1] == "time limit: not starting campaigns c, d"
     calls.clear()
-    assert runner.run_campaigns(["a", "c"], log=logs.append) == 0  # no limit: every campaign, unlimited
+    assert scheduler.run_campaigns(["a", "c"], log=logs.append) == 0  # no limit: every campaign, unlimited
     assert [(c, t) for c, t, _ in calls] == [("a", None), ("c", None)]
 
 
 # -- the command line -------------------------------------------------------------------------------
 def test_campaign_cli_run_takes_several_campaigns(monkeypatch):
     seen = {}
-    monkeypatch.setattr(runner, "run_campaigns", lambda names, **kw: seen.update(names=names, **kw) or 0)
+    monkeypatch.setattr(scheduler, "run_campaigns", lambda names, **kw: seen.update(names=names, **kw) or 0)
     assert campaign_cli.main(["run", "intersection", "fig5", "--jobs", "2", "--time-limit", "90"]) == 0
     assert seen["names"] == ["intersection", "fig5"] and seen["time_limit_s"] == 5400 and seen["jobs"] == 2
 
@@ -977,7 +977,7 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     ]
     monkeypatch.setitem(trials.CAMPAIGNS, "table2", lambda: list(defined))
     monkeypatch.setattr(crossplay, "CROSSPLAY_EPISODES", 2)
-    assert runner.run("table2", jobs=2, root=tmp_path, log=lambda line: None) == 0
+    assert scheduler.run("table2", jobs=2, root=tmp_path, log=lambda line: None) == 0
     for t in defined:
         for pid in ("predator", "prey"):
             assert (tmp_path / trials.kept_module("table2", t.name, pid) / "module_state.pkl").is_file()
@@ -993,7 +993,7 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     more = defined + [
         dataclasses.replace(defined[0], name="tag-DAMA-s1", overrides={**defined[0].overrides, "seed": 1})
     ]
-    runner.write_result(more[-1], json.loads(runner.result_path(defined[0], tmp_path).read_text()), tmp_path)
+    records.write_result(more[-1], json.loads(records.result_path(defined[0], tmp_path).read_text()), tmp_path)
     shutil.copytree(
         tmp_path / trials.kept_module("table2", defined[0].name, ""),
         tmp_path / trials.kept_module("table2", more[-1].name, ""),
@@ -1081,29 +1081,29 @@ def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_t
     )
     broken = Trial("tiny", "broken", "tuned_examples/tag.yaml", "tiny-tag", {}, {"seed": 0, "gamma": 7})
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [predators, source, broken])
-    held, write_marker = [], runner._write_marker
+    held, write_marker = [], markers.write_marker
     monkeypatch.setattr(
-        runner, "_write_marker", lambda t, r, pid: held.append((t.name, pid)) or write_marker(t, r, pid)
+        scheduler, "write_marker", lambda t, r, pid: held.append((t.name, pid)) or write_marker(t, r, pid)
     )
-    written, portable = {}, runner.portable_paths  # the records as the workers returned them
+    written, portable = {}, records.portable_paths  # the records as the workers returned them
     monkeypatch.setattr(
-        runner, "portable_paths", lambda rec, root: portable(written.setdefault(rec["trial"]["name"], rec), root)
+        records, "portable_paths", lambda rec, root: portable(written.setdefault(rec["trial"]["name"], rec), root)
     )
     logs = []
-    assert runner.run("tiny", jobs=2, address="auto", root=tmp_path, log=logs.append) == 1, logs
+    assert scheduler.run("tiny", jobs=2, address="auto", root=tmp_path, log=logs.append) == 1, logs
     assert logs[0] == "campaign tiny: 3 trial(s) to run, 2 at a time on the Ray cluster at auto"
     failure = next(line for line in logs if line.startswith("FAILED"))  # the cause, not Ray's task header
     assert failure.startswith("FAILED broken: ValueError: ") and "gamma" in failure, failure
-    assert not runner.result_path(broken, tmp_path).exists()
+    assert not records.result_path(broken, tmp_path).exists()
     assert sorted(held) == [(name, os.getpid()) for name in ("broken", "predators", "prey-source")]
     assert not list((tmp_path / "results").rglob("running.json"))  # the driver held each trial while it ran
     kept = tmp_path / trials.kept_module("tiny", "prey-source", "prey")
     assert (kept / "module_state.pkl").is_file() and not (kept.parent / "_").exists()
-    record = json.loads(runner.result_path(predators, tmp_path).read_text())
+    record = json.loads(records.result_path(predators, tmp_path).read_text())
     assert (
         record["experiment"]
         == portable(  # the driver's paths, not the worker's
-            {"experiment": runner.experiment_of(predators, tmp_path)}, tmp_path
+            {"experiment": records.experiment_of(predators, tmp_path)}, tmp_path
         )["experiment"]
     )
     assert record["experiment"]["config"]["load_policies"] == {
@@ -1129,13 +1129,13 @@ def test_a_cluster_worker_loads_the_modules_the_driver_sent_not_the_drivers_path
     module.mkdir(parents=True)
     (module / "module_state.pkl").write_bytes(b"weights")
     experiment = {"config": {"load_policies": {"prey": str(module)}, "gamma": 0.9}}
-    packed = runner._loaded_modules(experiment)
-    on_worker = runner._with_loaded_modules(experiment, packed, tmp_path / "worker")
+    packed = packing.loaded_modules(experiment)
+    on_worker = packing.with_loaded_modules(experiment, packed, tmp_path / "worker")
     assert on_worker == {"config": {"load_policies": {"prey": str(tmp_path / "worker" / "prey")}, "gamma": 0.9}}
     assert (tmp_path / "worker" / "prey" / "module_state.pkl").read_bytes() == b"weights"
     assert experiment["config"]["load_policies"] == {"prey": str(module)}  # the driver's copy is left as it was
-    assert runner._loaded_modules({"config": {}}) is None
-    assert runner._with_loaded_modules(experiment, None, tmp_path / "w2") is experiment
+    assert packing.loaded_modules({"config": {}}) is None
+    assert packing.with_loaded_modules(experiment, None, tmp_path / "w2") is experiment
 
 
 def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(tmp_path, monkeypatch):
@@ -1169,7 +1169,7 @@ def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(
     monkeypatch.setitem(trials.CAMPAIGNS, "delay-models", lambda: list(defined))
     monkeypatch.setattr(delay_tests, "TEST_DELAYS", ["0,3", "random:0-2"])
     monkeypatch.setattr(delay_tests, "FINAL_EVAL_EPISODES", 2)
-    assert runner.run("delay-models", jobs=2, root=tmp_path, log=lambda line: None) == 0
+    assert scheduler.run("delay-models", jobs=2, root=tmp_path, log=lambda line: None) == 0
     shutil.rmtree(tmp_path / "results")  # the checkpoints are gone: the committed modules suffice
     for t in defined:
         data = json.loads(delay_tests.delay_tests_path(t, tmp_path).read_text())

@@ -36,6 +36,8 @@ from unittest import mock
 
 import numpy as np
 
+from reproduction.trials import trials
+
 ROOT = Path(__file__).resolve().parents[2]  # the checkout
 VARIANTS = ("DAMA", "MA", "DA", "DDPG")
 MEASURED = {"snr", "heldout_unexplained"}  # a run recorded before a measure existed is run again
@@ -124,6 +126,7 @@ def unexplained(q: np.ndarray, y: np.ndarray) -> dict[str, float]:
 def heldout_episodes(algo, episodes: int = 100) -> dict:
     """Joint columns of ``episodes`` fresh greedy episodes from the evaluation env runner (its seeds,
     the current weights), leaving its envs and metrics as they were."""
+    # Imported on use, as in run(): this module's measures (gradient_stats, unexplained) need numpy only.
     from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import JointReplayBuffer
 
     algo.eval_env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
@@ -158,11 +161,12 @@ def replay_sampling_kept(algo):
 
 
 def run(variant: str, seed: int, at: list[int], batches: int) -> dict:
+    # Imported here: reproduction.records and rllib_damarl load Ray, RLlib and torch (seconds), and this
+    # module's measures (gradient_stats, unexplained) need numpy only.
     import ray
     import torch
 
-    from reproduction.runner import experiment_of
-    from reproduction.trials import trials
+    from reproduction.records import experiment_of
     from rllib_damarl.integration.local_ray import start_local_ray
     from rllib_damarl.tune import experiment_file as ef
 
