@@ -16,7 +16,9 @@ import pytest
 
 from reproduction import __main__ as campaign_cli
 from reproduction import markers, packing, records, report, resume, scheduler, status, training, trials
+from reproduction.report import delay_models, fig5, gradient_noise, intersection, paper, table2
 from reproduction.trials import Trial
+from rllib_damarl.analysis.stats import bootstrap_ci
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,17 +96,17 @@ def test_unknown_campaign_is_an_error():
 # -- the report's statistics ------------------------------------------------------------------------
 def test_bootstrap_ci_is_deterministic_and_brackets_the_mean():
     v = [-45.0, -44.0, -46.5, -43.2, -44.9]
-    m, lo, hi = report.bootstrap_ci(v)
+    m, lo, hi = bootstrap_ci(v)
     assert m == pytest.approx(np.mean(v)) and lo < m < hi
-    assert (m, lo, hi) == report.bootstrap_ci(v)
+    assert (m, lo, hi) == bootstrap_ci(v)
     assert min(v) <= lo and hi <= max(v)
-    assert report.bootstrap_ci([3.0]) == (3.0, 3.0, 3.0)
-    wide = report.bootstrap_ci([0.0, 10.0, 0.0, 10.0])
+    assert bootstrap_ci([3.0]) == (3.0, 3.0, 3.0)
+    wide = bootstrap_ci([0.0, 10.0, 0.0, 10.0])
     assert wide[2] - wide[1] > hi - lo
     with pytest.raises(ValueError):
-        report.bootstrap_ci([])
+        bootstrap_ci([])
     with pytest.raises(ValueError):
-        report.bootstrap_ci([1.0, float("nan")])
+        bootstrap_ci([1.0, float("nan")])
 
 
 def test_bootstrap_combination_ci_of_a_gap():
@@ -113,7 +115,7 @@ def test_bootstrap_combination_ci_of_a_gap():
     a, b = [10.0, 11.0, 12.0], [1.0, 2.0, 3.0]
     m, lo, hi = bootstrap_combination_ci([a, b], [1, -1])
     assert m == pytest.approx(9.0) and lo < m < hi and (m, lo, hi) == bootstrap_combination_ci([a, b], [1, -1])
-    assert hi - lo > report.bootstrap_ci(a)[2] - report.bootstrap_ci(a)[1]  # both groups' spread counts
+    assert hi - lo > bootstrap_ci(a)[2] - bootstrap_ci(a)[1]  # both groups' spread counts
     assert bootstrap_combination_ci([[2.0], [5.0]], [1, -1]) == (-3.0, -3.0, -3.0)
     for groups, weights in (([a], [1, -1]), ([], []), ([a, []], [1, -1]), ([a, [float("nan")]], [1, -1])):
         with pytest.raises(ValueError):
@@ -200,14 +202,14 @@ def test_fig5_gap_and_its_growth(tmp_path):
         for seed, x in enumerate(xs)
     ]
     cells = report.Cells(records)
-    gap, n = report.fig5_gap(cells, "navigation", 0.2, (1,))
+    gap, n = fig5.gap(cells, "navigation", 0.2, (1,))
     assert n == 2 and gap[0] == pytest.approx(1.0) and gap[1] <= 1.0 <= gap[2]
-    growth, _ = report.fig5_gap(cells, "navigation", 0.2, (10, 1))
+    growth, _ = fig5.gap(cells, "navigation", 0.2, (10, 1))
     assert growth[0] == pytest.approx(8.0) and growth[1] > 0
-    assert report.fig5_gap(report.Cells(records[:-1]), "navigation", 0.2, (10,)) == (None, 1)
-    row = next(line for line in report.fig5_gap_table(cells) if line.startswith("| navigation | 0.2 |"))
+    assert fig5.gap(report.Cells(records[:-1]), "navigation", 0.2, (10,)) == (None, 1)
+    row = next(line for line in fig5.gap_table(cells) if line.startswith("| navigation | 0.2 |"))
     assert row.endswith("**holds** |") and "(0 seeds)" in row  # k=2, 4, 7 not run: no gap there
-    assert report._plot_fig5(cells, tmp_path / "fig5.png").stat().st_size > 0
+    assert fig5._plot(cells, tmp_path / "fig5.png").stat().st_size > 0
 
 
 def test_late_swing_is_the_range_of_the_greedy_evaluations_in_the_last_40_percent():
@@ -239,11 +241,9 @@ def test_late_swing_is_the_range_of_the_greedy_evaluations_in_the_last_40_percen
         record(1, "MA", [None] * 6 + [-1.0, -21.0, None, None], seed=1),
         record(0, "DAMA", [None] * 6 + [-1.0, -2.0, None, None], seed=0),
     ]
-    row = next(
-        line for line in report.fig5_swing_table(report.Cells(records)) if line.startswith("| navigation | 0.2 |")
-    )
+    row = next(line for line in fig5.swing_table(report.Cells(records)) if line.startswith("| navigation | 0.2 |"))
     assert row == "| navigation | 0.2 | (1 seed) | 3.00 [2.00, 4.00] (n=2) | 15.00 [10.00, 20.00] (n=2) |"
-    assert report.fig5_swing_table(report.Cells([])) == []
+    assert fig5.swing_table(report.Cells([])) == []
 
 
 def test_crossed_bootstrap_resamples_each_sides_runs():
@@ -254,7 +254,7 @@ def test_crossed_bootstrap_resamples_each_sides_runs():
 
     m = np.array([[1.0, 1.1, 0.9], [1.0, 0.9, 1.1], [3.0, 3.1, 2.9]])
     mean, lo, hi = bootstrap_crossed_ci(m)
-    naive = report.bootstrap_ci(m.ravel())
+    naive = bootstrap_ci(m.ravel())
     assert mean == pytest.approx(m.mean()) and lo < mean < hi and (hi - lo) > 1.2 * (naive[2] - naive[1])
     assert bootstrap_crossed_ci(np.full((2, 3), 2.0)) == (2.0, 2.0, 2.0)
     for bad in (np.zeros(3), np.zeros((0, 2)), [[1.0, float("nan")]]):
@@ -394,7 +394,7 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
 def test_report_reads_the_gradient_noise_experiment(tmp_path):
     """experiments/predator_gradient_noise.py's JSON: a table per variant, and by the verdict rule whether
     each decentralized variant's SNR is above its centralized twin's (here: DA above DAMA at the last point)."""
-    assert report.gradient_noise_table(tmp_path) == []
+    assert gradient_noise.findings(tmp_path) == []
     snr = {"DAMA": (1.0, 0.5), "MA": (1.0, 1.0), "DA": (1.1, 3.0), "DDPG": (1.2, 2.0)}
     runs = [
         {
@@ -409,10 +409,10 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
         for v in snr
         for seed in range(3)
     ]
-    path = tmp_path / report.GRADIENT_NOISE
+    path = tmp_path / gradient_noise.GRADIENT_NOISE
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
-    lines = report.gradient_noise_table(tmp_path)
+    lines = gradient_noise.findings(tmp_path)
     assert (
         "DA's SNR above DAMA's: inconclusive at 65k, holds at 195k; DDPG's SNR above MA's: inconclusive at 65k, "
         "holds at 195k; so the centralized critics' noisier actor gradient is one reason"
@@ -423,7 +423,7 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
         {**r, "points": [r["points"][0], {**r["points"][1], "snr": 0.6}]} if r["variant"] == "DA" else r for r in runs
     ]
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
-    lines = report.gradient_noise_table(tmp_path)
+    lines = gradient_noise.findings(tmp_path)
     assert "DDPG's SNR above MA's: pending at 65k, pending at 195k" in lines[0]
     assert "noise of the actor gradient does not tell them apart at these seeds" in lines[0]
     runs = [
@@ -435,7 +435,7 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
     assert (
         "noise of the actor gradient tells them apart only where DA's SNR is above DAMA's at 195k, and it is not shown"
-    ) in report.gradient_noise_table(tmp_path)[0]
+    ) in gradient_noise.findings(tmp_path)[0]
 
 
 def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
@@ -468,10 +468,10 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
             for seed in range(3)
         ]
 
-    path = tmp_path / report.GRADIENT_NOISE
+    path = tmp_path / gradient_noise.GRADIENT_NOISE
     path.parent.mkdir(parents=True)
-    path.write_text(json.dumps({"batches": 64, "runs": runs({v: (None, None) for v in report.VARIANTS})}))
-    lines = report.gradient_noise_table(tmp_path)
+    path.write_text(json.dumps({"batches": 64, "runs": runs({v: (None, None) for v in trials.VARIANTS})}))
+    lines = gradient_noise.findings(tmp_path)
     assert not any("critic fit" in line for line in lines)
     assert "or a harder regression on three times the input." in lines[0]
     path.write_text(
@@ -479,7 +479,7 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
             {"batches": 64, "runs": runs({"DAMA": (0.5, 0.6), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.2, 0.4)})}
         )
     )
-    lines = report.gradient_noise_table(tmp_path)
+    lines = gradient_noise.findings(tmp_path)
     assert "or a harder regression" not in lines[0]
     (fit,) = [line for line in lines if line.startswith("**The predators' critic fit**")]
     assert (
@@ -497,7 +497,7 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
             {"batches": 64, "runs": runs({"DAMA": (0.5, 0.2), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.5, 0.5)})}
         )
     )
-    (fit,) = [line for line in report.gradient_noise_table(tmp_path) if "critic fit" in line]
+    (fit,) = [line for line in gradient_noise.findings(tmp_path) if "critic fit" in line]
     assert "held-out episodes: DA's critic fits better than DAMA's: inconclusive at 65k, does not hold at 195k" in fit
     assert (
         "so on held-out episodes the centralized critics fit at least as well, and a harder regression is not why"
@@ -507,7 +507,7 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
     for r in runs_:  # the same held-out fit; on replay DA fits better than DAMA at 195k
         r["points"][1]["train_unexplained"] = (0.6 if r["variant"] == "DAMA" else 0.3) + 0.01 * r["seed"]
     path.write_text(json.dumps({"batches": 64, "runs": runs_}))
-    (fit,) = [line for line in report.gradient_noise_table(tmp_path) if "critic fit" in line]
+    (fit,) = [line for line in gradient_noise.findings(tmp_path) if "critic fit" in line]
     assert (
         "so on held-out episodes the critics' fit does not tell the centralized and the decentralized ones apart "
         "at these seeds (on their own replay, DA's critic fits better than DAMA's at 195k: "
@@ -540,7 +540,7 @@ def test_fig5_short_delays_say_why_ma_keeps_up():
             record(2, "DAMA", -14.0, [-35, -25, -20, -14], seed),
         )
     ]
-    lines = report.fig5_short_delays(report.Cells(records))
+    lines = fig5.short_delays(report.Cells(records))
     (finding,) = [line for line in lines if line.startswith("**")]
     assert finding.startswith(
         "**navigation, dt 0.1 s: MA ends above DAMA at k=1, 2.** MA's greedy return at k=0 and "
@@ -553,7 +553,7 @@ def test_fig5_short_delays_say_why_ma_keeps_up():
     assert rows[0] == "| navigation | 0.1 | 0 | both | 3 | -30.00 | -20.00 | -15.00 | -10.00 | -9.90 |"
     assert rows[1] == "| navigation | 0.1 | 1 | DAMA | 3 | -25.00 | -21.00 | -16.00 | -14.00 | -13.90 |"
     assert len(rows) == 5
-    assert not [line for line in report.fig5_short_delays(report.Cells(records[:2] + records[3:4])) if "**" in line]
+    assert not [line for line in fig5.short_delays(report.Cells(records[:2] + records[3:4])) if "**" in line]
 
 
 def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
@@ -583,7 +583,7 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     fig5 = page.split("## Fig. 5", 1)[1].split("\n## ", 1)[0]
     rows = [line for line in fig5.splitlines() if line.startswith('| "')]
     assert len(rows) == 4 * (5 + 2)  # per panel: DAMA vs MA at k=1..10, and k=0 vs k=10 for each
-    exception = [line for line in rows if line.startswith(f"| {report.FIG5_EXCEPTION}")]
+    exception = [line for line in rows if line.startswith(f"| {paper.FIG5_EXCEPTION}")]
     assert len(exception) == 1 and "navigation, dt 0.1 s, k=1" in exception[0] and "**does not hold**" in exception[0]
     assert all("**holds**" in line for line in rows if line not in exception)
     assert "| navigation | 0.2 | 0 | DAMA | -9.80 [-10.00, -9.60] (n=3) |" in fig5  # k=0: one run of both
@@ -595,7 +595,8 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig5.png").is_file()
     inter = page.split("## The unsignalized intersection", 1)[1].split("\n## ", 1)[0]
     assert "over the 12 comparisons of the table below): 12 hold." in inter
-    assert report.INT_SETTINGS in inter and "`twin_q: false`" in report.INT_SETTINGS  # what "paper" rows are
+    assert intersection.INT_SETTINGS in inter
+    assert "`twin_q: false`" in intersection.INT_SETTINGS  # what "paper" rows are
     assert "| TD3 extension | 0.8 | DAMA | 0.92 [0.91, 0.93] (n=5) | 0.08 [0.07, 0.09] (n=5) |" in inter
     # per seed, in %: seed s succeeds 90 + s (DAMA) or 30 + s (MA) of the 100 test episodes
     assert (
@@ -1005,7 +1006,7 @@ def test_table2_crossplay_from_committed_modules(tmp_path, monkeypatch):
     assert crossplay.run_crossplay(tmp_path, log=lambda line: None, episodes=2, defined=defined) == [written[0]]
     pairs = report.Cells(crossplay.pair_records(tmp_path))
     assert len(pairs.values("touches_per_episode", delay_s=0.2)) == 4
-    lines = report.table2_tables(pairs)
+    lines = table2.tables(pairs)
     assert any(line.startswith("| DDPG | ") and "/ 9.1 ± 1.9" in line for line in lines)
     assert [r["trial"]["name"] for r in report.load_results("table2", tmp_path)] == [t.name for t in defined]
     page = report.report(root=tmp_path).read_text()  # the cross-play files beside the results are not trials
@@ -1018,9 +1019,9 @@ def test_table2_scale_compares_every_cell_with_the_papers():
     variants = ("DAMA", "MA", "DA", "DDPG")
     records = []
     for d in (0.2, 0.4, 0.6):
-        paper = {(prey, pred): report.PAPER_TABLE2[d][prey][pred][0] for prey in variants for pred in variants}
-        flipped = dict(zip(sorted(paper, key=paper.get), sorted(paper.values(), reverse=True)))
-        for (prey, pred), v in paper.items():
+        quoted = {(prey, pred): paper.TABLE2[d][prey][pred][0] for prey in variants for pred in variants}
+        flipped = dict(zip(sorted(quoted, key=quoted.get), sorted(quoted.values(), reverse=True)))
+        for (prey, pred), v in quoted.items():
             if d == 0.6 and (prey, pred) == ("DA", "DA"):
                 continue
             ours = (flipped[(prey, pred)] if d == 0.4 else v) / 10
@@ -1031,17 +1032,17 @@ def test_table2_scale_compares_every_cell_with_the_papers():
                 }
                 for e in (-0.01, 0.01)
             ]
-    lines = report.table2_scale(report.Cells(records))
+    lines = table2.scale(report.Cells(records))
     rows = [line for line in lines if line.startswith("| 0.")]
     assert rows[0] == "| 0.2 | 0.81 to 1.70 | 8.1 to 17.0 | 10.0 (10.0 to 10.0) | 1.00 |"
     assert rows[1].startswith("| 0.4 | 0.73 to 1.76 | 7.3 to 17.6 |") and rows[1].endswith(" | -1.00 |")
     assert len(rows) == 2
-    assert report.table2_scale(report.Cells([])) == []
-    words = report.table2_findings(report.Cells(records))[1]
+    assert table2.scale(report.Cells([])) == []
+    words = table2.findings(report.Cells(records))[1]
     assert (
         "are at 0.2 s, DAMA's against every prey, and the DDPG predators touch least against the DAMA prey; at 0.4 s, "
     ) in words and "at 0.6 s" not in words
-    assert list(report._ranks([3.0, 1.0, 3.0, 2.0])) == [3.5, 1.0, 3.5, 2.0]
+    assert list(table2._ranks([3.0, 1.0, 3.0, 2.0])) == [3.5, 1.0, 3.5, 2.0]
 
 
 @pytest.mark.ray
@@ -1152,7 +1153,7 @@ def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(
             "tiny-observed-s0",
             "tuned_examples/tiny.yaml",
             "tiny",
-            {"task": "navigation", "training delay": report.DM_OBS},
+            {"task": "navigation", "training delay": delay_models.DM_OBS},
             {"action_delay": {"uniform": [0, 2]}, "observe_delay": True, "seed": 0},
             keep_modules=agents,
         ),
@@ -1161,7 +1162,7 @@ def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(
             "tiny-conservative-s0",
             "tuned_examples/tiny.yaml",
             "tiny",
-            {"task": "navigation", "training delay": report.DM_CONS},
+            {"task": "navigation", "training delay": delay_models.DM_CONS},
             {"action_delay": {"uniform": [0, 2], "per": "step", "conservative": True}, "seed": 0},
             keep_modules=agents,
         ),
@@ -1179,5 +1180,5 @@ def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(
     tested = report.Cells(delay_tests.delay_test_records(tmp_path))
     assert len(tested.values("team_return", **{"test delay": "3"})) == 2
     page = report.report(root=tmp_path).read_text()
-    assert f"| {report.DM_CONS} | " in page and "| training delay | 0 | 3 | random:0-2 |" in page
+    assert f"| {delay_models.DM_CONS} | " in page and "| training delay | 0 | 3 | random:0-2 |" in page
     assert (tmp_path / "docs" / "img" / "reproduction" / "delay-models.png").is_file()

@@ -1,0 +1,104 @@
+"""The numbers the report is made of: the result files of the trials a campaign still defines, each
+trial's metrics (its final greedy evaluation, or one read from its learning curve), and cells of trials
+grouped by label, with the mean and 95% interval of a cell."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from reproduction.records import ROOT, results_dir
+from reproduction.trials import trials
+from rllib_damarl.analysis.stats import binomial_ci, bootstrap_ci, bootstrap_crossed_ci
+
+MIN_SEEDS = 2  # fewer finished seeds in a cell: no verdict yet
+FAILED_RUN, FAILED_BELOW = "failed_run", 0.5  # a run whose greedy success rate ends below 50%
+LATE_SWING, LATE_FRACTION = "late_swing", 0.4  # how far a run's greedy return moves in its last 40%
+
+
+def load_results(campaign: str, root: Path = ROOT) -> list[dict]:
+    """The campaign's result files that belong to a trial it defines (with the same overrides); other
+    files beside them (Table II's cross-play) are not trial results."""
+    defined = {t.name: t for t in trials(campaign)}
+    out = []
+    for path in sorted(results_dir(campaign, root).glob("*.json")):
+        if path.stem not in defined:
+            continue
+        record = json.loads(path.read_text())
+        trial = defined.get(record["trial"]["name"])
+        if trial is None or record["trial"]["overrides"] != trial.overrides:
+            continue  # a trial no longer in the campaign (or redefined): not counted
+        out.append(record)
+    return out
+
+
+def metric(record: dict, name: str) -> float | None:
+    """A trial's final greedy-evaluation mean of ``name``: ``team_return``, a task metric,
+    ``predator_return`` (the predators' summed returns, predator-prey) or :data:`FAILED_RUN` (1 when
+    the run's success rate is below :data:`FAILED_BELOW`, else 0: its mean over seeds is the fraction
+    of failed runs) or :data:`LATE_SWING` (not a final value: the range, max - min, of the run's greedy
+    evaluations of team return during training (the curve's, not the final evaluation) in its last
+    :data:`LATE_FRACTION` of env steps; ``None`` with fewer than 2 of them)."""
+    if name == LATE_SWING:
+        start = (1 - LATE_FRACTION) * record["env_steps"]
+        late = [p["eval_return"] for p in record.get("curve", []) if "eval_return" in p and p["env_steps"] >= start]
+        return float(max(late) - min(late)) if len(late) >= 2 else None
+    final = record["final_eval"]
+    if name == "predator_return":
+        returns = final.get("agent_returns", {})
+        predators = [v["mean"] for aid, v in returns.items() if aid.startswith("adversary")]
+        return float(sum(predators)) if predators else None
+    if name == FAILED_RUN:
+        success = final.get("success_rate")
+        return None if success is None else float(success["mean"] < FAILED_BELOW)
+    v = final.get(name)
+    return None if v is None else float(v["mean"])
+
+
+@dataclasses.dataclass
+class Cells:
+    """Final metric values grouped by cell labels."""
+
+    records: list[dict]
+
+    def _selected(self, metric_name: str, labels: dict) -> list[tuple[dict, float]]:
+        out = []
+        for r in self.records:
+            if all(r["trial"]["labels"].get(k) == v for k, v in labels.items()):
+                v = metric(r, metric_name)
+                if v is not None:
+                    out.append((r, v))
+        return out
+
+    def values(self, metric_name: str, **labels) -> list[float]:
+        return [v for _, v in self._selected(metric_name, labels)]
+
+    def ci(self, metric_name: str, **labels) -> tuple[float, float, float] | None:
+        """Mean and 95% bootstrap interval over the selected trials; of :data:`FAILED_RUN` (0 or 1 per
+        run) the exact binomial interval of the fraction; over cross-play pairs (records with a
+        ``pair`` of runs) the two-way bootstrap that resamples each side's runs."""
+        selected = self._selected(metric_name, labels)
+        if len(selected) < MIN_SEEDS:
+            return None
+        if metric_name == FAILED_RUN:
+            return binomial_ci(int(sum(v for _, v in selected)), len(selected))
+        if not all("pair" in r for r, _ in selected):
+            return bootstrap_ci([v for _, v in selected])
+        rows = list(dict.fromkeys(r["pair"][0] for r, _ in selected))
+        cols = list(dict.fromkeys(r["pair"][1] for r, _ in selected))
+        m = np.full((len(rows), len(cols)), np.nan)
+        for r, v in selected:
+            m[rows.index(r["pair"][0]), cols.index(r["pair"][1])] = v
+        if np.isnan(m).any() or len(selected) != m.size:
+            raise ValueError(f"cross-play cell {labels}: not every pair of its {len(rows)} x {len(cols)} runs once")
+        return bootstrap_crossed_ci(m)
+
+
+def curve_mean(cells: Cells, key: str, step: int, **labels) -> float | None:
+    """The seed mean of each run's last ``key`` at or before ``step`` env steps (None unless every run has one)."""
+    runs = [r for r in cells.records if all(r["trial"]["labels"].get(k) == v for k, v in labels.items())]
+    last = [[p[key] for p in r["curve"] if p.get(key) is not None and p["env_steps"] <= step] for r in runs]
+    return float(np.mean([v[-1] for v in last])) if runs and all(last) else None
