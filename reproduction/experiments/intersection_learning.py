@@ -20,6 +20,12 @@ import json
 import time
 from pathlib import Path
 
+import ray
+import torch
+
+from rllib_damarl.analysis.evaluation import evaluate
+from rllib_damarl.integration.local_ray import start_local_ray
+from rllib_damarl.tune import experiment_file as ef
 from rllib_damarl.tune import tuned_examples
 
 VARIANTS = {"DAMA": True, "MA": False}  # centralized critics in both; aware or not
@@ -29,8 +35,6 @@ VALIDATION_SEED, TEST_SEED = 20_000, 10_000  # episode seeds: validation 20000+,
 
 
 def build(variant: str, delay_s: float, seed: int, steps: int, sets: list[str]):
-    from rllib_damarl.tune import experiment_file as ef
-
     name, exp = next(iter(ef.load(YAML).items()))
     cfg = exp["config"]
     for key, value in [
@@ -60,12 +64,6 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", default="results/intersection_learning")
     args = p.parse_args()
-
-    import ray
-    import torch
-
-    from rllib_damarl.analysis.evaluation import evaluate
-    from rllib_damarl.integration.local_ray import start_local_ray
 
     torch.set_num_threads(1)
     config, cfg = build(args.variant, args.delay_s, args.seed, args.steps, args.set)

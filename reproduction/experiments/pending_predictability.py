@@ -46,6 +46,7 @@ class Steps(NamedTuple):
 
 def collect(checkpoint: str, episodes: int, seed: int, exploration_scale: float = 0.0) -> Steps:
     """Every agent step of greedy (or, with ``exploration_scale``, noisy) episodes of a checkpoint."""
+    # Imported here: rllib_damarl loads Ray, RLlib and torch (seconds), and the fits below need numpy only.
     from rllib_damarl.analysis.evaluation import GreedyAgents, load, make_world
     from rllib_damarl.delays.world import PENDING_ACTIONS
 

@@ -14,13 +14,16 @@ import json
 import time
 from pathlib import Path
 
+import ray
+import torch
+
+from rllib_damarl import with_delays
+from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig
 from rllib_damarl.algorithms.dama_ddpg.variants import VARIANTS
+from rllib_damarl.integration.local_ray import start_local_ray
 
 
 def build(variant: str, delay: int, seed: int, steps: int, eval_episodes: int):
-    from rllib_damarl import with_delays
-    from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig
-
     centralized, aware = VARIANTS[variant]
     agents = ["agent_0", "agent_1", "agent_2"]
     config = (
@@ -52,11 +55,6 @@ def main() -> None:
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--out", default="results/spread_learning")
     args = p.parse_args()
-
-    import ray
-    import torch
-
-    from rllib_damarl.integration.local_ray import start_local_ray
 
     torch.set_num_threads(1)
     start_local_ray(1, log_to_driver=False)
