@@ -36,8 +36,6 @@ from unittest import mock
 
 import numpy as np
 
-from reproduction.trials import trials
-
 ROOT = Path(__file__).resolve().parents[2]  # the checkout
 VARIANTS = ("DAMA", "MA", "DA", "DDPG")
 MEASURED = {"snr", "heldout_unexplained"}  # a run recorded before a measure existed is run again
@@ -161,12 +159,14 @@ def replay_sampling_kept(algo):
 
 
 def run(variant: str, seed: int, at: list[int], batches: int) -> dict:
-    # Imported here: reproduction.records and rllib_damarl load Ray, RLlib and torch (seconds), and this
-    # module's measures (gradient_stats, unexplained) need numpy only.
+    # Imported here: reproduction.records and rllib_damarl load Ray, RLlib and torch (seconds), which this
+    # module's measures (gradient_stats, unexplained) do not need, and `reproduction` is importable only
+    # when the script runs as `python -m reproduction.experiments.predator_gradient_noise`.
     import ray
     import torch
 
     from reproduction.records import experiment_of
+    from reproduction.trials import trials
     from rllib_damarl.integration.local_ray import start_local_ray
     from rllib_damarl.tune import experiment_file as ef
 
