@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -149,7 +150,7 @@ def ppo_speaker_listener(tmp: Path) -> dict:
     config = (
         PPOConfig()
         .environment("damarl/mpe_speaker_listener", env_config={"continuous_actions": False})
-        .multi_agent(policies={"speaker_0", "listener_0"}, policy_mapping_fn=mapping)
+        .multi_agent(policies={"listener_0", "speaker_0"}, policy_mapping_fn=mapping)
         .env_runners(num_env_runners=0)
         .training(train_batch_size_per_learner=200, minibatch_size=50, num_epochs=2)
         .debugging(seed=11)
@@ -187,6 +188,9 @@ RUNS = {f.__name__: f for f in (dama_ddpg_spread, dama_ddpg_tag_random, ppo_spea
 
 
 def main() -> None:
+    if os.environ.get("PYTHONHASHSEED") != "0":  # RLlib keeps PPO's policies in a set: their order, and so
+        os.environ["PYTHONHASHSEED"] = "0"  # which initial weights each gets, follows the hash seed
+        os.execv(sys.executable, [sys.executable, *sys.argv])
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, help="JSON file to write")
     p.add_argument("--only", nargs="*", choices=sorted(RUNS), help="these runs only")
