@@ -49,3 +49,23 @@ def test_a_pickle_that_names_an_old_path_loads():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         assert pickle.loads(old) == RandomDelay(0, 3)
+
+
+def test_the_built_wheel_ships_the_tuned_examples_and_no_campaign_code(tmp_path):
+    """``pip wheel .`` from this checkout: the package with every top-level tuned example as package
+    data (what ``damarl examples`` and ``damarl train NAME`` read after a plain install), no
+    ``reproduction`` and no ``benchmarks``."""
+    import subprocess
+    import sys
+    import zipfile
+
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", str(ROOT), "-w", str(tmp_path)],
+        check=True,
+        capture_output=True,
+    )
+    (wheel,) = tmp_path.glob("rllib_damarl-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    shipped = {Path(n).name for n in names if n.startswith("rllib_damarl/tuned_examples/")}
+    assert shipped == {p.name for p in (ROOT / "tuned_examples").glob("*.yaml")}
+    assert {n.split("/")[0] for n in names} == {"rllib_damarl", wheel.name.split("-py3")[0] + ".dist-info"}
