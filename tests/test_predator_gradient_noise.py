@@ -34,14 +34,26 @@ def test_a_tiny_run_measures_the_predators_actor_gradient(tmp_path):
     import sys
 
     out = tmp_path / "noise.json"
-    cmd = [sys.executable, str(SCRIPT), "--at", "1", "--batches", "2", "--variants", "DAMA", "--out", str(out)]
-    subprocess.run(cmd, check=True, capture_output=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "reproduction.experiments.predator_gradient_noise",
+        "--at",
+        "1",
+        "--batches",
+        "2",
+        "--variants",
+        "DAMA",
+        "--out",
+        str(out),
+    ]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=SCRIPT.parents[2])
     ((row,),) = [json.loads(out.read_text())["runs"]]
     (point,) = row["points"]
     assert (row["variant"], row["seed"], row["at"]) == ("DAMA", 0, [1]) and point["env_steps"] >= 1
     assert point["snr"] > 0 and -1 <= point["mean_cosine"] <= 1 and point["grad_norm"] > 0
     mtime = out.stat().st_mtime_ns
-    subprocess.run(cmd, check=True, capture_output=True)  # resumable: the finished run is kept
+    subprocess.run(cmd, check=True, capture_output=True, cwd=SCRIPT.parents[2])  # resumable: the finished run is kept
     assert out.stat().st_mtime_ns == mtime
 
 
@@ -59,7 +71,7 @@ def _trained(ray_session, measure_after: int | None, iterations: int = 3):
     after iteration ``measure_after``; its predator weights and an evaluation's return after them."""
     import torch
 
-    from reproduction.runner import experiment_of
+    from reproduction.records import experiment_of
     from reproduction.trials import trials
     from rllib_damarl.tune import experiment_file as ef
 
