@@ -7,7 +7,7 @@ samples by what they were doing.
     .venv/bin/python benchmarks/trial_profile.py --pid PID --save benchmarks/results/trial_profile-NAME.txt.gz
     .venv/bin/python benchmarks/trial_profile.py --raw benchmarks/results/trial_profile-NAME.txt.gz  # again
 
-PID is a trial's training process (`damarl train`, or a campaign trial: `pgrep -f campaign.runner`).
+PID is a trial's training process (`damarl train`, or a campaign trial: `pgrep -f reproduction.training`).
 Each main-thread sample goes to the first category, in the order listed, whose function is on its
 stack (Ray's helper threads, which wait, are left out). Prints a table of shares.
 """

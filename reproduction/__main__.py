@@ -4,6 +4,7 @@
                                [--resume-every SECONDS] [--time-limit MINUTES]
     python -m reproduction status NAME
     python -m reproduction report
+    python -m reproduction baselines [NAME ...] [--episodes N]
 
 Errors print one line and exit with status 2, as ``damarl`` does.
 """
@@ -13,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from reproduction import report, scheduler, status
+from reproduction import baselines, report, scheduler, status
 from reproduction.training import RESUME_EVERY_S
 from reproduction.trials import CAMPAIGNS
 from rllib_damarl.cli import EXIT_USAGE, CLIError
@@ -68,6 +69,16 @@ def cmd_status(args) -> int:
     return 0
 
 
+def cmd_baselines(args) -> int:
+    for name in args.names:
+        if name not in CAMPAIGNS:
+            raise CLIError(f"unknown campaign {name!r}; choose from {sorted(CAMPAIGNS)}")
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    print(f"written: {baselines.write_baselines(args.names or list(CAMPAIGNS), episodes=args.episodes)}")
+    return 0
+
+
 def cmd_report(args) -> int:
     print(f"written: {report.report()}")
     return 0
@@ -109,6 +120,10 @@ def parser() -> argparse.ArgumentParser:
     cs.set_defaults(func=cmd_status)
     rp = sub.add_parser("report", help="regenerate docs/reproduction.md from the finished trials")
     rp.set_defaults(func=cmd_report)
+    bl = sub.add_parser("baselines", help="play the random policy in every trial's world (for normalized scores)")
+    bl.add_argument("names", nargs="*", metavar="NAME", help="campaigns (default: all)")
+    bl.add_argument("--episodes", type=int, default=baselines.EPISODES)
+    bl.set_defaults(func=cmd_baselines)
     return p
 
 

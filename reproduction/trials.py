@@ -31,8 +31,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from rllib_damarl.algorithms.dama_ddpg.variants import VARIANTS
+
 # The ablations as (centralized_critic, aware): the paper's four algorithms.
-VARIANTS = {"DAMA": (True, True), "MA": (True, False), "DA": (False, True), "DDPG": (False, False)}
 
 # Greedy evaluation of every finished trial: episodes and the seed of the first (fixed for all).
 FINAL_EVAL_EPISODES = 100

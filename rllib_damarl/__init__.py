@@ -15,7 +15,8 @@ Public API:
 
 Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` and the env names
 ``damarl/mpe_speaker_listener``,
-``damarl/mpe_spread``, ``damarl/mpe_tag``, ``damarl/stop_on_target`` and ``damarl/delayed``.
+``damarl/mpe_spread``, ``damarl/mpe_tag``, ``damarl/intersection``, ``damarl/stop_on_target``,
+``damarl/delayed`` and ``damarl/delayed_single``.
 """
 
 from rllib_damarl import _moved

@@ -1,5 +1,5 @@
 """Learning runs on the unsignalized intersection (damarl/intersection, the paper's Section V-B):
-one trial of ``rllib_damarl/tuned_examples/intersection.yaml`` at one delay, variant and seed, then the greedy
+one trial of ``tuned_examples/intersection.yaml`` at one delay, variant and seed, then the greedy
 evaluation of its final checkpoint (the same as ``damarl evaluate``).
 
     .venv/bin/python reproduction/experiments/intersection_learning.py --variant DAMA --delay-s 0.8 --seed 0

@@ -48,7 +48,7 @@ def collect(checkpoint: str, episodes: int, seed: int, exploration_scale: float 
     """Every agent step of greedy (or, with ``exploration_scale``, noisy) episodes of a checkpoint."""
     # Imported here: rllib_damarl loads Ray, RLlib and torch (seconds), and the fits below need numpy only.
     from rllib_damarl.analysis.evaluation import GreedyAgents, load, make_world
-    from rllib_damarl.delays.world import PENDING_ACTIONS
+    from rllib_damarl.delays.keys import PENDING_ACTIONS
 
     trained = load(checkpoint)
     world = make_world(trained)

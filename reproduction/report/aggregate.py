@@ -12,6 +12,7 @@ random policy (:mod:`reproduction.baselines`) and a reference named where it is 
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,15 +45,21 @@ def _rng() -> np.random.RandomState:
     return np.random.RandomState(SEED)
 
 
+def _estimate(score_dict: dict, func, reps: int) -> tuple[dict, dict]:
+    """rliable's stratified bootstrap (arch underneath: its warning that ``random_state`` is deprecated
+    is about arch's own API, which rliable 1.2 still uses; the seeded state keeps the page reproducible)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+        return rly.get_interval_estimates(score_dict, func, reps=reps, random_state=_rng())
+
+
 def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = REPS) -> Estimate:
     """P(X > Y): for a task, the chance that a run of X scores above a run of Y (ties count half:
     the Mann-Whitney U statistic over runs x runs), averaged over tasks. ``x``, ``y``: (runs, tasks)."""
     x, y = _matrix(x), _matrix(y)
     if x.shape[1] != y.shape[1]:
         raise ValueError(f"P(X > Y) needs the same tasks for both, got {x.shape[1]} and {y.shape[1]}")
-    point, interval = rly.get_interval_estimates(
-        {"x,y": (x, y)}, lambda a, b: np.array([_improvement(a, b)]), reps=reps, random_state=_rng()
-    )
+    point, interval = _estimate({"x,y": (x, y)}, lambda a, b: np.array([_improvement(a, b)]), reps)
     return Estimate(
         float(point["x,y"][0]),
         float(interval["x,y"][0, 0]),
@@ -73,9 +80,7 @@ def _improvement(x: np.ndarray, y: np.ndarray) -> float:
 def iqm(scores: np.ndarray, reps: int = REPS) -> Estimate:
     """The interquartile mean of ``scores`` (runs, tasks) pooled over runs and tasks."""
     s = _matrix(scores)
-    point, interval = rly.get_interval_estimates(
-        {"s": s}, lambda a: np.array([metrics.aggregate_iqm(a)]), reps=reps, random_state=_rng()
-    )
+    point, interval = _estimate({"s": s}, lambda a: np.array([metrics.aggregate_iqm(a)]), reps)
     return Estimate(
         float(point["s"][0]), float(interval["s"][0, 0]), float(interval["s"][1, 0]), s.shape[1], s.shape[0]
     )

@@ -1,6 +1,6 @@
 """The numbers the report is made of: the result files of the trials a campaign still defines, each
 trial's metrics (its final greedy evaluation, or one read from its learning curve), and cells of trials
-grouped by label, with the mean and 95% interval of a cell."""
+grouped by label: a cell's mean and interval, and the test of one cell against another."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from reproduction.records import ROOT, results_dir
+from reproduction.report.comparisons import MIN_SEEDS, OURS, PAPER, Comparison, Family, compare
 from reproduction.trials import trials
-from rllib_damarl.analysis.stats import binomial_ci, bootstrap_ci, bootstrap_crossed_ci
+from rllib_damarl.analysis.stats import binomial_ci, bootstrap_crossed_ci, t_interval
 
-MIN_SEEDS = 2  # fewer finished seeds in a cell: no verdict yet
 FAILED_RUN, FAILED_BELOW = "failed_run", 0.5  # a run whose greedy success rate ends below 50%
 LATE_SWING, LATE_FRACTION = "late_swing", 0.4  # how far a run's greedy return moves in its last 40%
 
@@ -60,9 +60,13 @@ def metric(record: dict, name: str) -> float | None:
 
 @dataclasses.dataclass
 class Cells:
-    """Final metric values grouped by cell labels."""
+    """Final metric values grouped by cell labels, and the families their comparisons are corrected in
+    (the campaign's: :data:`PAPER` for the paper's claims, :data:`OURS` for our hypotheses; ``scope``
+    names what the records are, e.g. trials or cross-play pairs)."""
 
     records: list[dict]
+    families: dict[str, Family] = dataclasses.field(default_factory=lambda: {PAPER: Family(), OURS: Family()})
+    scope: str = "trials"
 
     def _selected(self, metric_name: str, labels: dict) -> list[tuple[dict, float]]:
         out = []
@@ -77,16 +81,20 @@ class Cells:
         return [v for _, v in self._selected(metric_name, labels)]
 
     def ci(self, metric_name: str, **labels) -> tuple[float, float, float] | None:
-        """Mean and 95% bootstrap interval over the selected trials; of :data:`FAILED_RUN` (0 or 1 per
-        run) the exact binomial interval of the fraction; over cross-play pairs (records with a
-        ``pair`` of runs) the two-way bootstrap that resamples each side's runs."""
+        """Mean and interval over the selected trials (None below :data:`MIN_SEEDS`): Student's t 95%
+        interval over seeds; of :data:`FAILED_RUN` (0 or 1 per run) the exact binomial interval of the
+        fraction; over cross-play pairs (records with a ``pair`` of runs) the two-way bootstrap that
+        resamples each side's runs."""
         selected = self._selected(metric_name, labels)
         if len(selected) < MIN_SEEDS:
             return None
         if metric_name == FAILED_RUN:
             return binomial_ci(int(sum(v for _, v in selected)), len(selected))
         if not all("pair" in r for r, _ in selected):
-            return bootstrap_ci([v for _, v in selected])
+            return t_interval([v for _, v in selected])
+        return bootstrap_crossed_ci(self._pair_matrix(selected, labels)[0])
+
+    def _pair_matrix(self, selected: list[tuple[dict, float]], labels: dict) -> tuple[np.ndarray, list, list]:
         rows = list(dict.fromkeys(r["pair"][0] for r, _ in selected))
         cols = list(dict.fromkeys(r["pair"][1] for r, _ in selected))
         m = np.full((len(rows), len(cols)), np.nan)
@@ -94,7 +102,40 @@ class Cells:
             m[rows.index(r["pair"][0]), cols.index(r["pair"][1])] = v
         if np.isnan(m).any() or len(selected) != m.size:
             raise ValueError(f"cross-play cell {labels}: not every pair of its {len(rows)} x {len(cols)} runs once")
-        return bootstrap_crossed_ci(m)
+        return m, rows, cols
+
+    def units(self, metric_name: str, side: int, **labels) -> list[float]:
+        """A cross-play cell as one value per run of one side (``side`` 0: the predators' runs, 1: the
+        prey's): the run's mean over the other side's runs, the independent units a test compares."""
+        selected = self._selected(metric_name, labels)
+        if not selected:
+            return []
+        m, _, _ = self._pair_matrix(selected, labels)
+        return [float(x) for x in (m.mean(axis=1) if side == 0 else m.mean(axis=0))]
+
+    def compare(self, metric_name: str, a: dict, b: dict | float) -> Comparison | None:
+        """The test of cell ``a`` against cell ``b`` (or a number): trials' values as they are; cross-play
+        pairs per run of the side that differs (the predators' unless only the prey differ)."""
+        paired = bool(self.records) and all("pair" in r for r in self.records)
+        if paired:
+            side = 1 if isinstance(b, dict) and a.get("predators") == b.get("predators") else 0
+            a_values = self.units(metric_name, side, **a)
+            b_values = self.units(metric_name, side, **b) if isinstance(b, dict) else b
+        else:
+            a_values = self.values(metric_name, **a)
+            b_values = self.values(metric_name, **b) if isinstance(b, dict) else b
+        return compare(a_values, b_values, fraction=metric_name == FAILED_RUN)
+
+    def verdict(
+        self, metric_name: str, a: dict, b: dict | float, higher_is_better: bool = True, family: str = OURS
+    ) -> str:
+        """The verdict on "cell ``a`` is better than ``b``", Holm-corrected in ``family``."""
+        key = Family.key(self.scope, metric_name, a, b)
+        return self.families[family].verdict(key, self.compare(metric_name, a, b), higher_is_better)
+
+    def corrected_p(self, metric_name: str, a: dict, b: dict | float, family: str = OURS) -> float | None:
+        key = Family.key(self.scope, metric_name, a, b)
+        return self.families[family].corrected(key, self.compare(metric_name, a, b))
 
 
 def curve_mean(cells: Cells, key: str, step: int, **labels) -> float | None:

@@ -8,14 +8,15 @@ from pathlib import Path
 import numpy as np
 
 from reproduction.delay_tests import delay_test_records
-from reproduction.report.cells import Cells
+from reproduction.report.aggregate_view import View
+from reproduction.report.cells import MIN_SEEDS, Cells
 from reproduction.report.plots import plotted, save
 from reproduction.report.section import Section
 from reproduction.report.tables import fmt
 from reproduction.report.verdicts import Claim
 from reproduction.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED
 from rllib_damarl.analysis.plotting import pyplot
-from rllib_damarl.analysis.stats import bootstrap_ci
+from rllib_damarl.analysis.stats import t_interval
 
 DM_RANDOM, DM_K2, DM_CONS, DM_OBS, DM_MA = (
     "DAMA random k in [0, 4]",
@@ -61,7 +62,7 @@ def table(tested: Cells) -> list[str]:
     trained = list(dict.fromkeys(r["trial"]["labels"]["training delay"] for r in tested.records))
     lines = [
         "",
-        f"Greedy team return under each test delay (rows: how the run was trained; mean [95% CI] over "
+        f"Greedy team return under each test delay (rows: how the run was trained; mean [95% t interval] over "
         f"the seeds, each seed's value its mean over {FINAL_EVAL_EPISODES} episodes from seed "
         f"{FINAL_EVAL_SEED}; 'episode:0-4' is a per-episode random delay, 'random:0-4' per step):",
         "",
@@ -72,7 +73,7 @@ def table(tested: Cells) -> list[str]:
         row = []
         for d in tests:
             v = tested.values("team_return", **{"training delay": label, "test delay": d})
-            row.append(fmt(bootstrap_ci(v), len(v)) if v else "–")
+            row.append(fmt(t_interval(v) if len(v) >= MIN_SEEDS else None, len(v)) if v else "–")
         lines.append(f"| {label} | " + " | ".join(row) + " |")
     return lines
 
@@ -86,7 +87,7 @@ def _plot(tested: Cells, out: Path) -> Path | None:
     x = np.arange(len(tests))
     for label in dict.fromkeys(r["trial"]["labels"]["training delay"] for r in tested.records):
         cis = [
-            bootstrap_ci(v) if v else (np.nan,) * 3
+            t_interval(v) if len(v) >= MIN_SEEDS else (np.mean(v) if v else np.nan, np.nan, np.nan)
             for v in (tested.values("team_return", **{"training delay": label, "test delay": d}) for d in tests)
         ]
         ax.plot(x, [c[0] for c in cis], marker="o", label=label)
@@ -101,7 +102,7 @@ def _plot(tested: Cells, out: Path) -> Path | None:
 
 def _judged(cells: Cells, root: Path) -> Cells:
     """The claims judge the runs under the test delays (one record per run and test delay)."""
-    return Cells(delay_test_records(root))
+    return Cells(delay_test_records(root), families=cells.families, scope="delay tests")
 
 
 SECTION = Section(
@@ -114,8 +115,24 @@ SECTION = Section(
     intro=lambda m: [
         "",
         "Not a claim of the paper: what the delay models of this plugin are for (see "
-        "`rllib_damarl/tuned_examples/delay_models.yaml`: 200k env steps per run, a third of the paper's "
+        "`tuned_examples/delay_models.yaml`: 200k env steps per run, a third of the paper's "
         "budget). The claims below are our hypotheses, judged by the same rule.",
     ],
     analysis=lambda m: table(m.judged) + plotted("delay-models", lambda out: _plot(m.judged, out), m.img_dir),
+    views=(
+        View(
+            "Delay models, under every test delay",
+            "team_return",
+            ("test delay",),
+            "training delay",
+            (
+                ("DAMA random k in [0, 4]", "DAMA k=2"),
+                ("DAMA random k in [0, 4], observe_delay", "DAMA random k in [0, 4]"),
+                ("DAMA conservative [0, 4]", "DAMA random k in [0, 4]"),
+                ("DAMA k=2", "MA k=2"),
+            ),
+            judged=True,
+            scope_note="no IQM: the random policy is played in the training worlds only",
+        ),
+    ),
 )

@@ -10,11 +10,13 @@ import numpy as np
 
 from reproduction.records import ROOT
 from reproduction.report import gradient_noise
+from reproduction.report.aggregate_view import View
 from reproduction.report.cells import Cells, curve_mean
+from reproduction.report.comparisons import OURS
 from reproduction.report.paper import FIG4_CENTRAL, FIG4_QUOTE
 from reproduction.report.plots import plotted, save
 from reproduction.report.section import Measured, Section
-from reproduction.report.verdicts import Claim, claims_table, verdict
+from reproduction.report.verdicts import Claim, claims_table
 from reproduction.trials import (
     CURRENT_ACTIONS_TASK,
     FINAL_EVAL_EPISODES,
@@ -144,9 +146,12 @@ def predator_prey_findings(cells: Cells, root: Path = ROOT, step: int = 195_000)
     ablated = {v: cells.ci("predator_return", **ab, variant=v) for v in ("DAMA", "MA")}
     if None in early.values() or None in ret.values() or None in ablated.values():
         return []
-    helps = [verdict(ablated[v], ret[v]) for v in ("DAMA", "MA")]
+    helps = [cells.verdict("predator_return", {**ab, "variant": v}, {**pp, "variant": v}) for v in ("DAMA", "MA")]
     # Each centralized variant against the decentralized one that differs from it in the critic only.
-    below = [verdict(ret[d], ablated[c]) for c, d in (("DAMA", "DA"), ("MA", "DDPG"))]
+    below = [
+        cells.verdict("predator_return", {**pp, "variant": d}, {**ab, "variant": c})
+        for c, d in (("DAMA", "DA"), ("MA", "DDPG"))
+    ]
     return (
         [
             "**Predator-prey, where the centralized variants trail** (our measurements; the tables below): their "
@@ -170,7 +175,7 @@ def predator_prey_findings(cells: Cells, root: Path = ROOT, step: int = 195_000)
             ),
             "",
         ]
-        + gradient_noise.findings(root)
+        + gradient_noise.findings(root, cells.families[OURS])
         + current_actions_finding(cells, ret)
     )
 
@@ -181,7 +186,11 @@ def table_settings_sentence(cells: Cells) -> str:
     if t["DAMA"] is None or t["DA"] is None:
         return ""
     others = ", ".join(f"{v} {t[v][0]:.2f}" for v in ("MA", "DDPG") if t[v] is not None)
-    v = verdict(t["DAMA"], t["DA"])
+    v = cells.verdict(
+        "predator_return",
+        {"task": PREDATOR_TABLE_TASK, "variant": "DAMA"},
+        {"task": PREDATOR_TABLE_TASK, "variant": "DA"},
+    )
     effect = {"does not hold": "do not change DA's lead over DAMA", "holds": "put DAMA above DA"}.get(
         v, "leave DAMA against DA open"
     )
@@ -197,8 +206,12 @@ def current_actions_finding(cells: Cells, ret: dict) -> list[str]:
     cur = {v: cells.ci("predator_return", task=CURRENT_ACTIONS_TASK, variant=v) for v in ("DAMA", "MA")}
     if None in cur.values():
         return []
-    helps = [verdict(cur[v], ret[v]) for v in ("DAMA", "MA")]
-    below = [verdict(ret[d], cur[c]) for c, d in (("DAMA", "DA"), ("MA", "DDPG"))]
+    pp, cur_task = {"task": "predator-prey"}, {"task": CURRENT_ACTIONS_TASK}
+    helps = [cells.verdict("predator_return", {**cur_task, "variant": v}, {**pp, "variant": v}) for v in ("DAMA", "MA")]
+    below = [
+        cells.verdict("predator_return", {**pp, "variant": d}, {**cur_task, "variant": c})
+        for c, d in (("DAMA", "DA"), ("MA", "DDPG"))
+    ]
     return [
         "",
         "**The other agents' replayed actions in the actor loss** (the second ablation below): with every "
@@ -206,13 +219,13 @@ def current_actions_finding(cells: Cells, ret: dict) -> list[str]:
         f"return of {cur['DAMA'][0]:.2f} (DAMA) and {cur['MA'][0]:.2f} (MA), against {ret['DAMA'][0]:.2f} "
         f"and {ret['MA'][0]:.2f} with the replayed actions (better: {helps[0]}, {helps[1]}); DA's "
         f"{ret['DA'][0]:.2f} and DDPG's {ret['DDPG'][0]:.2f} against them: {below[0]}, {below[1]} "
-        "(by the verdict rule, the decentralized variant better than its centralized twin). "
+        "(the decentralized variant better than its centralized twin). "
         + (
             "So the replayed actions are not shown to be why the centralized critics' predators trail."
             if "holds" not in helps and "holds" in below
             else "So the replayed actions are part of why the centralized critics' predators trail."
             if "holds" in helps
-            else "The intervals do not yet tell whether they are why."
+            else "The tests do not yet tell whether they are why."
         ),
         "",
     ]
@@ -318,4 +331,22 @@ SECTION = Section(
     findings=lambda m: predator_prey_findings(m.cells, m.root),
     analysis=lambda m: _learning_speed(m) + _ablations(m),
     after_cells=lambda m: plotted("fig4", lambda out: _plot(m.cells, out), m.img_dir),
+    views=(
+        View(
+            "Fig. 4, the cooperative tasks",
+            "team_return",
+            ("task",),
+            "variant",
+            (("DAMA", "MA"), ("DAMA", "DA"), ("DAMA", "DDPG"), ("MA", "DDPG"), ("DA", "DDPG")),
+            where=lambda t: t["task"] in ("communication", "navigation", "navigation (gamma 0.99, 2x128)"),
+        ),
+        View(
+            "Fig. 4, predator-prey",
+            "predator_return",
+            ("task",),
+            "variant",
+            (("DAMA", "MA"), ("DAMA", "DA"), ("DAMA", "DDPG"), ("MA", "DDPG"), ("DA", "DDPG")),
+            where=lambda t: t["task"] in ("predator-prey", PREDATOR_TABLE_TASK),
+        ),
+    ),
 )

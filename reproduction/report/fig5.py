@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from reproduction.report.aggregate_view import View
 from reproduction.report.cells import LATE_FRACTION, LATE_SWING, MIN_SEEDS, Cells, curve_mean
+from reproduction.report.comparisons import PAPER, Comparison, Family
 from reproduction.report.paper import (
     FIG5_DEGRADE,
     FIG5_EXCEPTION,
@@ -19,10 +21,10 @@ from reproduction.report.paper import (
 from reproduction.report.plots import plotted, save
 from reproduction.report.section import Section
 from reproduction.report.tables import fmt
-from reproduction.report.verdicts import Claim, verdict
+from reproduction.report.verdicts import Claim
 from reproduction.trials import FINAL_EVAL_EPISODES
 from rllib_damarl.analysis.plotting import pyplot
-from rllib_damarl.analysis.stats import bootstrap_ci, bootstrap_combination_ci
+from rllib_damarl.analysis.stats import Difference, t_combination, t_interval
 
 KS = (1, 2, 4, 7, 10)  # the delays DAMA and MA each run at (k=0 is one run of both)
 
@@ -57,15 +59,19 @@ def claims() -> list[Claim]:
     return out
 
 
-def gap(cells: Cells, task: str, dt: float, ks: tuple[int, ...]) -> tuple[tuple[float, float, float] | None, int]:
+def gap(cells: Cells, task: str, dt: float, ks: tuple[int, ...]) -> tuple[Difference | None, int]:
     """The DAMA - MA gap in greedy team return at one delay (``ks = (k,)``: DAMA's seed mean minus MA's)
-    or its growth between two (``ks = (k_hi, k_lo)``: gap(k_hi) - gap(k_lo)), with its 95% bootstrap
-    interval (each variant's seeds at each delay resampled on their own), and the fewest seeds of the
-    groups it uses: ``None`` for the interval while one has fewer than :data:`MIN_SEEDS`."""
+    or its growth between two (``ks = (k_hi, k_lo)``: gap(k_hi) - gap(k_lo)), with its Welch 95% interval
+    and test (:func:`~rllib_damarl.analysis.stats.t_combination` over the two or four groups of seeds),
+    and the fewest seeds of the groups it uses: ``None`` while one has fewer than :data:`MIN_SEEDS`."""
     groups = [cells.values("team_return", task=task, dt=dt, k=k, variant=v) for k in ks for v in ("DAMA", "MA")]
     weights = [1, -1, -1, 1][: len(groups)]
     n = min(map(len, groups))
-    return (bootstrap_combination_ci(groups, weights) if n >= MIN_SEEDS else None), n
+    return (t_combination(groups, weights) if n >= MIN_SEEDS else None), n
+
+
+def _interval(d: Difference | None) -> tuple[float, float, float] | None:
+    return None if d is None else (d.value, d.low, d.high)
 
 
 def gap_table(cells: Cells) -> list[str]:
@@ -77,10 +83,29 @@ def gap_table(cells: Cells) -> list[str]:
         for dt in (0.1, 0.2):
             if not cells.values("team_return", task=task, dt=dt):
                 continue
-            cols = [fmt(*gap(cells, task, dt, (k,))) for k in KS]
+            cols = [fmt(_interval(d), n) for d, n in (gap(cells, task, dt, (k,)) for k in KS)]
             growth, n = gap(cells, task, dt, (KS[-1], KS[0]))
+            key = Family.key(cells.scope, "gap growth", {"task": task, "dt": dt, "ks": [KS[-1], KS[0]]}, 0.0)
+            test = (
+                None
+                if growth is None
+                else Comparison(
+                    growth.value,
+                    n,
+                    0.0,
+                    None,
+                    growth.value,
+                    growth.low,
+                    growth.high,
+                    growth.p_two_sided,
+                    "Welch t, 4 cells",
+                )
+            )
+            word = cells.families[PAPER].verdict(key, test)
             lines.append(
-                f"| {task} | {dt} | " + " | ".join(cols) + f" | {fmt(growth, n)} | **{verdict(growth, 0.0)}** |"
+                f"| {task} | {dt} | " + " | ".join(cols) + f" | {fmt(_interval(growth), n)} | "
+                f"{'–' if test is None else f'{test.p:.3f}'} | "
+                f"{'–' if test is None else f'{cells.families[PAPER].corrected(key, test):.3f}'} | **{word}** |"
             )
     if not lines:
         return []
@@ -89,19 +114,20 @@ def gap_table(cells: Cells) -> list[str]:
         "",
         "### The DAMA - MA gap along the delay",
         "",
-        f"{FIG5_QUOTE}: the gap in greedy team return (DAMA's seed mean minus MA's, 95% bootstrap interval "
-        "with each variant's seeds resampled on their own; n: the fewer seeds of the two) at each delay, and "
-        f"whether it grows from k={KS[0]} to k={KS[-1]} (gap(k={KS[-1]}) - gap(k={KS[0]}) "
-        "against 0, by the rule's claim against a number).",
+        f"{FIG5_QUOTE}: the gap in greedy team return (DAMA's seed mean minus MA's, with Welch's 95% interval; "
+        "n: the fewer seeds of the two) at each delay, and whether it is larger at "
+        f"k={KS[-1]} than at k={KS[0]}: gap(k={KS[-1]}) - gap(k={KS[0]}), Welch's t-test over the four cells "
+        "against 0 (p, and corrected in the section's family). This tests the two ends only, not that the gap "
+        "grows at every step: read the gap across k for that.",
         "",
-        f"| task | dt | {head} | growth k={KS[0]} to {KS[-1]} | the gap grows |",
-        "|---|---|" + "---|" * (len(KS) + 2),
+        f"| task | dt | {head} | growth k={KS[0]} to {KS[-1]} | p | corrected p | gap(k={KS[-1]}) > gap(k={KS[0]}) |",
+        "|---|---|" + "---|" * (len(KS) + 4),
     ] + lines
 
 
 def swing_table(cells: Cells) -> list[str]:
     """How much each run's greedy team return still moves late in training (:data:`LATE_SWING`), per
-    panel and variant: the mean over the runs at k=1..10 with its 95% bootstrap interval over those
+    panel and variant: the mean over the runs at k=1..10 with its 95% t interval over those
     runs, and k=0's run alone. A final evaluation is one draw from that movement."""
     lines = []
     for task in ("communication", "navigation"):
@@ -110,10 +136,10 @@ def swing_table(cells: Cells) -> list[str]:
             cols = []
             for variant in ("DAMA", "MA"):
                 runs = [x for k in KS for x in cells.values(LATE_SWING, task=task, dt=dt, k=k, variant=variant)]
-                cols.append(fmt(bootstrap_ci(runs) if len(runs) >= MIN_SEEDS else None, len(runs)))
+                cols.append(fmt(t_interval(runs) if len(runs) >= MIN_SEEDS else None, len(runs)))
             if k0 or any(not c.startswith("(0 ") for c in cols):
                 lines.append(
-                    f"| {task} | {dt} | {fmt(bootstrap_ci(k0) if len(k0) >= MIN_SEEDS else None, len(k0))} | "
+                    f"| {task} | {dt} | {fmt(t_interval(k0) if len(k0) >= MIN_SEEDS else None, len(k0))} | "
                     + " | ".join(cols)
                     + " |"
                 )
@@ -126,7 +152,7 @@ def swing_table(cells: Cells) -> list[str]:
         "Not a claim of the paper: a measurement of how settled the runs are. Per run, the range (max - min) "
         f"of its greedy evaluations of team return (the YAML's evaluation episodes) during its last "
         f"{LATE_FRACTION:.0%} of env steps; per panel and variant, the mean over its runs at "
-        f"k={KS[0]}..{KS[-1]} (n: runs) with the 95% bootstrap interval over those runs, and the "
+        f"k={KS[0]}..{KS[-1]} (n: runs) with the 95% t interval over those runs, and the "
         "k=0 runs' (one run per seed serves both variants). A run's final evaluation is one draw from this "
         "movement, so a wide range makes its cell's interval wide.",
         "",
@@ -173,10 +199,24 @@ def short_delays(cells: Cells) -> list[str]:
                 {k: cells.ci("team_return", task=task, dt=dt, k=k, variant=v) for k in SHORT_KS[1:]}
                 for v in ("MA", "DAMA")
             )
-            behind = [k for k in ma if verdict(ma[k], dama[k]) == "holds"]
+            panel = {"task": task, "dt": dt}
+            behind = [
+                k
+                for k in ma
+                if cells.verdict(
+                    "team_return",
+                    {**panel, "k": k, "variant": "MA"},
+                    {**panel, "k": k, "variant": "DAMA"},
+                    family=PAPER,
+                )
+                == "holds"
+            ]
             if not behind or k0 is None:
                 continue
-            cost = "; ".join(f"k=0 > k={k} MA: {verdict(k0, ma[k])}" for k in behind)
+            costs = {
+                k: cells.verdict("team_return", {**panel, "k": 0}, {**panel, "k": k, "variant": "MA"}) for k in behind
+            }
+            cost = "; ".join(f"k=0 > k={k} MA: {v}" for k, v in costs.items())
             ends = ", ".join(f"k={k}: {dama[k][0]:.2f} against {ma[k][0]:.2f}" for k in behind)
             ahead = [
                 k
@@ -190,7 +230,7 @@ def short_delays(cells: Cells) -> list[str]:
                 + f" ({cost}): "
                 + (
                     "so this much delay costs the delay-unaware policy no return that these seeds can tell. "
-                    if all(verdict(k0, ma[k]) != "holds" for k in behind)
+                    if all(v != "holds" for v in costs.values())
                     else "MA pays for the delay, yet less than DAMA. "
                 )
                 + "DAMA's "
@@ -225,7 +265,7 @@ def short_delays(cells: Cells) -> list[str]:
 
 
 def _plot(cells: Cells, out: Path) -> Path | None:
-    """Per panel: each variant's greedy team return along k (seed mean and 95% interval), and below it
+    """Per panel: each variant's greedy team return along k (seed mean and 95% t interval), and below it
     the gap DAMA - MA with its interval (:func:`gap`)."""
 
     panels = [(task, dt) for task in ("communication", "navigation") for dt in (0.1, 0.2)]
@@ -241,7 +281,7 @@ def _plot(cells: Cells, out: Path) -> Path | None:
             for k in (0, *KS):
                 v = cells.values("team_return", task=task, dt=dt, k=k, **({} if k == 0 else {"variant": variant}))
                 if v:
-                    c = bootstrap_ci(v)
+                    c = t_interval(v) if len(v) >= MIN_SEEDS else (v[0], v[0], v[0])
                     ks.append(k), m.append(c[0]), lo.append(c[1]), hi.append(c[2])
             means[variant] = dict(zip(ks, m))
             ax.plot(ks, m, marker="o", label=variant)
@@ -251,7 +291,7 @@ def _plot(cells: Cells, out: Path) -> Path | None:
         ax.set_ylabel("greedy team return")
         ax.legend(fontsize=7)
         ks = sorted(set(means["DAMA"]) & set(means["MA"]) - {0})
-        gaps = [gap(cells, task, dt, (k,))[0] for k in ks]
+        gaps = [_interval(gap(cells, task, dt, (k,))[0]) for k in ks]
         heights = [means["DAMA"][k] - means["MA"][k] for k in ks]
         gap_ax.bar(ks, heights)
         with_ci = [(k, h, g) for k, h, g in zip(ks, heights, gaps) if g is not None]
@@ -267,7 +307,7 @@ def _plot(cells: Cells, out: Path) -> Path | None:
             )
         gap_ax.axhline(0, color="k", lw=0.5)
         gap_ax.set_xlabel("action delay k (steps)")
-        gap_ax.set_ylabel("DAMA - MA (95% CI)")
+        gap_ax.set_ylabel("DAMA - MA (95% Welch CI)")
     return save(fig, out)
 
 
@@ -277,4 +317,17 @@ SECTION = Section(
     groups=(["task", "dt", "k", "variant"], ["team_return"]),
     analysis=lambda m: gap_table(m.cells) + swing_table(m.cells) + short_delays(m.cells),
     after_cells=lambda m: plotted("fig5", lambda out: _plot(m.cells, out), m.img_dir),
+    views=tuple(
+        View(
+            name,
+            "team_return",
+            ("task", "dt", "k"),
+            "variant",
+            (("DAMA", "MA"),),
+            reference="the panel's k=0 mean",
+            reference_labels=lambda t: {"task": t["task"], "dt": t["dt"], "k": 0},
+            where=where,
+        )
+        for name, where in (("Fig. 5, every delay", lambda t: t["k"] >= 1), ("Fig. 5, k >= 4", lambda t: t["k"] >= 4))
+    ),
 )

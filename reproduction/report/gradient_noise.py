@@ -8,10 +8,10 @@ import json
 from pathlib import Path
 
 from reproduction.report.cells import MIN_SEEDS
+from reproduction.report.comparisons import Family, compare
 from reproduction.report.tables import fmt
-from reproduction.report.verdicts import verdict
 from reproduction.trials import VARIANTS
-from rllib_damarl.analysis.stats import bootstrap_ci
+from rllib_damarl.analysis.stats import t_interval
 
 GRADIENT_NOISE = Path("docs") / "data" / "predator_gradient_noise.json"
 LYU_2021 = (
@@ -21,9 +21,9 @@ LYU_2021 = (
 )
 
 
-def findings(root: Path) -> list[str]:
+def findings(root: Path, family: Family) -> list[str]:
     """``experiments/predator_gradient_noise.py``'s results (empty if none): per variant and point, the
-    seed mean [95% CI] of the predators' actor-gradient SNR (and its norm at the last point), and by
+    seed mean [95% t interval] of the predators' actor-gradient SNR (and its norm at the last point), and by
     the verdict rule whether each decentralized variant's SNR is above that of the centralized one
     that differs from it in the critic only."""
     path = root / GRADIENT_NOISE
@@ -31,14 +31,14 @@ def findings(root: Path) -> list[str]:
     if not runs:
         return []
     at = runs[0]["at"]
-    ci, rows = _per_variant(runs, at, ("snr",), ("grad_norm", 1000))
+    values, rows = _per_variant(runs, at, ("snr",), ("grad_norm", 1000))
     lines = [
         "| variant | seeds | " + " | ".join(f"SNR at {a // 1000}k" for a in at) + " | gradient norm at "
         f"{at[-1] // 1000}k (x 1e-3) |",
         "|---" * (len(at) + 3) + "|",
     ] + rows
-    verdicts = _twin_verdicts(ci["snr"])
-    fit = critic_fit(runs, at)
+    verdicts = _twin_verdicts(values["snr"], family, "snr")
+    fit = critic_fit(runs, at, family)
     if verdicts and all(v[-1] == "holds" for v in verdicts.values()):
         reading = "so the centralized critics' noisier actor gradient is one reason they learn slower."
     else:
@@ -75,10 +75,10 @@ def findings(root: Path) -> list[str]:
 def _per_variant(
     runs: list[dict], at: list[int], keys: tuple[str, ...], last: tuple[str, float] | None = None
 ) -> tuple[dict[str, dict[str, list]], list[str]]:
-    """Per variant with runs that measured ``keys`` at the points ``at``: key -> variant -> the seed mean
-    [95% CI] at each point, and a table row per variant with those (key by key) and, with ``last`` =
-    (key, scale), that key at the last point x scale."""
-    ci: dict[str, dict[str, list]] = {key: {} for key in keys}
+    """Per variant with runs that measured ``keys`` at the points ``at``: key -> variant -> the seeds'
+    values at each point, and a table row per variant with their mean [95% t interval] (key by key) and,
+    with ``last`` = (key, scale), that key at the last point x scale."""
+    values: dict[str, dict[str, list]] = {key: {} for key in keys}
     rows = []
     for variant in VARIANTS:
         mine = [
@@ -90,16 +90,13 @@ def _per_variant(
             continue
         cells = []
         for key in keys:
-            ci[key][variant] = [
-                bootstrap_ci(v) if len(v) >= MIN_SEEDS else None
-                for v in ([r["points"][i][key] for r in mine] for i in range(len(at)))
-            ]
-            cells += [fmt(c, len(mine)) for c in ci[key][variant]]
+            values[key][variant] = [[r["points"][i][key] for r in mine] for i in range(len(at))]
+            cells += [fmt(t_interval(v) if len(v) >= MIN_SEEDS else None, len(v)) for v in values[key][variant]]
         if last is not None:
             v = [r["points"][-1][last[0]] for r in mine]
-            cells.append(fmt(bootstrap_ci(v) if len(v) >= MIN_SEEDS else None, len(v), last[1]))
+            cells.append(fmt(t_interval(v) if len(v) >= MIN_SEEDS else None, len(v), last[1]))
         rows.append(f"| {variant} | {len(mine)} | " + " | ".join(cells) + " |")
-    return ci, rows
+    return values, rows
 
 
 TWINS = (
@@ -108,13 +105,22 @@ TWINS = (
 )  # each decentralized variant and the centralized one it differs from in the critic only
 
 
-def _twin_verdicts(ci: dict[str, list], higher_is_better: bool = True) -> dict[str, list[str]]:
+def _twin_verdicts(
+    values: dict[str, list], family: Family, key: str, higher_is_better: bool = True
+) -> dict[str, list[str]]:
     """Per twin pair present, "decentralized from centralized" -> the verdict of "decentralized better" at each
-    point."""
+    point (each a comparison of the section's family)."""
     return {
-        f"{d} from {c}": [verdict(x, y, higher_is_better) for x, y in zip(ci[d], ci[c])]
+        f"{d} from {c}": [
+            family.verdict(
+                Family.key("gradient noise", key, {"variant": d, "point": i}, {"variant": c, "point": i}),
+                compare(x, y),
+                higher_is_better,
+            )
+            for i, (x, y) in enumerate(zip(values[d], values[c]))
+        ]
         for d, c in TWINS
-        if d in ci and c in ci
+        if d in values and c in values
     }
 
 
@@ -137,13 +143,13 @@ def _where_holds(verdicts: dict[str, list[str]], at: list[int], relation: str) -
     )
 
 
-def critic_fit(runs: list[dict], at: list[int]) -> list[str]:
+def critic_fit(runs: list[dict], at: list[int], family: Family) -> list[str]:
     """The same experiment's critic fit (empty for runs recorded without it): per variant and point, the
-    seed mean [95% CI] of the fraction of the TD targets' variance the predators' critic leaves
+    seed mean [95% t interval] of the fraction of the TD targets' variance the predators' critic leaves
     unexplained on held-out greedy episodes and on its replay, and by the verdict rule whether each
     decentralized variant's critic fits better than its centralized twin's, on each."""
     keys = ("heldout_unexplained", "train_unexplained")
-    ci, rows = _per_variant(runs, at, keys)
+    values, rows = _per_variant(runs, at, keys)
     if not rows:
         return []
     lines = [
@@ -152,7 +158,7 @@ def critic_fit(runs: list[dict], at: list[int]) -> list[str]:
         + " |",
         "|---" * (2 * len(at) + 2) + "|",
     ] + rows
-    heldout, replay = (_twin_verdicts(ci[key], higher_is_better=False) for key in keys)
+    heldout, replay = (_twin_verdicts(values[key], family, key, higher_is_better=False) for key in keys)
     better = [pair for pair, vs in heldout.items() if "holds" in vs]
     worse = [pair for pair, vs in heldout.items() if "does not hold" in vs]
     left = (

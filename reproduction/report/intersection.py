@@ -3,12 +3,12 @@ algorithm and delay, each seed's outcomes, and how often each variant's runs fai
 
 from __future__ import annotations
 
+from reproduction.report.aggregate_view import View
 from reproduction.report.cells import FAILED_BELOW, FAILED_RUN, Cells
 from reproduction.report.paper import INT_MA40, INT_MA40_DELAY_S, INT_MA40_SUCCESS_BELOW, INT_QUOTE
 from reproduction.report.section import Measured, Section
 from reproduction.report.tables import per_seed_table
 from reproduction.report.verdicts import Claim, claims_table
-from rllib_damarl.analysis.stats import fisher_exact_fewer
 
 INT_SETTINGS = (
     "Settings: `rllib_damarl/tuned_examples/intersection.yaml` (150k env steps; `docs/results.md` gives the study "
@@ -78,9 +78,8 @@ INT_FAILED = (
     "is wide. This table compares how often runs fail: a run fails when its greedy success rate ends below "
     f"{FAILED_BELOW:.0%}; the fraction of failed runs is pooled over both delays (and, in the last rows, "
     "over the algorithms: every delay-aware run against every delay-unaware one, the control included). "
-    "The interval of a fraction of runs is the exact binomial (Clopper-Pearson) 95% interval, not the "
-    "bootstrap (which collapses to [0, 0] for a fraction with no failed run); the verdict rule is the "
-    "same."
+    "The interval of a fraction of runs is the exact binomial (Clopper-Pearson) 95% interval, and the test "
+    "Fisher's exact test of the two counts, in the campaign's family like every other comparison."
 )
 
 
@@ -134,26 +133,13 @@ def failure_claims() -> list[Claim]:
 
 
 def failure_counts_line(cells: Cells, claims: list[Claim]) -> str:
-    """The failed-run claims as counts, each with Fisher's one-sided exact p-value (A fails less
-    often than B), a test beside the interval verdicts."""
-    parts, ps = [], []
+    """The failed-run claims as counts (their tests are in the table above)."""
+    parts = []
     for c in claims:
         a, b = cells.values(c.metric, **c.a), cells.values(c.metric, **c.b)
-        if not a or not b:
-            continue
-        a_failed, b_failed = int(sum(a)), int(sum(b))
-        ps.append(fisher_exact_fewer(a_failed, len(a), b_failed, len(b)))
-        parts.append(f"{c.row}: {a_failed} of {len(a)} against {b_failed} of {len(b)}, p = {ps[-1]:.3f}")
-    if not parts:
-        return ""
-    level = 0.05 / len(ps)  # Bonferroni: the tests are of one hypothesis, formed after the first seeds
-    return (
-        "Failed runs, A against B, with Fisher's one-sided exact test that A's runs fail less often "
-        "(a test of the difference itself, where the verdict rule asks two intervals not to overlap): "
-        + "; ".join(parts)
-        + f". These are {len(ps)} tests of one post-hoc hypothesis: p < 0.05 in {sum(p < 0.05 for p in ps)}, "
-        f"below the Bonferroni level 0.05 / {len(ps)} = {level:.3f} in {sum(p < level for p in ps)}."
-    )
+        if a and b:
+            parts.append(f"{c.row}: {int(sum(a))} of {len(a)} against {int(sum(b))} of {len(b)}")
+    return ("Failed runs, A against B: " + "; ".join(parts) + ".") if parts else ""
 
 
 GROUPS = (["algorithm", "delay_s", "variant"], ["success_rate", "crash_rate", "stuck_rate"])
@@ -177,4 +163,16 @@ SECTION = Section(
     groups=GROUPS,
     intro=lambda m: ["", INT_SETTINGS],
     after_cells=_per_seed_and_failures,
+    views=(
+        View(
+            "The intersection, success rate",
+            "success_rate",
+            ("algorithm", "delay_s"),
+            "variant",
+            (("DAMA", "MA"),),
+            reference="1, every test episode a success",
+            reference_value=1.0,
+            where=lambda t: t["algorithm"] != "control: twin critics, no smoothing",
+        ),
+    ),
 )

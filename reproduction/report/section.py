@@ -8,6 +8,7 @@ import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
+from reproduction.report.aggregate_view import View
 from reproduction.report.cells import Cells
 from reproduction.report.verdicts import Claim
 
@@ -47,3 +48,4 @@ class Section:
     findings: Callable[[Measured], list[str]] = _none
     analysis: Callable[[Measured], list[str]] = _none
     after_cells: Callable[[Measured], list[str]] = _none
+    views: tuple[View, ...] = ()  # the aggregate view (rliable), after the analysis

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from reproduction.crossplay import pair_records
+from reproduction.report.aggregate_view import View
 from reproduction.report.cells import Cells
 from reproduction.report.paper import T2_BEST, T2_SHIFT, T2_SHIFT_LARGE_S, T2_SHIFT_SMALL_S, TABLE2
 from reproduction.report.section import Measured, Section
@@ -183,7 +184,7 @@ def scale(pairs: Cells) -> list[str]:
 
 def _judged(cells: Cells, root: Path) -> Cells:
     """The claims judge the cross-play's pairs of runs, not the trials."""
-    return Cells(pair_records(root))
+    return Cells(pair_records(root), families=cells.families, scope="cross-play pairs")
 
 
 def _intro(m: Measured) -> list[str]:
@@ -199,4 +200,15 @@ SECTION = Section(
     judged=_judged,
     intro=_intro,
     analysis=lambda m: findings(m.judged) + tables(m.judged) + scale(m.judged),
+    views=(
+        View(
+            "Table II, the predators",
+            "touches_per_episode",
+            ("delay_s",),
+            "predators",
+            (("DAMA", "MA"), ("DAMA", "DA"), ("DAMA", "DDPG"), ("MA", "DDPG"), ("DA", "DDPG")),
+            judged=True,
+            scope_note="a run: one run's predators against every prey run",
+        ),
+    ),
 )

@@ -1,10 +1,10 @@
 """The report's generic markdown tables: an interval as text, and cells of trials as rows (mean and
-95% interval per metric, or each seed's value)."""
+95% t interval per metric, or each seed's value)."""
 
 from __future__ import annotations
 
-from reproduction.report.cells import Cells, metric
-from rllib_damarl.analysis.stats import bootstrap_ci
+from reproduction.report.cells import MIN_SEEDS, Cells, metric
+from rllib_damarl.analysis.stats import t_interval
 
 
 def fmt(ci: tuple[float, float, float] | None, n: int, scale: float = 1.0) -> str:
@@ -37,8 +37,7 @@ def cells_table(cells: Cells, group_keys: list[str], metrics: list[str]) -> list
         vals = []
         for m in metrics:
             v = cells.values(m, **labels)
-            ci = bootstrap_ci(v) if v else None
-            vals.append("–" if ci is None else fmt(ci, len(v)))
+            vals.append("–" if not v else fmt(t_interval(v), len(v)) if len(v) >= MIN_SEEDS else f"{v[0]:.2f} (n=1)")
         lines.append("| " + " | ".join(str(x) for x in key) + " | " + " | ".join(vals) + " |")
     return lines
 

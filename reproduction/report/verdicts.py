@@ -1,43 +1,34 @@
 """The verdict rule and the claims it judges: a claim "A is better than B" (or than a number), its
-verdict from the two intervals, and the claims of a section as a table and in a few lines."""
+verdict from the test of the two cells in the campaign's family, and the claims of a section as a table and
+in a few lines."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
-from reproduction.report.cells import MIN_SEEDS, Cells
+from reproduction.report.cells import Cells
+from reproduction.report.comparisons import LEVEL, MIN_SEEDS, OURS, PAPER, VERDICTS, Comparison
 from reproduction.report.tables import fmt
 
 VERDICT_RULE = (
-    'A claim "A is better than B" **holds** when the 95% confidence interval of A\'s mean lies entirely on '
-    "the better side of B's interval (no overlap), **does not hold** when it lies entirely on the worse side, "
-    'and is **inconclusive** when the two intervals overlap. A claim against a number ("below 40%") holds '
-    "when A's whole interval is on the claimed side of it, does not hold when the whole interval is on the "
-    f"other side, and is inconclusive otherwise. A cell with fewer than {MIN_SEEDS} finished seeds gets "
-    "**pending**. Intervals: mean over seeds, 95% percentile bootstrap over seeds (10,000 resamples); for "
-    "Table II's cross-play, where each run plays several cells, the two-way bootstrap that resamples the "
-    "predators' runs and the prey's runs separately; for the intersection's fractions of failed runs, the exact "
-    "binomial (Clopper-Pearson) interval."
+    'Every comparison is a test. A claim "A is better than B" compares the two cells\' seed means: their '
+    "difference with its 95% Welch t interval and Welch's two-sided t-test (scipy; it does not assume equal "
+    "spreads, and is valid at any number of seeds >= 2 for roughly normal seed values). A claim against a "
+    "number (\"below 40%\") is Student's one-sample t-test of A's seeds against it; a fraction of failed runs "
+    "is Fisher's exact test of the two counts; Table II's cross-play compares the runs of the side that "
+    "differs, each run's mean over the other side's runs. **The family** is every comparison a campaign's "
+    "section gives a verdict on (its claims tables, the hypotheses tables and the findings in its prose); "
+    f"their p-values are corrected together with Holm-Bonferroni (statsmodels). A claim **holds** when its "
+    f"corrected p is below {LEVEL} and the difference goes the claimed way, **does not hold** when the "
+    "corrected p is below it and the difference goes the other way, and is **inconclusive** otherwise, so the "
+    f"chance of any false holds / does-not-hold in a campaign is at most {LEVEL:.0%}. A cell with fewer than "
+    f"{MIN_SEEDS} finished seeds gets **pending**. Every comparison row prints the difference with its "
+    "interval, p and the corrected p. Per-cell intervals: Student's t 95% interval over seeds (a valid 95% "
+    "interval at any n >= 2 for normal values; at n = 3 it is wide, as it must be); for a fraction of runs "
+    "the exact binomial (Clopper-Pearson) interval; for a cross-play cell the two-way bootstrap over both "
+    "sides' runs (nominal 95%; with 5 runs a side it is rough)."
 )
-VERDICTS = ("holds", "does not hold", "inconclusive", "pending")
-
-
-def verdict(
-    a: tuple[float, float, float] | None, b: tuple[float, float, float] | float | None, higher_is_better: bool = True
-) -> str:
-    """:data:`VERDICT_RULE` for "A better than B"; ``b`` an interval (mean, low, high) or a number;
-    ``None`` for a cell without enough seeds."""
-    if a is None or b is None:
-        return "pending"
-    b_low, b_high = (b, b) if isinstance(b, (int, float)) else (b[1], b[2])
-    _, a_low, a_high = a
-    if not higher_is_better:  # "A lower than B": mirror both
-        a_low, a_high, b_low, b_high = -a_high, -a_low, -b_high, -b_low
-    if a_low > b_high:
-        return "holds"
-    if a_high < b_low:
-        return "does not hold"
-    return "inconclusive"
 
 
 @dataclasses.dataclass
@@ -56,10 +47,31 @@ def _label(d: dict) -> str:
     return " ".join(str(v) for v in d.values())
 
 
+def _diff(c: Comparison | None) -> str:
+    if c is None:
+        return "–"
+    if math.isnan(c.low):
+        return f"{c.diff:+.2f}"
+    return f"{c.diff:+.2f} [{c.low:+.2f}, {c.high:+.2f}]"
+
+
+def _p(p: float | None) -> str:
+    return "–" if p is None or math.isnan(p) else f"{p:.3f}" if p >= 0.001 else f"{p:.0e}"
+
+
+def family_of(whose: str) -> str:
+    """The family a claims table's comparisons are corrected in: the paper's claims, or ours."""
+    return PAPER if whose == "paper's claim" else OURS
+
+
 def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim") -> list[str]:
+    """The claims as rows: each cell's mean and interval, A - B with its 95% interval, the test's p,
+    the family's corrected p and the verdict."""
+    family = family_of(whose)
     lines = [
-        f"| {whose} | where | metric | A | A: mean [95% CI] | B | B: mean [95% CI] | verdict |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| {whose} | where | metric | A | A: mean [95% CI] | B | B: mean [95% CI] | A - B [95% CI] | test | p "
+        "| corrected p | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in claims:
         a_ci = cells.ci(c.metric, **c.a)
@@ -68,11 +80,14 @@ def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim"
             b_ci, b_name = cells.ci(c.metric, **c.b), _label(c.b)
             b_text = fmt(b_ci, len(cells.values(c.metric, **c.b)))
         else:
-            b_ci, b_text, b_name = float(c.b), f"{c.b:g}", "the number"
+            b_text, b_name = f"{c.b:g}", "the number"
+        comparison = cells.compare(c.metric, c.a, c.b)
         better = "higher" if c.higher_is_better else "lower"
         lines.append(
-            f"| {c.quote} | {c.row} | {c.metric} ({better} is better) | {_label(c.a)} | "
-            f"{fmt(a_ci, a_n)} | {b_name} | {b_text} | **{verdict(a_ci, b_ci, c.higher_is_better)}** |"
+            f"| {c.quote} | {c.row} | {c.metric} ({better} is better) | {_label(c.a)} | {fmt(a_ci, a_n)} | "
+            f"{b_name} | {b_text} | {_diff(comparison)} | {comparison.test if comparison else '–'} | "
+            f"{_p(comparison.p if comparison else None)} | {_p(cells.corrected_p(c.metric, c.a, c.b, family))} | "
+            f"**{cells.verdict(c.metric, c.a, c.b, c.higher_is_better, family)}** |"
         )
     return lines
 
@@ -92,13 +107,12 @@ def claim_in_words(c: Claim) -> str:
     return f"{_side(c.a, diff)} {op} {_side(c.b, diff)}"
 
 
-def verdict_summary(cells: Cells, claims: list[Claim]) -> list[str]:
+def verdict_summary(cells: Cells, claims: list[Claim], whose: str = "paper's claim") -> list[str]:
     """The claims table in a few lines: how many comparisons got each verdict, and which, by where
     and metric."""
     by: dict[str, dict[str, list[str]]] = {v: {} for v in VERDICTS}
     for c in claims:
-        b = cells.ci(c.metric, **c.b) if isinstance(c.b, dict) else float(c.b)
-        v = verdict(cells.ci(c.metric, **c.a), b, c.higher_is_better)
+        v = cells.verdict(c.metric, c.a, c.b, c.higher_is_better, family_of(whose))
         by[v].setdefault(f"{c.row} ({c.metric})", []).append(claim_in_words(c))
     plural = {"holds": "hold", "does not hold": "do not hold"}
     counts = ", ".join(

@@ -1,6 +1,8 @@
-"""Confidence intervals and one exact test (a leaf module): the campaign report's intervals over
-seeds and the robustness curves' intervals over episodes are the same percentile bootstrap; the
-report's fractions of failed runs get the exact binomial interval and Fisher's exact test instead."""
+"""Intervals and tests of means (a leaf module): Student's t interval of a mean and Welch's t test of a
+difference (or of any combination of independent groups' means), the tests behind the campaign
+report's verdicts; the percentile bootstrap (the robustness curves' intervals over episodes); the
+two-way bootstrap of a crossed design (Table II's cross-play); and, for fractions of runs, the exact
+binomial interval and Fisher's exact test."""
 
 from __future__ import annotations
 

@@ -8,18 +8,50 @@ Modules, bottom up: ``keys`` (the world's audit keys), ``models`` (constant and 
 ``pending_actions`` (the ``PendingActions`` connector).
 """
 
-from rllib_damarl.delays.config import AgentDelay, DelayConfig, DelaySpec
+from rllib_damarl.delays.config import (  # the names of the old module rllib_damarl/delays.py
+    DELAY_KEYWORDS,
+    AgentDelay,
+    AgentID,
+    DelayConfig,
+    DelayKeywords,
+    DelaySpec,
+    DelayValue,
+    PolicyID,
+    Rounding,
+    check_episode_length,
+    default_initial_action,
+    first_choice,
+    has_search_space,
+    is_search_space,
+    resolve_awareness,
+    resolve_flags,
+    resolve_spec,
+)
 from rllib_damarl.delays.models import ConstantDelay, DelayModel, RandomDelay
 from rllib_damarl.delays.pending_actions import PendingActions
 from rllib_damarl.delays.world import DelayedMultiAgentEnv
 
 __all__ = [
+    "DELAY_KEYWORDS",
     "AgentDelay",
+    "AgentID",
     "ConstantDelay",
     "DelayConfig",
+    "DelayKeywords",
     "DelayModel",
     "DelaySpec",
+    "DelayValue",
     "DelayedMultiAgentEnv",
     "PendingActions",
+    "PolicyID",
     "RandomDelay",
+    "Rounding",
+    "check_episode_length",
+    "default_initial_action",
+    "first_choice",
+    "has_search_space",
+    "is_search_space",
+    "resolve_awareness",
+    "resolve_flags",
+    "resolve_spec",
 ]

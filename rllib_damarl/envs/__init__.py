@@ -1,5 +1,5 @@
 """The tasks: the paper's MPE scenarios, the unsignalized intersection and a minimal delayed task.
-Their registered names live in :mod:`rllib_damarl.tune.registration`. ``IntersectionEnv`` is imported on
+Their registered names live in :mod:`rllib_damarl.integration.env_factory`. ``IntersectionEnv`` is imported on
 first use: highway-env (with pygame and matplotlib, about 3 s) loads only for users who drive."""
 
 from __future__ import annotations
