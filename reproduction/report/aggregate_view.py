@@ -13,6 +13,7 @@ reference :attr:`View.reference` names.
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -117,7 +118,7 @@ def aggregate_lines(cells: Cells, view: View, campaign: str, root: Path, img_dir
         + "."
     )
     img_dir.mkdir(parents=True, exist_ok=True)
-    file = f"{campaign}-{view.name.lower().replace(' ', '-').replace(',', '').replace('>=', 'ge')}-profiles.png"
+    file = "profiles-" + re.sub(r"[^a-z0-9]+", "-", view.name.lower().replace(">=", "ge")).strip("-") + ".png"
     aggregate.performance_profiles(normalized, img_dir / file, "normalized score tau")
     return lines + ["", f"![{view.name}: performance profiles](img/reproduction/{file})"]
 
