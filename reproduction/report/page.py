@@ -118,9 +118,10 @@ def report(root: Path = ROOT, out: Path | None = None) -> Path:
         "**Verdict rule.** " + VERDICT_RULE,
         "",
         "**Settings** (the YAML headers in `tuned_examples/` hold the rest): "
-        f"the paper preset of the authors' code ({PRESET}); {EPISODES:,} episodes of {EPISODE_STEPS} steps "
-        f"({EPISODES * EPISODE_STEPS // 1000}k env steps; Table II {TABLE2_EPISODES:,}; the intersection: its "
-        "YAML's 150k env steps); every trial's final policy evaluated greedily on "
+        f"the paper preset of the authors' code ({PRESET}); Fig. 4 and 5: {EPISODES:,} episodes of {EPISODE_STEPS} "
+        f"steps ({EPISODES * EPISODE_STEPS // 1000}k env steps, our budget: the paper's text gives none for them); "
+        f"Table II the paper's {TABLE2_EPISODES:,} episodes; the intersection its YAML's 150k env steps, the delay "
+        "models 200k; every trial's final policy evaluated greedily on "
         f"{FINAL_EVAL_EPISODES} episodes seeded {FINAL_EVAL_SEED}, {FINAL_EVAL_SEED}+1, ... (the same for all "
         "trials); explicit seeds 0..S-1.",
         "",

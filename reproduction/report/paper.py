@@ -61,6 +61,9 @@ TABLE2 = {
 # -- settings --------------------------------------------------------------------------------------
 PRESET = (
     "gamma 0.95, 2x64 actor and critic, Adam lr 0.01, tau 0.01, batch 1024, one update of every policy per 100 env "
-    "steps, Gaussian exploration annealed to 0 over the run"
+    "steps, Gaussian exploration from 0.2 annealed linearly to 0 over 625k env steps: Fig. 4 and 5's runs end at "
+    "0, Table II's 750k-step runs spend their last 125k steps at 0, the delay models' 200k-step runs end at 0.136, "
+    "and the intersection anneals 0.4 to a floor of 0.2 over its 150k"
 )
-EPISODES, EPISODE_STEPS, TABLE2_EPISODES = 25_000, 25, 30_000
+EPISODES, EPISODE_STEPS = 25_000, 25  # ours, for Fig. 4 and 5 (the paper gives their budget nowhere)
+TABLE2_EPISODES = 30_000  # "All agents are trained with 30,000 episodes" (Table II)

@@ -209,7 +209,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.critic_hiddens = [64, 64]
         self.exploration_initial_scale = 0.2
         self.exploration_final_scale = 0.0
-        self.exploration_anneal_timesteps = 625_000  # annealed to 0 over the paper's 25,000 episodes
+        self.exploration_anneal_timesteps = 625_000  # to 0 over 25,000 episodes of 25 steps (our Fig. 4/5 budget)
         self.gumbel_tau = 1.0
         self.actor_regularization = 1e-3  # on the actor's pre-activations
         self.grad_clip = 0.5
