@@ -156,7 +156,7 @@ def test_learning_run_script_end_to_end(tmp_path):
         return subprocess.Popen(
             [
                 sys.executable,
-                str(root / "experiments" / "intersection_learning.py"),
+                str(root / "reproduction" / "experiments" / "intersection_learning.py"),
                 "--variant",
                 "MA",
                 "--delay-s",
@@ -209,7 +209,7 @@ def test_learning_run_script_end_to_end(tmp_path):
     plot = subprocess.run(
         [
             sys.executable,
-            str(root / "experiments" / "plot_intersection_learning.py"),
+            str(root / "reproduction" / "experiments" / "plot_intersection_learning.py"),
             str(tmp_path),
             str(tmp_path / "curves.png"),
         ],
@@ -223,7 +223,7 @@ def test_learning_run_script_end_to_end(tmp_path):
     diag = subprocess.run(
         [
             sys.executable,
-            str(root / "experiments" / "pending_predictability.py"),
+            str(root / "reproduction" / "experiments" / "pending_predictability.py"),
             record["final"]["checkpoint"],
             "--episodes",
             "4",
