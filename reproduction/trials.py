@@ -85,6 +85,38 @@ def kept_module(campaign: str, trial: str, policy: str) -> str:
     return f"docs/data/reproduction/{campaign}/modules/{trial}/{policy}"
 
 
+def _predators(
+    file: str,
+    name: str,
+    task: str,
+    variant: str,
+    seed: int,
+    extra: dict | None = None,
+    predator_overrides: dict | None = None,
+) -> Trial:
+    """A fig4 predator-prey trial: the predators of ``variant`` trained against the frozen DDPG prey of
+    :data:`PREY_SOURCE` (``extra``: more config keys; ``predator_overrides``: the predators' own)."""
+    centralized, aware = VARIANTS[variant]
+    prey = {"prey": {"centralized_critic": False}}
+    return Trial(
+        "fig4",
+        name,
+        file,
+        "predator-prey",
+        {"task": task, "variant": variant, "k": 1},
+        {
+            "centralized_critic": centralized,
+            **(extra or {}),
+            "aware": {"predator": aware, "prey": False},
+            "policy_overrides": {"predator": predator_overrides, **prey} if predator_overrides else prey,
+            "policies_to_train": ["predator"],
+            "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")},
+            "seed": seed,
+        },
+        needs=[PREY_SOURCE],
+    )
+
+
 def fig4() -> list[Trial]:
     file = "tuned_examples/fig4_cooperative_tasks.yaml"
     tasks = {"communication": "cooperative-communication", "navigation": "cooperative-navigation"}
@@ -114,25 +146,7 @@ def fig4() -> list[Trial]:
                     )
                 )
         for variant in VARIANTS:  # predators of each variant against the frozen DDPG prey
-            centralized, aware = VARIANTS[variant]
-            out.append(
-                Trial(
-                    "fig4",
-                    f"predator-prey-{variant}-s{seed}",
-                    file,
-                    "predator-prey",
-                    {"task": "predator-prey", "variant": variant, "k": 1},
-                    {
-                        "centralized_critic": centralized,
-                        "aware": {"predator": aware, "prey": False},
-                        "policy_overrides": {"prey": {"centralized_critic": False}},
-                        "policies_to_train": ["predator"],
-                        "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")},
-                        "seed": seed,
-                    },
-                    needs=[PREY_SOURCE],
-                )
-            )
+            out.append(_predators(file, f"predator-prey-{variant}-s{seed}", "predator-prey", variant, seed))
     table = {"gamma": 0.99, "actor_hiddens": [128, 128], "critic_hiddens": [128, 128]}
     for seed in range(3):  # the paper's table (gamma 0.99, 2x128) where it differs from its code
         for variant in VARIANTS:
@@ -148,23 +162,14 @@ def fig4() -> list[Trial]:
             )
     for seed in range(3):  # predator-prey at the table's settings: the predators' (the prey is the same module)
         for variant in VARIANTS:
-            centralized, aware = VARIANTS[variant]
             out.append(
-                Trial(
-                    "fig4",
-                    f"predator-prey-table-preset-{variant}-s{seed}",
+                _predators(
                     file,
-                    "predator-prey",
-                    {"task": PREDATOR_TABLE_TASK, "variant": variant, "k": 1},
-                    {
-                        "centralized_critic": centralized,
-                        "aware": {"predator": aware, "prey": False},
-                        "policy_overrides": {"predator": table, "prey": {"centralized_critic": False}},
-                        "policies_to_train": ["predator"],
-                        "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")},
-                        "seed": seed,
-                    },
-                    needs=[PREY_SOURCE],
+                    f"predator-prey-table-preset-{variant}-s{seed}",
+                    PREDATOR_TABLE_TASK,
+                    variant,
+                    seed,
+                    predator_overrides=table,
                 )
             )
     # Why the centralized predators trail: their critics without the fixed prey; their actor loss with
@@ -176,26 +181,7 @@ def fig4() -> list[Trial]:
     for task, (short, extra) in ablations.items():
         for seed in range(3):
             for variant in ("DAMA", "MA"):
-                centralized, aware = VARIANTS[variant]
-                out.append(
-                    Trial(
-                        "fig4",
-                        f"predator-prey-{variant}-{short}-s{seed}",
-                        file,
-                        "predator-prey",
-                        {"task": task, "variant": variant, "k": 1},
-                        {
-                            "centralized_critic": centralized,
-                            **extra,
-                            "aware": {"predator": aware, "prey": False},
-                            "policy_overrides": {"prey": {"centralized_critic": False}},
-                            "policies_to_train": ["predator"],
-                            "load_policies": {"prey": kept_module("fig4", PREY_SOURCE, "prey")},
-                            "seed": seed,
-                        },
-                        needs=[PREY_SOURCE],
-                    )
-                )
+                out.append(_predators(file, f"predator-prey-{variant}-{short}-s{seed}", task, variant, seed, extra))
     return out
 
 
