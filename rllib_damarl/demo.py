@@ -18,7 +18,13 @@ import json
 import time
 from pathlib import Path
 
+import ray
+import torch
+
+from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig
 from rllib_damarl.analysis.plotting import pyplot
+from rllib_damarl.integration.local_ray import start_local_ray
+from rllib_damarl.integration.with_delays import with_delays
 
 AGENTS = ["agent_0", "agent_1", "agent_2"]
 RANDOM_POLICY_RETURN = -79  # team return per episode of uniform random actions (tests/test_readme.py measures it)
@@ -26,8 +32,6 @@ IDLE_POLICY_RETURN = -76  # ... and of the no-op action in every step
 
 
 def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners: int, seed: int):
-    from rllib_damarl import DAMADDPGConfig, with_delays
-
     config = (
         DAMADDPGConfig()
         .environment("damarl/mpe_spread", env_config={"N": 3, "max_cycles": 25})
@@ -76,11 +80,6 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", default="results/demo")
     parser.add_argument("--address", default=None, help="an existing Ray cluster (default: local embedded Ray)")
     args = parser.parse_args(argv)
-
-    import ray
-    import torch
-
-    from rllib_damarl.integration.local_ray import start_local_ray
 
     torch.set_num_threads(1)
     out = Path(args.out)

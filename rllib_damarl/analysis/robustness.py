@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from rllib_damarl.analysis.evaluation import GreedyAgents, Trained, load, make_world, play
 from rllib_damarl.analysis.plotting import pyplot
 from rllib_damarl.analysis.stats import bootstrap_ci
 from rllib_damarl.delays.models import RandomDelay
@@ -103,8 +104,6 @@ def robustness(
     """``{"labels", "delays", "rows"}``: rows[i][j] = {mean, low, high, std} of checkpoint i's greedy
     team return under test delay j. A checkpoint is a path or a loaded
     :class:`~rllib_damarl.analysis.evaluation.Trained`."""
-    from rllib_damarl.analysis.evaluation import GreedyAgents, Trained, load, make_world, play
-
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     labels = (

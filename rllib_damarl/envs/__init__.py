@@ -11,7 +11,7 @@ MPE_ENVS = {f"damarl/mpe_{name}": name for name in SCENARIOS}
 
 
 def __getattr__(name: str):
-    if name == "IntersectionEnv":
+    if name == "IntersectionEnv":  # highway-env (with pygame and matplotlib, ~3 s) loads on first use only
         from rllib_damarl.envs.intersection import IntersectionEnv
 
         return IntersectionEnv
