@@ -1,8 +1,11 @@
 """The README and the docs pages: every Python example runs as written, and the numbers they quote
 are the measured ones (the demo's summary, the random policy's return, the reproduction report's
-verdict counts)."""
+verdict counts and aggregate P(X > Y), the measured numbers in the tuned examples' headers)."""
 
+import csv
+import json
 import re
+import statistics
 import warnings
 from pathlib import Path
 
@@ -11,6 +14,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 REPORT = ROOT / "docs" / "reproduction.md"
+RESULTS = ROOT / "docs" / "results.md"
+TUNED_EXAMPLES = sorted((ROOT / "tuned_examples").glob("*.yaml"))
 PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]  # every page whose ```python blocks must run
 
 
@@ -76,13 +81,15 @@ def in_short(section: str) -> tuple[int, int, int, int] | None:
     return int(found[1]), counts["hold"], counts["not"], counts["inconclusive"]
 
 
-def readme_results_rows() -> dict[str, tuple[int, int, int, int]]:
-    """The README's results table: per linked report section (its anchor), the four counts."""
+def readme_results_rows() -> dict[str, tuple[tuple[int, int, int, int], str]]:
+    """The README's results table: per linked report section (its anchor), the four counts and the
+    aggregate cell ("<paragraph title>: P(X > Y) = p [low, high]")."""
     rows = {}
     for line in README.read_text().splitlines():
         found = re.match(r"\| \[[^\]]+\]\(docs/reproduction\.md#([\w-]+)\) \|(.*)\|\s*$", line)
         if found:
-            rows[found[1]] = tuple(int(cell) for cell in found[2].split("|"))
+            *counts, aggregate = (cell.strip() for cell in found[2].split("|"))
+            rows[found[1]] = (tuple(int(cell) for cell in counts), aggregate)
     return rows
 
 
@@ -94,11 +101,151 @@ def test_the_readme_results_table_matches_the_report():
     assert len(expected) >= 5, f"the report has fewer experiments than expected: {sorted(expected)}"
     rows = readme_results_rows()
     assert sorted(rows) == sorted(expected), "the README's results table and the report's experiments differ"
-    for anchor, (comparisons, hold, not_hold, inconclusive) in rows.items():
+    for anchor, (counts, _) in rows.items():
+        comparisons, hold, not_hold, inconclusive = counts
         assert hold + not_hold + inconclusive == comparisons, anchor
-        assert (comparisons, hold, not_hold, inconclusive) == expected[anchor], (
-            f"{anchor}: README {rows[anchor]}, docs/reproduction.md {expected[anchor]}"
-        )
+        assert counts == expected[anchor], f"{anchor}: README {counts}, docs/reproduction.md {expected[anchor]}"
+
+
+# A P(X > Y) with its interval as the report prints it; X may hold brackets ("DAMA random k in [0, 4]").
+P_STATEMENT = r"P\((?P<x>[^()]+?) > (?P<y>[^()]+?)\) = -?\d+\.\d\d \[-?\d+\.\d\d, -?\d+\.\d\d\]"
+
+# The headline comparison of each campaign's aggregate view that the README quotes: (paragraph, X > Y).
+README_HEADLINES = {
+    "fig-4-the-effect-of-delay-awareness-k1": ("Fig. 4, the cooperative tasks", "DAMA > MA"),
+    "fig-5-delay-sensitivity-dama-vs-ma": ("Fig. 5, every delay", "DAMA > MA"),
+    "table-ii-predator-prey-cross-play": ("Table II, the predators", "DAMA > MA"),
+    "the-unsignalized-intersection": ("The intersection, success rate", "DAMA > MA"),
+    "beyond-the-paper-training-under-random-delays-tested-under-others": (
+        "Delay models, under every test delay",
+        "DAMA random k in [0, 4] > DAMA k=2",
+    ),
+}
+
+
+def aggregate_paragraphs(section: str) -> dict[str, str]:
+    """The paragraphs of a report section's "### The aggregate view", by their bold title
+    ("Fig. 5, every delay"), without the view's own introduction."""
+    parts = re.split(r"^### (.+)$", section, flags=re.M)
+    views = [body for heading, body in zip(parts[1::2], parts[2::2]) if heading.strip() == "The aggregate view"]
+    assert len(views) == 1, "a report section without (or with several) aggregate views"
+    found = re.findall(r"^\*\*(.+?)\*\* (.*)$", views[0], flags=re.M)
+    return {title: text for title, text in found if title != "The aggregate view"}
+
+
+def every_aggregate_paragraph() -> dict[str, str]:
+    paragraphs = {}
+    for body in report_sections().values():
+        if "\n### The aggregate view" in body:
+            paragraphs.update(aggregate_paragraphs(body))
+    return paragraphs
+
+
+def test_the_readme_aggregate_column_quotes_the_report():
+    """Each row's P(X > Y) and its interval appear verbatim in the paragraph of its campaign's
+    aggregate view that the cell names, and it is the agreed headline comparison of that campaign."""
+    sections, rows = report_sections(), readme_results_rows()
+    assert sorted(rows) == sorted(README_HEADLINES), "a campaign without its headline P(X > Y), or one too many"
+    for anchor, (_, aggregate) in rows.items():
+        found = re.fullmatch(rf"(?P<title>[^:]+): (?P<p>{P_STATEMENT})", aggregate)
+        assert found, f"{anchor}: the aggregate cell {aggregate!r} is not '<title>: P(X > Y) = p [low, high]'"
+        title, comparison = found["title"], f"{found['x']} > {found['y']}"
+        assert (title, comparison) == README_HEADLINES[anchor], f"{anchor}: {aggregate!r} is not the headline"
+        paragraphs = aggregate_paragraphs(sections[anchor])
+        assert title in paragraphs, f"{anchor}: the aggregate view has no paragraph {title!r}: {sorted(paragraphs)}"
+        assert found["p"] in paragraphs[title], f"{anchor}: {found['p']!r} is not what the report prints"
+
+
+def test_the_results_page_quotes_the_reports_aggregate_view():
+    """Every P(X > Y) = p [low, high] that docs/results.md quotes is one the report prints."""
+    printed = " ".join(every_aggregate_paragraph().values())
+    quoted = [m[0] for m in re.finditer(P_STATEMENT, " ".join(RESULTS.read_text().split()))]
+    assert quoted, "docs/results.md quotes no aggregate P(X > Y)"
+    stale = [p for p in quoted if p not in printed]
+    assert not stale, f"docs/results.md quotes what docs/reproduction.md does not print: {stale}"
+
+
+def header_comment(path: Path) -> list[str]:
+    """A tuned example's header: its comment lines before the first YAML line."""
+    lines = []
+    for line in path.read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        lines.append(line)
+    return lines
+
+
+# "#   measured: FILES [FIELD=VALUE ...] KEY = NUMBER (n=RECORDS)": FILES a glob from the repository root;
+# a .json file is one record, a .csv file one per row; FIELD=VALUE keeps the rows with that value;
+# KEY a dotted path into a record (a number indexes a list); NUMBER the mean of KEY over the records.
+MEASURED = re.compile(
+    r"#\s+measured: (?P<files>\S+)(?P<filters>(?: [\w.]+=\S+)*) (?P<key>[\w.]+) = "
+    r"(?P<number>-?\d+(?:\.(?P<decimals>\d+))?) \(n=(?P<n>\d+)\)"
+)
+# "#   reported (PARAGRAPH): P(X > Y) = p [low, high]": verbatim in that paragraph of an aggregate view.
+REPORTED = re.compile(rf"#\s+reported \((?P<title>[^)]+)\): (?P<p>{P_STATEMENT})$")
+
+
+def records(path: Path) -> list:
+    if path.suffix == ".csv":
+        with path.open(newline="") as f:
+            return list(csv.DictReader(f))
+    return [json.loads(path.read_text())]
+
+
+def dig(record, key: str) -> float:
+    for part in key.split("."):
+        record = record[int(part)] if isinstance(record, list) else record[part]
+    return float(record)
+
+
+MEASURED_LINES = [(path.name, line) for path in TUNED_EXAMPLES for line in header_comment(path) if MEASURED.match(line)]
+
+
+def test_the_tuned_examples_state_measured_numbers():
+    names = {name for name, _ in MEASURED_LINES}
+    assert {"fig4_cooperative_tasks.yaml", "intersection.yaml", "delay_models.yaml"} <= names, names
+
+
+@pytest.mark.parametrize(("name", "line"), MEASURED_LINES, ids=[f"{n}-{i}" for i, (n, _) in enumerate(MEASURED_LINES)])
+def test_a_tuned_examples_measured_number_is_the_data(name, line):
+    """The number is the mean over the named result files (or rows) of the named value, to the digits
+    written, over exactly n records: a new or changed result file makes the comment fail here."""
+    found = MEASURED.match(line)
+    files = sorted(ROOT.glob(found["files"]))
+    assert files, f"{name}: {found['files']} names no file"
+    rows = [row for path in files for row in records(path)]
+    for condition in found["filters"].split():
+        field, value = condition.split("=", 1)
+        rows = [row for row in rows if str(row[field]) == value]
+    assert len(rows) == int(found["n"]), f"{name}: {len(rows)} records, the comment says n={found['n']}: {line}"
+    mean = statistics.fmean(dig(row, found["key"]) for row in rows)
+    assert f"{mean:.{len(found['decimals'] or '')}f}" == found["number"], f"{name}: the data say {mean:.4f}: {line}"
+
+
+def test_the_tuned_examples_quote_the_reports_aggregate_view():
+    paragraphs = every_aggregate_paragraph()
+    quotes = [(path.name, line) for path in TUNED_EXAMPLES for line in header_comment(path) if "reported (" in line]
+    assert quotes
+    for name, line in quotes:
+        found = REPORTED.match(line)
+        assert found, f"{name}: not '#   reported (PARAGRAPH): P(X > Y) = p [low, high]': {line}"
+        assert found["title"] in paragraphs, f"{name}: the report has no aggregate paragraph {found['title']!r}"
+        assert found["p"] in paragraphs[found["title"]], f"{name}: the report does not print {found['p']!r}"
+
+
+@pytest.mark.parametrize("path", TUNED_EXAMPLES, ids=lambda p: p.name)
+def test_a_tuned_examples_header_has_no_unchecked_measurement(path):
+    """A header line that speaks of a measurement is a `measured:` line or names no measured number
+    (no decimal, no percentage), so every measured number in a header is one the tests check; and the
+    campaigns are `python -m reproduction run NAME`."""
+    for line in header_comment(path):
+        assert "damarl campaign" not in line, f"{path.name}: `damarl campaign` is now `python -m reproduction`"
+        assert "measured here" not in line.lower(), f"{path.name}: write `#   measured: ...` lines: {line}"
+        if re.match(r"#\s+measured:", line):
+            assert MEASURED.match(line), f"{path.name}: not '#   measured: FILES KEY = NUMBER (n=N)': {line}"
+        if "measured" in line.lower() and not MEASURED.match(line):
+            assert not re.search(r"\d\.\d|\d\s*%", line), f"{path.name}: an unchecked measured number: {line}"
 
 
 def test_the_readme_links_resolve():

@@ -1,12 +1,18 @@
 # The paper's Fig. 5: delay sensitivity, DAMA vs MA, action delay k = 0..10 steps for every agent, on
 # cooperative communication (dt 0.1 s) and cooperative navigation (dt 0.2 s), paper preset, 625k env
-# steps, 3 seeds (--num-samples 3). `damarl plot` draws return vs k per variant.
-# Settings: the paper preset (gamma 0.95, 2x64, lr 0.01, tau 0.01, batch 1024, one update per 100 env steps).
-#   The campaign (`damarl campaign run fig5`) runs both tasks at dt 0.1 s and 0.2 s (the paper's Fig. 5a-d),
-#   k in {0, 1, 2, 4, 7, 10}, seeds 0..2, each trial evaluated greedily on 100 episodes from seed 10000.
-# Expected result: both degrade as k grows; DAMA stays above MA and the gap widens with k (at k <= 1
-#   MA can be slightly better: the augmented input costs more than the delay does).
-# Run time on 2 CPUs: about 15 minutes per trial (22 trials per task and seed).
+# steps (25,000 episodes of 25 steps: our budget; the paper's text gives none for Fig. 5), the paper's
+# 5 seeds (--num-samples 5). `damarl plot` draws return vs k per variant.
+# Settings: the paper preset (gamma 0.95, 2x64, lr 0.01, tau 0.01, batch 1024, one update per 100 env
+#   steps, exploration 0.2 annealed to 0 over the 625k env steps).
+#   The campaign (`python -m reproduction run fig5`) runs both tasks at dt 0.1 s and 0.2 s (the paper's
+#   Fig. 5a-d), k in {0, 1, 2, 4, 7, 10}, seeds 0..4, each trial evaluated greedily on 100 episodes from
+#   seed 10000.
+# Expected result (the paper's): both degrade as k grows; DAMA stays above MA and the gap widens with k,
+#   except below 0.2 s, where MA can be slightly better (Fig. 5c).
+# What the campaign measures: docs/reproduction.md, Fig. 5 (every cell, the DAMA - MA gap at each k and
+#   the test of its two ends, the aggregate view). It is still adding seeds 3 and 4, so its numbers move
+#   and none is quoted here.
+# Run time on 2 CPUs: about 6 minutes per trial, two at a time (22 trials per task and seed).
 communication-delay-sweep:
   env: damarl/mpe_speaker_listener
   run: DAMADDPG

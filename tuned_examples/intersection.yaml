@@ -4,15 +4,22 @@
 # preset with the changes commented below (chosen by the study in docs/results.md).
 # Outcome rates (success / crash / stuck) appear as evaluation/env_runners/{success,crash,stuck}_rate;
 # test a trial with `damarl evaluate TRIAL_DIR --episodes 100 --seed 10000`.
-# Expected result (the paper's): DAMA succeeds nearly always without crashes at both delays; MA is
-#   clearly worse at 0.8 s (the paper reports < 40% success).
-# Measured here (docs/results.md, 3 seeds, 100 test episodes, final checkpoints, mean success / crash):
-#   0.4 s DAMA 100% / 0%, MA 98% / 2%; 0.8 s DAMA 98% / 2%, MA 34% / 2% (98 / 3 / 1% per seed: two
-#   of the three MA runs end "stuck", too slow to finish before the time-out).
-# Settings: the campaign (`damarl campaign run intersection`, seeds 0..4, greedy evaluation on 100 episodes
-#   from seed 10000) runs this file as it is (the TD3 extension rows), with twin_q false and
+# Expected result (the paper's): DAMA succeeds nearly always without crashes at both delays; MA reaches
+#   less than 40% success at 0.8 s.
+# Settings: the campaign (`python -m reproduction run intersection`, seeds 0..4, greedy evaluation on 100
+#   episodes from seed 10000) runs this file as it is (the TD3 extension rows), with twin_q false and
 #   target_action_noise 0 (the paper's algorithm: single critics), and MA with twin critics and no target
 #   smoothing (the control).
+# What the campaign measured for this file (the TD3 extension): the success rate of the final policies,
+#   mean over the seeds (docs/reproduction.md, the intersection's "Every cell"). Neither DAMA - MA
+#   difference is decided by its test: the seeds split into succeeding and stuck runs.
+#   measured: docs/data/reproduction/intersection/td3-0.4s-DAMA-s*.json final_eval.success_rate.mean = 0.99 (n=5)
+#   measured: docs/data/reproduction/intersection/td3-0.4s-MA-s*.json final_eval.success_rate.mean = 0.51 (n=5)
+#   measured: docs/data/reproduction/intersection/td3-0.8s-DAMA-s*.json final_eval.success_rate.mean = 0.79 (n=5)
+#   measured: docs/data/reproduction/intersection/td3-0.8s-MA-s*.json final_eval.success_rate.mean = 0.79 (n=5)
+#   With the paper's single critics MA at 0.8 s is far above the paper's "< 40%" (the report: does not hold):
+#   measured: docs/data/reproduction/intersection/paper-0.8s-MA-s*.json final_eval.success_rate.mean = 0.90 (n=5)
+#   The 3-seed study in docs/results.md ran at older code: another draw of these settings.
 # Run time on 2 CPUs: about 14 minutes per trial (150k env steps, two trials at a time).
 intersection-delays:
   env: damarl/intersection

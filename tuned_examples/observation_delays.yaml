@@ -4,8 +4,11 @@
 # its pending actions (its last 3 chosen actions), the unaware one cannot. The world aligns the
 # episode ends (end padding), so the joint transitions of the centralized critics stay one env step.
 # Settings: those of the CI learning test (tests/test_learning.py), 16k env steps.
-# Expected result: DAMA's greedy return clearly above MA's (docs/results.md has the measured numbers).
-# Run time on 2 CPUs: about 3 minutes per trial, two at a time (measured: DAMA -0.72, MA -6.38).
+# Expected result: DAMA's greedy return clearly above MA's. What was measured on 2026-12-16 (the final
+#   greedy return, mean over seeds 0, 1, 2: one row each of `damarl plot`'s summary; docs/results.md):
+#   measured: docs/data/observation-delays/summary.csv variant=DAMA final_return_mean = -0.72 (n=1)
+#   measured: docs/data/observation-delays/summary.csv variant=MA final_return_mean = -6.38 (n=1)
+# Run time on 2 CPUs: about 3 minutes per trial, two at a time.
 #   damarl train observation_delays        (2 variants x seeds 0, 1, 2)
 observation-delays:
   env: damarl/stop_on_target

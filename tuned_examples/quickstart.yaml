@@ -1,7 +1,10 @@
 # Quickstart: DAMA-DDPG on cooperative navigation (damarl/mpe_spread, 3 agents) with a 1-step
 # action delay for every agent, paper preset, short budget.
-# Expected result: the greedy team return rises from about -88 to about -70 by 40k env steps (random
-#   policy: -79; measured -69.6); the full 625k-step run reaches about -44 (docs/results.md).
+# Expected result: the greedy team return rises from below the random policy's (about -79) to above it
+#   by 40k env steps. Longer runs of the same task went further: the demo's 150k env steps (`make demo`,
+#   seed 0) and the 625k-step runs of docs/results.md (seeds 0..2) ended at
+#   measured: docs/data/demo/summary.json final_eval_return = -52.83 (n=1)
+#   measured: docs/data/spread_learning/DAMA_k1_s*.json final_eval_return = -44.41 (n=3)
 # Run time on 2 CPUs: about 1 minute.
 #   damarl train quickstart
 #   damarl evaluate results/spread-dama-quickstart --episodes 50

@@ -4,12 +4,17 @@
 # against the prey of every run of the same delay and prints the touches-per-episode matrix.
 #   damarl train table2_predator_prey
 #   damarl crossplay results/table2-predator-prey/<trial DAMA>/... <trial MA>/... --labels DAMA,MA,...
-# Expected result: per delay, the DAMA predators score the most touches against the DDPG prey and the
-#   DDPG predators the fewest against the DAMA prey; awareness matters more as the delay grows.
+# Expected result (the paper's): per delay, the DAMA predators score the most touches against the DDPG
+#   prey and the DDPG predators the fewest against the DAMA prey; awareness matters more as the delay grows.
+# What the campaign measures: docs/reproduction.md, Table II (every cell, the cross-play matrices, the
+#   aggregate view). It is still adding seeds 3 and 4, so its numbers move and none is quoted here.
 # Settings: the paper preset (gamma 0.95, 2x64, lr 0.01, tau 0.01, batch 1024, one update per 100 env
-#   steps), dt 0.2 s, 30,000 episodes of 25 steps; the campaign (`damarl campaign run table2`) runs 3
-#   seeds per cell (seed 0..2) and evaluates every trial greedily on 100 episodes from seed 10000.
-# Run time on 2 CPUs: about 25 minutes per trial (12 trials), plus a minute per crossplay matrix.
+#   steps), dt 0.2 s, the paper's 30,000 episodes of 25 steps (750k env steps; the preset's exploration
+#   anneals from 0.2 to 0 over 625k env steps, so the last 125k run at 0); the campaign (`python -m
+#   reproduction run table2`) runs the paper's 5 seeds per cell (seeds 0..4) and evaluates every trial
+#   greedily on 100 episodes from seed 10000.
+# Run time on 2 CPUs: about 9 minutes per trial, two at a time (12 trials per seed), plus a minute per
+#   crossplay matrix.
 table2-predator-prey:
   env: damarl/mpe_tag
   run: DAMADDPG
