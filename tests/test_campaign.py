@@ -1,11 +1,13 @@
-"""The reproduction campaigns: trial definitions, the resume logic and result files, the bootstrap
-intervals and verdict rule of the report, and the CLI's errors. Trials here train for a few hundred
-env steps; the real budgets never run in CI."""
+"""The reproduction campaigns: trial definitions, the resume logic and result files, the report's
+intervals, tests and verdicts (:mod:`tests.test_verdict_rule` checks the rule itself: its error rates,
+Holm's correction and the family), and the CLI's errors. Trials here train for a few hundred env
+steps; the real budgets never run in CI."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import shutil
 import time
@@ -13,14 +15,41 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.stats
 
 from reproduction import __main__ as campaign_cli
 from reproduction import markers, packing, records, report, resume, scheduler, status, training, trials
 from reproduction.report import delay_models, fig5, gradient_noise, intersection, paper, table2
+from reproduction.report.comparisons import OURS, PAPER, Family
 from reproduction.trials import Trial
 from rllib_damarl.analysis.stats import bootstrap_ci
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def t95(values, scale: float = 1.0) -> str:
+    """A cell as the report prints it, "mean [low, high] (n=N)", with Student's t 95% interval of the
+    mean computed here from scipy (not by the report's code)."""
+    v = np.asarray(values, float) * scale
+    sem = v.std(ddof=1) / np.sqrt(v.size)
+    low, high = (v.mean(), v.mean()) if sem == 0 else scipy.stats.t.interval(0.95, v.size - 1, v.mean(), sem)
+    return f"{v.mean():.2f} [{low:.2f}, {high:.2f}] (n={v.size})"
+
+
+def p_text(p: float) -> str:
+    """A p-value as the claims tables print it: 3 decimals, or 1 significant digit below 0.001."""
+    return f"{p:.3f}" if p >= 0.001 else f"{p:.0e}"
+
+
+def settled(render):
+    """``render(family)`` repeated, as the page renders a section, until the comparisons it asks for are
+    the set its family was corrected in; the last rendering's output."""
+    family = Family()
+    for _ in range(8):
+        out = render(family)
+        if family.settle():
+            return out
+    raise AssertionError("the family never settled")
 
 
 # -- definitions ------------------------------------------------------------------------------------
@@ -139,8 +168,8 @@ def test_fisher_exact_fewer_is_the_hypergeometric_tail():
 
 def test_binomial_ci_is_clopper_pearson_and_keeps_zero_events_uncertain():
     """The exact interval of a fraction (scipy.stats.beta.ppf's Clopper-Pearson bounds, to 1e-6): 0 of
-    10 failed runs is [0, 0.31], not the bootstrap's [0, 0], so against 4 of 15 the verdict is
-    inconclusive where the bootstrap's would be "holds"."""
+    10 failed runs is [0, 0.31], not the bootstrap's [0, 0]; and against 4 of 15 the report's test of
+    fractions (Fisher's exact) is inconclusive where Welch's t on the same 0/1 values would say "holds"."""
     from rllib_damarl.analysis.stats import binomial_ci, bootstrap_ci
 
     for (k, n), (low, high) in {
@@ -152,11 +181,28 @@ def test_binomial_ci_is_clopper_pearson_and_keeps_zero_events_uncertain():
         fraction, lo, hi = binomial_ci(k, n)
         assert fraction == k / n and lo == pytest.approx(low, abs=1e-6) and hi == pytest.approx(high, abs=1e-6)
     assert binomial_ci(3, 10, level=0.99)[1] < binomial_ci(3, 10)[1]  # a higher level, a wider interval
-    assert report.verdict(binomial_ci(0, 10), binomial_ci(4, 15), higher_is_better=False) == "inconclusive"
-    assert (
-        report.verdict(bootstrap_ci([0.0] * 10), bootstrap_ci([1.0] * 4 + [0.0] * 11), higher_is_better=False)
-        == "holds"
-    )
+    none_failed, four_failed = [0.0] * 10, [1.0] * 4 + [0.0] * 11
+    assert bootstrap_ci(none_failed) == (0.0, 0.0, 0.0)
+    # Fisher's two-sided p: 4 failures among 25 runs, x of them in A's 10 with P(x) = C(4, x) C(21, 10 - x) / C(25, 10);
+    # P(0) = 0.108 (observed), P(1) = 0.360, P(2) = 0.374, P(3) = 0.142, P(4) = 0.017: p = P(0) + P(4) = 0.125.
+    exact = report.compare(none_failed, four_failed, fraction=True)
+    assert exact.test == "Fisher exact" and exact.diff == pytest.approx(-4 / 15)
+    assert exact.p == pytest.approx((math.comb(21, 10) + math.comb(21, 6)) / math.comb(25, 10))
+    assert report.decide(exact, exact.p, higher_is_better=False) == "inconclusive"
+    welch = report.compare(none_failed, four_failed)  # A has no spread: the t-test sees B's alone
+    assert welch.p == pytest.approx(scipy.stats.ttest_ind(none_failed, four_failed, equal_var=False).pvalue)
+    assert welch.p < 0.05 and report.decide(welch, welch.p, higher_is_better=False) == "holds"
+    cells = report.Cells(
+        [
+            {"trial": {"labels": {"variant": v}}, "final_eval": {"success_rate": {"mean": s}}}
+            for v, runs in (("DAMA", none_failed), ("MA", four_failed))
+            for s in (0.2 if failed else 0.9 for failed in runs)
+        ]
+    )  # the same counts as runs whose greedy success rate ends below 50%
+    assert cells.ci(report.FAILED_RUN, variant="DAMA") == binomial_ci(0, 10)
+    from_cells = cells.compare(report.FAILED_RUN, {"variant": "DAMA"}, {"variant": "MA"})
+    assert (from_cells.test, from_cells.p, from_cells.a_n, from_cells.b_n) == ("Fisher exact", exact.p, 10, 15)
+    assert cells.verdict(report.FAILED_RUN, {"variant": "DAMA"}, {"variant": "MA"}, False) == "inconclusive"
     for bad in ((3, 2, 0.95), (-1, 5, 0.95), (0, 0, 0.95), (1, 5, 1.0)):
         with pytest.raises(ValueError, match="0 <= events <= n"):
             binomial_ci(*bad)
@@ -183,9 +229,9 @@ def test_cell_tables_order_delays_numerically():
 
 
 def test_fig5_gap_and_its_growth(tmp_path):
-    """Gap DAMA - MA per delay and gap(k=10) - gap(k=1): the difference of the seed means, with an
-    interval once both variants have 2 seeds; a gap that widens from 1 to 9 "grows" (holds), and the
-    plot draws the gap bars with those intervals."""
+    """Gap DAMA - MA per delay and gap(k=10) - gap(k=1): the difference of the seed means, with Welch's
+    interval and test once both variants have 2 seeds; a gap that widens from 1 to 9 "grows" (holds, by
+    its p corrected in the paper's family), and the plot draws the gap bars with those intervals."""
     ret = {
         ("DAMA", 1): [-10.0, -11.0],
         ("MA", 1): [-11.0, -12.0],
@@ -203,12 +249,21 @@ def test_fig5_gap_and_its_growth(tmp_path):
     ]
     cells = report.Cells(records)
     gap, n = fig5.gap(cells, "navigation", 0.2, (1,))
-    assert n == 2 and gap[0] == pytest.approx(1.0) and gap[1] <= 1.0 <= gap[2]
+    welch = scipy.stats.ttest_ind(ret["DAMA", 1], ret["MA", 1], equal_var=False)
+    assert n == 2 and gap.value == pytest.approx(1.0) and gap.p_two_sided == pytest.approx(welch.pvalue)
+    assert (gap.low, gap.high) == pytest.approx(tuple(welch.confidence_interval(0.95)))
+    # The growth (DAMA10 - MA10) - (DAMA1 - MA1) = 9 - 1 = 8: each of the four groups has variance 0.5 over
+    # 2 seeds, so se^2 = 4 * 0.5 / 2 = 1 and Satterthwaite's df = 1^2 / (4 * 0.25^2 / 1) = 4; t = 8.
     growth, _ = fig5.gap(cells, "navigation", 0.2, (10, 1))
-    assert growth[0] == pytest.approx(8.0) and growth[1] > 0
+    p = 2 * scipy.stats.t.sf(8.0, 4)
+    half = scipy.stats.t.ppf(0.975, 4)
+    assert (growth.value, growth.low, growth.high, growth.df) == pytest.approx((8.0, 8.0 - half, 8.0 + half, 4.0))
+    assert growth.p_two_sided == pytest.approx(p) and p < 0.05
     assert fig5.gap(report.Cells(records[:-1]), "navigation", 0.2, (10,)) == (None, 1)
-    row = next(line for line in fig5.gap_table(cells) if line.startswith("| navigation | 0.2 |"))
-    assert row.endswith("**holds** |") and "(0 seeds)" in row  # k=2, 4, 7 not run: no gap there
+    row = settled(lambda f: fig5.gap_table(report.Cells(records, {PAPER: f, OURS: Family()}))[-1])
+    assert row.startswith("| navigation | 0.2 | 1.00 [") and row.count("(0 seeds)") == 3  # k=2, 4, 7 not run
+    # one comparison in the family: its corrected p is its own
+    assert row.endswith(f"| 8.00 [{8 - half:.2f}, {8 + half:.2f}] (n=2) | {p:.3f} | {p:.3f} | **holds** |")
     assert fig5._plot(cells, tmp_path / "fig5.png").stat().st_size > 0
 
 
@@ -242,7 +297,14 @@ def test_late_swing_is_the_range_of_the_greedy_evaluations_in_the_last_40_percen
         record(0, "DAMA", [None] * 6 + [-1.0, -2.0, None, None], seed=0),
     ]
     row = next(line for line in fig5.swing_table(report.Cells(records)) if line.startswith("| navigation | 0.2 |"))
-    assert row == "| navigation | 0.2 | (1 seed) | 3.00 [2.00, 4.00] (n=2) | 15.00 [10.00, 20.00] (n=2) |"
+    # DAMA's swings 2 and 4, MA's 10 and 20: the mean with Student's t interval over the two runs, mean
+    # +- t(0.975, df 1) * s / sqrt(2) = 12.71 * 1 (DAMA) or 12.71 * 5 (MA)
+    half = scipy.stats.t.ppf(0.975, 1)
+    assert row == (
+        f"| navigation | 0.2 | (1 seed) | 3.00 [{3 - half:.2f}, {3 + half:.2f}] (n=2) | "
+        f"15.00 [{15 - 5 * half:.2f}, {15 + 5 * half:.2f}] (n=2) |"
+    )
+    assert row == f"| navigation | 0.2 | (1 seed) | {t95([2.0, 4.0])} | {t95([10.0, 20.0])} |"
     assert fig5.swing_table(report.Cells([])) == []
 
 
@@ -275,16 +337,55 @@ def test_crossed_bootstrap_resamples_each_sides_runs():
 
 
 def test_verdict_rule():
-    a, b = (10.0, 9.0, 11.0), (5.0, 4.0, 6.0)
-    assert report.verdict(a, b) == "holds"
-    assert report.verdict(b, a) == "does not hold"
-    assert report.verdict(a, (9.5, 8.5, 10.5)) == "inconclusive"
-    assert report.verdict(a, b, higher_is_better=False) == "does not hold"
-    assert report.verdict(b, a, higher_is_better=False) == "holds"
-    assert report.verdict(None, b) == "pending" and report.verdict(a, None) == "pending"
-    assert report.verdict((0.3, 0.2, 0.35), 0.4, higher_is_better=False) == "holds"  # "below 40%"
-    assert report.verdict((0.5, 0.45, 0.6), 0.4, higher_is_better=False) == "does not hold"
-    assert report.verdict((0.4, 0.3, 0.5), 0.4, higher_is_better=False) == "inconclusive"
+    """The report's cells and verdicts (each comparison here alone in its family, so its corrected p is its
+    own): a cell is its seed mean with Student's t interval; "A is better than B" is Welch's t-test of the
+    two cells (holds, does not hold, inconclusive by p < 0.05 and the direction; pending below 2 seeds);
+    "A is below a number" is the one-sample t-test, which at 3 seeds cannot tell 0.28 from 0.4 (the
+    range of three values is no 95% interval) and at 5 seeds of the same spread can."""
+
+    def cells(**cell_values) -> report.Cells:
+        return report.Cells(
+            [
+                {"trial": {"labels": {"variant": name}}, "final_eval": {"team_return": {"mean": v}}}
+                for name, values in cell_values.items()
+                for v in values
+            ]
+        )
+
+    a, b, close = (10.0, 9.0, 11.0), (5.0, 4.0, 6.0), (9.5, 8.5, 10.5)
+    c = cells(A=a, B=b, C=close, D=(7.0,))
+    A, B, C, D = ({"variant": v} for v in "ABCD")
+    assert c.ci("team_return", **A) == pytest.approx((10.0, *scipy.stats.t.interval(0.95, 2, 10.0, 1 / np.sqrt(3))))
+    assert c.ci("team_return", **D) is None  # one seed: no interval
+    welch = scipy.stats.ttest_ind(a, b, equal_var=False)
+    comparison = c.compare("team_return", A, B)
+    assert (comparison.test, comparison.diff, comparison.p) == ("Welch t", 5.0, pytest.approx(welch.pvalue))
+    assert (comparison.low, comparison.high) == pytest.approx(tuple(welch.confidence_interval(0.95)))
+    assert welch.pvalue < 0.05 and scipy.stats.ttest_ind(a, close, equal_var=False).pvalue > 0.05
+
+    def verdict(cells_, x, y, higher_is_better=True):
+        one = report.Cells(cells_.records)  # a family of its own
+        return one.verdict("team_return", x, y, higher_is_better)
+
+    assert verdict(c, A, B) == "holds" and verdict(c, B, A) == "does not hold"
+    assert verdict(c, A, C) == "inconclusive"
+    assert verdict(c, A, B, higher_is_better=False) == "does not hold"
+    assert verdict(c, B, A, higher_is_better=False) == "holds"
+    assert verdict(c, D, B) == "pending" and verdict(c, A, D) == "pending"
+    assert c.corrected_p("team_return", A, D) is None
+    # "below 40%" (lower is better) against the number: p from scipy's one-sample t-test
+    against = {
+        "below, 3 seeds": ((0.3, 0.2, 0.35), "inconclusive"),
+        "below, 5 seeds": ((0.3, 0.2, 0.35, 0.25, 0.3), "holds"),
+        "above, 5 seeds": ((0.5, 0.45, 0.6, 0.55, 0.5), "does not hold"),
+        "at it": ((0.4, 0.3, 0.5), "inconclusive"),
+    }
+    n = cells(**{name: values for name, (values, _) in against.items()})
+    for name, (values, expected) in against.items():
+        one_sample = n.compare("team_return", {"variant": name}, 0.4)
+        assert one_sample.test == "one-sample t" and one_sample.b_n is None
+        assert one_sample.p == pytest.approx(scipy.stats.ttest_1samp(values, 0.4).pvalue)
+        assert verdict(n, {"variant": name}, 0.4, higher_is_better=False) == expected, name
 
 
 def _fake_record(t: Trial, value: float, env_steps: int = 625_000) -> dict:
@@ -393,8 +494,13 @@ def test_report_tests_the_predator_critic_ablation_when_its_runs_exist(tmp_path)
 
 def test_report_reads_the_gradient_noise_experiment(tmp_path):
     """experiments/predator_gradient_noise.py's JSON: a table per variant, and by the verdict rule whether
-    each decentralized variant's SNR is above its centralized twin's (here: DA above DAMA at the last point)."""
-    assert gradient_noise.findings(tmp_path) == []
+    each decentralized variant's SNR is above its centralized twin's (here: DA above DAMA at the last point),
+    the verdicts corrected in the family of the comparisons the findings make (rendered until it settles)."""
+
+    def findings(root):
+        return settled(lambda family: gradient_noise.findings(root, family))
+
+    assert findings(tmp_path) == []
     snr = {"DAMA": (1.0, 0.5), "MA": (1.0, 1.0), "DA": (1.1, 3.0), "DDPG": (1.2, 2.0)}
     runs = [
         {
@@ -412,18 +518,22 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
     path = tmp_path / gradient_noise.GRADIENT_NOISE
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
-    lines = gradient_noise.findings(tmp_path)
+    lines = findings(tmp_path)
+    # Every cell's seeds spread by 0.1 (sd 0.1): at 65k DA - DAMA = 0.1 (Welch p 0.29) and DDPG - MA = 0.2 (p 0.07),
+    # at 195k 2.5 and 1.0 (p < 0.001, below 0.05 after Holm's factor of at most 4).
     assert (
         "DA's SNR above DAMA's: inconclusive at 65k, holds at 195k; DDPG's SNR above MA's: inconclusive at 65k, "
         "holds at 195k; so the centralized critics' noisier actor gradient is one reason"
     ) in lines[0]
-    assert "| DA | 3 | 1.20 [1.10, 1.30] (n=3) | 3.10 [3.00, 3.20] (n=3) | 10.00 [10.00, 10.00] (n=3) |" in lines
+    da = [[x + 0.1 * seed for seed in range(3)] for x in snr["DA"]]
+    assert f"| DA | 3 | {t95(da[0])} | {t95(da[1])} | {t95([0.01] * 3, 1000)} |" in lines
+    assert f"| DA | 3 | {t95(da[0])} |" == "| DA | 3 | 1.20 [0.95, 1.45] (n=3) |"  # 1.2 +- 4.30 * 0.1 / sqrt(3)
     runs = [r for r in runs if r["variant"] != "DDPG" or r["seed"] == 0]  # DDPG: one seed, no verdict
     runs = [
         {**r, "points": [r["points"][0], {**r["points"][1], "snr": 0.6}]} if r["variant"] == "DA" else r for r in runs
     ]
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
-    lines = gradient_noise.findings(tmp_path)
+    lines = findings(tmp_path)
     assert "DDPG's SNR above MA's: pending at 65k, pending at 195k" in lines[0]
     assert "noise of the actor gradient does not tell them apart at these seeds" in lines[0]
     runs = [
@@ -435,13 +545,17 @@ def test_report_reads_the_gradient_noise_experiment(tmp_path):
     path.write_text(json.dumps({"batches": 64, "runs": runs}))
     assert (
         "noise of the actor gradient tells them apart only where DA's SNR is above DAMA's at 195k, and it is not shown"
-    ) in gradient_noise.findings(tmp_path)[0]
+    ) in findings(tmp_path)[0]
 
 
 def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
     """The same JSON's critic fit: held-out fraction unexplained per variant and point, and by the verdict
     rule (lower is better) whether each decentralized critic fits better than its centralized twin's;
-    runs recorded without the fit give no fit table, and the SNR paragraph then names what is left."""
+    runs recorded without the fit give no fit table, and the SNR paragraph then names what is left. The
+    comparisons (SNR and fit) are one family, corrected together (rendered until it settles)."""
+
+    def findings(root):
+        return settled(lambda family: gradient_noise.findings(root, family))
 
     def runs(held: dict) -> list[dict]:
         return [
@@ -471,7 +585,7 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
     path = tmp_path / gradient_noise.GRADIENT_NOISE
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps({"batches": 64, "runs": runs({v: (None, None) for v in trials.VARIANTS})}))
-    lines = gradient_noise.findings(tmp_path)
+    lines = findings(tmp_path)
     assert not any("critic fit" in line for line in lines)
     assert "or a harder regression on three times the input." in lines[0]
     path.write_text(
@@ -479,7 +593,7 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
             {"batches": 64, "runs": runs({"DAMA": (0.5, 0.6), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.2, 0.4)})}
         )
     )
-    lines = gradient_noise.findings(tmp_path)
+    lines = findings(tmp_path)
     assert "or a harder regression" not in lines[0]
     (fit,) = [line for line in lines if line.startswith("**The predators' critic fit**")]
     assert (
@@ -488,16 +602,16 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
         "than DAMA's: inconclusive at 65k, inconclusive at 195k"
     ) in fit
     assert "so the centralized critics fit the predators' values worse on episodes they were not trained on" in fit
-    assert (
-        "| DA | 3 | 0.51 [0.50, 0.52] (n=3) | 0.31 [0.30, 0.32] (n=3) | 0.11 [0.10, 0.12] (n=3) "
-        "| 0.11 [0.10, 0.12] (n=3) |"
-    ) in lines
+    held = [[x + 0.01 * seed for seed in range(3)] for x in (0.5, 0.3)]  # DA's, at 65k and 195k
+    replay = [0.1 + 0.01 * seed for seed in range(3)]
+    assert f"| DA | 3 | {t95(held[0])} | {t95(held[1])} | {t95(replay)} | {t95(replay)} |" in lines
+    assert t95(replay) == "0.11 [0.09, 0.13] (n=3)"  # 0.11 +- 4.30 * 0.01 / sqrt(3)
     path.write_text(
         json.dumps(
             {"batches": 64, "runs": runs({"DAMA": (0.5, 0.2), "MA": (0.5, 0.5), "DA": (0.5, 0.3), "DDPG": (0.5, 0.5)})}
         )
     )
-    (fit,) = [line for line in gradient_noise.findings(tmp_path) if "critic fit" in line]
+    (fit,) = [line for line in findings(tmp_path) if "critic fit" in line]
     assert "held-out episodes: DA's critic fits better than DAMA's: inconclusive at 65k, does not hold at 195k" in fit
     assert (
         "so on held-out episodes the centralized critics fit at least as well, and a harder regression is not why"
@@ -507,7 +621,7 @@ def test_report_reads_the_critic_fit_of_the_gradient_noise_experiment(tmp_path):
     for r in runs_:  # the same held-out fit; on replay DA fits better than DAMA at 195k
         r["points"][1]["train_unexplained"] = (0.6 if r["variant"] == "DAMA" else 0.3) + 0.01 * r["seed"]
     path.write_text(json.dumps({"batches": 64, "runs": runs_}))
-    (fit,) = [line for line in gradient_noise.findings(tmp_path) if "critic fit" in line]
+    (fit,) = [line for line in findings(tmp_path) if "critic fit" in line]
     assert (
         "so on held-out episodes the critics' fit does not tell the centralized and the decentralized ones apart "
         "at these seeds (on their own replay, DA's critic fits better than DAMA's at 195k: "
@@ -558,8 +672,10 @@ def test_fig5_short_delays_say_why_ma_keeps_up():
 
 def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     """Fig. 5: DAMA's return falls with k by 1 per step and MA's by 3 (so DAMA > MA from k=1 on, the
-    exception row does not hold, k=0 > k=10 holds, the gap grows); the intersection: DAMA succeeds
-    about 90%, MA about 30%."""
+    exception row does not hold, k=0 > k=10 holds, the gap grows), each cell's seeds 0.2 apart; the
+    intersection: DAMA succeeds about 90%, MA about 30%, and every MA run fails. The p-values are Holm-
+    corrected in each section's families (Fig. 5: the 28 claims and 4 gap growths; the intersection: 12
+    claims, and our 6 failed-run hypotheses)."""
     for campaign, value in (
         ("fig5", lambda t: -10.0 - (1 if t.labels["variant"] == "DAMA" else 3) * t.labels["k"] + 0.2 * t.seed),
         ("intersection", lambda t: 0.9 if t.labels["variant"] == "DAMA" else 0.3),
@@ -586,18 +702,38 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     exception = [line for line in rows if line.startswith(f"| {paper.FIG5_EXCEPTION}")]
     assert len(exception) == 1 and "navigation, dt 0.1 s, k=1" in exception[0] and "**does not hold**" in exception[0]
     assert all("**holds**" in line for line in rows if line not in exception)
-    assert "| navigation | 0.2 | 0 | DAMA | -9.80 [-10.00, -9.60] (n=3) |" in fig5  # k=0: one run of both
-    # The gap DAMA - MA is 2k: 2 at k=1, 20 at k=10, growth 18 > 0 (the seeds' spread of 0.2 widens each interval).
+    seeds = [0.2 * seed for seed in range(3)]  # each cell's seeds: its level + 0, 0.2, 0.4 (sd 0.2)
+    assert f"| navigation | 0.2 | 0 | DAMA | {t95([-10.0 + x for x in seeds])} |" in fig5  # k=0: one run of both
+    # DAMA - MA at k=1 is 2 with se = sqrt(2 * 0.04 / 3) on Welch's 4 df: the smallest difference of the 32
+    # comparisons, so its p is among the 4 largest (the four panels' k=1 rows, equal) and Holm multiplies it by 4.
+    p = 2 * scipy.stats.t.sf(2.0 / np.sqrt(2 * 0.04 / 3), 4)
+    assert exception[0].endswith(f"| Welch t | {p_text(p)} | {p_text(4 * p)} | **does not hold** |")
+    assert "Families of this section, each corrected together (Holm): the paper's claims: 32 comparisons." in fig5
+    # The gap DAMA - MA is 2k: 2 at k=1, 20 at k=10, each with Welch's interval of two cells of sd 0.2 (4 df);
+    # its growth 18 > 0 with the interval of four cells (se = sqrt(4 * 0.04 / 3), Satterthwaite's df = 8).
+    ks = (1, 2, 4, 7, 10)
+    gaps = [
+        scipy.stats.ttest_ind([-10 - k + x for x in seeds], [-10 - 3 * k + x for x in seeds], equal_var=False)
+        for k in ks
+    ]
+    se = np.sqrt(4 * 0.04 / 3)
+    half, p = scipy.stats.t.ppf(0.975, 8) * se, 2 * scipy.stats.t.sf(18 / se, 8)
+    assert p < 1e-9  # "0.000", corrected too (at most 32 times as large)
     assert (
-        "| navigation | 0.1 | 2.00 [1.73, 2.27] (n=3) | 4.00 [3.73, 4.27] (n=3) | 8.00 [7.73, 8.27] (n=3) | "
-        "14.00 [13.73, 14.27] (n=3) | 20.00 [19.73, 20.27] (n=3) | 18.00 [17.67, 18.40] (n=3) | **holds** |"
+        "| navigation | 0.1 | "
+        + " | ".join(
+            f"{2 * k:.2f} [{g.confidence_interval().low:.2f}, {g.confidence_interval().high:.2f}] (n=3)"
+            for k, g in zip(ks, gaps)
+        )
+        + f" | 18.00 [{18 - half:.2f}, {18 + half:.2f}] (n=3) | 0.000 | 0.000 | **holds** |"
     ) in fig5
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig5.png").is_file()
     inter = page.split("## The unsignalized intersection", 1)[1].split("\n## ", 1)[0]
     assert "over the 12 comparisons of the table below): 12 hold." in inter
     assert intersection.INT_SETTINGS in inter
     assert "`twin_q: false`" in intersection.INT_SETTINGS  # what "paper" rows are
-    assert "| TD3 extension | 0.8 | DAMA | 0.92 [0.91, 0.93] (n=5) | 0.08 [0.07, 0.09] (n=5) |" in inter
+    success = [0.9 + 0.01 * seed for seed in range(5)]
+    assert f"| TD3 extension | 0.8 | DAMA | {t95(success)} | {t95([1 - x for x in success])} |" in inter
     # per seed, in %: seed s succeeds 90 + s (DAMA) or 30 + s (MA) of the 100 test episodes
     assert (
         "| TD3 extension | 0.8 | DAMA | 90 / 91 / 92 / 93 / 94 | 10 / 9 / 8 / 7 / 6 | 0 / 0 / 0 / 0 / 0 | "
@@ -607,16 +743,25 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     # every MA run fails (success below 50%), no DAMA run does: the failed-run rows hold, with counts
     failed = [line for line in inter.splitlines() if line.startswith("| delay-aware runs fail less often |")]
     assert len(failed) == 6 and all("**holds**" in line for line in failed)
-    # the exact binomial intervals of 0 of 20 and 30 of 30, not the bootstrap's [0, 0] and [1, 1]
+    # the exact binomial intervals of 0 of 20 and 30 of 30, not the bootstrap's [0, 0] and [1, 1], and Fisher's
+    # exact test: of the ways the 30 failed runs fall among the 50, only the observed one (none among DAMA's 20)
+    # is as unlikely, p = 1 / C(50, 20); the smallest of the 6 p-values of our hypotheses, so Holm's factor is 6.
+    p = 1 / math.comb(50, 20)
     assert (
         "| every algorithm, 0.4 and 0.8 s | failed_run (lower is better) | DAMA | 0.00 [0.00, 0.17] (n=20) | "
-        "MA | 1.00 [0.88, 1.00] (n=30) | **holds** |"
+        f"MA | 1.00 [0.88, 1.00] (n=30) | -1.00 | Fisher exact | {p_text(p)} | {p_text(6 * p)} | **holds** |"
     ) in inter
-    assert "every algorithm, 0.4 and 0.8 s: 0 of 20 against 30 of 30, p = 0.000." in inter
-    assert "paper (single critics), 0.4 and 0.8 s: 0 of 10 against 10 of 10, p = 0.000;" in inter
+    # 0 of 10 against 10 of 10: the observed table and the reverse one (all 10 among A's), p = 2 / C(20, 10); three
+    # rows have it, the largest p of the 6 (the others: 0 of 10 against 15 of 15, 1 / C(25, 10), and 1 / C(50, 20)),
+    # so Holm gives them 3 p.
+    p = 2 / math.comb(20, 10)
+    paper_row = next(line for line in failed if "| paper (single critics), 0.4 and 0.8 s |" in line)
+    assert paper_row.endswith(f"| -1.00 | Fisher exact | {p_text(p)} | {p_text(3 * p)} | **holds** |")
+    assert "every algorithm, 0.4 and 0.8 s: 0 of 20 against 30 of 30." in inter
+    assert "paper (single critics), 0.4 and 0.8 s: 0 of 10 against 10 of 10;" in inter
     assert (
-        "These are 6 tests of one post-hoc hypothesis: p < 0.05 in 6, below the Bonferroni level 0.05 / 6 = 0.008 in 6."
-        in inter
+        "Families of this section, each corrected together (Holm): the paper's claims: 12 comparisons; "
+        "our hypotheses: 6 comparisons." in inter
     )
 
 
