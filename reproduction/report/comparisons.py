@@ -38,7 +38,7 @@ class Comparison:
     low: float  # the difference's 95% interval (nan for Fisher's test, which gives none)
     high: float
     p: float  # two-sided
-    test: str  # "Welch t", "one-sample t", "Fisher exact"
+    test: str  # "Welch t", "one-sample t", "Fisher exact", "exact binomial"
 
 
 def compare(a: list[float], b: list[float] | float, fraction: bool = False) -> Comparison | None:
@@ -47,6 +47,13 @@ def compare(a: list[float], b: list[float] | float, fraction: bool = False) -> C
     if len(a) < MIN_SEEDS or (not isinstance(b, (int, float)) and len(b) < MIN_SEEDS):
         return None
     a_mean = sum(a) / len(a)
+    if isinstance(b, (int, float)) and fraction:  # a fraction of runs against a number: the exact binomial test
+        result = scipy.stats.binomtest(int(sum(a)), len(a), float(b))
+        ci = result.proportion_ci(0.95, method="exact")
+        diff = a_mean - float(b)
+        return Comparison(
+            a_mean, len(a), float(b), None, diff, ci.low - b, ci.high - b, float(result.pvalue), "exact binomial"
+        )
     if isinstance(b, (int, float)):
         d = one_sample(a, float(b))
         return Comparison(a_mean, len(a), float(b), None, d.value, d.low, d.high, d.p_two_sided, "one-sample t")

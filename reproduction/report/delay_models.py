@@ -115,8 +115,8 @@ SECTION = Section(
     intro=lambda m: [
         "",
         "Not a claim of the paper: what the delay models of this plugin are for (see "
-        "`tuned_examples/delay_models.yaml`: 200k env steps per run, a third of the paper's "
-        "budget). The claims below are our hypotheses, judged by the same rule.",
+        "`tuned_examples/delay_models.yaml`: 200k env steps per run, a third of our "
+        "Fig. 4/5 budget). The claims below are our hypotheses, judged by the same rule.",
     ],
     analysis=lambda m: table(m.judged) + plotted("delay-models", lambda out: _plot(m.judged, out), m.img_dir),
     views=(

@@ -333,12 +333,12 @@ SECTION = Section(
     after_cells=lambda m: plotted("fig4", lambda out: _plot(m.cells, out), m.img_dir),
     views=(
         View(
-            "Fig. 4, the cooperative tasks",
+            "Fig. 4, communication and navigation",
             "team_return",
             ("task",),
             "variant",
             (("DAMA", "MA"), ("DAMA", "DA"), ("DAMA", "DDPG"), ("MA", "DDPG"), ("DA", "DDPG")),
-            where=lambda t: t["task"] in ("communication", "navigation", "navigation (gamma 0.99, 2x128)"),
+            where=lambda t: t["task"] in ("communication", "navigation"),  # 5 seeds each (the table preset: 3)
         ),
         View(
             "Fig. 4, predator-prey",
@@ -346,7 +346,7 @@ SECTION = Section(
             ("task",),
             "variant",
             (("DAMA", "MA"), ("DAMA", "DA"), ("DAMA", "DDPG"), ("MA", "DDPG"), ("DA", "DDPG")),
-            where=lambda t: t["task"] in ("predator-prey", PREDATOR_TABLE_TASK),
+            where=lambda t: t["task"] == "predator-prey",
         ),
     ),
 )

@@ -21,7 +21,7 @@ from reproduction.report.paper import (
 from reproduction.report.plots import plotted, save
 from reproduction.report.section import Section
 from reproduction.report.tables import fmt
-from reproduction.report.verdicts import Claim
+from reproduction.report.verdicts import Claim, p_text
 from reproduction.trials import FINAL_EVAL_EPISODES
 from rllib_damarl.analysis.plotting import pyplot
 from rllib_damarl.analysis.stats import Difference, t_combination, t_interval
@@ -104,8 +104,8 @@ def gap_table(cells: Cells) -> list[str]:
             word = cells.families[PAPER].verdict(key, test)
             lines.append(
                 f"| {task} | {dt} | " + " | ".join(cols) + f" | {fmt(_interval(growth), n)} | "
-                f"{'–' if test is None else f'{test.p:.3f}'} | "
-                f"{'–' if test is None else f'{cells.families[PAPER].corrected(key, test):.3f}'} | **{word}** |"
+                f"{p_text(None if test is None else test.p)} | "
+                f"{p_text(cells.families[PAPER].corrected(key, test))} | **{word}** |"
             )
     if not lines:
         return []

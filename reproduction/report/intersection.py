@@ -11,7 +11,7 @@ from reproduction.report.tables import per_seed_table
 from reproduction.report.verdicts import Claim, claims_table
 
 INT_SETTINGS = (
-    "Settings: `rllib_damarl/tuned_examples/intersection.yaml` (150k env steps; `docs/results.md` gives the study "
+    "Settings: `tuned_examples/intersection.yaml` (150k env steps; `docs/results.md` gives the study "
     "behind it). It keeps the paper preset's networks, learning rates, tau and batch, and departs from the paper "
     "where the study found it necessary on this task: decisions at 5 Hz, a clock in the observation, the time-out as "
     "a terminal failure (reward -1), gamma 0.99, one update per 10 env steps, exploration 0.4 annealed to a floor "

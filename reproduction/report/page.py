@@ -71,6 +71,10 @@ def section(campaign: str, records: list[dict], root: Path, img_dir: Path) -> li
         body = _body(spec, Cells(records, families), root, img_dir, views)
         if all([f.settle() for f in families.values()]):
             break
+    else:  # its verdicts would come from a family other than the comparisons it asks for
+        raise RuntimeError(
+            f"{campaign}: the comparisons its section asks for did not settle in {MAX_RENDERINGS} renderings"
+        )
     return lines + body
 
 

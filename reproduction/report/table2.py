@@ -75,7 +75,8 @@ def tables(pairs: Cells) -> list[str]:
         lines += [
             "",
             f"Touches per episode at {d} s (rows: the prey's algorithm; columns: the predators'; "
-            "ours: mean [95% CI] over the 3 x 3 seed pairs, each side's runs resampled; paper: mean ± std):",
+            "ours: mean [two-way bootstrap interval, nominal 95%] over every pair of a predators' run and a prey's "
+            "run, each side's runs resampled; n: the pairs; paper: mean ± std):",
             "",
             "| prey | "
             + " | ".join(f"{v} predators" for v in ORDER)

@@ -55,7 +55,8 @@ def _diff(c: Comparison | None) -> str:
     return f"{c.diff:+.2f} [{c.low:+.2f}, {c.high:+.2f}]"
 
 
-def _p(p: float | None) -> str:
+def p_text(p: float | None) -> str:
+    """A p-value as the tables print it (3 decimals, or 1e-05 style below 0.001; "–" for none)."""
     return "–" if p is None or math.isnan(p) else f"{p:.3f}" if p >= 0.001 else f"{p:.0e}"
 
 
@@ -86,7 +87,8 @@ def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim"
         lines.append(
             f"| {c.quote} | {c.row} | {c.metric} ({better} is better) | {_label(c.a)} | {fmt(a_ci, a_n)} | "
             f"{b_name} | {b_text} | {_diff(comparison)} | {comparison.test if comparison else '–'} | "
-            f"{_p(comparison.p if comparison else None)} | {_p(cells.corrected_p(c.metric, c.a, c.b, family))} | "
+            f"{p_text(comparison.p if comparison else None)} | "
+            f"{p_text(cells.corrected_p(c.metric, c.a, c.b, family))} | "
             f"**{cells.verdict(c.metric, c.a, c.b, c.higher_is_better, family)}** |"
         )
     return lines
