@@ -35,6 +35,8 @@ def test_iqm_is_the_mean_of_the_middle_half():
     est = aggregate.iqm(scores)
     assert est.value == pytest.approx(4.5) and est.low <= est.value <= est.high
     assert aggregate.iqm(scores) == est  # seeded: the same interval on every run
+    x = np.random.default_rng(0).normal(size=(3, 9))
+    assert aggregate.probability_of_improvement(x, x - 0.3) == aggregate.probability_of_improvement(x, x - 0.3)
 
 
 def test_normalized_scores_and_errors():

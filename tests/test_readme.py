@@ -112,7 +112,7 @@ P_STATEMENT = r"P\((?P<x>[^()]+?) > (?P<y>[^()]+?)\) = -?\d+\.\d\d \[-?\d+\.\d\d
 
 # The headline comparison of each campaign's aggregate view that the README quotes: (paragraph, X > Y).
 README_HEADLINES = {
-    "fig-4-the-effect-of-delay-awareness-k1": ("Fig. 4, the cooperative tasks", "DAMA > MA"),
+    "fig-4-the-effect-of-delay-awareness-k1": ("Fig. 4, communication and navigation", "DAMA > MA"),
     "fig-5-delay-sensitivity-dama-vs-ma": ("Fig. 5, every delay", "DAMA > MA"),
     "table-ii-predator-prey-cross-play": ("Table II, the predators", "DAMA > MA"),
     "the-unsignalized-intersection": ("The intersection, success rate", "DAMA > MA"),

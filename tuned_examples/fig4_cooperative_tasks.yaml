@@ -20,7 +20,7 @@
 #   measured: docs/data/reproduction/fig4/navigation-MA-s*.json final_eval.team_return.mean = -60.73 (n=5)
 #   measured: docs/data/reproduction/fig4/predator-prey-DAMA-s*.json final_eval.touches_per_episode.mean = 1.29 (n=5)
 #   measured: docs/data/reproduction/fig4/predator-prey-DA-s*.json final_eval.touches_per_episode.mean = 2.36 (n=5)
-#   reported (Fig. 4, the cooperative tasks): P(DAMA > MA) = 0.93 [0.78, 1.00]
+#   reported (Fig. 4, communication and navigation): P(DAMA > MA) = 0.80 [0.58, 1.00]
 #   Navigation at dt 0.1 s instead (docs/results.md, "Cooperative navigation, 1-step delay": DAMA,
 #   625k env steps, seeds 0..2, the final greedy evaluation of 100 episodes):
 #   measured: docs/data/spread_learning/DAMA_k1_s*.json final_eval_return = -44.41 (n=3)

@@ -12,6 +12,7 @@ random policy (:mod:`reproduction.baselines`) and a reference named where it is 
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,9 +49,21 @@ def _rng() -> np.random.RandomState:
 def _estimate(score_dict: dict, func, reps: int) -> tuple[dict, dict]:
     """rliable's stratified bootstrap (arch underneath: its warning that ``random_state`` is deprecated
     is about arch's own API, which rliable 1.2 still uses; the seeded state keeps the page reproducible)."""
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _seeded_global_numpy():
         warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
         return rly.get_interval_estimates(score_dict, func, reps=reps, random_state=_rng())
+
+
+@contextlib.contextmanager
+def _seeded_global_numpy():
+    """numpy's global generator seeded with :data:`SEED` for the duration (and restored after): rliable
+    1.2 draws its stratified resamples with ``np.random.choice``, whatever ``random_state`` says."""
+    state = np.random.get_state()
+    np.random.seed(SEED)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = REPS) -> Estimate:
@@ -102,12 +115,8 @@ def performance_profiles(score_dict: dict[str, np.ndarray], out: Path, xlabel: s
         lo = min(float(v.min()) for v in scores.values())
         hi = max(float(v.max()) for v in scores.values())
         taus = np.linspace(min(lo, 0.0), max(hi, 1.0), 81)
-    state = np.random.get_state()  # rliable draws the profiles' bands from numpy's global generator
-    np.random.seed(SEED)
-    try:
+    with _seeded_global_numpy():  # the profiles' bands too
         profiles, bands = rly.create_performance_profile(scores, taus, reps=2000)
-    finally:
-        np.random.set_state(state)
     fig, ax = plt.subplots(figsize=(6, 4))
     for name in scores:
         ax.plot(taus, profiles[name], label=name)

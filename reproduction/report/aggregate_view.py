@@ -84,7 +84,8 @@ def aggregate_lines(cells: Cells, view: View, campaign: str, root: Path, img_dir
     scores = {v: np.array([runs[i, v][:m] for i in range(len(tasks))]).T for v in variants}  # (runs, tasks)
     lines = [
         "",
-        f"**{view.name}** ({len(tasks)} tasks: the cells without their {view.variant_key}"
+        f"**{view.name}** ({len(tasks)} task{'s' if len(tasks) != 1 else ''}: the cells without their "
+        f"{view.variant_key}"
         f"{', ' + view.scope_note if view.scope_note else ''}; {m} runs each): "
         + "; ".join(
             f"P({x} > {y}) = {aggregate.probability_of_improvement(scores[x], scores[y])}" for x, y in view.pairs
