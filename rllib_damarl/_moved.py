@@ -61,7 +61,15 @@ class MovedModules(importlib.abc.MetaPathFinder):
         return importlib.util.spec_from_loader(fullname, _Alias(new))
 
 
+# Old modules named like a public name of the package (``rllib_damarl.with_delays``, the function):
+# the import system binds a module it loads to its parent's attribute, which would replace the function,
+# so these are aliased at once, without a warning.
+EAGER = ("rllib_damarl.with_delays",)
+
+
 def install() -> None:
-    """Adds the finder once (idempotent)."""
+    """Adds the finder once (idempotent), and the eager aliases."""
+    for old in EAGER:
+        sys.modules.setdefault(old, importlib.import_module(MOVED[old]))
     if not any(isinstance(f, MovedModules) for f in sys.meta_path):
         sys.meta_path.append(MovedModules())

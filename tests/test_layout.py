@@ -29,7 +29,11 @@ def test_an_old_module_path_warns_and_is_the_new_module(old):
         warnings.simplefilter("always")
         module = importlib.import_module(old)
     assert module is importlib.import_module(_moved.MOVED[old])
-    assert any(issubclass(w.category, DeprecationWarning) and _moved.MOVED[old] in str(w.message) for w in caught)
+    if old not in _moved.EAGER:
+        assert any(issubclass(w.category, DeprecationWarning) and _moved.MOVED[old] in str(w.message) for w in caught)
+    import rllib_damarl
+
+    assert callable(rllib_damarl.with_delays)  # the function, not the old module of that name
 
 
 def test_names_from_the_old_delays_module_still_import():
