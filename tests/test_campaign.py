@@ -718,15 +718,19 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
     ]
     se = np.sqrt(4 * 0.04 / 3)
     half, p = scipy.stats.t.ppf(0.975, 8) * se, 2 * scipy.stats.t.sf(18 / se, 8)
-    assert p < 1e-9  # "0.000", corrected too (at most 32 times as large)
-    assert (
+    assert p < 1e-9  # corrected at most 32 times as large: still far below 0.05
+    row = (
         "| navigation | 0.1 | "
         + " | ".join(
             f"{2 * k:.2f} [{g.confidence_interval().low:.2f}, {g.confidence_interval().high:.2f}] (n=3)"
             for k, g in zip(ks, gaps)
         )
-        + f" | 18.00 [{18 - half:.2f}, {18 + half:.2f}] (n=3) | 0.000 | 0.000 | **holds** |"
-    ) in fig5
+        + f" | 18.00 [{18 - half:.2f}, {18 + half:.2f}] (n=3) | {p_text(p)} | "
+    )
+    assert row in fig5
+    corrected = float(fig5.split(row, 1)[1].split(" |", 1)[0])
+    # printed to one significant digit: between p and 32 p up to that rounding
+    assert p / 2 <= corrected <= 32 * p * 1.5 and fig5.split(row, 1)[1].split("\n", 1)[0].endswith("**holds** |")
     assert (tmp_path / "docs" / "img" / "reproduction" / "fig5.png").is_file()
     inter = page.split("## The unsignalized intersection", 1)[1].split("\n## ", 1)[0]
     assert "over the 12 comparisons of the table below): 12 hold." in inter
