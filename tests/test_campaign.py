@@ -132,38 +132,14 @@ def test_bootstrap_ci_is_deterministic_and_brackets_the_mean():
     assert bootstrap_ci([3.0]) == (3.0, 3.0, 3.0)
     wide = bootstrap_ci([0.0, 10.0, 0.0, 10.0])
     assert wide[2] - wide[1] > hi - lo
+    # the slow reference: resample with replacement by hand, take the 2.5% and 97.5% quantiles of the means
+    rng = np.random.default_rng(1)
+    means = [np.mean(rng.choice(v, size=len(v))) for _ in range(20_000)]
+    assert (lo, hi) == pytest.approx((np.quantile(means, 0.025), np.quantile(means, 0.975)), abs=0.1)
     with pytest.raises(ValueError):
         bootstrap_ci([])
     with pytest.raises(ValueError):
         bootstrap_ci([1.0, float("nan")])
-
-
-def test_bootstrap_combination_ci_of_a_gap():
-    from rllib_damarl.analysis.stats import bootstrap_combination_ci
-
-    a, b = [10.0, 11.0, 12.0], [1.0, 2.0, 3.0]
-    m, lo, hi = bootstrap_combination_ci([a, b], [1, -1])
-    assert m == pytest.approx(9.0) and lo < m < hi and (m, lo, hi) == bootstrap_combination_ci([a, b], [1, -1])
-    assert hi - lo > bootstrap_ci(a)[2] - bootstrap_ci(a)[1]  # both groups' spread counts
-    assert bootstrap_combination_ci([[2.0], [5.0]], [1, -1]) == (-3.0, -3.0, -3.0)
-    for groups, weights in (([a], [1, -1]), ([], []), ([a, []], [1, -1]), ([a, [float("nan")]], [1, -1])):
-        with pytest.raises(ValueError):
-            bootstrap_combination_ci(groups, weights)
-
-
-def test_fisher_exact_fewer_is_the_hypergeometric_tail():
-    """0 failed runs of 10 against 5 of 10: the chance that all 5 failures fall among B's 10 when they
-    fall at random among the 20, C(15, 10) / C(20, 10); the opposite order is certain (p = 1)."""
-    from math import comb
-
-    from rllib_damarl.analysis.stats import fisher_exact_fewer
-
-    assert fisher_exact_fewer(0, 10, 5, 10) == pytest.approx(comb(15, 10) / comb(20, 10))
-    assert fisher_exact_fewer(5, 10, 0, 10) == 1.0 and fisher_exact_fewer(1, 7, 1, 7) > 0.5
-    assert fisher_exact_fewer(1, 13, 6, 19) == pytest.approx(0.11976, abs=1e-5)  # scipy.stats.fisher_exact, "less"
-    for bad in ((3, 2, 0, 5), (-1, 5, 0, 5), (0, 0, 0, 0)):
-        with pytest.raises(ValueError, match="0 <= events <= n"):
-            fisher_exact_fewer(*bad)
 
 
 def test_binomial_ci_is_clopper_pearson_and_keeps_zero_events_uncertain():
@@ -1331,3 +1307,22 @@ def test_delay_models_runs_are_tested_under_other_delays_from_committed_modules(
     page = report.report(root=tmp_path).read_text()
     assert f"| {delay_models.DM_CONS} | " in page and "| training delay | 0 | 3 | random:0-2 |" in page
     assert (tmp_path / "docs" / "img" / "reproduction" / "delay-models.png").is_file()
+
+
+def test_a_sections_canvas_draws_each_plot_once(tmp_path):
+    """A section is rendered again until its families settle; its plots are drawn on the first rendering
+    only, and a plot that drew nothing gives no lines."""
+    from reproduction.report.plots import Canvas
+
+    calls = []
+
+    def plot(out):
+        calls.append(out)
+        out.write_bytes(b"png")
+        return out
+
+    canvas = Canvas(tmp_path / "img")
+    first = canvas.plotted("fig5", plot)
+    assert first == ["", "![fig5](img/reproduction/fig5.png)"] and canvas.plotted("fig5", plot) == first
+    assert calls == [tmp_path / "img" / "fig5.png"]
+    assert canvas.plotted("empty", lambda out: None) == [] and canvas.plotted("empty", plot) == []

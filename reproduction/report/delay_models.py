@@ -10,7 +10,7 @@ import numpy as np
 from reproduction.delay_tests import delay_test_records
 from reproduction.report.aggregate_view import View
 from reproduction.report.cells import MIN_SEEDS, Cells
-from reproduction.report.plots import plotted, save
+from reproduction.report.plots import save
 from reproduction.report.section import Section
 from reproduction.report.tables import fmt
 from reproduction.report.verdicts import Claim
@@ -118,7 +118,7 @@ SECTION = Section(
         "`tuned_examples/delay_models.yaml`: 200k env steps per run, a third of our "
         "Fig. 4/5 budget). The claims below are our hypotheses, judged by the same rule.",
     ],
-    analysis=lambda m: table(m.judged) + plotted("delay-models", lambda out: _plot(m.judged, out), m.img_dir),
+    analysis=lambda m: table(m.judged) + m.canvas.plotted("delay-models", lambda out: _plot(m.judged, out)),
     views=(
         View(
             "Delay models, under every test delay",

@@ -14,7 +14,7 @@ from reproduction.report.aggregate_view import View
 from reproduction.report.cells import Cells, curve_mean
 from reproduction.report.comparisons import OURS
 from reproduction.report.paper import FIG4_CENTRAL, FIG4_QUOTE
-from reproduction.report.plots import plotted, save
+from reproduction.report.plots import save
 from reproduction.report.section import Measured, Section
 from reproduction.report.verdicts import Claim, claims_table
 from reproduction.trials import (
@@ -330,7 +330,7 @@ SECTION = Section(
     groups=(["task", "variant"], ["team_return", "predator_return", "touches_per_episode"]),
     findings=lambda m: predator_prey_findings(m.cells, m.root),
     analysis=lambda m: _learning_speed(m) + _ablations(m),
-    after_cells=lambda m: plotted("fig4", lambda out: _plot(m.cells, out), m.img_dir),
+    after_cells=lambda m: m.canvas.plotted("fig4", lambda out: _plot(m.cells, out)),
     views=(
         View(
             "Fig. 4, communication and navigation",

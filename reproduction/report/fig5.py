@@ -18,7 +18,7 @@ from reproduction.report.paper import (
     FIG5_EXCEPTION_TASK,
     FIG5_QUOTE,
 )
-from reproduction.report.plots import plotted, save
+from reproduction.report.plots import save
 from reproduction.report.section import Section
 from reproduction.report.tables import fmt
 from reproduction.report.verdicts import Claim, p_text
@@ -316,7 +316,7 @@ SECTION = Section(
     claims=claims,
     groups=(["task", "dt", "k", "variant"], ["team_return"]),
     analysis=lambda m: gap_table(m.cells) + swing_table(m.cells) + short_delays(m.cells),
-    after_cells=lambda m: plotted("fig5", lambda out: _plot(m.cells, out), m.img_dir),
+    after_cells=lambda m: m.canvas.plotted("fig5", lambda out: _plot(m.cells, out)),
     views=tuple(
         View(
             name,

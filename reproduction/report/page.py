@@ -13,6 +13,7 @@ from reproduction.report.aggregate_view import section_lines
 from reproduction.report.cells import Cells, load_results
 from reproduction.report.comparisons import OURS, PAPER, Family
 from reproduction.report.paper import EPISODE_STEPS, EPISODES, PRESET, TABLE2_EPISODES
+from reproduction.report.plots import Canvas
 from reproduction.report.section import Measured, Section
 from reproduction.report.tables import cells_table
 from reproduction.report.verdicts import VERDICT_RULE, claims_table, verdict_summary
@@ -66,9 +67,9 @@ def section(campaign: str, records: list[dict], root: Path, img_dir: Path) -> li
     )
     lines.append(f"Code: {code_line(records)} (`docs/results.md` says what changed between commits).")
     views = _views(campaign, spec, Cells(records), root, img_dir)  # no verdicts: drawn once
-    families = {PAPER: Family(), OURS: Family()}
+    families, canvas = {PAPER: Family(), OURS: Family()}, Canvas(img_dir)
     for _ in range(MAX_RENDERINGS):  # until the comparisons asked for are the families they were corrected in
-        body = _body(spec, Cells(records, families), root, img_dir, views)
+        body = _body(spec, Cells(records, families), root, canvas, views)
         if all([f.settle() for f in families.values()]):
             break
     else:  # its verdicts would come from a family other than the comparisons it asks for
@@ -87,8 +88,8 @@ def _views(campaign: str, spec: Section, cells: Cells, root: Path, img_dir: Path
     return section_lines([(judged if v.judged else cells, v) for v in spec.views], campaign, root, img_dir)
 
 
-def _body(spec: Section, cells: Cells, root: Path, img_dir: Path, views: list[str]) -> list[str]:
-    m = Measured(cells=cells, judged=spec.judged(cells, root), root=root, img_dir=img_dir)
+def _body(spec: Section, cells: Cells, root: Path, canvas: Canvas, views: list[str]) -> list[str]:
+    m = Measured(cells=cells, judged=spec.judged(cells, root), root=root, canvas=canvas)
     lines = spec.intro(m)
     claims = spec.claims()
     if claims and m.judged.records:

@@ -10,18 +10,19 @@ from pathlib import Path
 
 from reproduction.report.aggregate_view import View
 from reproduction.report.cells import Cells
+from reproduction.report.plots import Canvas
 from reproduction.report.verdicts import Claim
 
 
 @dataclasses.dataclass(frozen=True)
 class Measured:
     """A campaign's finished trials (``cells``), what its claims are judged on (``judged``: the trials
-    themselves, or what was played from them), the checkout and where its plots go."""
+    themselves, or what was played from them), the checkout and where its plots go (each drawn once)."""
 
     cells: Cells
     judged: Cells
     root: Path
-    img_dir: Path
+    canvas: Canvas
 
 
 def _none(measured: Measured) -> list[str]:
