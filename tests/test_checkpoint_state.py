@@ -165,7 +165,7 @@ def test_n_iterations_save_restore_in_a_new_process_m_iterations_is_n_plus_m_bit
     assert_same(resumed["fingerprint"], expected)
 
 
-def mid_episode_game(remote_runners: int = 0) -> DAMADDPGConfig:
+def mid_episode_game(remote_runners: int = 0, sample_during_update: bool = False) -> DAMADDPGConfig:
     """Navigation with random delays (per step for agent_0, per episode for agent_1): random resets,
     random delays and, with 10-step episodes and 7-step fragments on 2 envs, iterations that end in
     the middle of episodes."""
@@ -182,6 +182,7 @@ def mid_episode_game(remote_runners: int = 0) -> DAMADDPGConfig:
             store_buffer_in_checkpoints=True,
             store_envs_in_checkpoints=True,
             exploration_anneal_timesteps=300,
+            sample_during_update=sample_during_update,
         )
         .reporting(min_sample_timesteps_per_iteration=14)
         .debugging(seed=11)
@@ -206,14 +207,17 @@ def curve_of(algo, iterations: int) -> list:
     return out
 
 
-@pytest.mark.parametrize("remote_runners", [0, 1])
-def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(ray_session, tmp_path, remote_runners):
+@pytest.mark.parametrize("remote_runners, sample_during_update", [(0, False), (1, False), (1, True)])
+def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(
+    ray_session, tmp_path, remote_runners, sample_during_update
+):
     """store_envs_in_checkpoints: saved in the middle of episodes (random resets and delays), a
     restored run in a new process samples the same rows, trains the same weights and reports the
-    same returns as the run that went on; with the local runner or a remote one sampling."""
+    same returns as the run that went on; with the local runner or a remote one sampling, and with
+    sample_during_update (the checkpoint holds the fragment that was in flight)."""
     import pickle
 
-    algo = mid_episode_game(remote_runners).build_algo()
+    algo = mid_episode_game(remote_runners, sample_during_update).build_algo()
     try:
         curve_of(algo, 3)
         lengths = algo.env_runner_group.foreach_env_runner(

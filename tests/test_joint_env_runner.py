@@ -290,7 +290,7 @@ class FailOnceProbeEnv(ProbeEnv):
         return super().step(action_dict)
 
 
-def failing_game(tmp_path, runner_cls, remote: int, restart: bool) -> DAMADDPGConfig:
+def failing_game(tmp_path, runner_cls, remote: int, restart: bool, sample_during_update=False) -> DAMADDPGConfig:
     cfg = (
         probe_config()
         .environment(
@@ -301,14 +301,17 @@ def failing_game(tmp_path, runner_cls, remote: int, restart: bool) -> DAMADDPGCo
             num_env_runners=remote, num_envs_per_env_runner=2, rollout_fragment_length=10, env_runner_cls=runner_cls
         )
         .fault_tolerance(restart_failed_env_runners=restart, delay_between_env_runner_restarts_s=0.0)
+        .training(sample_during_update=sample_during_update)
     )
     return with_delays(cfg, action_delay=1)
 
 
-@pytest.mark.parametrize("path", ["lean local", "standard local", "lean remote"])
+@pytest.mark.parametrize("path", ["lean local", "standard local", "lean remote", "lean remote sample_during_update"])
 def test_a_crashing_env_s_own_message_reaches_the_user(ray_session, tmp_path, path):
     runner_cls = MultiAgentEnvRunner if path.startswith("standard") else JointEnvRunner
-    algo = failing_game(tmp_path, runner_cls, remote=int(path.endswith("remote")), restart=False).build_algo()
+    remote, overlapped = int("remote" in path), path.endswith("sample_during_update")
+    game = failing_game(tmp_path, runner_cls, remote=remote, restart=False, sample_during_update=overlapped)
+    algo = game.build_algo()
     try:
         with pytest.raises(
             Exception, match=r"the env failed: RuntimeError: the simulator lost its connection \(sensor 7\)"
@@ -319,15 +322,19 @@ def test_a_crashing_env_s_own_message_reaches_the_user(ray_session, tmp_path, pa
         algo.stop()
 
 
-def test_with_restart_failed_env_runners_the_lean_path_survives_a_crash(ray_session, tmp_path):
+@pytest.mark.parametrize("sample_during_update", [False, True])
+def test_with_restart_failed_env_runners_the_lean_path_survives_a_crash(ray_session, tmp_path, sample_during_update):
     """The remote runner's process ends with the env's error and is restarted; training goes on, and
-    the rows of the interrupted sample are dropped with it: every row is a real transition."""
-    algo = failing_game(tmp_path, JointEnvRunner, remote=1, restart=True).build_algo()
+    the rows of the interrupted sample are dropped with it: every row is a real transition. With
+    sample_during_update the restarted runner samples with the last weights sent (lag 1 again)."""
+    game = failing_game(tmp_path, JointEnvRunner, remote=1, restart=True, sample_during_update=sample_during_update)
+    algo = game.build_algo()
     try:
         for _ in range(6):
-            algo.train()
+            result = algo.train()
         assert (tmp_path / "failed").exists()  # it did crash
         assert algo.env_runner_group.num_healthy_remote_workers() == 1
+        assert result["weights_lag"] == int(sample_during_update)
         buffer = algo.replay_buffer
         assert len(buffer) >= 60
         obs, nxt = (buffer.data["pa"][c][: len(buffer), 0, 0] for c in (Columns.OBS, Columns.NEXT_OBS))

@@ -30,13 +30,15 @@ import functools
 import json
 import logging
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
+import ray
 import torch
 from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
+from ray.rllib.core import COMPONENT_LEARNER, COMPONENT_RL_MODULE
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
 from ray.rllib.utils.annotations import override
@@ -66,6 +68,9 @@ from rllib_damarl.integration.with_delays import policy_id_of
 
 REPLAY_BUFFER_SIZE = "replay_buffer_size"
 NUM_JOINT_UPDATES_LIFETIME = "num_joint_updates_lifetime"
+# Update rounds between the weights a fragment was sampled with and the learner's when it reached
+# the buffer (the largest of an iteration): 0 in the serial loop, 1 with sample_during_update.
+WEIGHTS_LAG = "weights_lag"
 
 
 logger = logging.getLogger(__name__)
@@ -75,6 +80,10 @@ COMPONENT_ENV_STEPS_NOT_TRAINED = "env_steps_not_trained"  # env steps sampled s
 COMPONENT_EXPLORATION_NOISE = "exploration_noise"  # each env runner's exploration noise generators
 COMPONENT_JOINT_REPLAY_BUFFER = "joint_replay_buffer"  # the buffer's filled rows and sampling generator
 COMPONENT_ENV_RUNNER_ENVS = "env_runner_envs"  # each env runner's sub-envs, mid-episode
+COMPONENT_FRAGMENTS_IN_FLIGHT = "fragments_in_flight"  # sample_during_update: requested, not yet added
+
+_SAMPLE_TAG = "damarl_sample"  # the async requests of sample_during_update
+_WEIGHTS_TAG = "damarl_weights"
 
 
 def _probe(env_spec: Any, env_config: dict) -> tuple:
@@ -158,7 +167,13 @@ def _setting_errors(c: Any) -> list[str]:
     number("target_action_noise_clip", 0, low_open=True)
     if c.grad_clip_by not in ("value", "norm", "global_norm"):
         errors.append(f"grad_clip_by must be 'value', 'norm' or 'global_norm', got {c.grad_clip_by!r}")
-    for name in ("centralized_critic", "twin_q", "store_buffer_in_checkpoints", "store_envs_in_checkpoints"):
+    for name in (
+        "centralized_critic",
+        "twin_q",
+        "store_buffer_in_checkpoints",
+        "store_envs_in_checkpoints",
+        "sample_during_update",
+    ):
         if not isinstance(getattr(c, name), (bool, np.bool_)):
             errors.append(f"{name} must be True or False, got {getattr(c, name)!r}")
     v = c.critic_policies
@@ -223,6 +238,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.target_action_noise_clip = 0.5
         self.store_buffer_in_checkpoints = False
         self.store_envs_in_checkpoints = False
+        self.sample_during_update = False  # the paper's loop: sample, then update (serial)
         self.torch_num_threads = 1  # per process (env runners, learners); the MLPs are small
         # Sampling: the module emits env-unit actions (inside the bounds), as does random warm-up.
         self.normalize_actions = False
@@ -271,6 +287,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         target_action_noise_clip: float = NotProvided,
         store_buffer_in_checkpoints: bool = NotProvided,
         store_envs_in_checkpoints: bool = NotProvided,
+        sample_during_update: bool = NotProvided,
         **kwargs,
     ) -> DAMADDPGConfig:
         """DAMA-DDPG's training settings (plus AlgorithmConfig's: gamma, grad_clip,
@@ -312,6 +329,16 @@ class DAMADDPGConfig(AlgorithmConfig):
                 continues bit for bit where the saved one stood (the lean sampling path only; the
                 sub-envs must pickle). ``get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER,
                 COMPONENT_ENV_RUNNER_ENVS])`` leaves either out of one checkpoint.
+            sample_during_update: sample the next rollout fragments while the learner updates (on
+                two cores, or more, both run at once), instead of after it. Needs at least one remote
+                env runner. The requests of iteration i go out before its updates and are collected
+                at the start of iteration i + 1, so a fragment is sampled with the weights of the
+                update round before the one it runs beside: **exactly one update round old** when it
+                reaches the buffer (the serial loop's are current), where a round is the joint
+                updates of one iteration (``env_steps_per_update`` env steps each, counted exactly as
+                in the serial loop). Off (the default) is the serial loop, whose runs every campaign
+                preset reproduces. Checkpoints hold the fragment in flight (collected first), so a
+                restored run continues as the saved one would have.
         """
         super().training(**kwargs)
         for name, value in dict(
@@ -336,6 +363,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             target_action_noise_clip=target_action_noise_clip,
             store_buffer_in_checkpoints=store_buffer_in_checkpoints,
             store_envs_in_checkpoints=store_envs_in_checkpoints,
+            sample_during_update=sample_during_update,
         ).items():
             if value is not NotProvided:
                 setattr(self, name, value)
@@ -378,6 +406,11 @@ class DAMADDPGConfig(AlgorithmConfig):
             )
         if self.num_learners > 1:
             errors.append("num_learners > 1 is not supported yet (one local or remote learner)")
+        if self.sample_during_update is True and not self.num_env_runners and not self.in_evaluation:
+            errors.append(
+                "sample_during_update needs at least one remote env runner to sample while the learner "
+                "updates: config.env_runners(num_env_runners=1) (or more)"
+            )
         if self.store_envs_in_checkpoints is True and not (
             isinstance(self.env_runner_cls, type) and issubclass(self.env_runner_cls, JointEnvRunner)
         ):
@@ -505,6 +538,35 @@ class DAMADDPGConfig(AlgorithmConfig):
         return spec
 
 
+class _Fragment(NamedTuple):
+    """What env runners sampled for one request: their episodes (or joint samples), their metrics,
+    and the update round of the weights they sampled with."""
+
+    episodes: list
+    env_runner_results: list
+    weights_version: int
+
+
+def _sample_fragment(runner, random_actions: bool) -> tuple[list, list, int]:
+    """On a remote env runner: its next fragment, as a :class:`_Fragment`'s fields."""
+    episodes = runner.sample(random_actions=True) if random_actions else runner.sample()
+    return episodes, [runner.get_metrics()], getattr(runner, "damarl_weights_version", 0)
+
+
+def _receive_weights(runner, rl_module: dict, version: int) -> None:
+    """On a remote env runner: the learner's weights after update round ``version``."""
+    runner.set_state({COMPONENT_RL_MODULE: rl_module})
+    runner.damarl_weights_version = version
+
+
+def _env_error(e: RuntimeError) -> RuntimeError:
+    """RLlib's env runner raises a bare RuntimeError from the env's error: one that says so."""
+    cause = e.__cause__
+    if e.args or cause is None:
+        return e
+    return RuntimeError(f"the env failed: {type(cause).__name__}: {cause}")
+
+
 def _exploration_stream_states(runner) -> tuple[int, dict]:
     """(the env runner's index, its modules' exploration noise generator states)."""
     module = runner.module
@@ -526,6 +588,11 @@ def _set_sampling_state(runner, states: dict) -> bool:
         return False
     runner.set_sampling_state(states[runner.worker_index])
     return True
+
+
+def _set_weights_version(runner, version: int) -> None:
+    """A restored env runner holds the weights of update round ``version`` (RLlib syncs them)."""
+    runner.damarl_weights_version = version
 
 
 def _set_exploration_stream_states(runner, streams: dict) -> bool:
@@ -560,6 +627,8 @@ class DAMADDPG(Algorithm):
             self.config.replay_buffer_capacity, self.config.agents_of_policy(), seed=self.config.seed
         )
         self._env_steps_not_trained = 0  # sampled env steps not yet paid for by an update
+        self._weights_version = 0  # update rounds so far (the version env runners sample with)
+        self._arrived: list[_Fragment] = []  # fragments a checkpoint held, added next iteration
         self._refilling = False  # restored without the buffer: warm up again until it is refilled
 
     def _warming_up(self, sampled: int) -> bool:
@@ -572,36 +641,98 @@ class DAMADDPG(Algorithm):
 
     @override(Algorithm)
     def training_step(self) -> None:
+        """Serial (the paper's loop): sample, add, update, sync. With ``sample_during_update``:
+        collect the fragments requested in the last iteration, add, request the next ones, update
+        while they are sampled, push the weights (queued on each runner behind its request)."""
         cfg = self.config
-        sampled = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
-        warm_up = self._warming_up(sampled)
+        if not cfg.sample_during_update:
+            fragments = self._in_flight_fragments() or self._sample(self._warming_up(self._sampled()))
+            n_updates = self._add(fragments)
+            if n_updates:
+                self._update(n_updates)
+                self._sync_weights()
+            return
+        if not self._arrived and not self.env_runner_group.num_in_flight_async_reqs(tag=_SAMPLE_TAG):
+            self._request(self._warming_up(self._sampled()))  # the first iteration (or after a restore)
+        n_updates = self._add(self._in_flight_fragments())
+        self._request(self._warming_up(self._sampled()))
+        if n_updates:
+            self._update(n_updates)
+            self._push_weights()
+
+    def _sampled(self) -> int:
+        return self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
+
+    def _sample(self, random_actions: bool) -> list[_Fragment]:
+        """One fragment per env runner, sampled now (the serial loop)."""
         with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
             try:
                 episodes, env_runner_results = synchronous_parallel_sample(
                     worker_set=self.env_runner_group,
                     concat=True,
-                    sample_timeout_s=cfg.sample_timeout_s,
-                    random_actions=warm_up,
+                    sample_timeout_s=self.config.sample_timeout_s,
+                    random_actions=random_actions,
                     _uses_new_env_runners=True,
                     _return_metrics=True,
                 )
             except RuntimeError as e:  # RLlib's env runner raises a bare RuntimeError from the env's error
-                cause = e.__cause__
-                if e.args or cause is None:
-                    raise
-                raise RuntimeError(f"the env failed: {type(cause).__name__}: {cause}") from cause
-        self.metrics.aggregate(env_runner_results, key=ENV_RUNNER_RESULTS)
-        added = self.replay_buffer.add(episodes)
+                raise _env_error(e) from e.__cause__
+        return [_Fragment(episodes, env_runner_results, self._weights_version)]
+
+    def _request(self, random_actions: bool) -> None:
+        """Asks every remote env runner for its next fragment, without waiting (collected by
+        :meth:`_in_flight_fragments`)."""
+        self.env_runner_group.foreach_env_runner_async(
+            _sample_fragment, tag=_SAMPLE_TAG, kwargs=dict(random_actions=random_actions)
+        )
+
+    def _in_flight_fragments(self) -> list[_Fragment]:
+        """The fragments requested and not yet added, in env runner order: those a checkpoint held,
+        else every one in flight (waited for)."""
+        if self._arrived:
+            arrived, self._arrived = self._arrived, []
+            return arrived
+        if not self.env_runner_group.num_in_flight_async_reqs(tag=_SAMPLE_TAG):
+            return []
+        got = []
+        with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
+            while self.env_runner_group.num_in_flight_async_reqs(tag=_SAMPLE_TAG):
+                try:
+                    ready = self.env_runner_group.fetch_ready_async_reqs(
+                        tags=_SAMPLE_TAG, timeout_seconds=self.config.sample_timeout_s
+                    )
+                except RuntimeError as e:
+                    raise _env_error(e) from e.__cause__
+                if not ready:
+                    logger.warning(
+                        f"DAMA-DDPG: no fragment arrived in sample_timeout_s={self.config.sample_timeout_s}; "
+                        "going on with those that did (the others are collected next iteration)"
+                    )
+                    break
+                got += ready
+        return [_Fragment(*fragment) for _, fragment in sorted(got, key=lambda item: item[0])]
+
+    def _add(self, fragments: list[_Fragment]) -> int:
+        """Adds the fragments to the joint buffer and logs their metrics; the number of joint
+        updates they pay for (one per ``env_steps_per_update`` env steps, after warm-up)."""
+        cfg = self.config
+        added = 0
+        for f in fragments:
+            self.metrics.aggregate(f.env_runner_results, key=ENV_RUNNER_RESULTS)
+            added += self.replay_buffer.add(f.episodes)
+            self.metrics.log_value(WEIGHTS_LAG, self._weights_version - f.weights_version, reduce="max", window=1)
         self.metrics.log_value(REPLAY_BUFFER_SIZE, len(self.replay_buffer), reduce="max", window=1)
-        sampled = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
-        if self._warming_up(sampled) or len(self.replay_buffer) < cfg.total_train_batch_size:
-            return
+        if self._warming_up(self._sampled()) or len(self.replay_buffer) < cfg.total_train_batch_size:
+            return 0
         self._env_steps_not_trained += added
         n_updates, self._env_steps_not_trained = divmod(self._env_steps_not_trained, cfg.env_steps_per_update)
-        if n_updates == 0:
-            return
+        return n_updates
+
+    def _update(self, n_updates: int) -> None:
+        """``n_updates`` joint updates of every policy, on batches drawn from the joint buffer."""
+        cfg = self.config
         timesteps = {
-            NUM_ENV_STEPS_SAMPLED_LIFETIME: sampled,
+            NUM_ENV_STEPS_SAMPLED_LIFETIME: self._sampled(),
             NUM_AGENT_STEPS_SAMPLED_LIFETIME: self.metrics.peek(
                 (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}
             ),
@@ -610,10 +741,47 @@ class DAMADDPG(Algorithm):
             batches = [self.replay_buffer.sample_columns(cfg.total_train_batch_size) for _ in range(n_updates)]
             self.metrics.aggregate(self.update_learners(batches, timesteps), key=LEARNER_RESULTS)
         self.metrics.log_value(NUM_JOINT_UPDATES_LIFETIME, n_updates, reduce="lifetime_sum")
+        self._weights_version += 1
+
+    def _sync_weights(self) -> None:
+        """Sets every env runner's weights to the learner's (the serial loop; RLlib's sync)."""
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
             self.env_runner_group.sync_weights(
-                from_worker_or_learner_group=self.learner_group, policies=list(cfg.policies), inference_only=True
+                from_worker_or_learner_group=self.learner_group,
+                policies=list(self.config.policies),
+                inference_only=True,
             )
+
+    def _push_weights(self) -> None:
+        """Sends the learner's weights to every remote env runner without waiting: each runner
+        takes them after the fragment it is sampling. The previous push has run by then (it was
+        queued before that fragment), and is collected first."""
+        with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
+            timeout = self.config.sample_timeout_s
+            self.env_runner_group.fetch_ready_async_reqs(tags=_WEIGHTS_TAG, timeout_seconds=timeout)
+            state = self.learner_group.get_state(
+                components=[f"{COMPONENT_LEARNER}/{COMPONENT_RL_MODULE}/{p}" for p in self.config.policies],
+                inference_only=True,
+            )[COMPONENT_LEARNER][COMPONENT_RL_MODULE]
+            self.env_runner_group.foreach_env_runner_async(
+                _receive_weights, tag=_WEIGHTS_TAG, kwargs=dict(rl_module=ray.put(state), version=self._weights_version)
+            )
+            local = self.env_runner_group.local_env_runner  # what RLlib restores a failed runner from
+            if local is not None and local.module is not None:
+                _receive_weights(local, state, self._weights_version)
+
+    @override(Algorithm)
+    def restore_env_runners(self, env_runner_group) -> list[int]:
+        """RLlib's (restarted runners get the local env runner's state), and with
+        ``sample_during_update`` their weights' update round (those of the last push)."""
+        restored = super().restore_env_runners(env_runner_group)
+        if restored and self.config.sample_during_update and env_runner_group is self.env_runner_group:
+            env_runner_group.foreach_env_runner(
+                functools.partial(_set_weights_version, version=self._weights_version),
+                remote_worker_ids=restored,
+                local_env_runner=False,
+            )
+        return restored
 
     def update_learners(self, batches: list[dict], timesteps: dict) -> list[dict]:
         """One joint update per batch (in one call of the learner's ``joint_update``, local or
@@ -640,6 +808,9 @@ class DAMADDPG(Algorithm):
 
         if wanted(COMPONENT_ENV_STEPS_NOT_TRAINED):
             state[COMPONENT_ENV_STEPS_NOT_TRAINED] = self._env_steps_not_trained
+        if wanted(COMPONENT_FRAGMENTS_IN_FLIGHT):  # collected first: the runners' states below follow them
+            self._arrived = self._in_flight_fragments()
+            state[COMPONENT_FRAGMENTS_IN_FLIGHT] = {"version": self._weights_version, "fragments": list(self._arrived)}
         if wanted(COMPONENT_EXPLORATION_NOISE):
             streams = self.env_runner_group.foreach_env_runner(_exploration_stream_states)
             state[COMPONENT_EXPLORATION_NOISE] = dict(streams)
@@ -654,6 +825,13 @@ class DAMADDPG(Algorithm):
     def set_state(self, state) -> None:
         super().set_state(state)
         self._env_steps_not_trained = state.get(COMPONENT_ENV_STEPS_NOT_TRAINED, self._env_steps_not_trained)
+        if COMPONENT_FRAGMENTS_IN_FLIGHT in state:
+            self._in_flight_fragments()  # requested before the restore: superseded by the saved ones
+            self._weights_version = state[COMPONENT_FRAGMENTS_IN_FLIGHT]["version"]
+            self._arrived = [_Fragment(*f) for f in state[COMPONENT_FRAGMENTS_IN_FLIGHT]["fragments"]]
+            self.env_runner_group.foreach_env_runner(
+                functools.partial(_set_weights_version, version=self._weights_version), local_env_runner=False
+            )
         if COMPONENT_EXPLORATION_NOISE in state:
             found = self.env_runner_group.foreach_env_runner(
                 functools.partial(_set_exploration_stream_states, streams=state[COMPONENT_EXPLORATION_NOISE])
