@@ -596,3 +596,48 @@ def test_validation_errors():
         with_delays(team, action_delay={"adversary_0": 1, "adversary_1": 2})
     with pytest.raises(ValueError, match=r"agent 'speaker_0'.*Discrete actions cannot be blended"):
         with_delays(discrete_speaker_config(), action_delay=1.5)
+
+
+def test_the_joint_update_takes_its_device_from_the_learner(ray_session):
+    """One code path for CPU and GPU learners: the batch tensors and the joint input's column indices
+    are made on ``learner._device`` (here PyTorch's data-less "meta" device stands in for a GPU), the
+    noise streams are CPU generators whose draws move to the tensor's device (the same numbers on
+    every device), and a checkpoint's state holds arrays only, no device-bound tensors."""
+    from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import _exponential, _gaussian
+
+    algo = probe_config(twin_q=True).build_algo()
+    try:
+        algo.train()
+        learner = algo.learner_group._learner
+        assert learner._device == torch.device("cpu")  # learners(num_gpus_per_learner=0)
+        batch = algo.replay_buffer.sample_columns(8)
+        learner._device = torch.device("meta")
+        tensors = learner.batch_tensors(batch)
+        assert {t.device.type for cols in tensors.values() for t in cols.values()} == {"meta"}
+        columns = learner._critic_input_columns()
+        assert {c.cols.device.type for c, _ in columns.values()} == {"meta"}
+        assert {c.inverse.device.type for c, _ in columns.values() if c.inverse is not None} == {"meta"}
+        learner._device = torch.device("cpu")
+        like = torch.empty(4, 3, device="meta")
+        for draw, reference in (
+            (_gaussian, lambda g: torch.randn((4, 3), generator=g)),
+            (_exponential, lambda g: torch.empty(4, 3).exponential_(generator=g)),
+        ):
+            assert draw(like, torch.Generator().manual_seed(1)).device.type == "meta"
+            torch.testing.assert_close(
+                draw(torch.empty(4, 3), torch.Generator().manual_seed(1)), reference(torch.Generator().manual_seed(1))
+            )
+
+        def tensors_in(tree, path=()):
+            if isinstance(tree, torch.Tensor):
+                yield "/".join(map(str, path))
+            elif isinstance(tree, dict):
+                for k, v in tree.items():
+                    yield from tensors_in(v, path + (k,))
+            elif isinstance(tree, (list, tuple)):
+                for i, v in enumerate(tree):
+                    yield from tensors_in(v, path + (i,))
+
+        assert list(tensors_in(algo.get_state())) == []
+    finally:
+        algo.stop()

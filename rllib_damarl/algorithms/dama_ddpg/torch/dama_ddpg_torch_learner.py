@@ -83,7 +83,7 @@ class DAMADDPGTorchLearner(TorchLearner):
         act_w = [specs[pid].act_width for _, pid, _ in self._agents]
         obs_at = [sum(obs_w[:k]) for k in range(len(obs_w))]
         act_at = [sum(obs_w) + sum(act_w[:k]) for k in range(len(act_w))]
-        out = {}
+        out, device = {}, self._device
         for j, (_, pid, _) in enumerate(self._agents):
             config = self.config.get_config_for_module(pid)
             seen = critic_view(pid, config)
@@ -92,7 +92,7 @@ class DAMADDPGTorchLearner(TorchLearner):
             cols = [c for k in order for c in range(obs_at[k], obs_at[k] + obs_w[k])]
             own_at = len(cols)
             cols += [c for k in order for c in range(act_at[k], act_at[k] + act_w[k])]
-            out[(pid, j)] = (_Columns(cols, sum(obs_w) + sum(act_w)), (own_at, act_w[j]))
+            out[(pid, j)] = (_Columns(cols, sum(obs_w) + sum(act_w), device), (own_at, act_w[j]))
         return out
 
     @override(TorchLearner)
@@ -268,10 +268,7 @@ class DAMADDPGTorchLearner(TorchLearner):
             m.train()  # what RLlib's forward_train does first, once here
         for k, batch in enumerate(batches):
             self._log_losses = k == len(batches) - 1
-            tensors = {
-                pid: {col: torch.from_numpy(np.asarray(v)) for col, v in cols.items()}
-                for pid, cols in _policy_batches(batch).items()
-            }
+            tensors = self.batch_tensors(batch)
             self.before_gradient_based_update(timesteps=timesteps)
             fwd = {pid: modules[pid]._forward_train(b) for pid, b in tensors.items()}
             loss_per_module = self.compute_losses(fwd_out=fwd, batch=tensors)
@@ -285,6 +282,14 @@ class DAMADDPGTorchLearner(TorchLearner):
         self.metrics.log_value((ALL_MODULES, NUM_ENV_STEPS_TRAINED), n, reduce="sum")
         self.metrics.log_value((ALL_MODULES, NUM_ENV_STEPS_TRAINED_LIFETIME), n, reduce="lifetime_sum")
         return self.metrics.reduce()
+
+    def batch_tensors(self, batch) -> dict:
+        """policy id -> column -> tensor on the learner's device (``self._device``: a GPU with
+        ``learners(num_gpus_per_learner=1)``), from a joint batch of arrays."""
+        return {
+            pid: {col: torch.from_numpy(np.asarray(v)).to(self._device) for col, v in cols.items()}
+            for pid, cols in _policy_batches(batch).items()
+        }
 
     @torch.no_grad()
     @override(TorchLearner)
@@ -304,8 +309,8 @@ class _Columns:
     critic's z is a permutation of J, applied to the first layer's weight columns instead
     (``W1 z = W1[:, inverse] J``: a (hidden, D) gather, not a (B, D) one)."""
 
-    def __init__(self, cols: list[int], width: int):
-        self.cols = torch.tensor(cols)
+    def __init__(self, cols: list[int], width: int, device: torch.device):
+        self.cols = torch.tensor(cols, device=device)
         self.inverse = torch.argsort(self.cols) if len(cols) == width else None
 
 

@@ -47,6 +47,18 @@ def action_width(space: gym.Space) -> int:
     raise ValueError(f"DAMA-DDPG supports Box and Discrete actions, got {space!r}")
 
 
+# Noise streams are CPU generators, whatever the module's device: a stream draws the same numbers on
+# every device, and its state checkpoints anywhere. The draws then move to the tensor's device.
+def _gaussian(like: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Standard normal noise shaped like ``like``, from ``generator``, on ``like``'s device."""
+    return torch.randn(like.shape, generator=generator, dtype=like.dtype).to(like.device)
+
+
+def _exponential(like: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Exponential(1) noise shaped like ``like``, from ``generator``, on ``like``'s device."""
+    return torch.empty(like.shape, dtype=like.dtype).exponential_(generator=generator).to(like.device)
+
+
 def mlp(inputs: int, hiddens: list[int], outputs: int) -> nn.Sequential:
     layers: list[nn.Module] = []
     for h in hiddens:
@@ -137,7 +149,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         if self.target_action_noise > 0:
             half_range = 0.5 * (self.action_high - self.action_low)
             clip = float(self.model_config.get("target_action_noise_clip", 0.5)) * half_range
-            noise = self.target_action_noise * half_range * torch.randn(action.shape, generator=self.target_noise_rng)
+            noise = self.target_action_noise * half_range * _gaussian(action, self.target_noise_rng)
             action = action + torch.max(torch.min(noise, clip), -clip)
             action = torch.max(torch.min(action, self.action_high), self.action_low)
         return {TARGET_NEXT_ACTION: action}
@@ -178,7 +190,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         if target:
             return F.one_hot(pre.argmax(-1), self.act_width).float()
         # Hard Gumbel-softmax (straight-through), as F.gumbel_softmax, with this module's stream:
-        gumbel = -torch.empty_like(pre).exponential_(generator=self.target_noise_rng).log()
+        gumbel = -_exponential(pre, self.target_noise_rng).log()
         soft = F.softmax((pre + gumbel) / self.model_config["gumbel_tau"], dim=-1)
         hard = F.one_hot(soft.argmax(-1), self.act_width).to(soft.dtype)
         return hard - soft.detach() + soft
@@ -203,7 +215,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         with torch.no_grad():
             pre = self.actor(batch[Columns.OBS].float())
             if self.discrete:  # a hard Gumbel-softmax sample: argmax(logits + Gumbel noise)
-                gumbel = -torch.empty_like(pre).exponential_(generator=self.noise_rng).log()
+                gumbel = -_exponential(pre, self.noise_rng).log()
                 return {Columns.ACTIONS: (pre + gumbel).argmax(-1)}
             action = self.squash(pre)
             scale = exploration_scale(
@@ -211,7 +223,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
             )
             if scale > 0:
                 half_range = 0.5 * (self.action_high - self.action_low)
-                action = action + scale * half_range * torch.randn(action.shape, generator=self.noise_rng)
+                action = action + scale * half_range * _gaussian(action, self.noise_rng)
                 action = torch.max(torch.min(action, self.action_high), self.action_low)
         return {Columns.ACTIONS: action}
 
