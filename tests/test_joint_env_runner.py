@@ -405,20 +405,26 @@ def two_node_cluster(ray_session):
 
 
 def test_lean_path_with_remote_env_runners_on_a_second_node(two_node_cluster):
+    """Two remote env runners, one per node (one CPU each), sampling while the learner updates
+    (sample_during_update), each stepping its sub-envs batched."""
     import ray
 
-    cfg = tag_game().env_runners(
-        num_env_runners=1, num_cpus_per_env_runner=1, custom_resources_per_env_runner={"second_node": 0.5}
-    )
+    cfg = tag_game().env_runners(num_env_runners=2, num_cpus_per_env_runner=1).training(sample_during_update=True)
     algo = cfg.build_algo()
     try:
         nodes = algo.env_runner_group.foreach_env_runner(
-            lambda r: (type(r).__name__, ray.get_runtime_context().get_node_id()), local_env_runner=False
+            lambda r: (type(r).__name__, ray.get_runtime_context().get_node_id(), r.batched_unsupported),
+            local_env_runner=False,
         )
-        assert nodes and all(cls == "JointEnvRunner" for cls, _ in nodes)
-        assert {n for _, n in nodes} != {ray.get_runtime_context().get_node_id()}
+        assert len(nodes) == 2 and all(cls == "JointEnvRunner" for cls, _, _ in nodes)
+        assert len({n for _, n, _ in nodes}) == 2  # one runner on each node
         for _ in range(3):
             result = algo.train()
+        assert result["weights_lag"] == 1
+        assert algo.env_runner_group.foreach_env_runner(lambda r: r.batched_unsupported, local_env_runner=False) == [
+            None,
+            None,
+        ]
         assert result["num_joint_updates_lifetime"] > 0
         assert np.isfinite(result["learners"]["predator"]["critic_loss"])
         assert "touches_per_episode" in result["env_runners"]

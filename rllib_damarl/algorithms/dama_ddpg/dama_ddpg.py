@@ -173,6 +173,7 @@ def _setting_errors(c: Any) -> list[str]:
         "store_buffer_in_checkpoints",
         "store_envs_in_checkpoints",
         "sample_during_update",
+        "batched_env_step",
     ):
         if not isinstance(getattr(c, name), (bool, np.bool_)):
             errors.append(f"{name} must be True or False, got {getattr(c, name)!r}")
@@ -239,6 +240,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.store_buffer_in_checkpoints = False
         self.store_envs_in_checkpoints = False
         self.sample_during_update = False  # the paper's loop: sample, then update (serial)
+        self.batched_env_step = True  # the lean runner steps all its sub-envs in one call where it can
         self.torch_num_threads = 1  # per process (env runners, learners); the MLPs are small
         # Sampling: the module emits env-unit actions (inside the bounds), as does random warm-up.
         self.normalize_actions = False
@@ -288,6 +290,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         store_buffer_in_checkpoints: bool = NotProvided,
         store_envs_in_checkpoints: bool = NotProvided,
         sample_during_update: bool = NotProvided,
+        batched_env_step: bool = NotProvided,
         **kwargs,
     ) -> DAMADDPGConfig:
         """DAMA-DDPG's training settings (plus AlgorithmConfig's: gamma, grad_clip,
@@ -339,6 +342,10 @@ class DAMADDPGConfig(AlgorithmConfig):
                 in the serial loop). Off (the default) is the serial loop, whose runs every campaign
                 preset reproduces. Checkpoints hold the fragment in flight (collected first), so a
                 restored run continues as the saved one would have.
+            batched_env_step: the lean runner (``JointEnvRunner``) steps all of its sub-envs with
+                one call where it can: delayed MPE tasks with constant whole-step action delays and
+                no observation delays (``JointEnvRunner.batched_unsupported`` says why not
+                elsewhere); bit-identical to stepping them one by one, which False forces.
         """
         super().training(**kwargs)
         for name, value in dict(
@@ -364,6 +371,7 @@ class DAMADDPGConfig(AlgorithmConfig):
             store_buffer_in_checkpoints=store_buffer_in_checkpoints,
             store_envs_in_checkpoints=store_envs_in_checkpoints,
             sample_during_update=sample_during_update,
+            batched_env_step=batched_env_step,
         ).items():
             if value is not NotProvided:
                 setattr(self, name, value)

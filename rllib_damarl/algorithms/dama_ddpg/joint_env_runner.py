@@ -67,6 +67,7 @@ from ray.rllib.utils.metrics import (
 from rllib_damarl.algorithms.dama_ddpg.joint_replay_buffer import COLUMNS, JointSamples
 from rllib_damarl.delays.pending_actions import PendingActions
 from rllib_damarl.integration import env_state
+from rllib_damarl.integration.batched_envs import BatchedDelayedMPE, batched_unsupported
 from rllib_damarl.integration.with_delays import DelayAwareConnectorFactory, policy_id_of
 
 logger = logging.getLogger(__name__)
@@ -168,6 +169,13 @@ class JointEnvRunner(MultiAgentEnvRunner):
         self._obs: list[dict | None] = []  # per sub-env: agent -> current (augmented) observation
         self._summaries: list[EpisodeSummary | None] = []
         self._autoreset = np.zeros(0, bool)
+        # The batched step (all sub-envs in one call), where it supports them: built at the first
+        # sample, dropped when the envs are replaced. While it steps, ``_x`` (policy -> (envs, agents
+        # of the policy, width)) holds the current observations and ``_obs`` lags behind.
+        self._batched: BatchedDelayedMPE | None = None
+        self.batched_unsupported: str | None = "not decided yet (it is, at the first sample)"
+        self._x: dict[str, np.ndarray] = {}
+        self._obs_stale = False
 
     @override(MultiAgentEnvRunner)
     def make_module(self):
@@ -200,6 +208,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
         """
         if self.env is None:
             return None
+        self._leave_batch()  # the sub-envs and their observations as they stand
         try:
             return env_state.dumps(
                 {
@@ -235,6 +244,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
             self.env.envs[i] = env
         self._obs, self._summaries = saved["obs"], saved["summaries"]
         self._autoreset, self._needs_initial_reset = saved["autoreset"], saved["needs_initial_reset"]
+        self._drop_batch()
 
     # -- envs -------------------------------------------------------------------------------------
     def _observe(self, obs: dict, infos: dict, at_reset: bool) -> dict:
@@ -255,6 +265,59 @@ class JointEnvRunner(MultiAgentEnvRunner):
         self._summaries[i] = EpisodeSummary(i, self._agents)
         self._autoreset[i] = False
         self._episode_callback("on_episode_start", i)
+        if self._batched is not None:
+            self._enter_batch(i)
+
+    # -- the batched step ---------------------------------------------------------------------------
+    @override(MultiAgentEnvRunner)
+    def make_env(self) -> None:
+        super().make_env()
+        self._drop_batch()
+
+    def _drop_batch(self) -> None:
+        """The sub-envs were replaced: the batched step is decided again at the next sample."""
+        self._batched, self._x, self._obs_stale = None, {}, False
+        self.batched_unsupported = "not decided yet (it is, at the first sample)"
+
+    def _decide_batch(self) -> None:
+        """Builds the batched step if it supports the sub-envs (``batched_unsupported`` says why not)."""
+        if self._batched is not None or self.env is None:
+            return
+        why = None if self.config.batched_env_step else "training(batched_env_step=False)"
+        if why is None and self._step_callbacks:
+            why = "on_episode_step callbacks (they see each sub-env after each of its steps)"
+        augmentations = self._pending_actions._augmentations if self._pending_actions is not None else {}
+        why = why or batched_unsupported(self.env.envs, augmentations)
+        self.batched_unsupported = why
+        if why is None:
+            self._batched = BatchedDelayedMPE(self.env.envs, augmentations)
+            self._x = {
+                p.pid: np.zeros((self.num_envs, len(p.agents), self._width(p)), np.float32) for p in self._policies
+            }
+            for i in range(self.num_envs):
+                if self._obs[i] is not None and not self._autoreset[i]:
+                    self._enter_batch(i)
+
+    def _width(self, p: _Policy) -> int:
+        return int(self.module[p.pid].observation_space.shape[0])
+
+    def _enter_batch(self, i: int) -> None:
+        """Sub-env i (just reset, or stepped on its own) into the batch, with its observations."""
+        self._batched.load(i)
+        for p in self._policies:
+            self._x[p.pid][i] = np.stack([self._obs[i][a] for a in p.agents])
+
+    def _leave_batch(self) -> None:
+        """Every sub-env and its observations up to date, from the batch (before a sub-env steps on
+        its own, or is saved)."""
+        if self._batched is None or not self._obs_stale:
+            return
+        for i in range(self.num_envs):
+            if self._obs[i] is None or self._autoreset[i]:
+                continue
+            self._batched.write_back(i)
+            self._obs[i] = {a: self._x[p.pid][i, j] for p in self._policies for j, a in enumerate(p.agents)}
+        self._obs_stale = False
 
     def _reset_all(self) -> None:
         """Resets every sub-env (seeded with seed + i on the first reset, as RLlib's vector env does)."""
@@ -308,6 +371,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
             self._reset_all()
         if num_episodes is not None:
             self._needs_initial_reset = True
+        self._decide_batch()
         steps: list[_Step] = []
         finished: list[str] = []  # episode ids, in the order they ended
         env_ts = eps = 0
@@ -316,10 +380,14 @@ class JointEnvRunner(MultiAgentEnvRunner):
             acting = [i for i in range(self.num_envs) if not self._autoreset[i]]
             step = None
             if acting:
-                obs = {
-                    p.pid: np.stack([np.stack([self._obs[i][a] for a in p.agents]) for i in acting])
-                    for p in self._policies
-                }
+                if self._batched is not None and len(acting) == self.num_envs:
+                    obs = {p.pid: self._x[p.pid].copy() for p in self._policies}
+                else:
+                    self._leave_batch()
+                    obs = {
+                        p.pid: np.stack([np.stack([self._obs[i][a] for a in p.agents]) for i in acting])
+                        for p in self._policies
+                    }
                 t = (self.num_env_steps_sampled_lifetime // n_runners + env_ts) * n_runners
                 step = _Step(
                     acting,
@@ -354,7 +422,11 @@ class JointEnvRunner(MultiAgentEnvRunner):
 
     def _step_envs(self, step: _Step | None) -> list[int]:
         """Steps every acting sub-env (the others reset) and fills the step's record; returns the
-        sub-envs whose episode ended."""
+        sub-envs whose episode ended. All of them at once where the batched step can (every sub-env
+        acting), else one by one."""
+        if step is not None and self._batched is not None and len(step.acting) == self.num_envs:
+            return self._step_batched(step)
+        self._leave_batch()
         ended, env_step_s = [], 0.0
         sent = (
             {}
@@ -389,6 +461,8 @@ class JointEnvRunner(MultiAgentEnvRunner):
                     step.terminateds[p.pid][k, j] = bool(terms.get(a, False)) or term_all
                     summary.agent_returns[a] += float(r)
             self._obs[i] = x_next
+            if self._batched is not None:
+                self._enter_batch(i)
             if self._step_callbacks:
                 self._episode_callback("on_episode_step", i)
             if term_all or trunc_all:
@@ -397,6 +471,33 @@ class JointEnvRunner(MultiAgentEnvRunner):
                 ended.append(i)
         if step is not None:  # one value per vector step, as RLlib times its vector env's step
             self.metrics.log_value(ENV_STEP_TIMER, env_step_s, reduce="ema")
+        return ended
+
+    def _step_batched(self, step: _Step) -> list[int]:
+        """:meth:`_step_envs` for every sub-env at once (:class:`BatchedDelayedMPE`): the same record,
+        summaries and ended episodes."""
+        chosen = {}
+        for p in self._policies:
+            sent = step.actions[p.pid] if p.low is None else np.clip(step.actions[p.pid], p.low, p.high)
+            chosen.update({a: sent[:, j] for j, a in enumerate(p.agents)})
+        start = time.perf_counter()
+        x, rewards, truncated = self._try(lambda: self._batched.step(chosen))
+        self.metrics.log_value(ENV_STEP_TIMER, time.perf_counter() - start, reduce="ema")
+        for p in self._policies:
+            step.rewards[p.pid][:] = np.stack([rewards[a] for a in p.agents], axis=1)
+            step.next_obs[p.pid][:] = np.stack([x[a] for a in p.agents], axis=1)
+            self._x[p.pid] = step.next_obs[p.pid].copy()  # a reset writes its rows: not into the record
+        self._obs_stale = True
+        returns = {a: rewards[a].tolist() for a in self._agents}
+        for i, summary in enumerate(self._summaries):
+            summary.length += 1
+            for a in self._agents:
+                summary.agent_returns[a] += returns[a][i]
+        ended = [int(i) for i in np.flatnonzero(truncated)]
+        for i in ended:  # MPE episodes end by truncation only
+            self._batched.write_back(i, ended=True)
+            self._summaries[i].is_terminated, self._summaries[i].is_truncated = False, True
+            self._autoreset[i] = True
         return ended
 
     def _try(self, call):
