@@ -4,13 +4,18 @@ paper preset, 1 torch thread), the lean and the standard path side by side in on
 * raw env: env-steps/s of the registered env stepped with random actions in this process;
 * sampling: env-steps/s of one env runner with 1 and 8 envs, exploring, one rollout fragment per
   env per ``sample()`` call (as in training): the standard path (RLlib's MultiAgentEnvRunner +
-  PendingActions) and the lean path (JointEnvRunner), as ratios to the raw env;
+  PendingActions) and the lean path (JointEnvRunner, its sub-envs batched), as ratios to the raw
+  env; and the lean path with 8, 32 and 128 envs batched and env by env (``batched_env_step=False``);
 * joint update: ms per update of all 3 policies (actor + critic, B=1024), through RLlib's
   ``Learner.update`` (the standard update) and through the learner's ``joint_update``, and, as the
   floor for these losses on this machine, the same update hand-written in plain PyTorch (no RLlib);
 * end to end: env-steps/s of a paper-preset training run (8 envs, one update per 100 env steps,
   no evaluation), standard path (MultiAgentEnvRunner + one ``Learner.update`` per batch, the loop
-  before the lean path) against the default (lean path + ``joint_update``);
+  before the lean path) against the serial lean path (lean + ``joint_update``, the default) and the
+  parallel one (``sample_during_update`` with one remote env runner: sampling on the second core
+  while the driver updates); and the two-core limit of the paper's protocol from the same run's
+  rows: 100 env steps per update take at least max(one update, sampling 100 env steps), so no
+  two-core loop beats ``100 / max(t_update, t_sample(100))``;
 * scaling: sampling env-steps/s of the lean path with ``num_env_runners`` = 0, 1, 2.
 
 The rows of each group (raw env and sampling; the three updates; the two training runs) run
@@ -116,6 +121,9 @@ def raw_env_chunk(steps: int = 200):
     return chunk
 
 
+BATCH_ENVS = (8, 32, 128)  # sub-envs per runner of the batched-or-not rows
+
+
 def sampling_env_steps_per_s(n_steps: int) -> dict[str, float]:
     """The raw env and one env runner per (path, envs), exploring with one rollout fragment per env
     per ``sample()`` call (as in training), interleaved."""
@@ -124,6 +132,10 @@ def sampling_env_steps_per_s(n_steps: int) -> dict[str, float]:
         for n in (1, 8)
         for runner in ("standard", "lean")
     }
+    for n in BATCH_ENVS:
+        for batched in (True, False):
+            cfg = config(n, "lean").training(batched_env_step=batched)
+            runners[f"lean_{n}_{'batched' if batched else 'per_env'}"] = cfg.env_runner_cls(config=cfg)
     try:
         chunks = {"raw": raw_env_chunk()}
         for name, r in runners.items():
@@ -245,19 +257,27 @@ def plain_torch_update(batch: int = 1024):
 
 
 def training_env_steps_per_s(n_steps: int) -> dict[str, float]:
-    """Both paths' training runs, one iteration (about 1,000 env steps) each in turn."""
+    """The training runs (standard, lean serial, lean parallel), one iteration (about 1,000 env
+    steps) each in turn. A parallel iteration ends with a fragment in flight; its chunk waits for it
+    (collected for the next iteration), so it gets no sampling done while another row runs."""
     algos = {}
     try:
-        for path in ("standard", "lean"):
-            cfg = config(8, path).reporting(min_sample_timesteps_per_iteration=1000)
-            algos[path] = cfg.build_algo() if path == "lean" else standard_update_algo()(config=cfg)
+        for path in ("standard", "lean", "lean_parallel"):
+            cfg = config(8, path.split("_")[0], num_env_runners=int(path == "lean_parallel"))
+            cfg = cfg.reporting(min_sample_timesteps_per_iteration=1000)
+            if path == "lean_parallel":
+                cfg = cfg.training(sample_during_update=True)
+            algos[path] = standard_update_algo()(config=cfg) if path == "standard" else cfg.build_algo()
         steps = {
             path: algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]  # warm-up (random steps)
             for path, algo in algos.items()
         }
 
         def iteration(path: str) -> int:
-            before, steps[path] = steps[path], algos[path].train()["env_runners"]["num_env_steps_sampled_lifetime"]
+            algo = algos[path]
+            before, steps[path] = steps[path], algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]
+            if path == "lean_parallel":
+                algo._arrived = algo._in_flight_fragments()
             return steps[path] - before
 
         return interleaved({path: functools.partial(iteration, path) for path in algos}, n_steps)
@@ -308,9 +328,12 @@ def measure(args) -> dict:
         scaling = {k: scaling_env_steps_per_s(k, args.sample_steps) for k in (0, 1, 2)}
     finally:
         ray.shutdown()
-    # What no sampler can beat on this machine today: the raw env, plus the plain-PyTorch update once
-    # per 100 env steps (the paper preset's replay ratio).
+    # What no serial sampler can beat on this machine today: the raw env, plus the plain-PyTorch update
+    # once per 100 env steps (the paper preset's replay ratio).
     bound = 1.0 / (1.0 / raw_mean + update_ms["plain PyTorch"] / 1000.0 / 100)
+    # On two cores, sampling and updating at once: 100 env steps per update, each side on its core.
+    sample_100_ms = 100 / sampling["lean_8"] * 1000
+    two_core_limit = 100 / max(update_ms["joint_update"], sample_100_ms) * 1000
     return {
         "measured": time.strftime("%Y-%m-%d"),
         "machine": platform.machine(),
@@ -324,6 +347,13 @@ def measure(args) -> dict:
         "training_bound_env_steps_per_s": round(bound),
         "training_bound_over_standard": round(bound / training["standard"], 2),
         "sampling_env_steps_per_s_by_num_env_runners": {str(k): round(v) for k, v in scaling.items()},
+        "two_core_limit_env_steps_per_s": round(two_core_limit),
+        "two_core_limit_terms_ms": {
+            "update": round(update_ms["joint_update"], 2),
+            "sample_100": round(sample_100_ms, 2),
+        },
+        "parallel_over_two_core_limit": round(training["lean_parallel"] / two_core_limit, 2),
+        "parallel_over_serial": round(training["lean_parallel"] / training["lean"], 2),
     }
 
 
@@ -367,6 +397,24 @@ def table(r: dict) -> list[str]:
         "| sampling by `num_env_runners` = 0 / 1 / 2 (8 envs each) | | "
         + " / ".join(f"{scaling[str(k)]:,.0f}" for k in (0, 1, 2))
         + " env-steps/s |"
+    )
+    if "two_core_limit_env_steps_per_s" not in r:  # a measurement from before these rows
+        return lines
+    for n in BATCH_ENVS:
+        per_env, batched = sampling[f"lean_{n}_per_env"], sampling[f"lean_{n}_batched"]
+        lines.append(
+            f"| lean sampling, {n} envs: env by env / batched (the default) | | {per_env:,.0f} / "
+            f"{batched:,.0f} env-steps/s ({batched / per_env:.2f}x) |"
+        )
+    terms = r["two_core_limit_terms_ms"]
+    lines.append(
+        f"| two-core limit: 100 / max(update {terms['update']:.1f} ms, sampling 100 env steps "
+        f"{terms['sample_100']:.1f} ms) | | {r['two_core_limit_env_steps_per_s']:,.0f} env-steps/s |"
+    )
+    lines.append(
+        f"| training, `sample_during_update`, 1 remote env runner | | {training['lean_parallel']:,.0f} env-steps/s "
+        f"({r['parallel_over_serial']:.2f}x the serial lean path, {r['parallel_over_two_core_limit']:.2f}x the "
+        "two-core limit) |"
     )
     return lines
 

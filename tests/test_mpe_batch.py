@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from rllib_damarl import MPEEnv
 from rllib_damarl.envs.mpe_batch import MPEBatch, batch_unsupported
+from tests.test_mpe_step import SCENARIO_CONFIGS
 
 
 def _play_both(scenario: str, cfg: dict, n_envs: int, episodes: int, seed: int, spread: float = 1.0) -> dict:
@@ -67,18 +68,7 @@ def _play_both(scenario: str, cfg: dict, n_envs: int, episodes: int, seed: int, 
     return seen
 
 
-@pytest.mark.parametrize(
-    "scenario, cfg",
-    [
-        ("spread", {}),
-        ("spread", {"dt": 0.2, "N": 4, "local_ratio": 0.3}),
-        ("spread", {"paper_dynamics": False, "continuous_actions": False}),
-        ("tag", {"dt": 0.2}),
-        ("tag", {"paper_dynamics": False, "num_good": 2, "num_adversaries": 2, "num_obstacles": 3}),
-        ("speaker_listener", {}),
-        ("speaker_listener", {"continuous_actions": {"speaker_0": False}}),
-    ],
-)
+@pytest.mark.parametrize("scenario, cfg", SCENARIO_CONFIGS)
 def test_mpe_batch_is_each_envs_step_bit_for_bit(scenario, cfg):
     seen = _play_both(scenario, cfg, n_envs=5, episodes=6, seed=0)
     if scenario == "tag":  # contacts, the boundary penalty's exp branch and the speed clip ran

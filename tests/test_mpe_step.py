@@ -60,18 +60,19 @@ def _play_both(scenario: str, cfg: dict, episodes: int, seed: int, spread: float
     return seen
 
 
-@pytest.mark.parametrize(
-    "scenario, cfg",
-    [
-        ("spread", {}),
-        ("spread", {"dt": 0.2, "N": 4, "local_ratio": 0.3}),
-        ("spread", {"paper_dynamics": False, "continuous_actions": False}),
-        ("tag", {"dt": 0.2}),
-        ("tag", {"paper_dynamics": False, "num_good": 2, "num_adversaries": 2, "num_obstacles": 3}),
-        ("speaker_listener", {}),
-        ("speaker_listener", {"continuous_actions": {"speaker_0": False}}),
-    ],
-)
+# The scenarios and settings every fast step is checked on (MPEStep here, MPEBatch in test_mpe_batch.py).
+SCENARIO_CONFIGS = [
+    ("spread", {}),
+    ("spread", {"dt": 0.2, "N": 4, "local_ratio": 0.3}),
+    ("spread", {"paper_dynamics": False, "continuous_actions": False}),
+    ("tag", {"dt": 0.2}),
+    ("tag", {"paper_dynamics": False, "num_good": 2, "num_adversaries": 2, "num_obstacles": 3}),
+    ("speaker_listener", {}),
+    ("speaker_listener", {"continuous_actions": {"speaker_0": False}}),
+]
+
+
+@pytest.mark.parametrize("scenario, cfg", SCENARIO_CONFIGS)
 def test_mpe_step_is_mpe2s_step_bit_for_bit(scenario, cfg):
     seen = _play_both(scenario, cfg, episodes=30, seed=0)
     if scenario == "tag":  # contacts, the boundary penalty's exp branch and the speed clip ran

@@ -116,6 +116,7 @@ class MPEBatch:
         self.px, self.py = np.zeros((E, n)), np.zeros((E, n))
         self.vx, self.vy = np.zeros((E, n)), np.zeros((E, n))
         self.t = np.zeros(E, int)
+        self._distances: np.ndarray | None = None
         self.messages = {i: np.zeros((E, self.dim_c)) for i in range(self.n_agents)}
         self.goal = np.zeros((E, 2), int)  # speaker-listener: (goal_a, goal_b) entity indices
         self.speaker_obs = None
@@ -160,6 +161,7 @@ class MPEBatch:
         self._contact_forces(fx, fy)
         self._integrate(fx, fy)
         self.t += 1
+        self._distances = None  # of the new positions, computed when first asked for
         rewards, observations = _SCENARIOS[self.kind]
         return observations(self), rewards(self), self.t >= self.max_cycles
 
@@ -219,8 +221,13 @@ class MPEBatch:
         self.px[:, mv], self.py[:, mv] = px, py
 
     def _dist(self, a: int, b: int) -> np.ndarray:
-        dx, dy = self.px[:, a] - self.px[:, b], self.py[:, a] - self.py[:, b]
-        return np.sqrt(dx * dx + dy * dy)
+        """|p_a - p_b| per env: (E,). From one (E, n, n) matrix per step (``dx * dx`` is the same
+        float whichever entity comes first)."""
+        if self._distances is None:
+            dx = self.px[:, :, None] - self.px[:, None, :]
+            dy = self.py[:, :, None] - self.py[:, None, :]
+            self._distances = np.sqrt(dx * dx + dy * dy)
+        return self._distances[:, a, b]
 
     # -- scenarios -------------------------------------------------------------------------------------
     def _spread_rewards(self) -> list[np.ndarray]:
@@ -239,22 +246,25 @@ class MPEBatch:
         return out
 
     def _own_and_relative(self, i: int) -> list[np.ndarray]:
-        x, y = self.px[:, i], self.py[:, i]
-        cols = [self.vx[:, i], self.vy[:, i], x, y]
-        for lm in range(self.n_agents, self.n):
-            cols += [self.px[:, lm] - x, self.py[:, lm] - y]
-        for j in range(self.n_agents):
-            if j != i:
-                cols += [self.px[:, j] - x, self.py[:, j] - y]
-        return cols
+        """``[v_i, p_i, p_landmark - p_i for each landmark, p_j - p_i for each other agent j]``:
+        blocks of columns ``(E, width)``."""
+        x, y = self.px[:, i : i + 1], self.py[:, i : i + 1]
+        others = [j for j in range(self.n) if j >= self.n_agents] + [j for j in range(self.n_agents) if j != i]
+        return [
+            self.vx[:, i : i + 1],
+            self.vy[:, i : i + 1],
+            x,
+            y,
+            _pairs(self.px[:, others] - x, self.py[:, others] - y),
+        ]
 
     def _message_columns(self, i: int) -> list[np.ndarray]:
-        cols = []
-        for j in range(self.n_agents):
-            if j != i:
-                m = np.zeros((self.E, self.dim_c)) if self.silent[j] else self.messages[j]
-                cols += [m[:, c] for c in range(m.shape[1])]
-        return cols
+        """The other agents' messages, blocks ``(E, dim_c)`` (zeros for silent agents)."""
+        return [
+            np.zeros((self.E, self.dim_c)) if self.silent[j] else self.messages[j]
+            for j in range(self.n_agents)
+            if j != i
+        ]
 
     def _spread_observations(self) -> list[np.ndarray]:
         return [_float32(self._own_and_relative(i) + self._message_columns(i)) for i in range(self.n_agents)]
@@ -294,11 +304,8 @@ class MPEBatch:
     def _tag_observations(self) -> list[np.ndarray]:
         out = []
         for i in range(self.n_agents):
-            cols = self._own_and_relative(i)
-            for j in range(self.n_agents):
-                if j != i and not self.adversary[j]:
-                    cols += [self.vx[:, j], self.vy[:, j]]
-            out.append(_float32(cols))
+            prey = [j for j in range(self.n_agents) if j != i and not self.adversary[j]]
+            out.append(_float32(self._own_and_relative(i) + [_pairs(self.vx[:, prey], self.vy[:, prey])]))
         return out
 
     def _speaker_listener_rewards(self) -> list[np.ndarray]:
@@ -314,17 +321,22 @@ class MPEBatch:
             if i not in self.movable_agents:  # the speaker: its goal's colour
                 out.append(self.speaker_obs.copy())
                 continue
-            x, y = self.px[:, i], self.py[:, i]
-            cols = [self.vx[:, i], self.vy[:, i]]
-            for lm in range(self.n_agents, self.n):
-                cols += [self.px[:, lm] - x, self.py[:, lm] - y]
-            out.append(_float32(cols + self._message_columns(i)))
+            x, y = self.px[:, i : i + 1], self.py[:, i : i + 1]
+            landmarks = list(range(self.n_agents, self.n))
+            rel = _pairs(self.px[:, landmarks] - x, self.py[:, landmarks] - y)
+            out.append(_float32([self.vx[:, i : i + 1], self.vy[:, i : i + 1], rel] + self._message_columns(i)))
         return out
 
 
-def _float32(columns: list[np.ndarray]) -> np.ndarray:
-    """(E, len(columns)) float32: each float64 value rounded to float32, as ``np.array(list, float32)``."""
-    return np.stack(columns, axis=1).astype(np.float32)
+def _float32(blocks: list[np.ndarray]) -> np.ndarray:
+    """The column blocks ``(E, w)`` side by side as float32: each float64 value rounded to float32,
+    as ``np.array(list, float32)`` rounds it."""
+    return np.concatenate(blocks, axis=1, dtype=np.float32)
+
+
+def _pairs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``(E, m)`` x and y columns interleaved: ``(E, 2m)`` as ``[x_0, y_0, x_1, y_1, ...]``."""
+    return np.stack([x, y], axis=2).reshape(len(x), -1)
 
 
 def _bound(x: np.ndarray) -> np.ndarray:

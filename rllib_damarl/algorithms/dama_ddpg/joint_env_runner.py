@@ -351,17 +351,18 @@ class JointEnvRunner(MultiAgentEnvRunner):
         """policy -> chosen actions (len(acting), agents of the policy, ...), in env units: one
         forward per policy over ``obs[policy]`` (len(acting), agents of the policy, obs width)."""
         out = {}
-        for p in self._policies:
-            if random_actions:
-                sub = [self.env.envs[i].unwrapped for i in acting]
+        if random_actions:
+            sub = [self.env.envs[i].unwrapped for i in acting]
+            for p in self._policies:
                 out[p.pid] = np.asarray([[e.get_action_space(a).sample() for a in p.agents] for e in sub])
-                continue
-            batch = {Columns.OBS: torch.from_numpy(obs[p.pid].reshape(-1, obs[p.pid].shape[-1]))}
-            module = self.module[p.pid]
-            with self.metrics.log_time(RLMODULE_INFERENCE_TIMER):
+            return out
+        with self.metrics.log_time(RLMODULE_INFERENCE_TIMER):  # all modules' forwards, as RLlib times them
+            for p in self._policies:
+                batch = {Columns.OBS: torch.from_numpy(obs[p.pid].reshape(-1, obs[p.pid].shape[-1]))}
+                module = self.module[p.pid]
                 fwd = module._forward_exploration(batch, t=t) if explore else module._forward_inference(batch)
-            actions = fwd[Columns.ACTIONS].numpy()
-            out[p.pid] = actions.reshape((len(acting), len(p.agents)) + actions.shape[1:])
+                actions = fwd[Columns.ACTIONS].numpy()
+                out[p.pid] = actions.reshape((len(acting), len(p.agents)) + actions.shape[1:])
         return out
 
     # -- the sampling loop ------------------------------------------------------------------------

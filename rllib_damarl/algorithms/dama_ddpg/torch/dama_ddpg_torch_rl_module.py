@@ -202,10 +202,18 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         return actions.float()
 
     # -- forward passes -------------------------------------------------------------------------
+    def _actor_no_grad(self, obs: torch.Tensor) -> torch.Tensor:
+        """``self.actor(obs)`` (no gradient): the same ops, each layer's function called directly
+        rather than through ``Module.__call__`` (a few microseconds a layer, on every env step)."""
+        x = obs
+        for layer in self.actor:
+            x = F.linear(x, layer.weight, layer.bias) if isinstance(layer, nn.Linear) else torch.relu(x)
+        return x
+
     @override(TorchRLModule)
     def _forward_inference(self, batch, **kwargs):
         with torch.no_grad():
-            pre = self.actor(batch[Columns.OBS].float())
+            pre = self._actor_no_grad(batch[Columns.OBS].float())
             action = pre.argmax(-1) if self.discrete else self.squash(pre)
         return {Columns.ACTIONS: action}
 
@@ -213,7 +221,7 @@ class DAMADDPGTorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
     def _forward_exploration(self, batch, t: int | None = None, **kwargs):
         mc = self.model_config
         with torch.no_grad():
-            pre = self.actor(batch[Columns.OBS].float())
+            pre = self._actor_no_grad(batch[Columns.OBS].float())
             if self.discrete:  # a hard Gumbel-softmax sample: argmax(logits + Gumbel noise)
                 gumbel = -_exponential(pre, self.noise_rng).log()
                 return {Columns.ACTIONS: (pre + gumbel).argmax(-1)}
