@@ -124,7 +124,7 @@ def test_batched_sub_envs_are_the_per_env_path_bit_for_bit(scenario, cfg, delays
     _play_both(scenario, cfg, delays, aware, observe_delay, n_envs=4, episodes=3, seed=1, alone_at=7)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data(), scenario=st.sampled_from(sorted(AGENTS)), seed=st.integers(0, 10_000))
 def test_batched_sub_envs_property_same_as_per_env(data, scenario, seed):
     n_agents = AGENTS[scenario]

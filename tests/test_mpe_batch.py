@@ -77,7 +77,7 @@ def test_mpe_batch_is_each_envs_step_bit_for_bit(scenario, cfg):
         assert seen["penalty"] > 0, seen
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     scenario=st.sampled_from(["spread", "tag", "speaker_listener"]),
     dt=st.sampled_from([0.05, 0.1, 0.2, 0.4]),

@@ -767,21 +767,33 @@ class DAMADDPG(Algorithm):
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
             timeout = self.config.sample_timeout_s
             self.env_runner_group.fetch_ready_async_reqs(tags=_WEIGHTS_TAG, timeout_seconds=timeout)
-            state = self.learner_group.get_state(
-                components=[f"{COMPONENT_LEARNER}/{COMPONENT_RL_MODULE}/{p}" for p in self.config.policies],
-                inference_only=True,
-            )[COMPONENT_LEARNER][COMPONENT_RL_MODULE]
             self.env_runner_group.foreach_env_runner_async(
-                _receive_weights, tag=_WEIGHTS_TAG, kwargs=dict(rl_module=ray.put(state), version=self._weights_version)
+                _receive_weights,
+                tag=_WEIGHTS_TAG,
+                kwargs=dict(rl_module=ray.put(self._learner_weights()), version=self._weights_version),
             )
-            local = self.env_runner_group.local_env_runner  # what RLlib restores a failed runner from
-            if local is not None and local.module is not None:
-                _receive_weights(local, state, self._weights_version)
+
+    def _learner_weights(self) -> dict:
+        """policy -> the learner's inference-only module state (what env runners sample with)."""
+        return self.learner_group.get_state(
+            components=[f"{COMPONENT_LEARNER}/{COMPONENT_RL_MODULE}/{p}" for p in self.config.policies],
+            inference_only=True,
+        )[COMPONENT_LEARNER][COMPONENT_RL_MODULE]
+
+    def _sync_weights_to_local(self, local) -> None:
+        """The local env runner gets the learner's weights (what RLlib restores failed runners from)."""
+        if local.module is not None:
+            _receive_weights(local, self._learner_weights(), self._weights_version)
 
     @override(Algorithm)
     def restore_env_runners(self, env_runner_group) -> list[int]:
         """RLlib's (restarted runners get the local env runner's state), and with
-        ``sample_during_update`` their weights' update round (those of the last push)."""
+        ``sample_during_update`` the learner's weights first (pushes skip the local runner) and their
+        update round."""
+        local = env_runner_group.local_env_runner
+        if self.config.sample_during_update and env_runner_group is self.env_runner_group and local is not None:
+            if env_runner_group.num_healthy_remote_env_runners() < env_runner_group.num_remote_env_runners():
+                self._sync_weights_to_local(local)
         restored = super().restore_env_runners(env_runner_group)
         if restored and self.config.sample_during_update and env_runner_group is self.env_runner_group:
             env_runner_group.foreach_env_runner(
