@@ -118,6 +118,8 @@ def _play_both(scenario, cfg, delays, aware, observe_delay, n_envs, episodes, se
         ("tag", {"dt": 0.2}, {"adversary_0": 2, "adversary_1": 2, "adversary_2": 2}, True, False),
         ("speaker_listener", {"continuous_actions": {"speaker_0": False}}, 4, True, True),
         ("speaker_listener", {}, 0, True, False),
+        ("spread", {}, {"uniform": [0, 3]}, True, True),  # a random delay drawn per episode, per agent
+        ("tag", {}, {"uniform": [1, 3], "shared": True}, {"agent_0": False}, False),  # one draw for all
     ],
 )
 def test_batched_sub_envs_are_the_per_env_path_bit_for_bit(scenario, cfg, delays, aware, observe_delay):
@@ -129,7 +131,8 @@ def test_batched_sub_envs_are_the_per_env_path_bit_for_bit(scenario, cfg, delays
 def test_batched_sub_envs_property_same_as_per_env(data, scenario, seed):
     n_agents = AGENTS[scenario]
     names = sorted(MPEEnv(scenario).possible_agents)
-    delays = {a: data.draw(st.integers(0, 4)) for a in names}
+    per_episode = st.builds(lambda lo, span: {"uniform": [lo, lo + span]}, st.integers(0, 2), st.integers(0, 2))
+    delays = {a: data.draw(st.one_of(st.integers(0, 4), per_episode)) for a in names}
     aware = {a: data.draw(st.booleans()) for a in names}
     observe_delay = {a: aware[a] and data.draw(st.booleans()) for a in names}  # observed by aware agents only
     cfg = {
@@ -154,7 +157,7 @@ def test_batched_sub_envs_property_same_as_per_env(data, scenario, seed):
 @pytest.mark.parametrize(
     "delays, reason",
     [
-        ({"uniform": [0, 2]}, "random delay"),
+        ({"uniform": [0, 2], "per": "step"}, "random delay drawn per step"),
         (1.5, "fractional delay"),
     ],
 )

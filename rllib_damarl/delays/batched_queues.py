@@ -1,15 +1,17 @@
-"""The action queues of many delayed worlds at once: constant whole-step action delays as arrays.
+"""The action queues of many delayed worlds at once: whole-step action delays as arrays.
 
-For an agent with a constant action delay of ``k`` whole steps and no observation delay, each world
-(:class:`~rllib_damarl.delays.world.DelayedMultiAgentEnv`) keeps the last ``k`` chosen actions
-(``k`` copies of the initial action at reset) and executes the oldest as the new one joins: the
-queue of the module docstring of :mod:`rllib_damarl.delays.world`. :class:`ActionQueues` holds
-these queues of E worlds as arrays ``(E, k, ...)`` (and the delays each pending action was sent
-with, ``(E, k)``), so one call chooses for all worlds: the same executed actions and the same
-pending actions, oldest first, as each world's own channel (``tests/test_batched_envs.py``).
-:meth:`load` reads world i's queues (after its reset), :meth:`write_back` writes them into it.
-Random delays, fractional delays and observation delays stay with the worlds themselves
-(:func:`queues_unsupported` names them).
+For an agent whose action delay is ``k`` whole steps within an episode (a constant delay, or a
+random one drawn per episode) and no observation delay, each world
+(:class:`~rllib_damarl.delays.world.DelayedMultiAgentEnv`) keeps the last ``L`` chosen actions
+(``L`` the queue's fixed length: ``k``, or the model's largest delay; initial actions at reset) and
+executes the one chosen ``k`` steps ago as the new one joins: the queue of the module docstring of
+:mod:`rllib_damarl.delays.world`. :class:`ActionQueues` holds these queues of E worlds as arrays
+``(E, L, ...)`` (and the delays each pending action was sent with, ``(E, L)``, and each world's
+episode delay ``k``, ``(E,)``), so one call chooses for all worlds: the same executed actions and the
+same pending actions, oldest first, as each world's own channel (``tests/test_batched_envs.py``).
+:meth:`load` reads world i's queues (after its reset: its random draws are the world's own),
+:meth:`write_back` writes them into it. Per-step random delays, fractional delays and observation
+delays stay with the worlds themselves (:func:`queues_unsupported` names them).
 """
 
 from __future__ import annotations
@@ -29,27 +31,32 @@ def queues_unsupported(worlds: Sequence[DelayedMultiAgentEnv]) -> str | None:
         return "no envs"
     first = worlds[0]
     for aid, d in first.delays.items():
-        if d.random:
-            return f"agent {aid!r} has a random delay"
+        if d.random and d.model.per != "episode":
+            return f"agent {aid!r} has a random delay drawn per step"
         if d.fraction:
             return f"agent {aid!r} has a fractional delay"
         if d.observation_steps:
             return f"agent {aid!r} has an observation delay"
-    key = {aid: (d.whole_steps, d.pending_length) for aid, d in first.delays.items()}
-    if any({aid: (d.whole_steps, d.pending_length) for aid, d in w.delays.items()} != key for w in worlds[1:]):
+
+    def key(w: DelayedMultiAgentEnv) -> dict:
+        return {aid: (d.pending_length, d.model if d.random else d.whole_steps) for aid, d in w.delays.items()}
+
+    if any(key(w) != key(first) for w in worlds[1:]):
         return "sub-envs with different delays"
     return None
 
 
 class _Queue:
-    """One agent's queues in E worlds: chosen actions ``(E, k, ...)`` and their delays ``(E, k)``."""
+    """One agent's queues in E worlds: chosen actions ``(E, L, ...)``, their delays ``(E, L)``, and
+    each world's delay in this episode ``(E,)``."""
 
-    __slots__ = ("k", "actions", "delays", "chosen", "executed")
+    __slots__ = ("length", "whole", "actions", "delays", "chosen", "executed")
 
-    def __init__(self, k: int, n_worlds: int, shape: tuple, dtype: np.dtype):
-        self.k = k
-        self.actions = np.zeros((n_worlds, k) + shape, dtype)
-        self.delays = np.zeros((n_worlds, k), int)
+    def __init__(self, length: int, whole: int, n_worlds: int, shape: tuple, dtype: np.dtype):
+        self.length = length
+        self.whole = np.full(n_worlds, whole, int)
+        self.actions = np.zeros((n_worlds, length) + shape, dtype)
+        self.delays = np.zeros((n_worlds, length), int)
         self.chosen = np.zeros(n_worlds, int)
         self.executed: np.ndarray | None = None
 
@@ -66,9 +73,9 @@ class ActionQueues:
         self.agents = list(first.possible_agents)
         self._queues: dict[Any, _Queue] = {}
         for aid in self.agents:
-            space = first.action_spaces[aid]  # the dtype of the actions the world executes
-            shape = np.asarray(first.delays[aid].initial_action).shape
-            self._queues[aid] = _Queue(first.delays[aid].whole_steps, len(self.worlds), shape, space.dtype)
+            d, space = first.delays[aid], first.action_spaces[aid]  # the dtype of the actions the world executes
+            shape = np.asarray(d.initial_action).shape
+            self._queues[aid] = _Queue(d.pending_length, d.whole_steps, len(self.worlds), shape, space.dtype)
 
     def load(self, i: int) -> None:
         """Reads world i's queues (after its reset, or as a checkpoint left it)."""
@@ -77,9 +84,10 @@ class ActionQueues:
             ch = channels.get(aid)
             if ch is None:  # the episode ended: the world dropped its channels
                 continue
-            if q.k:
+            if q.length:
                 q.actions[i] = np.stack([np.asarray(a, q.actions.dtype) for a in ch.history])
                 q.delays[i] = list(ch.sent_delays)
+            q.whole[i] = ch.whole
             q.chosen[i] = ch.chosen
 
     def choose(self, aid: Any, u: np.ndarray) -> np.ndarray:
@@ -87,14 +95,17 @@ class ActionQueues:
         actions (the oldest pending ones; ``u`` itself without a delay)."""
         q = self._queues[aid]
         u = np.asarray(u, q.actions.dtype)
-        if q.k == 0:
+        if q.length == 0:
             executed = u.copy()
-        else:
-            executed = q.actions[:, 0].copy()
+        else:  # the action chosen ``whole`` steps ago (u itself where a world's delay is 0)
+            rows = np.arange(len(u))
+            oldest = q.actions[rows, np.maximum(q.length - q.whole, 0).clip(max=q.length - 1)]
+            now = (q.whole == 0).reshape((-1,) + (1,) * (u.ndim - 1))
+            executed = np.where(now, u, oldest)
             q.actions[:, :-1] = q.actions[:, 1:]
             q.actions[:, -1] = u
             q.delays[:, :-1] = q.delays[:, 1:]
-            q.delays[:, -1] = q.k
+            q.delays[:, -1] = q.whole
         q.chosen += 1
         q.executed = executed
         return executed
@@ -111,7 +122,7 @@ class ActionQueues:
         for aid, q in self._queues.items():
             out[aid] = {
                 EXECUTED_ACTION: q.executed[i],
-                ACTION_DELAY: q.k,
+                ACTION_DELAY: int(q.whole[i]),
                 PENDING_ACTIONS: tuple(q.actions[i]),
                 PENDING_DELAYS: tuple(int(d) for d in q.delays[i]),
             }
@@ -124,7 +135,7 @@ class ActionQueues:
             ch = channels.get(aid)
             if ch is None:  # the episode ended: the world dropped its channels
                 continue
-            for slot in range(q.k):
+            for slot in range(q.length):
                 a = q.actions[i, slot].copy()  # an array, or for Discrete actions a numpy scalar
                 if isinstance(a, np.ndarray):
                     a.flags.writeable = False
