@@ -343,9 +343,9 @@ class DAMADDPGConfig(AlgorithmConfig):
                 preset reproduces. Checkpoints hold the fragment in flight (collected first), so a
                 restored run continues as the saved one would have.
             batched_env_step: the lean runner (``JointEnvRunner``) steps all of its sub-envs with
-                one call where it can: delayed MPE tasks with whole-step action delays (constant or drawn per episode) and
-                no observation delays (``JointEnvRunner.batched_unsupported`` says why not
-                elsewhere); bit-identical to stepping them one by one, which False forces.
+                one call where it can: delayed MPE tasks with whole-step action delays (constant or
+                drawn per episode) and no observation delays (``JointEnvRunner.batched_unsupported``
+                says why not elsewhere); bit-identical to stepping them one by one, which False forces.
         """
         super().training(**kwargs)
         for name, value in dict(
