@@ -13,7 +13,7 @@ paper preset, 1 torch thread), the lean and the standard path side by side in on
   no evaluation), standard path (MultiAgentEnvRunner + one ``Learner.update`` per batch, the loop
   before the lean path) against the serial lean path (lean + ``joint_update``, the default) and the
   parallel one (``sample_during_update`` with one remote env runner: sampling on the second core
-  while the driver updates); and the two-core limit of the paper's protocol from the same run's
+  while the driver updates; and with two); and the two-core limit of the paper's protocol from the same run's
   rows: 100 env steps per update take at least max(one update, sampling 100 env steps), so no
   two-core loop beats ``100 / max(t_update, t_sample(100))``;
 * scaling: sampling env-steps/s of the lean path with ``num_env_runners`` = 0, 1, 2.
@@ -256,16 +256,20 @@ def plain_torch_update(batch: int = 1024):
     return lambda k: update(*data[k % len(data)])
 
 
+# The training rows: path -> remote env runners (the parallel ones sample during updates).
+PARALLEL_ROWS = {"standard": 0, "lean": 0, "lean_parallel": 1, "lean_parallel_2": 2}
+
+
 def training_env_steps_per_s(n_steps: int) -> dict[str, float]:
     """The training runs (standard, lean serial, lean parallel), one iteration (about 1,000 env
     steps) each in turn. A parallel iteration ends with a fragment in flight; its chunk waits for it
     (collected for the next iteration), so it gets no sampling done while another row runs."""
     algos = {}
     try:
-        for path in ("standard", "lean", "lean_parallel"):
-            cfg = config(8, path.split("_")[0], num_env_runners=int(path == "lean_parallel"))
+        for path, runners in PARALLEL_ROWS.items():
+            cfg = config(8, path.split("_")[0], num_env_runners=runners)
             cfg = cfg.reporting(min_sample_timesteps_per_iteration=1000)
-            if path == "lean_parallel":
+            if path.startswith("lean_parallel"):
                 cfg = cfg.training(sample_during_update=True)
             algos[path] = standard_update_algo()(config=cfg) if path == "standard" else cfg.build_algo()
         steps = {
@@ -276,7 +280,7 @@ def training_env_steps_per_s(n_steps: int) -> dict[str, float]:
         def iteration(path: str) -> int:
             algo = algos[path]
             before, steps[path] = steps[path], algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]
-            if path == "lean_parallel":
+            if path.startswith("lean_parallel"):
                 algo._arrived = algo._in_flight_fragments()
             return steps[path] - before
 
@@ -416,6 +420,11 @@ def table(r: dict) -> list[str]:
         f"({r['parallel_over_serial']:.2f}x the serial lean path, {r['parallel_over_two_core_limit']:.2f}x the "
         "two-core limit) |"
     )
+    if "lean_parallel_2" in training:
+        lines.append(
+            f"| training, `sample_during_update`, 2 remote env runners (8 envs each) | | "
+            f"{training['lean_parallel_2']:,.0f} env-steps/s |"
+        )
     return lines
 
 
