@@ -12,6 +12,7 @@ Errors print one line and exit with status 2, as ``damarl`` does.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from reproduction import baselines, report, scheduler, status
@@ -26,9 +27,11 @@ def cmd_run(args) -> int:
             raise CLIError(f"unknown campaign {name!r}; choose from {sorted(CAMPAIGNS)}")
     if args.jobs is not None and args.jobs < 1:
         raise CLIError(f"--jobs must be >= 1, got {args.jobs}")
-    if args.resume_every < 0:
+    if args.limit is not None and args.limit < 1:
+        raise CLIError(f"--limit must be >= 1 trials, got {args.limit}")
+    if not (math.isfinite(args.resume_every) and args.resume_every >= 0):  # nan passes a bare >= 0 check
         raise CLIError(f"--resume-every must be >= 0 seconds (0: no resume points), got {args.resume_every}")
-    if args.time_limit is not None and args.time_limit <= 0:
+    if args.time_limit is not None and not (math.isfinite(args.time_limit) and args.time_limit > 0):
         raise CLIError(f"--time-limit must be > 0 minutes, got {args.time_limit}")
     if args.time_limit is not None and args.address:
         raise CLIError("--time-limit is for local runs (a cluster's trials restart from scratch)")

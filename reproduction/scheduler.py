@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import fnmatch
 import json
+import math
 import os
 import signal
 import subprocess
@@ -73,9 +74,11 @@ def run(
     (by :func:`~reproduction.status.time_left_s`), and when they have passed, stop the running trials
     with their resume points (the next run continues them).
     """
-    if resume_every_s is not None and resume_every_s < 0:
+    if resume_every_s is not None and not (math.isfinite(resume_every_s) and resume_every_s >= 0):
         raise ValueError(f"resume_every_s must be >= 0 or None, got {resume_every_s}")
-    if time_limit_s is not None and (time_limit_s <= 0 or address):
+    if limit is not None and limit < 1:
+        raise ValueError(f"limit must be >= 1 trials or None, got {limit}")
+    if time_limit_s is not None and (not (math.isfinite(time_limit_s) and time_limit_s > 0) or address):
         raise ValueError(
             f"time_limit_s must be > 0 and is for local runs (no address), got {time_limit_s}"
             + (f" with address {address!r}" if address else "")

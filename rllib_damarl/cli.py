@@ -62,6 +62,8 @@ def _delay_value(text: str) -> Any:
             if "=" not in part:
                 raise CLIError(f"bad delay {text!r}: expected KEY=VALUE,KEY=VALUE")
             k, v = part.split("=", 1)
+            if k.strip() in out:  # a dict would keep the last one silently
+                raise CLIError(f"bad delay {text!r}: {k.strip()!r} is given twice")
             out[k.strip()] = one(v)
         return out
     return one(text)

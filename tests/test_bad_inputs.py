@@ -276,6 +276,7 @@ EVALUATE_CASES = [
     ("target", ["--action-delay", "-1"], "agent 'agent_0': action_delay must be a finite number >= 0, got -1"),
     ("target", ["--action-delay", "nan"], "action_delay must be a number or a mapping, got 'nan'"),
     ("target", ["--action-delay", "nobody=2"], "action_delay names unknown agent or policy 'nobody'"),
+    ("target", ["--action-delay", "agent_0=1,agent_0=3"], "bad delay 'agent_0=1,agent_0=3': 'agent_0' is given twice"),
     ("target", ["--action-delay", "0.4s"], "is in seconds but no dt (seconds per env step) was given"),
     ("target", ["--action-delay", "100"], "an action delay of 100 steps is not shorter than the episode"),
     ("target", ["--observation-delay", "abc"], "observation_delay must be a number or a mapping, got 'abc'"),

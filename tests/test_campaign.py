@@ -1060,6 +1060,15 @@ def test_campaign_cli_errors(capsys):
     assert "--resume-every must be >= 0 seconds (0: no resume points), got -5.0" in capsys.readouterr().err
     assert campaign_cli.main(["run", "fig4", "--time-limit", "0"]) == 2
     assert "--time-limit must be > 0 minutes, got 0.0" in capsys.readouterr().err
+    for flag, value, message in (  # values a bare range check lets through
+        ("--time-limit", "nan", "--time-limit must be > 0 minutes, got nan"),
+        ("--time-limit", "inf", "--time-limit must be > 0 minutes, got inf"),
+        ("--resume-every", "nan", "--resume-every must be >= 0 seconds (0: no resume points), got nan"),
+        ("--limit", "-1", "--limit must be >= 1 trials, got -1"),
+        ("--limit", "0", "--limit must be >= 1 trials, got 0"),
+    ):
+        assert campaign_cli.main(["run", "fig4", flag, value]) == 2
+        assert message in capsys.readouterr().err
     assert campaign_cli.main(["run", "fig4", "--time-limit", "30", "--address", "auto"]) == 2
     assert "--time-limit is for local runs" in capsys.readouterr().err
     assert campaign_cli.main(["status", "fig4"]) == 0
