@@ -199,3 +199,17 @@ def test_the_delay_keywords_are_the_delay_config_fields():
 
     assert DELAY_KEYWORDS == tuple(f.name for f in dataclasses.fields(DelayConfig))
     assert tuple(DelayKeywords.__annotations__) == DELAY_KEYWORDS  # the **kwargs type lists the same, in order
+
+
+def test_messages_name_what_is_wrong():
+    """A typo in a delay model's keys is named (with the key it resembles), not taken for an unknown
+    agent; a non-numeric probs table names probs; a bad awareness says what it must be."""
+    for delay in ({"uniform": [0, 2], "pre": "step"}, {"a": {"uniform": [0, 2], "pre": "step"}}):
+        with pytest.raises(ValueError, match=r"unknown key\(s\) 'pre' \(did you mean 'per'\?\)"):
+            DelayedMultiAgentEnv(probe(), action_delay=delay)
+    with pytest.raises(ValueError, match=r"unknown key\(s\) 'zzz'$"):
+        DelayedMultiAgentEnv(probe(), action_delay={"uniform": [0, 2], "zzz": 1})
+    with pytest.raises(ValueError, match=r"RandomDelay\(probs\) must be 3 probabilities .* got \['a', 'b', 'c'\]"):
+        DelayedMultiAgentEnv(probe(), action_delay={"uniform": [0, 2], "probs": ["a", "b", "c"]})
+    with pytest.raises(ValueError, match=r"aware must be True, False or a mapping, got 'maybe'"):
+        DelayedMultiAgentEnv(probe(), action_delay=1, aware="maybe")

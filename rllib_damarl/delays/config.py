@@ -372,7 +372,8 @@ def _per_agent_values(value: Any, name: str, agents: list, policies: dict, scala
         return {}
     if not isinstance(value, Mapping):
         if not isinstance(value, scalar_types):
-            raise ValueError(f"{name} must be a number or a mapping, got {value!r}")
+            one = "True, False" if bool in scalar_types else "a number"
+            raise ValueError(f"{name} must be {one} or a mapping, got {value!r}")
         return {aid: value for aid in agents}
     out: dict = {}
     by_policy: dict[PolicyID, list] = {}

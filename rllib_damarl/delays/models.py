@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
+from difflib import get_close_matches
 from typing import Any, Literal
 
 import numpy as np
@@ -89,8 +90,14 @@ class RandomDelay(DelayModel):
         if self.per not in ("episode", "step"):
             raise ValueError(f"RandomDelay(per) must be 'episode' or 'step', got {self.per!r}")
         if self.probs is not None:
-            p = np.asarray(self.probs, float)
             n = self.high - self.low + 1
+            try:
+                p = np.asarray(self.probs, float)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"RandomDelay(probs) must be {n} probabilities (one per delay {self.low}..{self.high}) "
+                    f"summing to 1, got {self.probs!r}"
+                ) from None
             if (
                 p.shape != (n,)
                 or not np.isfinite(p).all()
@@ -127,6 +134,14 @@ class RandomDelay(DelayModel):
 def parse_model(value: Any) -> Any:
     """A delay value as given (a number, a DelayModel, or a ``{uniform: ...}`` / ``{constant: ...}``
     mapping): a mapping is turned into its model; anything else is returned as it is."""
+    if isinstance(value, Mapping) and {"constant", "uniform"} & set(value) and set(value) - MODEL_KEYS:
+        named = []
+        for key in sorted(map(str, set(value) - MODEL_KEYS)):
+            close = get_close_matches(key, MODEL_KEYS, 1)
+            named.append(f"{key!r} (did you mean {close[0]!r}?)" if close else repr(key))
+        raise ValueError(
+            f"a delay model takes the keys {sorted(MODEL_KEYS)}; {value!r} has unknown key(s) {', '.join(named)}"
+        )
     if not is_model_mapping(value):
         return value
     v = dict(value)
