@@ -13,7 +13,8 @@
 
 Errors (unknown env or algorithm, unknown config key, malformed YAML, bad override, missing
 checkpoint, ...) print one line naming the problem and exit with status 2. Ctrl-C on ``damarl train``
-checkpoints every running trial, then exits with status 130; ``--resume`` continues the run.
+checkpoints every running trial, then exits with status 130 (SIGTERM: the same, status 143);
+``--resume`` continues the run.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -39,6 +41,7 @@ from rllib_damarl.tune.stop_conditions import StopOn, check_stop
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130  # as a shell reports a process ended by Ctrl-C (128 + SIGINT)
+EXIT_TERMINATED = 143  # ended by SIGTERM (128 + 15), after the trials checkpointed
 
 
 class CLIError(Exception):
@@ -142,14 +145,14 @@ def cmd_train(args) -> int:
     interruption = Interruption()
     summary = []
     try:
-        with interruption.handling_ctrl_c():
+        with interruption.handling_signals():
             summary = _run_plans(plans, args, storage, num_samples, interruption)
-    except KeyboardInterrupt:  # the second Ctrl-C
+    except KeyboardInterrupt:  # the second Ctrl-C (or SIGTERM)
         print(
             f"damarl train: stopped at once; `damarl train {args.file} --resume` continues from the last checkpoints",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if interruption.signal == signal.SIGTERM else EXIT_INTERRUPTED
     finally:
         if owns_ray:
             ray.shutdown()
@@ -161,7 +164,7 @@ def cmd_train(args) -> int:
             f"`damarl train {args.file} --resume{'' if args.storage == 'results' else ' --storage ' + args.storage}`",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if interruption.signal == signal.SIGTERM else EXIT_INTERRUPTED
     print(f"results: {storage}  (damarl plot {storage}/{plans[-1][0]})")
     return 1 if any(row["error"] for row in summary) else 0
 

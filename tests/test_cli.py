@@ -321,9 +321,11 @@ INTERRUPTIBLE = (
 
 
 @pytest.mark.ray
-def test_ctrl_c_checkpoints_and_resume_continues_without_duplicated_iterations(tmp_path):
+@pytest.mark.parametrize("signal_name, exit_code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_ctrl_c_checkpoints_and_resume_continues_without_duplicated_iterations(tmp_path, signal_name, exit_code):
     """Ctrl-C (SIGINT to the process group, as a terminal sends it) saves a checkpoint of the running
-    trial and exits 130; --resume continues it from there to the stop condition."""
+    trial and exits 130; SIGTERM to the process (as a scheduler, ``timeout`` or a container stop sends
+    it) the same, exit 143; --resume continues it from there to the stop condition."""
     import signal
     import time
 
@@ -337,9 +339,12 @@ def test_ctrl_c_checkpoints_and_resume_continues_without_duplicated_iterations(t
             if any(line.split()[1:2] == ["2"] for line in lines if line.endswith(tuple("0123456789"))):
                 break
             time.sleep(0.5)
-        os.killpg(proc.pid, signal.SIGINT)
+        if signal_name == "SIGINT":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            os.kill(proc.pid, signal.SIGTERM)
         _, err = proc.communicate(timeout=240)
-    assert proc.returncode == 130, err
+    assert proc.returncode == exit_code, err
     assert "--resume" in err.splitlines()[-1]
     table = [line.split() for line in (tmp_path / "out1.txt").read_text().splitlines() if line[:5].isalnum()]
     iterations = {int(cols[1]): cols for cols in table if len(cols) == 6}

@@ -4,10 +4,11 @@ an experiment resumably.
 :class:`ProgressTable` prints, per trial result: env steps, training return (with exploration),
 greedy return (only in iterations that evaluated) and seconds per iteration.
 
-:class:`Interruption` makes the first Ctrl-C graceful: every running trial saves a checkpoint after
-its current iteration, then Tune stops (as on its own SIGUSR1) and keeps the trials unfinished, so
+:class:`Interruption` makes the first Ctrl-C (SIGINT) or SIGTERM (what a cluster scheduler,
+``timeout`` or a container stop sends) graceful: every running trial saves a checkpoint after its
+current iteration, then Tune stops (as on its own SIGUSR1) and keeps the trials unfinished, so
 ``Tuner.restore`` (``damarl train FILE --resume``) continues each from that checkpoint. A second
-Ctrl-C stops at once (trials resume from their last periodic checkpoint, or from scratch).
+signal stops at once (trials resume from their last periodic checkpoint, or from scratch).
 """
 
 from __future__ import annotations
@@ -77,8 +78,11 @@ class Interruption(Callback):
     """First Ctrl-C (:meth:`request`): each running trial checkpoints after its current iteration,
     then Tune is stopped with its trials unfinished (resumable). See the module docstring."""
 
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
     def __init__(self):
         self.requested = False
+        self.signal: int | None = None  # the signal that asked for it (None: asked in code)
         self.checkpointed: set[str] = set()
         self._stopping = False
 
@@ -86,28 +90,37 @@ class Interruption(Callback):
         self.requested = True
 
     @contextlib.contextmanager
-    def handling_ctrl_c(self) -> Iterator[Interruption]:
-        """Within: SIGINT is ours, not Tune's (``TUNE_DISABLE_SIGINT_HANDLER``); the first Ctrl-C is
-        graceful, a second one a KeyboardInterrupt. The previous handler is back afterwards. Main thread only."""
-        previous_handler = signal.getsignal(signal.SIGINT)
+    def handling_signals(self) -> Iterator[Interruption]:
+        """Within: SIGINT and SIGTERM are ours, not Tune's (``TUNE_DISABLE_SIGINT_HANDLER``) or Ray's
+        (``ray.init`` sets a SIGTERM handler that ends the process); the first is graceful, a second
+        one a KeyboardInterrupt. The previous handlers are back afterwards. Main thread only."""
+        previous_handlers = {s: signal.getsignal(s) for s in self.SIGNALS}
         previous_env = os.environ.get("TUNE_DISABLE_SIGINT_HANDLER")
+
+        def again(signum, frame):
+            raise KeyboardInterrupt
 
         def first(signum, frame):
             self.request()
+            self.signal = signum
+            name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
             print(
-                "\ninterrupted: each running trial saves a checkpoint after its current iteration, then the run "
-                "stops (resume with --resume; Ctrl-C again to quit now)",
+                f"\ninterrupted ({name}): each running trial saves a checkpoint after its current iteration, then "
+                "the run stops (resume with --resume; Ctrl-C again to quit now)",
                 file=sys.stderr,
                 flush=True,
             )
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+            for s in self.SIGNALS:
+                signal.signal(s, again)
 
         os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"
-        signal.signal(signal.SIGINT, first)
+        for s in self.SIGNALS:
+            signal.signal(s, first)
         try:
             yield self
         finally:
-            signal.signal(signal.SIGINT, previous_handler)
+            for s, handler in previous_handlers.items():
+                signal.signal(s, handler)
             if previous_env is None:
                 os.environ.pop("TUNE_DISABLE_SIGINT_HANDLER", None)
             else:
