@@ -15,7 +15,7 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
-from reproduction.records import play_finished, result_path, results_dir
+from reproduction.records import is_finished, play_finished, results_dir
 from reproduction.trials import FINAL_EVAL_SEED, Trial, trials
 from rllib_damarl.analysis.evaluation import Trained, crossplay_runs
 
@@ -48,7 +48,7 @@ def run_crossplay(
     for delay_s in sorted({t.labels["delay_s"] for t in defined}):
         group = [t for t in defined if t.labels["delay_s"] == delay_s]
         out = crossplay_path(delay_s, root)
-        if _played(out) == [t.name for t in group] or not all(result_path(t, root).exists() for t in group):
+        if _played(out) == [t.name for t in group] or not all(is_finished(t, root) for t in group):
             continue
         log(f"cross-play at {delay_s} s: {len(group)} x {len(group)} runs, {episodes} episodes each")
         written.append(play_finished(out, group, play, root, log))

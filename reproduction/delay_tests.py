@@ -14,7 +14,7 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
-from reproduction.records import play_finished, result_path, results_dir
+from reproduction.records import is_finished, play_finished, results_dir
 from reproduction.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, TEST_DELAYS, Trial, trials
 from rllib_damarl.analysis.evaluation import Trained
 from rllib_damarl.analysis.robustness import parse_delays, robustness
@@ -47,7 +47,7 @@ def run_delay_tests(
     written = []
     for trial in defined if defined is not None else trials("delay-models"):
         out = delay_tests_path(trial, root)
-        if out.exists() or not result_path(trial, root).exists():
+        if out.exists() or not is_finished(trial, root):
             continue
         log(f"testing {trial.name} under {len(delays)} test delays, {episodes} episodes each")
         written.append(play_finished(out, [trial], play, root, log))

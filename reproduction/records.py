@@ -12,6 +12,7 @@ import shutil
 import socket
 import subprocess
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -104,6 +105,33 @@ def write_json(path: Path, record: dict) -> Path:
     return path
 
 
+def read_json(path: Path) -> dict | None:
+    """The JSON object in ``path``; None, with a warning naming the file, for a torn or unreadable
+    one (a write cut short, a disk that filled up): its trial is then not finished, and runs again."""
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        warnings.warn(
+            f"{path}: a torn or unreadable result file ({type(e).__name__}: {e}); treated as missing", stacklevel=2
+        )
+        return None
+    if not isinstance(data, dict):
+        warnings.warn(f"{path}: not a result record (a JSON {type(data).__name__}); treated as missing", stacklevel=2)
+        return None
+    return data
+
+
+def read_result(trial: Trial, root: Path = ROOT) -> dict | None:
+    """The trial's result record, or None while it is not finished (no file, or a torn one)."""
+    return read_json(result_path(trial, root))
+
+
+def is_finished(trial: Trial, root: Path = ROOT) -> bool:
+    return read_result(trial, root) is not None
+
+
 def write_result(trial: Trial, record: dict, root: Path = ROOT) -> Path:
     """Writes the trial's result file, its paths relative to ``root`` (see :func:`portable_paths`)."""
     return write_json(result_path(trial, root), portable_paths(record, root))
@@ -171,7 +199,7 @@ def play_finished(
     ``play(trials, their runs)`` gives the record that ``out`` gets, with its wall time and code."""
     torch.set_num_threads(1)
     t0 = time.time()
-    runs = [trained_from_record(t, json.loads(result_path(t, root).read_text()), root) for t in trials]
+    runs = [trained_from_record(t, read_result(t, root), root) for t in trials]
     record = {**play(trials, runs), "wall_s": round(time.time() - t0, 1), "git": git_state(root)}
     write_json(out, record)
     log(f"written: {out}")

@@ -17,7 +17,6 @@ not end in time (:func:`~reproduction.status.time_left_s`). Trials on a cluster 
 from __future__ import annotations
 
 import fnmatch
-import json
 import math
 import os
 import signal
@@ -35,7 +34,16 @@ from reproduction.crossplay import run_crossplay
 from reproduction.delay_tests import run_delay_tests
 from reproduction.markers import is_running, running_marker, write_marker
 from reproduction.packing import loaded_modules, pack_kept_modules, unpack_modules, with_loaded_modules
-from reproduction.records import REPOSITORY, ROOT, experiment_of, git_state, result_path, work_dir, write_result
+from reproduction.records import (
+    REPOSITORY,
+    ROOT,
+    experiment_of,
+    git_state,
+    is_finished,
+    read_result,
+    work_dir,
+    write_result,
+)
 from reproduction.resume import resume_progress
 from reproduction.status import finished_wall_times, time_left_s
 from reproduction.training import RESUME_EVERY_S, TrialStopped, run_trial, trial_command
@@ -51,7 +59,7 @@ AFTER_TRIALS: dict[str, Callable[[Path, Callable[[str], None]], list[Path]]] = {
 
 
 def pending(campaign: str, root: Path = ROOT, only: str | None = None) -> list[Trial]:
-    out = [t for t in trials(campaign) if not result_path(t, root).exists()]
+    out = [t for t in trials(campaign) if not is_finished(t, root)]
     return [t for t in out if only is None or fnmatch.fnmatchcase(t.name, only)]
 
 
@@ -146,7 +154,7 @@ def _next_trial(queue: list[Trial], running: dict, root: Path, log: Callable[[st
 def _ready(trial: Trial, root: Path) -> bool:
     """Whether every trial this one needs has its result file."""
     by_name = {t.name: t for t in trials(trial.campaign)}
-    return all(result_path(by_name[n], root).exists() for n in trial.needs)
+    return all(is_finished(by_name[n], root) for n in trial.needs)
 
 
 def _start_ready(
@@ -166,7 +174,7 @@ def _start_ready(
         skipped += n
         if trial is None:
             break
-        if result_path(trial, root).exists() or is_running(trial, root):
+        if is_finished(trial, root) or is_running(trial, root):
             continue  # another `run` of this campaign took it meanwhile
         start(trial)
     return skipped
@@ -237,8 +245,8 @@ def _run_local(
                     continue
                 logfile.close()
                 del running[name]
-                if proc.returncode == 0 and result_path(trial, root).exists():
-                    record = json.loads(result_path(trial, root).read_text())
+                record = read_result(trial, root) if proc.returncode == 0 else None
+                if record is not None:
                     log(
                         f"finished {name} in {record['wall_s']:.0f} s: greedy team return "
                         f"{record['final_eval']['team_return']['mean']:.2f}"

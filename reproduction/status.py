@@ -3,11 +3,10 @@ ones will take, estimated from the wall times of the finished ones (also what a 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from reproduction.markers import is_running
-from reproduction.records import ROOT, result_path
+from reproduction.records import ROOT, is_finished, read_result
 from reproduction.resume import resume_progress
 from reproduction.trials import Trial, trials
 
@@ -16,8 +15,9 @@ def finished_wall_times(campaign: str, root: Path) -> dict[str, list[float]]:
     """experiment -> the wall times of its finished trials."""
     out: dict[str, list[float]] = {}
     for t in trials(campaign):
-        if result_path(t, root).exists():
-            out.setdefault(t.experiment, []).append(json.loads(result_path(t, root).read_text())["wall_s"])
+        record = read_result(t, root)
+        if record is not None:
+            out.setdefault(t.experiment, []).append(record["wall_s"])
     return out
 
 
@@ -43,7 +43,7 @@ def status(campaign: str, root: Path = ROOT) -> dict:
             " / ".join(f"{k}={v}" for k, v in t.labels.items()),
             {"finished": 0, "running": 0, "pending": 0, "resumable": 0},
         )
-        if result_path(t, root).exists():
+        if is_finished(t, root):
             cell["finished"] += 1
             continue
         progress = resume_progress(t, root)

@@ -1335,3 +1335,22 @@ def test_a_sections_canvas_draws_each_plot_once(tmp_path):
     assert first == ["", "![fig5](img/reproduction/fig5.png)"] and canvas.plotted("fig5", plot) == first
     assert calls == [tmp_path / "img" / "fig5.png"]
     assert canvas.plotted("empty", lambda out: None) == [] and canvas.plotted("empty", plot) == []
+
+
+@pytest.mark.parametrize("content", [b'{"trial": {"name": "navigation-DAMA-s0"', b"\xff\xfe not utf-8", b"[1, 2]"])
+def test_a_torn_result_file_is_not_a_finished_trial(tmp_path, content):
+    """A result file cut short (a write that died, a full disk), not UTF-8, or not a record: the trial
+    is pending again (run once more, its file replaced atomically), status counts it unfinished, and
+    the report leaves it out; each with a warning naming the file."""
+    trial = next(t for t in trials.trials("fig4") if t.name == "navigation-DAMA-s0")
+    path = records.result_path(trial, tmp_path)
+    path.parent.mkdir(parents=True)
+    path.write_bytes(content)
+    with pytest.warns(UserWarning, match=f"{path.name}: (a torn or unreadable result file|not a result record)"):
+        assert trial in scheduler.pending("fig4", tmp_path)
+    with pytest.warns(UserWarning, match=path.name):
+        assert status.status("fig4", tmp_path)["finished"] == 0
+    with pytest.warns(UserWarning, match=path.name):
+        assert report.load_results("fig4", tmp_path) == []
+    records.write_result(trial, {"trial": trial.spec(), "wall_s": 1.0}, tmp_path)  # the rerun's file replaces it
+    assert records.is_finished(trial, tmp_path) and trial not in scheduler.pending("fig4", tmp_path)

@@ -5,12 +5,11 @@ grouped by label: a cell's mean and interval, and the test of one cell against a
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
-from reproduction.records import ROOT, results_dir
+from reproduction.records import ROOT, read_json, results_dir
 from reproduction.report.comparisons import MIN_SEEDS, OURS, PAPER, Comparison, Family, compare
 from reproduction.trials import trials
 from rllib_damarl.analysis.stats import binomial_ci, bootstrap_crossed_ci, t_interval
@@ -27,7 +26,9 @@ def load_results(campaign: str, root: Path = ROOT) -> list[dict]:
     for path in sorted(results_dir(campaign, root).glob("*.json")):
         if path.stem not in defined:
             continue
-        record = json.loads(path.read_text())
+        record = read_json(path)
+        if record is None:  # torn: warned, not counted
+            continue
         trial = defined.get(record["trial"]["name"])
         if trial is None or record["trial"]["overrides"] != trial.overrides:
             continue  # a trial no longer in the campaign (or redefined): not counted
