@@ -32,7 +32,7 @@ import ray
 
 from reproduction.crossplay import run_crossplay
 from reproduction.delay_tests import run_delay_tests
-from reproduction.markers import is_running, running_marker, write_marker
+from reproduction.markers import claim, is_running, running_marker, write_marker
 from reproduction.packing import loaded_modules, pack_kept_modules, unpack_modules, with_loaded_modules
 from reproduction.records import (
     REPOSITORY,
@@ -215,8 +215,9 @@ def _run_local(
                     f"{max(deadline - _clock(), 0) / 60:.0f} min are left"
                 )
                 return
+        if claim(trial, root, os.getpid()) is None:  # another `run` took it after it was picked
+            return
         wd = work_dir(trial, root)
-        wd.mkdir(parents=True, exist_ok=True)
         logfile = open(wd / "log.txt", "a")  # a resumed trial's log goes on
         proc = subprocess.Popen(
             trial_command(trial, root, resume_every_s),
@@ -225,7 +226,7 @@ def _run_local(
             cwd=root,
             env=_child_env(),
         )
-        write_marker(trial, root, proc.pid)
+        write_marker(trial, root, proc.pid)  # the trial's own process holds it from now
         running[trial.name] = (trial, proc, logfile)
         log(f"started {trial.name} (pid {proc.pid}, log {wd / 'log.txt'})")
 
@@ -304,7 +305,8 @@ def _run_on_cluster(todo: list[Trial], jobs: int, address: str, root: Path, log:
 
     def start(trial: Trial) -> None:
         experiment = experiment_of(trial, root)
-        write_marker(trial, root, os.getpid())  # this driver holds it while its task runs
+        if claim(trial, root, os.getpid()) is None:  # this driver holds it while its task runs
+            return
         running[_remote_trial.remote(trial.spec(), experiment, loaded_modules(experiment))] = trial, experiment
         log(f"submitted {trial.name}")
 

@@ -1354,3 +1354,30 @@ def test_a_torn_result_file_is_not_a_finished_trial(tmp_path, content):
         assert report.load_results("fig4", tmp_path) == []
     records.write_result(trial, {"trial": trial.spec(), "wall_s": 1.0}, tmp_path)  # the rerun's file replaces it
     assert records.is_finished(trial, tmp_path) and trial not in scheduler.pending("fig4", tmp_path)
+
+
+def _claim_in_a_process(trial, root, barrier, done, results):
+    barrier.wait()
+    results.put(markers.claim(trial, root, os.getpid()) is not None)
+    done.wait(30)  # alive until every racer has tried: its marker stays live
+
+
+def test_two_runs_racing_for_one_trial_cannot_both_claim_it(tmp_path):
+    """Check-and-mark under one lock: of four processes claiming one trial at the same moment exactly
+    one gets it; a marker whose process is gone is claimed again."""
+    import multiprocessing
+
+    trial = next(t for t in trials.trials("fig4") if t.name == "navigation-DAMA-s0")
+    ctx = multiprocessing.get_context("fork")
+    barrier, done, results = ctx.Barrier(4), ctx.Event(), ctx.Queue()
+    procs = [ctx.Process(target=_claim_in_a_process, args=(trial, tmp_path, barrier, done, results)) for _ in range(4)]
+    for p in procs:
+        p.start()
+    won = [results.get(timeout=60) for _ in procs]
+    done.set()
+    for p in procs:
+        p.join(timeout=60)
+    assert sorted(won) == [False, False, False, True]
+    assert not markers.is_running(trial, tmp_path)  # the winner's process is gone: the marker is stale
+    assert markers.claim(trial, tmp_path, os.getpid()) is not None and markers.is_running(trial, tmp_path)
+    assert markers.claim(trial, tmp_path, os.getpid()) is None  # held by a live process (this one)
