@@ -323,7 +323,9 @@ def measure(args) -> dict:
     from rllib_damarl.integration.local_ray import start_local_ray
 
     torch.set_num_threads(1)
-    start_local_ray(2, log_to_driver=False)
+    # 4 logical CPUs on the 2 cores: the parallel training rows keep 3 remote env runners alive at once
+    # (1 + 2), each asking for one CPU; the rows run in turns, so at most one of them samples at a time.
+    start_local_ray(4, log_to_driver=False)
     try:
         sampling = sampling_env_steps_per_s(args.sample_steps)
         raw_mean = sampling.pop("raw")
