@@ -66,6 +66,20 @@ def test_validate_rejects_settings_that_cannot_be_right(settings, message):
         game().training(**settings).validate()
 
 
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        ({"num_env_runners": -1}, r"num_env_runners must be a whole number >= 0, got -1"),
+        ({"num_env_runners": 1.5}, r"num_env_runners must be a whole number >= 0, got 1.5"),
+    ],
+)
+def test_validate_rejects_env_runner_counts_that_would_fail_in_an_actor(settings, message):
+    with pytest.raises(ValueError, match=message):
+        game().env_runners(**settings).validate()
+    with pytest.raises(ValueError, match=r"evaluation_num_env_runners must be a whole number >= 0, got -2"):
+        game().evaluation(evaluation_num_env_runners=-2).validate()
+
+
 def test_validate_rejects_a_bad_seed_and_bad_per_policy_overrides():
     with pytest.raises(ValueError, match=r"seed must be a whole number or None, got 'notanint'"):
         game().debugging(seed="notanint").validate()

@@ -414,6 +414,10 @@ class DAMADDPGConfig(AlgorithmConfig):
             )
         if self.num_learners > 1:
             errors.append("num_learners > 1 is not supported yet (one local or remote learner)")
+        for name in ("num_env_runners", "evaluation_num_env_runners"):  # RLlib lets -1 and 1.5 through to its actors
+            v = getattr(self, name)
+            if not _is_int(v) or v < 0:
+                errors.append(f"{name} must be a whole number >= 0, got {v!r}")
         if self.sample_during_update is True and not self.num_env_runners and not self.in_evaluation:
             errors.append(
                 "sample_during_update needs at least one remote env runner to sample while the learner "
