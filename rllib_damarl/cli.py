@@ -30,7 +30,7 @@ from typing import Any
 from rllib_damarl._version import __version__
 from rllib_damarl.analysis import evaluation, plotting, robustness
 from rllib_damarl.analysis.evaluation import CheckpointError, WorldError
-from rllib_damarl.delays.config import first_choice
+from rllib_damarl.delays.config import each_choice
 from rllib_damarl.integration.env_config import trial_name
 from rllib_damarl.integration.local_ray import start_local_ray
 from rllib_damarl.tune import experiment_file as ef
@@ -110,10 +110,11 @@ def cmd_train(args) -> int:
         except ValueError as e:
             raise CLIError(f"experiment {name!r}: {e}") from None
         config = ef.build_config(name, exp)
-        try:  # the config Tune's first trial gets (grid searches at their first value), checked now
-            ef.build_config(name, first_choice(exp)).validate()
-        except ValueError as e:
-            raise CLIError(f"experiment {name!r}: {e}") from None
+        for where, variant in each_choice(exp):  # every value of every grid search, checked now
+            try:
+                ef.build_config(name, variant).validate()
+            except ValueError as e:
+                raise CLIError(f"experiment {name!r}{f' ({where} of its grid_search)' if where else ''}: {e}") from None
         plans.append((name, exp, config))
     num_samples = args.num_samples
     if num_samples is not None and num_samples < 1:

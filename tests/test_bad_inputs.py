@@ -187,6 +187,14 @@ TRAIN_CASES = [
     (["--stop", "training_iteration=-1"], "stop condition training_iteration=-1: the bound must be > 0"),
     (["--num-samples", "0"], "--num-samples must be >= 1, got 0"),
     (["--set", "action_delay=100"], "an action delay of 100 steps is not shorter than the episode (8 steps)"),
+    (  # a bad later value of a grid search, found before Tune starts (not only the first value)
+        ["--set", "action_delay={grid_search: [1, 100]}"],
+        "experiment 'tiny' (config.action_delay = 100 of its grid_search): ",
+    ),
+    (
+        ["--set", "gamma={grid_search: [0.9, 0.95, 7]}"],
+        "(config.gamma = 7 of its grid_search): DAMADDPGConfig: gamma must be a number",
+    ),
     (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster there"),
 ]
 
@@ -423,3 +431,16 @@ def test_version_and_typing_marker(capsys):
     import rllib_damarl
 
     assert (Path(rllib_damarl.__file__).parent / "py.typed").is_file()
+
+
+def test_each_choice_gives_every_grid_value_once_without_the_product():
+    from rllib_damarl.delays.config import each_choice
+
+    exp = {"a": {"grid_search": [1, 2]}, "b": {"c": {"grid_search": ["x", "y"]}, "e": 3}, "d": 0}
+    assert each_choice(exp) == [
+        ("a = 1", {"a": 1, "b": {"c": "x", "e": 3}, "d": 0}),
+        ("a = 2", {"a": 2, "b": {"c": "x", "e": 3}, "d": 0}),
+        ("b.c = 'x'", {"a": 1, "b": {"c": "x", "e": 3}, "d": 0}),
+        ("b.c = 'y'", {"a": 1, "b": {"c": "y", "e": 3}, "d": 0}),
+    ]
+    assert each_choice({"a": 1}) == [(None, {"a": 1})]

@@ -164,6 +164,32 @@ def first_choice(value: Any) -> Any:
     return value
 
 
+def each_choice(value: Any) -> list[tuple[str | None, Any]]:
+    """``value`` once per option of each ``grid_search`` in it, the other grids at their first option
+    (every value a grid holds, each seen once, without the product of the grids): a list of
+    (``"path.to.key = option"``, that variant); ``[(None, first_choice(value))]`` without grids."""
+    out: list[tuple[str | None, Any]] = []
+
+    def walk(node: Any, path: tuple) -> None:
+        if isinstance(node, Mapping) and set(node) == {"grid_search"}:
+            for option in list(node["grid_search"]):
+                where = f"{'.'.join(map(str, path))} = {option!r}"
+                out.append((where, first_choice(_replaced(value, path, option))))
+        elif isinstance(node, Mapping):
+            for k, v in node.items():
+                walk(v, path + (k,))
+
+    walk(value, ())
+    return out or [(None, first_choice(value))]
+
+
+def _replaced(value: Any, path: tuple, new: Any) -> Any:
+    """``value`` (nested mappings) with the item at ``path`` replaced by ``new``."""
+    if not path:
+        return new
+    return {**value, path[0]: _replaced(value[path[0]], path[1:], new)}
+
+
 @dataclass(frozen=True)
 class DelayConfig:
     """A user's delay specification, before it is resolved per agent.
