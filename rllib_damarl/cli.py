@@ -72,6 +72,20 @@ def _delay_value(text: str) -> Any:
     return one(text)
 
 
+def _check_storage(storage: str) -> None:
+    """That ``--storage`` is a directory, or can become one (before Ray starts, creating nothing)."""
+    path = Path(storage).resolve()
+    if path.exists() and not path.is_dir():
+        raise CLIError(f"--storage {storage}: {path} is a file, not a directory")
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise CLIError(f"--storage {storage}: {existing} is a file, so {path} cannot be a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise CLIError(f"--storage {storage}: {existing} is not writable")
+
+
 def _check_reachable(address: str) -> None:
     """For ``host:port``, that something listens there (Ray itself retries for minutes)."""
     import socket
@@ -119,6 +133,7 @@ def cmd_train(args) -> int:
     num_samples = args.num_samples
     if num_samples is not None and num_samples < 1:
         raise CLIError(f"--num-samples must be >= 1, got {num_samples}")
+    _check_storage(args.storage)
 
     import ray
     import torch

@@ -196,6 +196,8 @@ TRAIN_CASES = [
         "(config.gamma = 7 of its grid_search): DAMADDPGConfig: gamma must be a number",
     ),
     (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster there"),
+    (["--storage", "{tmp}/a_file"], "a_file is a file, not a directory"),
+    (["--storage", "{tmp}/a_file/results"], "a_file is a file, so"),
 ]
 
 
@@ -208,7 +210,9 @@ def one_line_error(capsys, argv: list[str], needle: str) -> None:
 @pytest.mark.parametrize("extra, needle", TRAIN_CASES, ids=[" ".join(c[0]) for c in TRAIN_CASES])
 def test_train_errors_come_before_any_run(tmp_path, capsys, extra, needle):
     (tmp_path / "tiny.yaml").write_text(BASE)
+    (tmp_path / "a_file").write_text("not a directory")
     storage = tmp_path / "results"
+    extra = [e.replace("{tmp}", str(tmp_path)) for e in extra]
     one_line_error(capsys, ["train", str(tmp_path / "tiny.yaml"), "--storage", str(storage), *extra], needle)
     assert not storage.exists()
 
