@@ -1216,10 +1216,8 @@ def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_t
     )
     broken = Trial("tiny", "broken", "tuned_examples/tag.yaml", "tiny-tag", {}, {"seed": 0, "gamma": 7})
     monkeypatch.setitem(trials.CAMPAIGNS, "tiny", lambda: [predators, source, broken])
-    held, write_marker = [], markers.write_marker
-    monkeypatch.setattr(
-        scheduler, "write_marker", lambda t, r, pid: held.append((t.name, pid)) or write_marker(t, r, pid)
-    )
+    held, claim = [], markers.claim
+    monkeypatch.setattr(scheduler, "claim", lambda t, r, pid: held.append((t.name, pid)) or claim(t, r, pid))
     written, portable = {}, records.portable_paths  # the records as the workers returned them
     monkeypatch.setattr(
         records, "portable_paths", lambda rec, root: portable(written.setdefault(rec["trial"]["name"], rec), root)
