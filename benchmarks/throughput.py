@@ -11,11 +11,11 @@ paper preset, 1 torch thread), the lean and the standard path side by side in on
   floor for these losses on this machine, the same update hand-written in plain PyTorch (no RLlib);
 * end to end: env-steps/s of a paper-preset training run (8 envs, one update per 100 env steps,
   no evaluation), standard path (MultiAgentEnvRunner + one ``Learner.update`` per batch, the loop
-  before the lean path) against the serial lean path (lean + ``joint_update``, the default) and the
-  parallel one (``sample_during_update`` with one remote env runner: sampling on the second core
-  while the driver updates; and with two); and the two-core limit of the paper's protocol from the same run's
-  rows: 100 env steps per update take at least max(one update, sampling 100 env steps), so no
-  two-core loop beats ``100 / max(t_update, t_sample(100))``;
+  before the lean path) against the serial lean path (lean + ``joint_update``, ``num_env_runners=0``)
+  and the parallel one (``sample_during_update`` with one remote env runner, DAMA-DDPG's default:
+  sampling on the second core while the driver updates; and with two); and the two-core limit of
+  the paper's protocol from the same run's rows: 100 env steps per update take at least
+  max(one update, sampling 100 env steps), so no two-core loop beats ``100 / max(t_update, t_sample(100))``;
 * scaling: sampling env-steps/s of the lean path with ``num_env_runners`` = 0, 1, 2.
 
 The rows of each group (raw env and sampling; the three updates; the two training runs) run
@@ -373,7 +373,7 @@ def table(r: dict) -> list[str]:
         f"`.venv/bin/python benchmarks/throughput.py` ({a['sample_steps']} env steps per sampling row, "
         f"median of {a['updates'] - 5} interleaved updates, {a['train_steps']} env steps per training row).",
         "",
-        "| what | standard path | lean path (default) |",
+        "| what | standard path | lean path (DAMA-DDPG's) |",
         "|---|---|---|",
         f"| raw `damarl/mpe_spread`, random actions | {raw:,.0f} env-steps/s | |",
     ]
@@ -391,7 +391,7 @@ def table(r: dict) -> list[str]:
         f"| the same update hand-written in plain PyTorch (the floor) | | {update_ms['plain PyTorch']:.1f} ms |"
     )
     lines.append(
-        f"| training, paper preset, 8 envs, updates included | {training['standard']:,.0f} env-steps/s | "
+        f"| training, serial loop, paper preset, 8 envs, updates included | {training['standard']:,.0f} env-steps/s | "
         f"{training['lean']:,.0f} env-steps/s ({r['training_speedup']:.2f}x) |"
     )
     lines.append(
@@ -418,7 +418,8 @@ def table(r: dict) -> list[str]:
         f"{terms['sample_100']:.1f} ms) | | {r['two_core_limit_env_steps_per_s']:,.0f} env-steps/s |"
     )
     lines.append(
-        f"| training, `sample_during_update`, 1 remote env runner | | {training['lean_parallel']:,.0f} env-steps/s "
+        f"| training, the default: `sample_during_update`, 1 remote env runner | | "
+        f"{training['lean_parallel']:,.0f} env-steps/s "
         f"({r['parallel_over_serial']:.2f}x the serial lean path, {r['parallel_over_two_core_limit']:.2f}x the "
         "two-core limit) |"
     )

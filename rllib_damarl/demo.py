@@ -31,12 +31,16 @@ RANDOM_POLICY_RETURN = -79  # team return per episode of uniform random actions 
 IDLE_POLICY_RETURN = -76  # ... and of the no-op action in every step
 
 
-def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners: int, seed: int):
+def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners: int | None, seed: int):
+    """The demo's config; ``num_env_runners`` None keeps the config's default (one remote env runner,
+    sampling while the learner updates: what a two-core user gets)."""
     config = (
         DAMADDPGConfig()
         .environment("damarl/mpe_spread", env_config={"N": 3, "max_cycles": 25})
         .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *args, **kwargs: aid)
-        .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=8)
+        .env_runners(
+            num_envs_per_env_runner=8, **({} if num_env_runners is None else {"num_env_runners": num_env_runners})
+        )
         .training(exploration_anneal_timesteps=env_steps)
         .evaluation(
             evaluation_duration=50,
@@ -48,6 +52,15 @@ def build_config(action_delay: int, aware: bool, env_steps: int, num_env_runners
         .debugging(seed=seed)
     )
     return with_delays(config, action_delay=action_delay, aware=aware)
+
+
+def sampling(algo) -> str:
+    """How the algorithm samples, in words."""
+    n = algo.config.num_env_runners
+    runners = f"{n} remote env runner{'s' * (n != 1)}"
+    if algo.config.samples_during_update:
+        return f"sampling during updates ({runners})"
+    return "serial: sample, then update" + (f" ({runners})" if n else "")
 
 
 def plot_curve(curve: list[dict], title: str, path: Path) -> None:
@@ -75,7 +88,13 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--action-delay", type=int, default=1, help="steps, for every agent")
     parser.add_argument("--no-aware", dest="aware", action="store_false", help="MA: hide the pending actions")
     parser.add_argument("--eval-every", type=int, default=25_000)
-    parser.add_argument("--num-env-runners", type=int, default=0)
+    parser.add_argument(
+        "--num-env-runners",
+        type=int,
+        default=None,
+        help="remote env runners (default: DAMADDPGConfig's, one, sampling while the learner updates; "
+        "0: the paper's serial loop in this process)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="results/demo")
     parser.add_argument("--address", default=None, help="an existing Ray cluster (default: local embedded Ray)")
@@ -94,7 +113,7 @@ def main(argv: list[str] | None = None) -> dict:
         variant = "DAMA" if args.aware else "MA"
         print(
             f"{variant}-DDPG on damarl/mpe_spread, action delay {args.action_delay} step(s), "
-            f"actor inputs { {m: algo.get_module(m).observation_space.shape[0] for m in AGENTS} }",
+            f"actor inputs { {m: algo.get_module(m).observation_space.shape[0] for m in AGENTS} }, {sampling(algo)}",
             flush=True,
         )
         t0, curve, steps, next_eval = time.time(), [], 0, args.eval_every
@@ -128,6 +147,7 @@ def main(argv: list[str] | None = None) -> dict:
             "variant": variant,
             "action_delay": args.action_delay,
             "seed": args.seed,
+            "sampling": sampling(algo),
             "env_steps": steps,
             "first_eval_return": evals[0],
             "final_eval_return": evals[-1],

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.ray
 BOX_KINDS = {"a": ("box", 2), "c": ("box", 1)}  # Box actions only: a greedy action is the actor's output
 
 
-def greedy_game(sample_during_update: bool) -> DAMADDPGConfig:
+def greedy_game(sample_during_update: bool | None) -> DAMADDPGConfig:
     """One remote runner, 2 envs x 10 steps = one 20-step fragment per iteration, one update per 10
     env steps (2 per round) after 40 warm-up steps, no exploration noise (the actions are the actor's)."""
     config = (
@@ -42,7 +42,7 @@ def greedy_game(sample_during_update: bool) -> DAMADDPGConfig:
     return with_delays(config, action_delay=1)
 
 
-@pytest.mark.parametrize("sample_during_update, lag", [(False, 0), (True, 1)])
+@pytest.mark.parametrize("sample_during_update, lag", [(False, 0), (None, 1)])  # None: the default
 def test_a_fragment_is_sampled_with_the_weights_of_exactly_one_round_before(ray_session, sample_during_update, lag):
     """Iteration i adds the rows of one fragment. Serial: sampled with the weights at the end of
     iteration i - 1. sample_during_update: with those at the end of iteration i - 2 (requested
@@ -76,13 +76,29 @@ def test_a_fragment_is_sampled_with_the_weights_of_exactly_one_round_before(ray_
         # the ratio, counted alike in both loops: 2 updates per 20-step fragment from iteration 2 on
         assert updates == [0, 2, 4, 6, 8, 10]
         assert result["env_runners"]["num_env_steps_sampled_lifetime"] == 120
+        for pid in ("pa", "pc"):  # algo.get_module (the local env runner's) holds the learner's weights
+            local, trained = algo.get_module(pid).state_dict(), actors[-1][pid].state_dict()
+            for name, tensor in local.items():
+                torch.testing.assert_close(tensor, trained[name], rtol=0, atol=0)
     finally:
         algo.stop()
 
 
-def test_sample_during_update_needs_a_remote_env_runner_and_a_bool():
+def test_sample_during_update_needs_a_remote_env_runner_and_a_bool_or_none():
     config = greedy_game(True).env_runners(num_env_runners=0)
     with pytest.raises(ValueError, match=r"sample_during_update needs at least one remote env runner"):
         config.validate()
-    with pytest.raises(ValueError, match=r"sample_during_update must be True or False, got 'yes'"):
+    with pytest.raises(ValueError, match=r"sample_during_update must be True, False or None, got 'yes'"):
         greedy_game(True).training(sample_during_update="yes").validate()
+
+
+def test_by_default_new_configs_sample_during_updates_with_one_remote_env_runner():
+    """The default (None) samples during updates whenever there is a remote env runner (one by
+    default) and is the serial loop without; False is always the serial loop."""
+    default = DAMADDPGConfig()
+    assert default.sample_during_update is None and default.num_env_runners == 1
+    assert default.samples_during_update
+    assert not DAMADDPGConfig().env_runners(num_env_runners=0).samples_during_update
+    assert not DAMADDPGConfig().training(sample_during_update=False).samples_during_update
+    assert DAMADDPGConfig().env_runners(num_env_runners=2).samples_during_update
+    greedy_game(None).env_runners(num_env_runners=0).validate()  # no error: the serial loop

@@ -31,6 +31,7 @@ navigation-delay-models:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 200000}
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     env_config: {N: 3, dt: 0.2}
     action_delay: {grid_search: [2, {uniform: [0, 4]}, {uniform: [0, 4], per: step, conservative: true}]}
     aware: true

@@ -31,6 +31,7 @@ cooperative-communication:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 625000}
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     env_config: {dt: 0.1, continuous_actions: {speaker_0: false, listener_0: true}}
     action_delay: 1
     centralized_critic: {grid_search: [true, false]}
@@ -44,6 +45,7 @@ cooperative-navigation:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 625000}
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     env_config: {N: 3, dt: 0.2}
     action_delay: 1
     centralized_critic: {grid_search: [true, false]}
@@ -58,6 +60,7 @@ predator-prey:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 625000}
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     env_config: {dt: 0.2}
     action_delay: 1
     policy_mapping: {"adversary_*": predator, "agent_*": prey}

@@ -18,6 +18,7 @@ communication-delay-sweep:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 625000}
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     env_config: {dt: 0.1, continuous_actions: {speaker_0: false, listener_0: true}}
     action_delay: {grid_search: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}
     aware: {grid_search: [true, false]}
@@ -30,6 +31,7 @@ navigation-delay-sweep:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 625000}
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     env_config: {N: 3, dt: 0.2}
     action_delay: {grid_search: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}
     aware: {grid_search: [true, false]}

@@ -26,6 +26,7 @@ intersection-delays:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 150000}
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     # 5 Hz decisions (dt 0.2 s, as in the authors' fork; 0.4 s / 0.8 s = 2 / 4 steps), physics at 10 Hz;
     # a clock in the observation and the time-out as a terminal failure (-1, as a crash): without
     # them, waiting forever looked free to the critics and runs collapsed to "stuck"

@@ -8,6 +8,7 @@ predator-dama-vs-prey-ddpg:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 625000}
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     env_config: {dt: 0.2}
     action_delay_s: 0.4
     policies: [predator, prey]

@@ -20,6 +20,7 @@ table2-predator-prey:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 750000}  # the paper's 30,000 episodes of 25 steps
   config:
+    num_env_runners: 0  # the serial loop (the committed runs); the default samples during updates
     env_config: {dt: 0.2}
     action_delay_s: {grid_search: [0.2, 0.4, 0.6]}
     policy_mapping: {"adversary_*": predator, "agent_*": prey}

@@ -172,11 +172,12 @@ def _setting_errors(c: Any) -> list[str]:
         "twin_q",
         "store_buffer_in_checkpoints",
         "store_envs_in_checkpoints",
-        "sample_during_update",
         "batched_env_step",
     ):
         if not isinstance(getattr(c, name), (bool, np.bool_)):
             errors.append(f"{name} must be True or False, got {getattr(c, name)!r}")
+    if c.sample_during_update is not None and not isinstance(c.sample_during_update, (bool, np.bool_)):
+        errors.append(f"sample_during_update must be True, False or None, got {c.sample_during_update!r}")
     v = c.critic_policies
     if v is not None and (not isinstance(v, (list, tuple)) or not v or not all(isinstance(p, str) for p in v)):
         errors.append(f"critic_policies must be a non-empty list of policy ids or None, got {v!r}")
@@ -239,13 +240,14 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.target_action_noise_clip = 0.5
         self.store_buffer_in_checkpoints = False
         self.store_envs_in_checkpoints = False
-        self.sample_during_update = False  # the paper's loop: sample, then update (serial)
+        self.sample_during_update = None  # None: whenever there is a remote env runner; False: the serial loop
         self.batched_env_step = True  # the lean runner steps all its sub-envs in one call where it can
         self.torch_num_threads = 1  # per process (env runners, learners); the MLPs are small
         # Sampling: the module emits env-unit actions (inside the bounds), as does random warm-up.
         self.normalize_actions = False
         self.clip_actions = True
         self.rollout_fragment_length = 25
+        self.num_env_runners = 1  # samples on a second core while the learner updates (sample_during_update)
         self.num_envs_per_env_runner = 4
         # The lean sampling path (joint transitions as arrays); RLlib's MultiAgentEnvRunner is the
         # standard one: config.env_runners(env_runner_cls=MultiAgentEnvRunner).
@@ -289,7 +291,7 @@ class DAMADDPGConfig(AlgorithmConfig):
         target_action_noise_clip: float = NotProvided,
         store_buffer_in_checkpoints: bool = NotProvided,
         store_envs_in_checkpoints: bool = NotProvided,
-        sample_during_update: bool = NotProvided,
+        sample_during_update: bool | None = NotProvided,
         batched_env_step: bool = NotProvided,
         **kwargs,
     ) -> DAMADDPGConfig:
@@ -333,15 +335,18 @@ class DAMADDPGConfig(AlgorithmConfig):
                 sub-envs must pickle). ``get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER,
                 COMPONENT_ENV_RUNNER_ENVS])`` leaves either out of one checkpoint.
             sample_during_update: sample the next rollout fragments while the learner updates (on
-                two cores, or more, both run at once), instead of after it. Needs at least one remote
-                env runner. The requests of iteration i go out before its updates and are collected
-                at the start of iteration i + 1, so a fragment is sampled with the weights of the
-                update round before the one it runs beside: **exactly one update round old** when it
-                reaches the buffer (the serial loop's are current), where a round is the joint
-                updates of one iteration (``env_steps_per_update`` env steps each, counted exactly as
-                in the serial loop). Off (the default) is the serial loop, whose runs every campaign
-                preset reproduces. Checkpoints hold the fragment in flight (collected first), so a
-                restored run continues as the saved one would have.
+                two cores, or more, both run at once), instead of after it. True needs at least one
+                remote env runner; None (the default) is True with one (``num_env_runners=1``, the
+                default) and the serial loop without; False is the serial loop. The requests of
+                iteration i go out before its updates and are collected at the start of iteration
+                i + 1, so a fragment is sampled with the weights of the update round before the one
+                it runs beside: **exactly one update round old** when it reaches the buffer (the
+                serial loop's are current), where a round is the joint updates of one iteration
+                (``env_steps_per_update`` env steps each, counted exactly as in the serial loop).
+                The serial loop is the paper's; every campaign preset keeps it
+                (``num_env_runners: 0``) so that its committed runs reproduce. Checkpoints hold the
+                fragment in flight (collected first), so a restored run continues as the saved one
+                would have.
             batched_env_step: the lean runner (``JointEnvRunner``) steps all of its sub-envs with
                 one call where it can: delayed MPE tasks with whole-step action delays (constant or
                 drawn per episode) and no observation delays (``JointEnvRunner.batched_unsupported``
@@ -376,6 +381,14 @@ class DAMADDPGConfig(AlgorithmConfig):
             if value is not NotProvided:
                 setattr(self, name, value)
         return self
+
+    @property
+    def samples_during_update(self) -> bool:
+        """Whether training samples the next fragments while the learner updates: ``sample_during_update``,
+        or where that is None (the default) whenever there is a remote env runner."""
+        if self.sample_during_update is None:
+            return bool(self.num_env_runners) and not self.in_evaluation
+        return bool(self.sample_during_update)
 
     # -- the game: agents and their policies ----------------------------------------------------
     def _probed(self) -> tuple:
@@ -418,7 +431,8 @@ class DAMADDPGConfig(AlgorithmConfig):
             v = getattr(self, name)
             if not _is_int(v) or v < 0:
                 errors.append(f"{name} must be a whole number >= 0, got {v!r}")
-        if self.sample_during_update is True and not self.num_env_runners and not self.in_evaluation:
+        on = isinstance(self.sample_during_update, (bool, np.bool_)) and self.sample_during_update
+        if on and not self.num_env_runners and not self.in_evaluation:
             errors.append(
                 "sample_during_update needs at least one remote env runner to sample while the learner "
                 "updates: config.env_runners(num_env_runners=1) (or more)"
@@ -657,7 +671,7 @@ class DAMADDPG(Algorithm):
         collect the fragments requested in the last iteration, add, request the next ones, update
         while they are sampled, push the weights (queued on each runner behind its request)."""
         cfg = self.config
-        if not cfg.sample_during_update:
+        if not cfg.samples_during_update:
             fragments = self._in_flight_fragments() or self._sample(self._warming_up(self._sampled()))
             n_updates = self._add(fragments)
             if n_updates:
@@ -767,15 +781,20 @@ class DAMADDPG(Algorithm):
     def _push_weights(self) -> None:
         """Sends the learner's weights to every remote env runner without waiting: each runner
         takes them after the fragment it is sampling. The previous push has run by then (it was
-        queued before that fragment), and is collected first."""
+        queued before that fragment), and is collected first. The local env runner (what
+        ``algo.get_module`` reads) gets them at once."""
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
             timeout = self.config.sample_timeout_s
             self.env_runner_group.fetch_ready_async_reqs(tags=_WEIGHTS_TAG, timeout_seconds=timeout)
+            weights = self._learner_weights()
             self.env_runner_group.foreach_env_runner_async(
                 _receive_weights,
                 tag=_WEIGHTS_TAG,
-                kwargs=dict(rl_module=ray.put(self._learner_weights()), version=self._weights_version),
+                kwargs=dict(rl_module=ray.put(weights), version=self._weights_version),
             )
+            local = self.env_runner
+            if local is not None and local.module is not None:
+                _receive_weights(local, weights, self._weights_version)
 
     def _learner_weights(self) -> dict:
         """policy -> the learner's inference-only module state (what env runners sample with)."""
@@ -784,22 +803,12 @@ class DAMADDPG(Algorithm):
             inference_only=True,
         )[COMPONENT_LEARNER][COMPONENT_RL_MODULE]
 
-    def _sync_weights_to_local(self, local) -> None:
-        """The local env runner gets the learner's weights (what RLlib restores failed runners from)."""
-        if local.module is not None:
-            _receive_weights(local, self._learner_weights(), self._weights_version)
-
     @override(Algorithm)
     def restore_env_runners(self, env_runner_group) -> list[int]:
-        """RLlib's (restarted runners get the local env runner's state), and with
-        ``sample_during_update`` the learner's weights first (pushes skip the local runner) and their
-        update round."""
-        local = env_runner_group.local_env_runner
-        if self.config.sample_during_update and env_runner_group is self.env_runner_group and local is not None:
-            if env_runner_group.num_healthy_remote_env_runners() < env_runner_group.num_remote_env_runners():
-                self._sync_weights_to_local(local)
+        """RLlib's (restarted runners get the local env runner's state: the weights last pushed),
+        and when sampling during updates the update round of those weights."""
         restored = super().restore_env_runners(env_runner_group)
-        if restored and self.config.sample_during_update and env_runner_group is self.env_runner_group:
+        if restored and self.config.samples_during_update and env_runner_group is self.env_runner_group:
             env_runner_group.foreach_env_runner(
                 functools.partial(_set_weights_version, version=self._weights_version),
                 remote_worker_ids=restored,

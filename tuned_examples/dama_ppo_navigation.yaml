@@ -1,0 +1,41 @@
+# DAMA-PPO on cooperative navigation (damarl/mpe_spread, 3 agents, dt 0.2 s) with a 1-step action
+# delay: the four variants DAMA-PPO, MA-PPO, DA-PPO and PPO (centralized_critic x aware), seed 0.
+# Expected result: none yet. Nothing has been measured with these settings; issue 34's pilot chooses
+#   the budget (the stop below is its upper bound) and its campaign measures the variants.
+# Run time on 2 CPUs: not measured yet.
+# Settings: MAPPO's reference code's for MPE spread (marlbenchmark/on-policy, train_mpe_spread.sh and
+#   its defaults) where RLlib's PPO has the same knob: lr 7e-4, gamma 0.99, GAE lambda 0.95, clip 0.2,
+#   10 epochs over one minibatch of 3,200 env steps, entropy 0.01, gradient-norm clip 10, 2x64 hidden
+#   layers, no KL penalty. vf_clip_param is raised from RLlib's 10: RLlib clips the squared value
+#   error there, which stops value learning at returns of MPE's scale.
+#   damarl train dama_ppo_navigation
+navigation-dama-ppo:
+  env: damarl/mpe_spread
+  run: DAMAPPO
+  stop:
+    num_env_steps_sampled_lifetime: 2000000
+  config:
+    env_config: {N: 3, dt: 0.2}
+    action_delay: 1
+    centralized_critic: {grid_search: [true, false]}
+    aware: {grid_search: [true, false]}
+    num_env_runners: 0
+    num_envs_per_env_runner: 8
+    rollout_fragment_length: 400
+    train_batch_size_per_learner: 3200
+    minibatch_size: 3200
+    num_epochs: 10
+    lr: 0.0007
+    gamma: 0.99
+    lambda_: 0.95
+    clip_param: 0.2
+    entropy_coeff: 0.01
+    vf_clip_param: 10000.0
+    use_kl_loss: false
+    grad_clip: 10.0
+    _model_config: {fcnet_hiddens: [64, 64]}
+    evaluation_interval: 25
+    evaluation_duration: 100
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
+    seed: 0
