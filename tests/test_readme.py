@@ -309,6 +309,7 @@ def test_the_readme_quotes_the_demo_summary_as_measured():
     assert found, "the README quotes no demo summary line"
     steps, wall, rate, first, final = found.groups()
     assert int(steps) == summary["env_steps"] == 150_000 and abs(int(wall) - summary["wall_s"]) <= 1
-    assert abs(int(rate) - summary["env_steps"] / summary["wall_s"]) <= 1
+    rounding = summary["env_steps"] * 0.05 / summary["wall_s"] ** 2  # wall_s is kept to 0.1 s
+    assert abs(int(rate) - summary["env_steps"] / summary["wall_s"]) <= 1 + rounding
     assert (first, final) == (f"{summary['first_eval_return']:.2f}", f"{summary['final_eval_return']:.2f}")
     assert (summary["action_delay"], summary["seed"], summary["variant"]) == (1, 0, "DAMA")  # the demo's defaults

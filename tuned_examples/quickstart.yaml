@@ -3,7 +3,7 @@
 # Expected result: the greedy team return rises from below the random policy's (about -79) to above it
 #   by 40k env steps. Longer runs of the same task went further: the demo's 150k env steps (`make demo`,
 #   seed 0) and the 625k-step runs of docs/results.md (seeds 0..2) ended at
-#   measured: docs/data/demo/summary.json final_eval_return = -52.88 (n=1)
+#   measured: docs/data/demo/summary.json final_eval_return = -56.66 (n=1)
 #   measured: docs/data/spread_learning/DAMA_k1_s*.json final_eval_return = -44.41 (n=3)
 # Run time on 2 CPUs: about 1 minute.
 #   damarl train quickstart
