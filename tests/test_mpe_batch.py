@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from rllib_damarl import MPEEnv
 from rllib_damarl.envs.mpe_batch import MPEBatch, batch_unsupported
-from tests.test_mpe_step import SCENARIO_CONFIGS
+from tests.test_mpe_step import SCENARIO_CONFIGS, WORLDS
 
 
 def _play_both(scenario: str, cfg: dict, n_envs: int, episodes: int, seed: int, spread: float = 1.0) -> dict:
@@ -78,15 +78,7 @@ def test_mpe_batch_is_each_envs_step_bit_for_bit(scenario, cfg):
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    scenario=st.sampled_from(["spread", "tag", "speaker_listener"]),
-    dt=st.sampled_from([0.05, 0.1, 0.2, 0.4]),
-    paper_dynamics=st.booleans(),
-    seed=st.integers(0, 10_000),
-    spread=st.floats(0.05, 2.0),
-    n_envs=st.integers(1, 9),
-    max_cycles=st.integers(1, 30),
-)
+@given(**WORLDS, n_envs=st.integers(1, 9))
 def test_mpe_batch_property_same_as_each_env(scenario, dt, paper_dynamics, seed, spread, n_envs, max_cycles):
     cfg = {"dt": dt, "paper_dynamics": paper_dynamics, "max_cycles": max_cycles}
     _play_both(scenario, cfg, n_envs=n_envs, episodes=2, seed=seed, spread=spread)

@@ -81,8 +81,9 @@ def test_mpe_step_is_mpe2s_step_bit_for_bit(scenario, cfg):
         assert seen["penalty"] > 0, seen
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
+# The worlds the property tests draw (here and in test_mpe_batch.py): a scenario, its step and
+# dynamics, the reset seed, the random actions' spread and the episode length.
+WORLDS = dict(
     scenario=st.sampled_from(["spread", "tag", "speaker_listener"]),
     dt=st.sampled_from([0.05, 0.1, 0.2, 0.4]),
     paper_dynamics=st.booleans(),
@@ -90,6 +91,10 @@ def test_mpe_step_is_mpe2s_step_bit_for_bit(scenario, cfg):
     spread=st.floats(0.05, 2.0),
     max_cycles=st.integers(1, 30),
 )
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(**WORLDS)
 def test_mpe_step_property_same_as_mpe2(scenario, dt, paper_dynamics, seed, spread, max_cycles):
     _play_both(
         scenario,

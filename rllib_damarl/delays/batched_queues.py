@@ -77,13 +77,15 @@ class ActionQueues:
             shape = np.asarray(d.initial_action).shape
             self._queues[aid] = _Queue(d.pending_length, d.whole_steps, len(self.worlds), shape, space.dtype)
 
+    def _with_channels(self, i: int):
+        """(this agent's queues, world i's channel of that agent) for every agent world i still has
+        a channel for (an ended episode's world dropped its channels)."""
+        channels = self.worlds[i]._channels
+        return [(q, channels[aid]) for aid, q in self._queues.items() if aid in channels]
+
     def load(self, i: int) -> None:
         """Reads world i's queues (after its reset, or as a checkpoint left it)."""
-        channels = self.worlds[i]._channels
-        for aid, q in self._queues.items():
-            ch = channels.get(aid)
-            if ch is None:  # the episode ended: the world dropped its channels
-                continue
+        for q, ch in self._with_channels(i):
             if q.length:
                 q.actions[i] = np.stack([np.asarray(a, q.actions.dtype) for a in ch.history])
                 q.delays[i] = list(ch.sent_delays)
@@ -130,11 +132,7 @@ class ActionQueues:
 
     def write_back(self, i: int) -> None:
         """World i's channels get these queues (for its checkpoint, or to step it on its own)."""
-        channels = self.worlds[i]._channels
-        for aid, q in self._queues.items():
-            ch = channels.get(aid)
-            if ch is None:  # the episode ended: the world dropped its channels
-                continue
+        for q, ch in self._with_channels(i):
             for slot in range(q.length):
                 a = q.actions[i, slot].copy()  # an array, or for Discrete actions a numpy scalar
                 if isinstance(a, np.ndarray):
