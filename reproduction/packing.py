@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import copy
 import io
-import shutil
 import tarfile
-from pathlib import Path
+import tempfile
+from pathlib import Path, PurePosixPath
 
+from reproduction.records import commit_dir
 from reproduction.trials import Trial, kept_module
 from rllib_damarl.integration.policy_loading import module_dir
 
@@ -23,11 +24,31 @@ def pack_dirs(dirs: dict[str, Path]) -> bytes:
     return buf.getvalue()
 
 
+def packed_names(tar: tarfile.TarFile) -> list[str]:
+    """The directories a tar of :func:`pack_dirs` holds, every member checked before anything is
+    extracted: a relative name without ``..`` inside one of those directories, and a plain file or
+    directory (no links, devices or the like).
+
+    Raises:
+        ValueError: naming the first member that is not so.
+    """
+    names = set()
+    for member in tar.getmembers():
+        parts = PurePosixPath(member.name).parts
+        if not parts or parts[0] == "/" or ".." in parts or "\\" in member.name:
+            raise ValueError(f"packed modules: the member {member.name!r} is not a path inside a module directory")
+        if not (member.isdir() or (member.isfile() and len(parts) > 1)):
+            raise ValueError(f"packed modules: the member {member.name!r} is not a file in a module directory")
+        names.add(parts[0])
+    return sorted(names)
+
+
 def unpack_dirs(packed: bytes, dest: Path) -> dict[str, Path]:
-    """A tar of :func:`pack_dirs` extracted into ``dest``: name -> its directory there."""
-    dest.mkdir(parents=True, exist_ok=True)
+    """A tar of :func:`pack_dirs` extracted into ``dest``: name -> its directory there. Nothing is
+    extracted from a tar with a member :func:`packed_names` refuses."""
     with tarfile.open(fileobj=io.BytesIO(packed)) as tar:
-        names = sorted({Path(m.name).parts[0] for m in tar.getmembers()})
+        names = packed_names(tar)
+        dest.mkdir(parents=True, exist_ok=True)
         tar.extractall(dest, filter="data")
     return {name: dest / name for name in names}
 
@@ -40,14 +61,14 @@ def pack_kept_modules(trial: Trial, checkpoint: str | Path) -> bytes | None:
 
 
 def unpack_modules(trial: Trial, packed: bytes, root: Path) -> None:
-    """The kept modules a cluster worker sent (a tar of ``<policy>/`` directories), committed."""
-    tmp = root / kept_module(trial.campaign, trial.name, "_")
-    for pid, unpacked in unpack_dirs(packed, tmp).items():
-        dest = root / kept_module(trial.campaign, trial.name, pid)
-        if dest.exists():
-            shutil.rmtree(dest)
-        unpacked.rename(dest)
-    tmp.rmdir()
+    """The kept modules a cluster worker sent (a tar of ``<policy>/`` directories), committed: each
+    extracted into a fresh temporary directory beside them first, then put in place of the one it
+    replaces (:func:`~reproduction.records.commit_dir`). A tar with a bad member changes nothing."""
+    parent = root / kept_module(trial.campaign, trial.name, "")
+    parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=parent, prefix=".unpacking-") as tmp:
+        for pid, unpacked in unpack_dirs(packed, Path(tmp)).items():
+            commit_dir(unpacked, root / kept_module(trial.campaign, trial.name, pid))
 
 
 def loaded_modules(experiment: dict) -> bytes | None:

@@ -11,6 +11,7 @@ import platform
 import shutil
 import socket
 import subprocess
+import tempfile
 import time
 import warnings
 from collections.abc import Callable
@@ -163,14 +164,33 @@ def portable_paths(record: dict, root: Path) -> dict:
     return out
 
 
+def commit_dir(new: Path, dest: Path) -> None:
+    """Puts the directory ``new`` at ``dest`` (on the same file system), in place of what ``dest``
+    held: the old directory is moved aside, not deleted, until the new one is in place, and moved
+    back if that fails."""
+    if not dest.exists():
+        new.rename(dest)
+        return
+    old = dest.with_name(f".{dest.name}.old-{os.getpid()}")
+    dest.rename(old)
+    try:
+        new.rename(dest)
+    except OSError:
+        old.rename(dest)
+        raise
+    shutil.rmtree(old)
+
+
 def keep_modules(trial: Trial, checkpoint: str | Path, root: Path = ROOT) -> None:
     """Copies the trial's ``keep_modules`` policies out of its checkpoint into the committed tree
-    (other trials start from them, on any machine)."""
+    (other trials start from them, on any machine): each copied beside its place first, then put
+    there (:func:`commit_dir`)."""
     for pid in trial.keep_modules:
         dest = root / kept_module(trial.campaign, trial.name, pid)
-        if dest.exists():
-            shutil.rmtree(dest)
-        shutil.copytree(module_dir(checkpoint, pid), dest)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=dest.parent, prefix=".copying-") as tmp:
+            shutil.copytree(module_dir(checkpoint, pid), Path(tmp) / pid)
+            commit_dir(Path(tmp) / pid, dest)
 
 
 def trained_from_record(trial: Trial, record: dict, root: Path) -> Trained:

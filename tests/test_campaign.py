@@ -9,6 +9,7 @@ import dataclasses
 import json
 import math
 import os
+import pickle
 import shutil
 import time
 from pathlib import Path
@@ -1260,12 +1261,13 @@ def test_on_a_ray_cluster_trials_get_the_modules_they_start_from_and_send_back_t
 def test_a_cluster_worker_loads_the_modules_the_driver_sent_not_the_drivers_paths(tmp_path):
     module = tmp_path / "driver" / "prey"
     module.mkdir(parents=True)
-    (module / "module_state.pkl").write_bytes(b"weights")
+    weights = pickle.dumps({"weights": [1.0, 2.0]})  # a whole pickle: load_policies checks the files
+    (module / "module_state.pkl").write_bytes(weights)
     experiment = {"config": {"load_policies": {"prey": str(module)}, "gamma": 0.9}}
     packed = packing.loaded_modules(experiment)
     on_worker = packing.with_loaded_modules(experiment, packed, tmp_path / "worker")
     assert on_worker == {"config": {"load_policies": {"prey": str(tmp_path / "worker" / "prey")}, "gamma": 0.9}}
-    assert (tmp_path / "worker" / "prey" / "module_state.pkl").read_bytes() == b"weights"
+    assert (tmp_path / "worker" / "prey" / "module_state.pkl").read_bytes() == weights
     assert experiment["config"]["load_policies"] == {"prey": str(module)}  # the driver's copy is left as it was
     assert packing.loaded_modules({"config": {}}) is None
     assert packing.with_loaded_modules(experiment, None, tmp_path / "w2") is experiment
@@ -1379,3 +1381,84 @@ def test_two_runs_racing_for_one_trial_cannot_both_claim_it(tmp_path):
     assert not markers.is_running(trial, tmp_path)  # the winner's process is gone: the marker is stale
     assert markers.claim(trial, tmp_path, os.getpid()) is not None and markers.is_running(trial, tmp_path)
     assert markers.claim(trial, tmp_path, os.getpid()) is None  # held by a live process (this one)
+
+
+def crafted_tar(members: list[tuple[str, bytes | None]], link: str | None = None) -> bytes:
+    """A tar of (name, content) members (content None: a directory), and a symlink member ``link``."""
+    import io
+    import tarfile
+
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w") as tar:
+        for name, content in members:
+            info = tarfile.TarInfo(name)
+            if content is None:
+                info.type = tarfile.DIRTYPE
+                tar.addfile(info)
+            else:
+                info.size = len(content)
+                tar.addfile(info, io.BytesIO(content))
+        if link is not None:
+            info = tarfile.TarInfo(link)
+            info.type, info.linkname = tarfile.SYMTYPE, "/etc/passwd"
+            tar.addfile(info)
+    return buf.getvalue()
+
+
+BAD_TARS = [
+    (crafted_tar([("prey", None), ("/prey/module_state.pkl", b"x")]), "'/prey/module_state.pkl' is not a path inside"),
+    (crafted_tar([("/", None)]), "the member '' is not a path inside a module directory"),  # "/" read back
+    (crafted_tar([("prey", None), ("prey/../../escape.pkl", b"x")]), "'prey/../../escape.pkl' is not a path inside"),
+    (crafted_tar([("..", None)]), "the member '..' is not a path inside"),
+    (crafted_tar([(".", None), ("./prey/module_state.pkl", b"x")]), "the member '.' is not a path inside"),
+    (crafted_tar([("prey", None)], link="prey/module_state.pkl"), "'prey/module_state.pkl' is not a file in a module"),
+    (crafted_tar([("module_state.pkl", b"x")]), "the member 'module_state.pkl' is not a file in a module directory"),
+    (crafted_tar([("prey\\..\\x", b"x")]), "is not a path inside a module directory"),
+]
+
+
+@pytest.mark.parametrize("packed, message", BAD_TARS, ids=[m for _, m in BAD_TARS])
+def test_kept_modules_from_a_bad_tar_change_nothing(tmp_path, packed, message):
+    """Every member's name is checked before anything is extracted, and the kept module in place stays
+    until new content replaces it."""
+    trial = next(t for t in trials.trials("table2") if t.keep_modules)
+    kept = tmp_path / trials.kept_module(trial.campaign, trial.name, trial.keep_modules[0])
+    kept.mkdir(parents=True)
+    (kept / "module_state.pkl").write_bytes(b"the committed weights")
+    worker = tmp_path / "worker"
+    for unpack in (
+        lambda: packing.unpack_modules(trial, packed, tmp_path),
+        lambda: packing.unpack_dirs(packed, worker),
+    ):
+        with pytest.raises(ValueError) as error:
+            unpack()
+        assert str(error.value).startswith("packed modules: ") and message in str(error.value), error.value
+    assert (kept / "module_state.pkl").read_bytes() == b"the committed weights"
+    assert sorted(p.name for p in kept.parent.iterdir()) == [kept.name]  # no temporary left behind
+    assert not worker.exists() and not (tmp_path / "escape.pkl").exists()
+
+
+def test_kept_modules_replace_the_old_ones_only_once_in_place(tmp_path, monkeypatch):
+    trial = next(t for t in trials.trials("table2") if t.keep_modules)
+    pid = trial.keep_modules[0]
+    kept = tmp_path / trials.kept_module(trial.campaign, trial.name, pid)
+    kept.mkdir(parents=True)
+    (kept / "module_state.pkl").write_bytes(b"old")
+    (kept / "stale.pkl").write_bytes(b"old")
+    packing.unpack_modules(trial, crafted_tar([(pid, None), (f"{pid}/module_state.pkl", b"new")]), tmp_path)
+    assert sorted(p.name for p in kept.iterdir()) == ["module_state.pkl"]  # replaced whole, not merged
+    assert (kept / "module_state.pkl").read_bytes() == b"new"
+    assert sorted(p.name for p in kept.parent.iterdir()) == [pid]
+    # A move that fails halfway puts the old module back.
+    rename = Path.rename
+
+    def failing(self, target):
+        if Path(target) == kept and ".unpacking-" in str(self):
+            raise OSError("the move failed")
+        return rename(self, target)
+
+    monkeypatch.setattr(Path, "rename", failing)
+    with pytest.raises(OSError, match="the move failed"):
+        packing.unpack_modules(trial, crafted_tar([(pid, None), (f"{pid}/module_state.pkl", b"newer")]), tmp_path)
+    assert (kept / "module_state.pkl").read_bytes() == b"new"
+    assert sorted(p.name for p in kept.parent.iterdir()) == [pid]
