@@ -68,7 +68,7 @@ def _play_both(scenario, cfg, delays, aware, observe_delay, n_envs, episodes, se
         else:
             for i in range(n_envs):
                 batched.load(i)
-        t = 0
+        t, kept = 0, []  # the episode's infos, compared again at its end: copies that later steps leave alone
         while ref[0].agents:
             chosen = _chosen(ref[0], rng, n_envs)
             if t == alone_at:  # sub-env 0 on its own for a step: the write-back is a complete state
@@ -99,8 +99,13 @@ def _play_both(scenario, cfg, delays, aware, observe_delay, n_envs, episodes, se
                     assert np.float64(rewards[aid][i]).tobytes() == np.float64(rew[aid]).tobytes()
                     assert not term[aid] and bool(truncated[i]) == trunc[aid]
                     assert _same_info(info_mine[aid], infos[aid]), (info_mine[aid], infos[aid])
+                    kept.append((info_mine[aid], infos[aid]))
                 assert trunc["__all__"] == bool(truncated[i]) and not term["__all__"]
             t += 1
+        assert all(_same_info(m, r) for m, r in kept)
+        assert not any(
+            isinstance(a, np.ndarray) and a.flags.writeable for m, _ in kept for a in m[PENDING_ACTIONS]
+        )  # read-only, as the per-env world's
         for i in range(n_envs):  # the episode ended: the write-back is the ended world
             batched.write_back(i, ended=True)
             assert mine[i].agents == ref[i].agents == [] and mine[i]._channels == ref[i]._channels == {}

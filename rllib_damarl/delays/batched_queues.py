@@ -61,6 +61,15 @@ class _Queue:
         self.executed: np.ndarray | None = None
 
 
+def _frozen(a: Any) -> Any:
+    """A read-only copy of one pending action (an array, or for Discrete actions a numpy scalar), as
+    the per-env world hands it out."""
+    a = a.copy()
+    if isinstance(a, np.ndarray):
+        a.flags.writeable = False
+    return a
+
+
 class ActionQueues:
     """The queues of E worlds' agents (see the module docstring); agents in ``worlds[0]``'s order."""
 
@@ -77,7 +86,7 @@ class ActionQueues:
             shape = np.asarray(d.initial_action).shape
             self._queues[aid] = _Queue(d.pending_length, d.whole_steps, len(self.worlds), shape, space.dtype)
 
-    def _with_channels(self, i: int):
+    def _with_channels(self, i: int) -> list[tuple[_Queue, Any]]:
         """(this agent's queues, world i's channel of that agent) for every agent world i still has
         a channel for (an ended episode's world dropped its channels)."""
         channels = self.worlds[i]._channels
@@ -125,7 +134,7 @@ class ActionQueues:
             out[aid] = {
                 EXECUTED_ACTION: q.executed[i],
                 ACTION_DELAY: int(q.whole[i]),
-                PENDING_ACTIONS: tuple(q.actions[i]),
+                PENDING_ACTIONS: tuple(_frozen(a) for a in q.actions[i]),  # copies: choose() shifts q.actions
                 PENDING_DELAYS: tuple(int(d) for d in q.delays[i]),
             }
         return out
@@ -134,9 +143,6 @@ class ActionQueues:
         """World i's channels get these queues (for its checkpoint, or to step it on its own)."""
         for q, ch in self._with_channels(i):
             for slot in range(q.length):
-                a = q.actions[i, slot].copy()  # an array, or for Discrete actions a numpy scalar
-                if isinstance(a, np.ndarray):
-                    a.flags.writeable = False
-                ch.history.append(a)
+                ch.history.append(_frozen(q.actions[i, slot]))
                 ch.sent_delays.append(int(q.delays[i, slot]))
             ch.chosen = int(q.chosen[i])

@@ -56,6 +56,8 @@ def _layout(s: MPEStep) -> tuple:
         tuple(s.sensitivity),
         tuple(s.pairs),
         tuple(a.silent for a in s.agents),
+        tuple(bool(e.collide) for e in s.entities),
+        tuple(bool(getattr(a, "adversary", False)) for a in s.agents),
         w.dt,
         w.damping,
         w.contact_margin,
@@ -128,6 +130,7 @@ class MPEBatch:
         """Reads env i's world (after its reset) through its MPEStep."""
         s = self.steps[i]
         self.px[i], self.py[i], self.vx[i], self.vy[i] = s.px, s.py, s.vx, s.vy
+        self._distances = None
         self.t[i] = s.t
         for j, agent in enumerate(s.agents):
             c = agent.state.c

@@ -54,10 +54,12 @@ def batched_unsupported(sub_envs: Sequence[Any], augmentations: Mapping[Any, Aug
     why = next((w for _, _, w in layers if w is not None), None)
     if why is not None or not layers:
         return why or "no envs"
-    worlds = [w for w, _, _ in layers]
-    why = queues_unsupported(worlds) or batch_unsupported([m._mpe_step for _, m, _ in layers])
+    worlds, mpes = [w for w, _, _ in layers], [m for _, m, _ in layers]
+    why = queues_unsupported(worlds) or batch_unsupported([m._mpe_step for m in mpes])
     if why is not None:
         return why
+    if any(m._discrete != mpes[0]._discrete or m._box != mpes[0]._box for m in mpes[1:]):
+        return "sub-envs with different action spaces"
     for aid, aug in augmentations.items():
         if aug is not None and (aug.flatten or aug.length != worlds[0].delays[aid].pending_length):
             return f"agent {aid!r}'s observation augmentation does not match its queue"

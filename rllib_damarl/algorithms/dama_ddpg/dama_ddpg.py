@@ -196,7 +196,9 @@ def _setting_errors(c: Any) -> list[str]:
 
 
 class DAMADDPGConfig(AlgorithmConfig):
-    """Builder for :class:`DAMADDPG`. Defaults are the paper's preset (its code's MADDPG settings).
+    """Builder for :class:`DAMADDPG`. Defaults are the paper's preset (its code's MADDPG settings),
+    sampled by one remote env runner while the learner updates (``num_env_runners=0``: the paper's
+    serial loop, as every campaign preset runs it).
 
     Example::
 
@@ -340,9 +342,12 @@ class DAMADDPGConfig(AlgorithmConfig):
                 default) and the serial loop without; False is the serial loop. The requests of
                 iteration i go out before its updates and are collected at the start of iteration
                 i + 1, so a fragment is sampled with the weights of the update round before the one
-                it runs beside: **exactly one update round old** when it reaches the buffer (the
-                serial loop's are current), where a round is the joint updates of one iteration
+                it runs beside: **one update round old** when it reaches the buffer (the serial
+                loop's are current), where a round is the joint updates of one iteration
                 (``env_steps_per_update`` env steps each, counted exactly as in the serial loop).
+                Exceptions: 0 for the fragment after a round without updates (warm-up) and for a
+                restarted runner's first; more than one only after a runner missed
+                ``sample_timeout_s`` (logged, and the iteration's ``weights_lag`` is the largest).
                 The serial loop is the paper's; every campaign preset keeps it
                 (``num_env_runners: 0``) so that its committed runs reproduce. Checkpoints hold the
                 fragment in flight (collected first), so a restored run continues as the saved one
@@ -585,6 +590,16 @@ def _receive_weights(runner, rl_module: dict, version: int) -> None:
     runner.damarl_weights_version = version
 
 
+def _warn_if_skipped(group, sent: int, what: str) -> None:
+    """RLlib sends no request to a runner that still has one of that tag in flight: say so."""
+    healthy = group.num_healthy_remote_env_runners()
+    if sent < healthy:
+        logger.warning(
+            f"DAMA-DDPG: {healthy - sent} of {healthy} env runner(s) still busy with the last request; "
+            f"{what} skipped for them this iteration (their fragments will be more than one update round old)"
+        )
+
+
 def _env_error(e: RuntimeError) -> RuntimeError:
     """RLlib's env runner raises a bare RuntimeError from the env's error: one that says so."""
     cause = e.__cause__
@@ -708,9 +723,10 @@ class DAMADDPG(Algorithm):
     def _request(self, random_actions: bool) -> None:
         """Asks every remote env runner for its next fragment, without waiting (collected by
         :meth:`_in_flight_fragments`)."""
-        self.env_runner_group.foreach_env_runner_async(
+        sent = self.env_runner_group.foreach_env_runner_async(
             _sample_fragment, tag=_SAMPLE_TAG, kwargs=dict(random_actions=random_actions)
         )
+        _warn_if_skipped(self.env_runner_group, sent, "fragment requests")
 
     def _in_flight_fragments(self) -> list[_Fragment]:
         """The fragments requested and not yet added, in env runner order: those a checkpoint held,
@@ -729,7 +745,7 @@ class DAMADDPG(Algorithm):
                     )
                 except RuntimeError as e:
                     raise _env_error(e) from e.__cause__
-                if not ready:
+                if not ready and self.env_runner_group.num_in_flight_async_reqs(tag=_SAMPLE_TAG):
                     logger.warning(
                         f"DAMA-DDPG: no fragment arrived in sample_timeout_s={self.config.sample_timeout_s}; "
                         "going on with those that did (the others are collected next iteration)"
@@ -746,7 +762,9 @@ class DAMADDPG(Algorithm):
         for f in fragments:
             self.metrics.aggregate(f.env_runner_results, key=ENV_RUNNER_RESULTS)
             added += self.replay_buffer.add(f.episodes)
-            self.metrics.log_value(WEIGHTS_LAG, self._weights_version - f.weights_version, reduce="max", window=1)
+        if fragments:  # the stalest fragment's lag
+            lag = max(self._weights_version - f.weights_version for f in fragments)
+            self.metrics.log_value(WEIGHTS_LAG, lag, reduce="max", window=1)
         self.metrics.log_value(REPLAY_BUFFER_SIZE, len(self.replay_buffer), reduce="max", window=1)
         if self._warming_up(self._sampled()) or len(self.replay_buffer) < cfg.total_train_batch_size:
             return 0
@@ -787,11 +805,12 @@ class DAMADDPG(Algorithm):
             timeout = self.config.sample_timeout_s
             self.env_runner_group.fetch_ready_async_reqs(tags=_WEIGHTS_TAG, timeout_seconds=timeout)
             weights = self._learner_weights()
-            self.env_runner_group.foreach_env_runner_async(
+            sent = self.env_runner_group.foreach_env_runner_async(
                 _receive_weights,
                 tag=_WEIGHTS_TAG,
                 kwargs=dict(rl_module=ray.put(weights), version=self._weights_version),
             )
+            _warn_if_skipped(self.env_runner_group, sent, "weight pushes")
             local = self.env_runner
             if local is not None and local.module is not None:
                 _receive_weights(local, weights, self._weights_version)
