@@ -37,7 +37,7 @@ def test_a_navigation_checkpoint_with_two_pending_actions(ray_session, tmp_path)
         DAMADDPGConfig()
         .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
         .multi_agent(policies=["agent_0", "agent_1"], policy_mapping_fn=lambda aid, *a, **kw: aid)
-        .env_runners(num_envs_per_env_runner=2)
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=2)
         .training(
             num_steps_sampled_before_learning_starts=100, train_batch_size_per_learner=32, env_steps_per_update=20
         )

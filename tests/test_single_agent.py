@@ -88,7 +88,7 @@ def test_dama_ddpg_plays_a_single_agent_env_as_a_one_agent_game(ray_session):
         DAMADDPGConfig()
         .environment("Pendulum-v1")
         .multi_agent(policies={AGENT}, policy_mapping_fn=lambda aid, *a, **k: aid)
-        .env_runners(num_envs_per_env_runner=1, rollout_fragment_length=50)
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=50)
         .training(
             train_batch_size_per_learner=32, num_steps_sampled_before_learning_starts=100, env_steps_per_update=50
         )
