@@ -51,6 +51,23 @@ def _same_info(mine: dict, ref: dict) -> bool:
     return ok and all(np.array_equal(a, b) for a, b in zip(mine[PENDING_ACTIONS], ref[PENDING_ACTIONS]))
 
 
+def _same_channel(mine, ref) -> bool:
+    """Two channels of one agent hold the same state (what a checkpoint of the world would hold)."""
+
+    def flat(ch) -> tuple:
+        return (
+            [np.asarray(a).tobytes() for a in ch.history],
+            list(ch.sent_delays),
+            ch.chosen,
+            ch.delay,
+            ch.whole,
+            (ch.latched[0], np.asarray(ch.latched[1]).tobytes()),
+            [(c, due, np.asarray(a).tobytes()) for c, due, a in ch.in_flight],
+        )
+
+    return flat(mine) == flat(ref)
+
+
 def _play_both(scenario, cfg, delays, aware, observe_delay, n_envs, episodes, seed, alone_at=None):
     """Steps n_envs delayed worlds one by one (the reference) and copies of them through one
     BatchedDelayedMPE, asserting every output equal; at step ``alone_at`` of each episode the
@@ -74,6 +91,8 @@ def _play_both(scenario, cfg, delays, aware, observe_delay, n_envs, episodes, se
             if t == alone_at:  # sub-env 0 on its own for a step: the write-back is a complete state
                 for i in range(n_envs):
                     batched.write_back(i)
+                    for aid, ch in ref[i]._channels.items():
+                        assert _same_channel(mine[i]._channels[aid], ch), (episode, t, i, aid)
                 a0 = {aid: chosen[aid][0] for aid in chosen}
                 o_ref, o_mine = ref[0].step(a0), mine[0].step(a0)
                 for part_ref, part_mine in zip(o_ref[:4], o_mine[:4]):
@@ -125,6 +144,16 @@ def _play_both(scenario, cfg, delays, aware, observe_delay, n_envs, episodes, se
         ("speaker_listener", {}, 0, True, False),
         ("spread", {}, {"uniform": [0, 3]}, True, True),  # a random delay drawn per episode, per agent
         ("tag", {}, {"uniform": [1, 3], "shared": True}, {"agent_0": False}, False),  # one draw for all
+        ("spread", {}, {"uniform": [0, 3], "per": "step"}, True, True),  # a new delay every step, per agent
+        ("spread", {"continuous_actions": False}, {"uniform": [0, 4], "per": "step"}, True, False),
+        ("tag", {"dt": 0.2}, {"uniform": [1, 2], "per": "step", "shared": True}, True, True),  # one draw per step
+        (
+            "speaker_listener",
+            {"continuous_actions": {"speaker_0": False}},
+            {"uniform": [0, 2], "per": "step"},
+            True,
+            True,
+        ),
     ],
 )
 def test_batched_sub_envs_are_the_per_env_path_bit_for_bit(scenario, cfg, delays, aware, observe_delay):
@@ -136,8 +165,13 @@ def test_batched_sub_envs_are_the_per_env_path_bit_for_bit(scenario, cfg, delays
 def test_batched_sub_envs_property_same_as_per_env(data, scenario, seed):
     n_agents = AGENTS[scenario]
     names = sorted(MPEEnv(scenario).possible_agents)
-    per_episode = st.builds(lambda lo, span: {"uniform": [lo, lo + span]}, st.integers(0, 2), st.integers(0, 2))
-    delays = {a: data.draw(st.one_of(st.integers(0, 4), per_episode)) for a in names}
+    random = st.builds(
+        lambda lo, span, per: {"uniform": [lo, lo + span], "per": per},
+        st.integers(0, 2),
+        st.integers(0, 2),
+        st.sampled_from(["episode", "step"]),
+    )
+    delays = {a: data.draw(st.one_of(st.integers(0, 4), random)) for a in names}
     aware = {a: data.draw(st.booleans()) for a in names}
     observe_delay = {a: aware[a] and data.draw(st.booleans()) for a in names}  # observed by aware agents only
     cfg = {
@@ -162,7 +196,6 @@ def test_batched_sub_envs_property_same_as_per_env(data, scenario, seed):
 @pytest.mark.parametrize(
     "delays, reason",
     [
-        ({"uniform": [0, 2], "per": "step"}, "random delay drawn per step"),
         (1.5, "fractional delay"),
     ],
 )
@@ -187,7 +220,10 @@ def test_observation_delays_and_other_envs_stay_per_env():
 
 
 # -- in the lean env runner -----------------------------------------------------------------------------
-def _runner_game(batched: bool, **training):
+CONSTANT = {"speaker_0": 2, "listener_0": 3}
+
+
+def _runner_game(batched: bool, action_delay: dict = CONSTANT, **training):
     from rllib_damarl import with_delays
     from rllib_damarl.algorithms.dama_ddpg import DAMADDPGConfig
 
@@ -199,19 +235,24 @@ def _runner_game(batched: bool, **training):
         .training(batched_env_step=batched, exploration_initial_scale=0.3, **training)
         .debugging(seed=4)
     )
-    return with_delays(config, action_delay={"speaker_0": 2, "listener_0": 3}, observe_delay={"speaker_0": True})
+    return with_delays(config, action_delay=action_delay, observe_delay={"speaker_0": True})
 
 
 @pytest.mark.ray
-def test_the_lean_runner_samples_the_same_rows_batched_or_env_by_env(ray_session):
+@pytest.mark.parametrize(
+    "action_delay",
+    [CONSTANT, {"speaker_0": {"uniform": [0, 2], "per": "step"}, "listener_0": 3}],
+    ids=["k", "per-step"],
+)
+def test_the_lean_runner_samples_the_same_rows_batched_or_env_by_env(ray_session, action_delay):
     """Warm-up, exploration (fragments cut episodes mid-way), a sampling state saved mid-episode and
     restored into a new runner (same seed: the same modules), greedy fragments after it, and a greedy
     evaluation by episodes: the same rows and episode metrics with the batched step as env by env."""
     from rllib_damarl.algorithms.dama_ddpg import JointEnvRunner
 
     def run(batched: bool) -> tuple:
-        runner = JointEnvRunner(config=_runner_game(batched))
-        restored = JointEnvRunner(config=_runner_game(batched))
+        runner = JointEnvRunner(config=_runner_game(batched, action_delay))
+        restored = JointEnvRunner(config=_runner_game(batched, action_delay))
         try:
             rows = [runner.sample(random_actions=True)[0]] + [runner.sample()[0] for _ in range(3)]
             assert (runner.batched_unsupported is None) == batched, runner.batched_unsupported

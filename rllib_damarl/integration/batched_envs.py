@@ -14,7 +14,7 @@ brings sub-env i up to date (at its episode's end, for checkpoints, or before st
 and :meth:`load` reads it after its reset. Resets stay each sub-env's own. Supported: a delayed
 world (:class:`~rllib_damarl.delays.world.DelayedMultiAgentEnv`, under gymnasium's pass-through
 ``OrderEnforcing`` at most) around an :class:`~rllib_damarl.envs.mpe.MPEEnv` with ``fast_step``, with
-whole-step action delays (constant, or random drawn per episode) and no observation delays, and Box
+whole-step action delays (constant, or random drawn per episode or per step) and no observation delays, and Box
 observations;
 :func:`batched_unsupported` names what stands in the way (the per-env path then steps them).
 """

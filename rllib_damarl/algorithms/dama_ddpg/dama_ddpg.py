@@ -354,7 +354,7 @@ class DAMADDPGConfig(AlgorithmConfig):
                 would have.
             batched_env_step: the lean runner (``JointEnvRunner``) steps all of its sub-envs with
                 one call where it can: delayed MPE tasks with whole-step action delays (constant or
-                drawn per episode) and no observation delays (``JointEnvRunner.batched_unsupported``
+                random, drawn per episode or per step) and no observation delays (``JointEnvRunner.batched_unsupported``
                 says why not elsewhere); bit-identical to stepping them one by one, which False forces.
         """
         super().training(**kwargs)
