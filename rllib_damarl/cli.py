@@ -20,10 +20,12 @@ checkpoints every running trial, then exits with status 130 (SIGTERM: the same, 
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import signal
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +35,7 @@ from rllib_damarl.analysis.evaluation import CheckpointError, WorldError
 from rllib_damarl.delays.config import each_choice
 from rllib_damarl.integration.env_config import trial_name
 from rllib_damarl.integration.local_ray import start_local_ray
+from rllib_damarl.integration.policy_loading import checkpoint_problem
 from rllib_damarl.tune import experiment_file as ef
 from rllib_damarl.tune import tuned_examples
 from rllib_damarl.tune.callbacks import Interruption, ProgressTable
@@ -46,6 +49,14 @@ EXIT_TERMINATED = 143  # ended by SIGTERM (128 + 15), after the trials checkpoin
 
 class CLIError(Exception):
     """A problem the user can fix; printed as one line, exit status 2."""
+
+    status = EXIT_USAGE
+
+
+class StorageFull(CLIError):
+    """The disk under ``--storage`` filled up during a run; one line, exit status 1 (a failed run)."""
+
+    status = 1
 
 
 def _delay_value(text: str) -> Any:
@@ -72,18 +83,66 @@ def _delay_value(text: str) -> Any:
     return one(text)
 
 
-def _check_storage(storage: str) -> None:
-    """That ``--storage`` is a directory, or can become one (before Ray starts, creating nothing)."""
-    path = Path(storage).resolve()
-    if path.exists() and not path.is_dir():
-        raise CLIError(f"--storage {storage}: {path} is a file, not a directory")
-    existing = path
+def _check_writable(flag: str, value: str, directory: bool = False) -> None:
+    """That ``value`` (given with ``flag``) can be written, as a file or (``directory``) a directory:
+    it is one already, or its nearest existing ancestor is a writable directory. Checked before any
+    Ray start or episode, creating nothing."""
+    path = Path(value).resolve()
+    kind = "directory" if directory else "file"
+    if path.exists():
+        if path.is_dir() != directory:
+            raise CLIError(f"{flag} {value}: {path} is a {'file' if directory else 'directory'}, not a {kind}")
+        if not os.access(path, os.W_OK | (os.X_OK if directory else 0)):
+            raise CLIError(f"{flag} {value}: {path} is not writable")
+        return
+    existing = path.parent
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir():
-        raise CLIError(f"--storage {storage}: {existing} is a file, so {path} cannot be a directory")
+        raise CLIError(f"{flag} {value}: {existing} is a file, so {path} cannot be a {kind}")
     if not os.access(existing, os.W_OK | os.X_OK):
-        raise CLIError(f"--storage {storage}: {existing} is not writable")
+        raise CLIError(f"{flag} {value}: {existing} is not writable")
+
+
+def _check_episodes_and_seed(episodes: int, seed: int) -> None:
+    if episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {episodes}")
+    if seed < 0:
+        raise CLIError(f"--seed must be a whole number >= 0, got {seed}")
+
+
+def _check_resumable(path: Path) -> None:
+    """For ``--resume``: that the experiment directory ``path``, where it exists and holds anything,
+    is one Tune can restore (else a fresh run would start a second trial beside the old one), and
+    that each trial's last checkpoint is usable (else the restore fails inside the trial)."""
+    from ray import tune
+
+    if not path.is_dir() or not any(path.iterdir()):
+        return  # nothing to resume: the experiment starts afresh
+    if not tune.Tuner.can_restore(str(path)):
+        raise CLIError(
+            f"--resume: {path} holds no Tune experiment state (the run ended before Tune saved it, e.g. on a "
+            "full disk), so it cannot be resumed and a fresh run would add a second trial beside it; move it "
+            "away to start afresh"
+        )
+    for trial in sorted(p for p in path.iterdir() if p.is_dir()):
+        checkpoints = sorted(trial.glob("checkpoint_*"))
+        problem = checkpoint_problem(checkpoints[-1], everything=True) if checkpoints else None
+        if problem is not None:
+            raise CLIError(f"--resume: the last checkpoint of trial {trial.name}, {checkpoints[-1].name}, {problem}")
+
+
+def _no_space(error: BaseException | None) -> bool:
+    """Whether ``error`` (or what caused it: Tune and Ray wrap a trial's error) is a full disk."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        seen.add(id(error))
+        if isinstance(error, OSError) and error.errno == errno.ENOSPC:
+            return True
+        if "No space left on device" in str(error):
+            return True
+        error = getattr(error, "cause", None) or error.__cause__ or error.__context__
+    return False
 
 
 def _check_reachable(address: str) -> None:
@@ -113,7 +172,7 @@ def cmd_train(args) -> int:
     plans = []
     for name, exp in experiments.items():
         exp = json.loads(json.dumps(exp))  # a private copy
-        exp.setdefault("config", {})
+        exp["config"] = exp.get("config") or {}
         for key, value in set_overrides:
             ef.set_dotted(exp["config"], key[len("config.") :] if key.startswith("config.") else key, value)
         exp["stop"] = {**(exp.get("stop") or {}), **stop_overrides}
@@ -133,7 +192,10 @@ def cmd_train(args) -> int:
     num_samples = args.num_samples
     if num_samples is not None and num_samples < 1:
         raise CLIError(f"--num-samples must be >= 1, got {num_samples}")
-    _check_storage(args.storage)
+    _check_writable("--storage", args.storage, directory=True)
+    if args.resume:
+        for name, _, _ in plans:
+            _check_resumable(Path(args.storage).resolve() / name)
 
     import ray
     import torch
@@ -159,10 +221,14 @@ def cmd_train(args) -> int:
         start_local_ray(args.num_cpus)
     storage = Path(args.storage).resolve()
     interruption = Interruption()
-    summary = []
+    summary, errors = [], []
     try:
         with interruption.handling_signals():
-            summary = _run_plans(plans, args, storage, num_samples, interruption)
+            summary, errors = _run_plans(plans, args, storage, num_samples, interruption)
+    except Exception as e:
+        if _no_space(e):
+            raise StorageFull(_storage_full(args, storage)) from None
+        raise
     except KeyboardInterrupt:  # the second Ctrl-C (or SIGTERM)
         print(
             f"damarl train: stopped at once; `damarl train {args.file} --resume` continues from the last checkpoints",
@@ -174,10 +240,12 @@ def cmd_train(args) -> int:
             ray.shutdown()
     for row in summary:
         print(json.dumps(row))
+    full = [row["trial"] for row, error in zip(summary, errors) if _no_space(error)]
+    if full:
+        raise StorageFull(_storage_full(args, storage, full))
     if interruption.requested:
         print(
-            f"damarl train: interrupted; every running trial saved a checkpoint. Continue with "
-            f"`damarl train {args.file} --resume{'' if args.storage == 'results' else ' --storage ' + args.storage}`",
+            f"damarl train: interrupted; every running trial saved a checkpoint. Continue with `{_resume(args)}`",
             file=sys.stderr,
         )
         return EXIT_TERMINATED if interruption.signal == signal.SIGTERM else EXIT_INTERRUPTED
@@ -185,18 +253,24 @@ def cmd_train(args) -> int:
     return 1 if any(row["error"] for row in summary) else 0
 
 
-def _run_plans(plans, args, storage: Path, num_samples, interruption) -> list[dict]:
-    """Runs (or with ``--resume`` restores and continues) each experiment with Tune; the trial summaries."""
+def _run_plans(plans, args, storage: Path, num_samples, interruption) -> tuple[list[dict], list]:
+    """Runs (or with ``--resume`` restores and continues) each experiment with Tune; the trial
+    summaries and the trials' errors (None for a trial that ran through)."""
     from ray import tune
 
-    summary = []
+    summary, errors = [], []
     for name, exp, config in plans:
         stopper = StopOn(exp["stop"])
         callbacks = [interruption] + ([ProgressTable()] if args.verbose >= 1 else [])
         tune_verbose = max(0, args.verbose - 1)
         path = storage / name
         if args.resume and tune.Tuner.can_restore(str(path)):
-            tuner = tune.Tuner.restore(str(path), trainable=exp["run"], param_space=config, resume_errored=True)
+            try:
+                tuner = tune.Tuner.restore(str(path), trainable=exp["run"], param_space=config, resume_errored=True)
+            except Exception as e:  # noqa: BLE001 - a torn experiment state, in one line
+                if _no_space(e):
+                    raise
+                raise CLIError(f"--resume: Tune cannot restore {path} ({ef.first_line(e)})") from None
             run_config = tuner._local_tuner.get_run_config()  # restored from the experiment state; these are live
             run_config.stop, run_config.callbacks, run_config.verbose = stopper, callbacks, tune_verbose
         else:
@@ -221,9 +295,22 @@ def _run_plans(plans, args, storage: Path, num_samples, interruption) -> list[di
         if stopper.error is not None:
             raise CLIError(f"experiment {name!r}: {stopper.error}")
         summary.extend(_trial_summary(name, r) for r in results)
+        errors.extend(r.error for r in results)
         if interruption.requested:
             break
-    return summary
+    return summary, errors
+
+
+def _resume(args) -> str:
+    """The command that continues this run."""
+    return f"damarl train {args.file} --resume{'' if args.storage == 'results' else ' --storage ' + args.storage}"
+
+
+def _storage_full(args, storage: Path, trials: list[str] | None = None) -> str:
+    """The one line for a disk that filled up under ``--storage``."""
+    which = f" (trials {', '.join(trials)} failed on it)" if trials else ""
+    resume = _resume(args)
+    return f"no space left on device under --storage {storage}{which}; free some space, then continue with `{resume}`"
 
 
 def _trial_summary(experiment: str, result) -> dict:
@@ -275,10 +362,12 @@ def cmd_evaluate(args) -> int:
                 raise CLIError(f"bad delay {flag!r}") from None
         else:
             overrides[key] = value
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
-    for path in (args.json, args.render):
-        if path:  # its directory now, not after the episodes
+    _check_episodes_and_seed(args.episodes, args.seed)
+    if args.render and Path(args.render).suffix.lower() != ".gif":
+        raise CLIError(f"--render {args.render}: the episode is written as a GIF; give a name ending in .gif")
+    for flag, path in (("--json", args.json), ("--render", args.render)):
+        if path:  # now, not after the episodes; its directory too
+            _check_writable(flag, path)
             Path(path).resolve().parent.mkdir(parents=True, exist_ok=True)
     import torch
 
@@ -300,17 +389,29 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _labels(given: str | None, checkpoints: list[str]) -> list[str]:
+    """``--labels`` (one distinct name per checkpoint), else names that tell the checkpoints apart
+    (:func:`rllib_damarl.analysis.evaluation.checkpoint_labels`)."""
+    if not given:
+        return evaluation.checkpoint_labels(checkpoints)
+    labels = given.split(",")
+    if len(labels) != len(checkpoints):
+        raise CLIError(f"--labels has {len(labels)} names for {len(checkpoints)} checkpoints")
+    twice = sorted({label for label in labels if labels.count(label) > 1})
+    if twice:
+        raise CLIError(f"--labels names {', '.join(map(repr, twice))} more than once: give each checkpoint its own")
+    return labels
+
+
 def cmd_crossplay(args) -> int:
     if len(args.checkpoints) < 2:
         raise CLIError("crossplay needs at least two checkpoints")
+    labels = _labels(args.labels, args.checkpoints)
+    _check_episodes_and_seed(args.episodes, args.seed)
+    _check_writable("--out", args.out, directory=True)
     import torch
 
     torch.set_num_threads(1)
-    labels = args.labels.split(",") if args.labels else [Path(c).resolve().name for c in args.checkpoints]
-    if len(labels) != len(args.checkpoints):
-        raise CLIError(f"--labels has {len(labels)} names for {len(args.checkpoints)} checkpoints")
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     try:
         result = evaluation.crossplay(args.checkpoints, episodes=args.episodes, seed=args.seed)
     except evaluation.CheckpointError:
@@ -338,11 +439,9 @@ def cmd_robustness(args) -> int:
         delays = robustness.parse_delays(args.action_delay or ["0..8"])
     except ValueError as e:
         raise CLIError(str(e)) from None
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
-    labels = args.labels.split(",") if args.labels else None
-    if labels is not None and len(labels) != len(args.checkpoints):
-        raise CLIError(f"--labels has {len(labels)} names for {len(args.checkpoints)} checkpoints")
+    _check_episodes_and_seed(args.episodes, args.seed)
+    labels = _labels(args.labels, args.checkpoints)
+    _check_writable("--out", args.out, directory=True)
     import torch
 
     torch.set_num_threads(1)
@@ -447,15 +546,30 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _warnings_in_one_line(command: str, show):
+    """A ``warnings.showwarning`` that prints the package's own warnings (a passed-over checkpoint, a
+    skipped result file) as ``damarl COMMAND: warning: ...``, one line each, and others as ``show`` does."""
+    package = str(Path(__file__).resolve().parent)
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if not str(Path(filename).resolve()).startswith(package):
+            return show(message, category, filename, lineno, file, line)
+        print(f"damarl {command}: warning: {message}", file=file or sys.stderr)
+
+    return showwarning
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if "" not in sys.path and os.getcwd() not in sys.path:
         sys.path.insert(0, os.getcwd())  # as `python -m` has it: a user's env module in the current directory
-    try:
-        return args.func(args)
-    except (CLIError, ExperimentFileError, CheckpointError, WorldError) as e:
-        print(f"damarl {args.command}: error: {e}", file=sys.stderr)
-        return EXIT_USAGE
+    with warnings.catch_warnings():
+        warnings.showwarning = _warnings_in_one_line(args.command, warnings.showwarning)
+        try:
+            return args.func(args)
+        except (CLIError, ExperimentFileError, CheckpointError, WorldError) as e:
+            print(f"damarl {args.command}: error: {e}", file=sys.stderr)
+            return e.status if isinstance(e, CLIError) else EXIT_USAGE
 
 
 if __name__ == "__main__":

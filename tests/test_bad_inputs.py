@@ -4,7 +4,9 @@ any Tune run starts or any results directory is created. (Delay keywords: ``test
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 import pickle
 import sys
 from pathlib import Path
@@ -357,7 +359,7 @@ def test_checkpoints_that_cannot_be_evaluated(ray_session, tmp_path, capsys, mon
     algo.stop()
     one_line_error(capsys, ["evaluate", ppo], "is a PPO checkpoint; greedy evaluation here plays DAMA-DDPG checkpoints")
     # A checkpoint whose config needs a module that is not importable (a user's env elsewhere).
-    (tmp_path / "gone" / "learner_group").mkdir(parents=True)
+    (tmp_path / "gone" / "learner_group" / "learner" / "rl_module").mkdir(parents=True)
     (tmp_path / "gone" / "rllib_checkpoint.json").write_text("{}")
     (tmp_path / "mod").mkdir()
     (tmp_path / "mod" / "user_env_mod.py").write_text("class UserEnv:\n    pass\n")
@@ -448,3 +450,397 @@ def test_each_choice_gives_every_grid_value_once_without_the_product():
         ("b.c = 'y'", {"a": 1, "b": {"c": "y", "e": 3}, "d": 0}),
     ]
     assert each_choice({"a": 1}) == [(None, {"a": 1})]
+
+
+# -- malformed experiment files and overrides ---------------------------------------------------------
+STRUCTURE_CASES = [
+    (BASE.replace("stop: {training_iteration: 1}", "stop: [training_iteration, 1]"), "stop must be a mapping"),
+    (BASE.replace("stop: {training_iteration: 1}", "stop: 1"), "'tiny': stop must be a mapping (KEY: VALUE lines)"),
+    (BASE.split("  config:")[0] + "  config: [gamma, 0.9]\n", "'tiny': config must be a mapping"),
+    (BASE.split("  config:")[0] + "  config: gamma=0.9\n", "config must be a mapping (KEY: VALUE lines), got 'gamma"),
+    ("tiny: damarl/stop_on_target\n", "experiment 'tiny' must be a mapping with env, run, stop, config"),
+    ("- tiny\n- other\n", "expected a mapping of experiment names to {env, run, stop, config}"),
+    (BASE + "  num_samples: many\n", "'tiny': num_samples must be a whole number >= 1, got 'many'"),
+    (BASE + "  num_samples: 0\n", "num_samples must be a whole number >= 1, got 0"),
+    (BASE + "  checkpoint_freq: -1\n", "'tiny': checkpoint_freq must be a whole number >= 0, got -1"),
+    (BASE + "  checkpoint_freq: 2.5\n", "checkpoint_freq must be a whole number >= 0, got 2.5"),
+    ("tiny: {env: damarl/stop_on_target\n", "malformed YAML (line 2)"),
+    (
+        "tiny:\n\tenv: x\n",
+        "malformed YAML (line 2): while scanning for the next token, found character '\\t' that cannot start any",
+    ),
+    (
+        "a: {env: x, run: y}\n---\nb: {env: x, run: y}\n",
+        "malformed YAML (line 2): expected a single document in the stream, but found another document",
+    ),
+    ("tiny: \x07\n", "malformed YAML: unacceptable character #x0007: special characters are not allowed"),
+]
+
+
+@pytest.mark.parametrize("text, needle", STRUCTURE_CASES, ids=[c[1][:40] for c in STRUCTURE_CASES])
+def test_a_malformed_experiment_file_is_one_line(tmp_path, capsys, text, needle):
+    (tmp_path / "bad.yaml").write_text(text)
+    one_line_error(capsys, ["train", str(tmp_path / "bad.yaml"), "--storage", str(tmp_path / "r")], needle)
+    assert not (tmp_path / "r").exists()
+
+
+def test_an_experiment_file_that_is_not_utf8_text(tmp_path, capsys):
+    (tmp_path / "latin1.yaml").write_bytes(BASE.replace("tiny:", "tiny_\xe9:").encode("latin-1"))
+    one_line_error(capsys, ["train", str(tmp_path / "latin1.yaml")], "latin1.yaml: not UTF-8 text (byte 5 is 0xe9)")
+    (tmp_path / "binary.yaml").write_bytes(bytes(range(256)))
+    one_line_error(capsys, ["train", str(tmp_path / "binary.yaml")], "binary.yaml: not UTF-8 text (byte 128 is 0x80)")
+
+
+OVERRIDE_CASES = [
+    (["--set", "env_config.num_agents.x=1"], "bad override 'env_config.num_agents.x': env_config.num_agents is 2, not"),
+    (["--set", "action_delay.agent_0=1"], "bad override 'action_delay.agent_0': action_delay is 1, not a mapping"),
+    (["--set", "env_config..num_agents=3"], "bad override 'env_config..num_agents': an empty part between dots"),
+    (["--set", "config.=3"], "bad override '': an empty part between dots"),
+    (["--set", "env_config=3"], "experiment 'tiny': env_config must be a mapping, got 3"),
+    (["--set", "env_config=[num_agents, 2]"], "env_config must be a mapping, got ['num_agents', 2]"),
+]
+
+
+@pytest.mark.parametrize("extra, needle", OVERRIDE_CASES, ids=[" ".join(c[0]) for c in OVERRIDE_CASES])
+def test_an_override_whose_key_runs_into_a_value_is_one_line(tmp_path, capsys, extra, needle):
+    (tmp_path / "tiny.yaml").write_text(BASE)
+    one_line_error(capsys, ["train", str(tmp_path / "tiny.yaml"), "--storage", str(tmp_path / "r"), *extra], needle)
+    assert not (tmp_path / "r").exists()
+
+
+def test_an_empty_config_takes_overrides(tmp_path, capsys):
+    (tmp_path / "bare.yaml").write_text(BASE.split("  config:")[0] + "  config:\n")
+    one_line_error(capsys, ["train", str(tmp_path / "bare.yaml"), "--set", "gamma=7"], "gamma must be a number")
+
+
+# -- user env modules ---------------------------------------------------------------------------------
+USER_MODULES = {
+    "env_syntax_error": (
+        "class Env(:\n",
+        "env 'env_syntax_error:Env': importing 'env_syntax_error' raised SyntaxError: ",
+    ),
+    "env_raises_at_import": (
+        "raise RuntimeError('no licence server')\n",
+        "importing 'env_raises_at_import' raised RuntimeError: no licence server",
+    ),
+    "env_exits_at_import": ("import sys\nsys.exit(3)\n", "importing 'env_exits_at_import' raised SystemExit: 3"),
+    "env_missing_dependency": (
+        "import no_such_dependency_xyz\n",
+        "cannot import 'env_missing_dependency' (No module named 'no_such_dependency_xyz')",
+    ),
+    "env_ctor_key_error": (
+        "from tests.probe_env import ProbeEnv\n\nclass Env(ProbeEnv):\n    def __init__(self, config=None):\n"
+        "        raise KeyError('port')\n",
+        "experiment 'tiny': env 'env_ctor_key_error:Env' with env_config {'num_agents': 2, 'max_steps': 8} failed to "
+        "build: KeyError: 'port'",
+    ),
+    "env_ctor_os_error": (
+        "class Env:\n    def __init__(self, config=None):\n        raise OSError('simulator not running')\n",
+        "env 'env_ctor_os_error:Env' with env_config {'num_agents': 2, 'max_steps': 8} failed to build: OSError: "
+        "simulator not running",
+    ),
+    "env_ctor_value_error": (
+        "class Env:\n    def __init__(self, config=None):\n        raise ValueError('num_agents must be odd')\n",
+        "env 'env_ctor_value_error:Env' with env_config {'num_agents': 2, 'max_steps': 8}: num_agents must be odd",
+    ),
+    "env_no_agents": (
+        "from tests.probe_env import ProbeEnv\n\nclass Env(ProbeEnv):\n    def __init__(self, config=None):\n"
+        "        super().__init__({'kinds': {}})\n",
+        "experiment 'tiny': env 'env_no_agents:Env' has no agents (its possible_agents and agents are empty)",
+    ),
+}
+
+
+@pytest.mark.parametrize("module", USER_MODULES)
+def test_a_user_env_module_that_fails_is_one_line_naming_it(tmp_path, capsys, monkeypatch, module):
+    source, needle = USER_MODULES[module]
+    (tmp_path / f"{module}.py").write_text(source)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(sys, "path", list(sys.path))  # cli.main may add the current directory
+    (tmp_path / "tiny.yaml").write_text(BASE.replace("damarl/stop_on_target", f"{module}:Env"))
+    one_line_error(capsys, ["train", str(tmp_path / "tiny.yaml"), "--storage", str(tmp_path / "r")], needle)
+    assert not (tmp_path / "r").exists()
+    sys.modules.pop(module, None)
+
+
+# -- output paths, seeds and labels of evaluate / crossplay / robustness -------------------------------
+OUTPUT_CASES = [
+    (["evaluate", "CKPT", "--json", "{tmp}/a_dir"], "--json {tmp}/a_dir: {tmp}/a_dir is a directory, not a file"),
+    (["evaluate", "CKPT", "--json", "{tmp}/a_file/e.json"], "{tmp}/a_file is a file, so {tmp}/a_file/e.json cannot"),
+    (["evaluate", "CKPT", "--json", "{tmp}/locked/e.json"], "--json {tmp}/locked/e.json: {tmp}/locked is not writable"),
+    (["evaluate", "CKPT", "--json", "{tmp}/locked_file"], "{tmp}/locked_file is not writable"),
+    (["evaluate", "CKPT", "--render", "{tmp}/a_dir/x.gif/"], "{tmp}/a_dir/x.gif is a directory, not a file"),
+    (["evaluate", "CKPT", "--render", "{tmp}/ep.png"], "--render {tmp}/ep.png: the episode is written as a GIF"),
+    (["evaluate", "CKPT", "--seed", "-1"], "--seed must be a whole number >= 0, got -1"),
+    (["crossplay", "CKPT", "CKPT", "--out", "{tmp}/a_file"], "--out {tmp}/a_file: {tmp}/a_file is a file, not a dir"),
+    (["crossplay", "CKPT", "CKPT", "--out", "{tmp}/locked/x"], "--out {tmp}/locked/x: {tmp}/locked is not writable"),
+    (["crossplay", "CKPT", "CKPT", "--seed", "-2"], "--seed must be a whole number >= 0, got -2"),
+    (["crossplay", "CKPT", "CKPT", "--episodes", "0"], "--episodes must be >= 1, got 0"),
+    (["crossplay", "CKPT", "CKPT", "--labels", "A,A"], "--labels names 'A' more than once"),
+    (["robustness", "CKPT", "--out", "{tmp}/a_file/r"], "{tmp}/a_file is a file, so {tmp}/a_file/r cannot be a dir"),
+    (["robustness", "CKPT", "--seed", "-1"], "--seed must be a whole number >= 0, got -1"),
+    (["robustness", "CKPT", "CKPT", "--labels", "A,B,A"], "--labels has 3 names for 2 checkpoints"),
+    (["robustness", "CKPT", "CKPT", "--labels", "B,B"], "--labels names 'B' more than once"),
+]
+
+
+@pytest.mark.parametrize("argv, needle", OUTPUT_CASES, ids=[" ".join(c[0][2:]) for c in OUTPUT_CASES])
+def test_outputs_that_cannot_be_written_and_bad_seeds_are_refused_before_any_episode(
+    tmp_path, capsys, monkeypatch, argv, needle
+):
+    """Checked before the checkpoint is even read (here it does not exist): before any episode."""
+    (tmp_path / "a_dir").mkdir()
+    (tmp_path / "a_dir" / "x.gif").mkdir()
+    (tmp_path / "a_file").write_text("a file")
+    (tmp_path / "locked").mkdir()
+    (tmp_path / "locked_file").write_text("{}")
+    locked = (str(tmp_path / "locked"), str(tmp_path / "locked_file"))
+    access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: str(p) not in locked and access(p, mode))  # as for a user
+    ckpt = str(tmp_path / "no_checkpoint_here")
+    argv = [a.replace("CKPT", ckpt).replace("{tmp}", str(tmp_path)) for a in argv]
+    one_line_error(capsys, argv, needle.replace("{tmp}", str(tmp_path)))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_dir", "a_file", "locked", "locked_file"]
+
+
+# -- damarl plot on torn or foreign trial files ---------------------------------------------------------
+def plot_trial(directory: Path, params: bytes | None = None, result: bytes | None = None) -> None:
+    directory.mkdir(parents=True)
+    rows = [{"training_iteration": i, "env_runners": {"num_env_steps_sampled_lifetime": 100 * i,
+             "episode_return_mean": -10.0 + i}} for i in (1, 2)]  # fmt: skip
+    (directory / "params.json").write_bytes(params if params is not None else json.dumps({"seed": 0}).encode())
+    (directory / "result.json").write_bytes(
+        result if result is not None else "".join(json.dumps(r) + "\n" for r in rows).encode()
+    )
+
+
+def test_plot_leaves_out_trials_whose_files_cannot_be_read_naming_each(tmp_path, capsys):
+    plot_trial(tmp_path / "PPO_good_0")
+    plot_trial(tmp_path / "PPO_torn_params", params=b'{"seed": 0, "env_con')
+    plot_trial(tmp_path / "PPO_list_params", params=b"[1, 2]")
+    plot_trial(tmp_path / "PPO_latin1_params", params='{"seed": "\xe9"}'.encode("latin-1"))
+    plot_trial(tmp_path / "PPO_binary_result", result=bytes(range(256)))
+    plot_trial(tmp_path / "PPO_foreign_result", result=b"not json\n[1, 2]\n3\n")
+    assert cli.main(["plot", str(tmp_path), "--out", str(tmp_path / "plots")]) == 0
+    out, err = capsys.readouterr()
+    assert "| PPO | 0 | training | 1 |" in out  # the good trial only
+    warnings = err.strip().splitlines()
+    assert len(warnings) == 5 and all(line.startswith("damarl plot: warning: ") for line in warnings), err
+    for trial, file, why in [
+        ("PPO_torn_params", "params.json", "JSONDecodeError"),
+        ("PPO_list_params", "params.json", "a JSON list, not the trial's config"),
+        ("PPO_latin1_params", "params.json", "UnicodeDecodeError"),
+        ("PPO_binary_result", "result.json", "UnicodeDecodeError"),
+        ("PPO_foreign_result", "result.json", "no result rows in it"),
+    ]:
+        assert any(f"{tmp_path / trial / file}: " in line and why in line for line in warnings), (trial, err)
+
+
+def test_plot_with_no_readable_trial_is_one_error_after_the_warnings(tmp_path, capsys):
+    plot_trial(tmp_path / "PPO_torn", params=b"{")
+    assert cli.main(["plot", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "params.json: unreadable (JSONDecodeError" in err[0], err
+    assert err[1].startswith("damarl plot: error: no Tune trial results (params.json + result.json) under ")
+
+
+# -- checkpoints: several trials, cut short, truncated; labels ------------------------------------------
+def truncate(file: Path) -> Path:
+    file.write_bytes(file.read_bytes()[: file.stat().st_size // 2])
+    return file
+
+
+def copy_checkpoint(source: str, dest: Path, mtime: float | None = None) -> Path:
+    import shutil
+
+    shutil.copytree(source, dest)
+    if mtime is not None:  # which copy is the newest
+        os.utime(dest / "rllib_checkpoint.json", (mtime, mtime))
+    return dest
+
+
+@pytest.mark.ray
+def test_evaluate_says_which_trial_it_took_and_passes_over_unusable_checkpoints(checkpoints, tmp_path, capsys):
+    storage = tmp_path / "results"
+    a = copy_checkpoint(checkpoints["target"], storage / "exp_a" / "DAMADDPG_a_00000" / "checkpoint_000000", 1e9)
+    b = copy_checkpoint(checkpoints["target"], storage / "exp_b" / "DAMADDPG_b_00000" / "checkpoint_000000", 1e9 + 1)
+    cut = copy_checkpoint(checkpoints["target"], b.parent / "checkpoint_000001", 1e9 + 2)  # a save cut short
+    import shutil
+
+    shutil.rmtree(cut / "learner_group")
+    torn = copy_checkpoint(checkpoints["target"], storage / "exp_b" / "DAMADDPG_c_00000" / "checkpoint_000000", 1e9 + 3)
+    torn_file = truncate(torn / "learner_group" / "learner" / "rl_module" / "agent_0" / "module_state.pkl")
+    out = tmp_path / "e.json"
+    assert cli.main(["evaluate", str(storage), "--episodes", "1", "--json", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3, err
+    assert err[0].startswith(
+        f"damarl evaluate: warning: passed over checkpoint {torn}: it has a file that is truncated"
+    )
+    assert err[0].endswith(f"): {torn_file}"), err
+    assert err[1] == (
+        f"damarl evaluate: warning: passed over checkpoint {cut}: it is incomplete (no learner_group/learner/rl_module)"
+    )
+    assert err[2] == (
+        f"damarl evaluate: warning: {storage} holds the checkpoints of 3 trials (exp_a/DAMADDPG_a_00000, "
+        "exp_b/DAMADDPG_b_00000, exp_b/DAMADDPG_c_00000); taking the newest usable one, "
+        "exp_b/DAMADDPG_b_00000/checkpoint_000000 (give a trial's directory to choose)"
+    )
+    assert json.loads(out.read_text())["checkpoint"] == str(b)
+    # One trial: its newest checkpoint, without a word.
+    assert cli.main(["evaluate", str(a.parent), "--episodes", "1"]) == 0
+    assert capsys.readouterr().err == ""
+    one_line_error(
+        capsys, ["evaluate", str(cut)], f"checkpoint {cut} is incomplete (no learner_group/learner/rl_module)"
+    )
+
+
+@pytest.mark.ray
+@pytest.mark.parametrize(
+    "file",
+    [
+        "class_and_ctor_args.pkl",
+        "learner_group/learner/rl_module/agent_0/module_state.pkl",
+        "learner_group/learner/rl_module/metadata.json",
+    ],
+)
+def test_a_truncated_checkpoint_file_is_one_line_naming_it(checkpoints, tmp_path, capsys, file):
+    ckpt = copy_checkpoint(checkpoints["target"], tmp_path / "ckpt")
+    damaged = truncate(ckpt / file)
+    needle = f"checkpoint {ckpt} has a file that is truncated or damaged ("
+    one_line_error(capsys, ["evaluate", str(ckpt)], needle)
+    one_line_error(capsys, ["robustness", str(ckpt), "--episodes", "1", "--out", str(tmp_path / "r")], str(damaged))
+    # load_policies reads the same checkpoint (or one module of it) when the config is built
+    for source in (ckpt, ckpt / "learner_group" / "learner" / "rl_module" / "agent_0"):
+        (tmp_path / "frozen.yaml").write_text(
+            BASE + f"    policies_to_train: [agent_1]\n    load_policies: {{agent_0: {source}}}\n"
+        )
+        if "agent_0" in file or source == ckpt:
+            assert cli.main(["train", str(tmp_path / "frozen.yaml"), "--storage", str(tmp_path / "r")]) == 2
+            err = capsys.readouterr().err.strip()
+            assert len(err.splitlines()) == 1 and str(damaged) in err and "truncated or damaged" in err, err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.ray
+def test_robustness_labels_tell_checkpoints_of_different_trials_apart(checkpoints, tmp_path, capsys):
+    one = copy_checkpoint(checkpoints["target"], tmp_path / "exp" / "DAMADDPG_x_00000" / "checkpoint_000000")
+    two = copy_checkpoint(checkpoints["target"], tmp_path / "exp" / "DAMADDPG_y_00001" / "checkpoint_000000")
+    args = ["--action-delay", "0", "--episodes", "1", "--out", str(tmp_path / "r")]
+    assert cli.main(["robustness", str(one), str(two), *args]) == 0
+    out = capsys.readouterr().out
+    assert "| DAMADDPG_x_00000 |" in out and "| DAMADDPG_y_00001 |" in out and "checkpoint_000000 |" not in out
+
+
+def test_checkpoint_labels_are_short_and_distinct():
+    from rllib_damarl.analysis.evaluation import checkpoint_labels
+
+    assert checkpoint_labels(["/r/e/T1/checkpoint_000000", "/r/e/T2/checkpoint_000000"]) == ["T1", "T2"]
+    assert checkpoint_labels(["/r/e/T/checkpoint_000000", "/r/e/T/checkpoint_000001"]) == [
+        "T/checkpoint_000000",
+        "T/checkpoint_000001",
+    ]
+    assert checkpoint_labels(["/r/a/dama", "/r/b/dama", "/x/ma"]) == ["a/dama", "b/dama", "ma"]
+    assert checkpoint_labels(["/r/a/dama", "/r/a/dama/"]) == ["dama", "dama"]  # one checkpoint, one name
+
+
+# -- --resume of what cannot be resumed -----------------------------------------------------------------
+def crafted_checkpoint(directory: Path) -> Path:
+    """The files of an algorithm checkpoint, whole (what --resume checks before Ray starts)."""
+    (directory / "learner_group" / "learner" / "rl_module").mkdir(parents=True)
+    (directory / "rllib_checkpoint.json").write_text("{}")
+    (directory / "class_and_ctor_args.pkl").write_bytes(pickle.dumps({"class": None}))
+    (directory / "algorithm_state.pkl").write_bytes(pickle.dumps({"counters": list(range(100))}))
+    return directory
+
+
+def test_resume_refuses_an_experiment_without_state_and_a_truncated_last_checkpoint(tmp_path, capsys):
+    (tmp_path / "tiny.yaml").write_text(BASE)
+    storage = tmp_path / "results"
+    trial = storage / "tiny" / "DAMADDPG_damarl_stop_on_target_0_00000"
+    crafted_checkpoint(trial / "checkpoint_000000")
+    (trial / "result.json").write_text("")
+    argv = ["train", str(tmp_path / "tiny.yaml"), "--storage", str(storage), "--resume"]
+    one_line_error(
+        capsys, argv, f"--resume: {storage / 'tiny'} holds no Tune experiment state (the run ended before Tune saved it"
+    )
+    (storage / "tiny" / "tuner.pkl").write_bytes(pickle.dumps({}))  # what Tuner.can_restore looks for
+    crafted_checkpoint(trial / "checkpoint_000001")
+    damaged = truncate(trial / "checkpoint_000001" / "algorithm_state.pkl")
+    one_line_error(
+        capsys,
+        argv,
+        "--resume: the last checkpoint of trial DAMADDPG_damarl_stop_on_target_0_00000, checkpoint_000001, has a file "
+        f"that is truncated or damaged (pickle exhausted before seeing STOP): {damaged}",
+    )
+    import shutil
+
+    shutil.rmtree(trial / "checkpoint_000001")
+    (trial / "checkpoint_000001").mkdir()  # a save that wrote nothing
+    one_line_error(capsys, argv, "checkpoint_000001, is incomplete (no rllib_checkpoint.json, class_and_ctor_args.pkl")
+    assert sorted(p.name for p in (storage / "tiny").iterdir()) == [
+        "DAMADDPG_damarl_stop_on_target_0_00000",
+        "tuner.pkl",
+    ]  # nothing added
+
+
+# -- a full disk under --storage ------------------------------------------------------------------------
+def test_a_full_disk_is_told_apart_from_other_errors_through_their_causes():
+    from ray.exceptions import RayTaskError
+
+    full = OSError(errno.ENOSPC, "No space left on device", "/results/tiny/result.json")
+    wrapped = RuntimeError("Trial failed")
+    wrapped.__cause__ = full
+    assert cli._no_space(full) and cli._no_space(wrapped)
+    assert cli._no_space(RayTaskError("save", "OSError: [Errno 28] No space left on device: 'x'", full))
+    assert not cli._no_space(OSError(errno.EACCES, "Permission denied")) and not cli._no_space(None)
+
+
+@pytest.mark.ray
+def test_a_full_disk_during_train_is_one_line_and_resume_adds_no_second_trial(
+    ray_session, tmp_path, capsys, monkeypatch
+):
+    """Tune's driver writes each trial's result.json; a full disk there ends the run with one line
+    naming the storage, exit 1; ``--resume`` then never starts a second trial beside the first."""
+    from ray.tune.logger.json import JsonLoggerCallback
+
+    def full(self, iteration, trial, result):
+        raise OSError(errno.ENOSPC, "No space left on device", str(Path(trial.local_path) / "result.json"))
+
+    monkeypatch.setattr(JsonLoggerCallback, "log_trial_result", full)
+    yaml_file, storage = tmp_path / "tiny.yaml", tmp_path / "results"
+    yaml_file.write_text(BASE)
+    argv = ["train", str(yaml_file), "--storage", str(storage), "--verbose", "0"]
+    assert cli.main(argv) == 1
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("damarl train")]
+    assert err == [
+        f"damarl train: error: no space left on device under --storage {storage}; free some space, then continue "
+        f"with `damarl train {yaml_file} --resume --storage {storage}`"
+    ]
+    (trial,) = [p for p in (storage / "tiny").iterdir() if p.is_dir()]
+    monkeypatch.undo()
+    assert cli.main([*argv, "--resume"]) == 0
+    summary = json.loads(capsys.readouterr().out.splitlines()[-2])
+    assert summary["trial"] == trial.name and summary["iterations"] == 1 and summary["error"] is None
+    assert [p for p in (storage / "tiny").iterdir() if p.is_dir()] == [trial]  # the same trial, continued
+
+
+@pytest.mark.ray
+def test_a_full_disk_when_a_trial_saves_its_checkpoint_is_one_line(ray_session, tmp_path, capsys):
+    """In the trial's actor (Ray wraps the OSError): one line naming the storage and the trial, exit
+    1; nothing it left is taken for a checkpoint."""
+    from ray import tune
+
+    from tests.full_disk import FullDiskDAMADDPG
+
+    tune.register_trainable("FullDiskDAMADDPG", FullDiskDAMADDPG)
+    yaml_file, storage = tmp_path / "tiny.yaml", tmp_path / "results"
+    yaml_file.write_text(BASE.replace("run: DAMADDPG", "run: FullDiskDAMADDPG"))
+    assert cli.main(["train", str(yaml_file), "--storage", str(storage), "--verbose", "0"]) == 1
+    out, err = capsys.readouterr()
+    (trial,) = [p for p in (storage / "tiny").iterdir() if p.is_dir()]
+    assert [line for line in err.splitlines() if line.startswith("damarl train")] == [
+        f"damarl train: error: no space left on device under --storage {storage} (trials {trial.name} failed on "
+        f"it); free some space, then continue with `damarl train {yaml_file} --resume --storage {storage}`"
+    ], err
+    one_line_error(capsys, ["evaluate", str(storage)], "no algorithm checkpoint at")

@@ -14,6 +14,7 @@ That is the mismatch (robustness) evaluation.
 from __future__ import annotations
 
 import pickle
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +65,33 @@ class Trained:
             agents,
             policy_of,
         )
+
+
+def checkpoint_labels(checkpoints: list[str | Path | Trained]) -> list[str]:
+    """Short names that tell the checkpoints apart (paths, or loaded runs): the last part of each path,
+    or for Tune's ``checkpoint_NNNNNN`` its trial directory's name; where two names are equal, more of
+    their paths (``trial/checkpoint_000003``, ``experiment/trial``). The same checkpoint twice keeps
+    one name."""
+    paths = [Path(c.path if isinstance(c, Trained) else c).resolve() for c in checkpoints]
+
+    def names(path: Path) -> list[str]:  # longer and longer, the trial's name first
+        parts = path.parts[1:] or (str(path),)
+        out = ["/".join(parts[-k:]) for k in range(1, len(parts) + 1)]
+        return [parts[-2], *out[1:]] if len(out) > 1 and re.fullmatch(r"checkpoint_\d+", parts[-1]) else out
+
+    options = [names(p) for p in paths]
+    chosen = [0] * len(paths)
+    while True:
+        labels = [o[min(i, len(o) - 1)] for o, i in zip(options, chosen)]
+        clash = [
+            k
+            for k, label in enumerate(labels)
+            if any(label == other and paths[k] != paths[j] for j, other in enumerate(labels) if j != k)
+        ]
+        if not clash or all(chosen[k] >= len(options[k]) - 1 for k in clash):
+            return labels
+        for k in clash:
+            chosen[k] += 1
 
 
 def load(path: str | Path) -> Trained:

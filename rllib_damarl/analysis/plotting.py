@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections import defaultdict
 from pathlib import Path
 
@@ -59,16 +60,39 @@ def _variant(params: dict, trial_dir: Path) -> str:
     return variant_name(centralized, aware)
 
 
+def _read_trial(params_file: Path, result_file: Path) -> tuple[dict, list[dict]] | None:
+    """A trial's params and result rows; None, with a warning naming the file, where one is torn or
+    not what Tune writes (a run killed while writing it, a disk that filled up, a stray file)."""
+    try:
+        params = json.loads(params_file.read_bytes().decode("utf-8"))
+        if not isinstance(params, dict):
+            raise ValueError(f"a JSON {type(params).__name__}, not the trial's config")
+    except (OSError, ValueError) as e:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        warnings.warn(f"{params_file}: unreadable ({type(e).__name__}: {e}); its run is left out", stacklevel=2)
+        return None
+    try:
+        rows = result_rows.read(result_file)
+    except (OSError, ValueError) as e:
+        warnings.warn(f"{result_file}: unreadable ({type(e).__name__}: {e}); its run is left out", stacklevel=2)
+        return None
+    if not rows and result_file.stat().st_size:
+        warnings.warn(f"{result_file}: no result rows in it (torn or not Tune's); its run is left out", stacklevel=2)
+    return params, rows
+
+
 def read_runs(results_dir: str | Path) -> list[dict]:
-    """Every trial below ``results_dir``: its variant, delay, seed, measure and (steps, return) curve."""
+    """Every trial below ``results_dir``: its variant, delay, seed, measure and (steps, return) curve.
+    A trial whose files cannot be read is left out with a warning naming the file."""
     runs = []
     for params_file in sorted(Path(results_dir).glob("**/params.json")):
         trial = params_file.parent
         result_file = trial / "result.json"
         if not result_file.is_file():
             continue
-        params = json.loads(params_file.read_text())
-        rows = result_rows.read(result_file)
+        read = _read_trial(params_file, result_file)
+        if read is None:
+            continue
+        params, rows = read
         points, measure = result_rows.greedy_points(rows, params.get("evaluation_interval")), "greedy"
         if not points:
             points, measure = result_rows.training_points(rows), "training"

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from rllib_damarl.analysis.evaluation import GreedyAgents, Trained, load, make_world, play
+from rllib_damarl.analysis.evaluation import GreedyAgents, Trained, checkpoint_labels, load, make_world, play
 from rllib_damarl.analysis.plotting import pyplot
 from rllib_damarl.analysis.stats import bootstrap_ci
 from rllib_damarl.delays.models import RandomDelay
@@ -106,9 +106,7 @@ def robustness(
     :class:`~rllib_damarl.analysis.evaluation.Trained`."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    labels = (
-        list(labels) if labels else [Path(c.path if isinstance(c, Trained) else c).resolve().name for c in checkpoints]
-    )
+    labels = list(labels) if labels else checkpoint_labels(list(checkpoints))
     if len(labels) != len(checkpoints):
         raise ValueError(f"{len(labels)} labels for {len(checkpoints)} checkpoints")
     rows = []

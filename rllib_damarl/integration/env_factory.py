@@ -131,7 +131,9 @@ def resolve_env_name(env: str) -> str:
 def register_import(name: str) -> str:
     """Registers ``module:Class`` (a MultiAgentEnv class or an env creator) with Tune's env registry
     under that very name, importing the module as ``python -m`` would (the current directory on the
-    path); idempotent. The env then travels as a name: in trial names, configs and checkpoints."""
+    path); idempotent. The env then travels as a name: in trial names, configs and checkpoints.
+    Raises ValueError in one line for a module that cannot be imported or fails while it is (whatever
+    it raised), or a name it does not hold."""
     import importlib
 
     if _global_registry.contains(ENV_CREATOR, name):
@@ -143,6 +145,11 @@ def register_import(name: str) -> str:
         target = importlib.import_module(module_name)
     except ImportError as e:
         raise ValueError(f"env {name!r}: cannot import {module_name!r} ({e})") from None
+    except (Exception, SystemExit) as e:  # noqa: BLE001 - the user's module failed while it ran: say how
+        detail = (str(e).strip().splitlines() or [""])[0]
+        raise ValueError(
+            f"env {name!r}: importing {module_name!r} raised {type(e).__name__}" + (f": {detail}" if detail else "")
+        ) from None
     for part in attr.split("."):
         if not hasattr(target, part):
             raise ValueError(f"env {name!r}: {module_name!r} has no {attr!r}")

@@ -99,28 +99,52 @@ def locate(file: str | Path) -> Path:
 
 def load(file: str | Path) -> dict[str, dict]:
     """Reads the experiments of a YAML file or shipped tuned example
-    (``{name: {env, run, stop, config, ...}}``)."""
+    (``{name: {env, run, stop, config, ...}}``), each checked by :func:`check_experiment`."""
     path = locate(file)
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ExperimentFileError(f"{path}: not UTF-8 text (byte {e.start} is {e.object[e.start]:#04x})") from None
+    except OSError as e:
+        raise ExperimentFileError(f"{path}: cannot be read ({e.strerror or e})") from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as e:
         where = getattr(e, "problem_mark", None)
         at = f" (line {where.line + 1})" if where is not None else ""
-        raise ExperimentFileError(f"{path}: malformed YAML{at}: {getattr(e, 'problem', e)}") from None
+        problem = getattr(e, "problem", None) or (str(e).splitlines() or [type(e).__name__])[0]
+        context = getattr(e, "context", None)  # e.g. "expected a single document in the stream"
+        problem = f"{context}, {problem}" if context else problem
+        raise ExperimentFileError(f"{path}: malformed YAML{at}: {problem}") from None
     if not isinstance(data, dict) or not data:
         raise ExperimentFileError(f"{path}: expected a mapping of experiment names to {{env, run, stop, config}}")
     for name, exp in data.items():
-        if not isinstance(exp, dict):
-            raise ExperimentFileError(f"{path}: experiment {name!r} must be a mapping with env, run, stop, config")
-        unknown = set(exp) - EXPERIMENT_KEYS
-        if unknown:
-            raise ExperimentFileError(
-                f"{path}: experiment {name!r} has unknown keys {sorted(unknown)}; allowed: {sorted(EXPERIMENT_KEYS)}"
-            )
-        for key in ("env", "run"):
-            if key not in exp and not (key == "env" and "env" in (exp.get("config") or {})):
-                raise ExperimentFileError(f"{path}: experiment {name!r} has no {key!r}")
+        check_experiment(f"{path}: experiment {name!r}", exp)
     return data
+
+
+def _is_count(value: Any, least: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= least
+
+
+def check_experiment(where: str, exp: Any) -> None:
+    """That ``exp`` has an experiment's structure: a mapping of known keys with an env and a run,
+    ``stop`` and ``config`` mappings (or empty), ``num_samples`` a whole number >= 1 and
+    ``checkpoint_freq`` one >= 0. ``where`` begins each error message."""
+    if not isinstance(exp, Mapping):
+        raise ExperimentFileError(f"{where} must be a mapping with env, run, stop, config, got {exp!r}")
+    unknown = set(exp) - EXPERIMENT_KEYS
+    if unknown:
+        raise ExperimentFileError(f"{where} has unknown keys {sorted(unknown)}; allowed: {sorted(EXPERIMENT_KEYS)}")
+    for key in ("stop", "config"):
+        if exp.get(key) is not None and not isinstance(exp[key], Mapping):
+            raise ExperimentFileError(f"{where}: {key} must be a mapping (KEY: VALUE lines), got {exp[key]!r}")
+    for key in ("env", "run"):
+        if key not in exp and not (key == "env" and "env" in (exp.get("config") or {})):
+            raise ExperimentFileError(f"{where} has no {key!r}")
+    for key, least in (("num_samples", 1), ("checkpoint_freq", 0)):
+        if key in exp and not _is_count(exp[key], least):
+            raise ExperimentFileError(f"{where}: {key} must be a whole number >= {least}, got {exp[key]!r}")
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -138,13 +162,19 @@ def parse_assignment(text: str) -> tuple[str, Any]:
 
 
 def set_dotted(target: dict, key: str, value: Any) -> None:
-    """``set_dotted(cfg, "env_config.N", 4)`` sets ``cfg["env_config"]["N"] = 4``."""
+    """``set_dotted(cfg, "env_config.N", 4)`` sets ``cfg["env_config"]["N"] = 4`` (creating the
+    mappings on the way). Raises ExperimentFileError for an empty part of the key, or a part on the way
+    that holds something other than a mapping."""
     parts = key.split(".")
+    if not all(parts):
+        raise ExperimentFileError(f"bad override {key!r}: an empty part between dots")
     node = target
-    for part in parts[:-1]:
+    for i, part in enumerate(parts[:-1]):
         node = node.setdefault(part, {})
         if not isinstance(node, dict):
-            raise ExperimentFileError(f"bad override {key!r}: {part!r} is not a mapping")
+            raise ExperimentFileError(
+                f"bad override {key!r}: {'.'.join(parts[: i + 1])} is {node!r}, not a mapping of further keys"
+            )
     node[parts[-1]] = value
 
 
@@ -177,9 +207,39 @@ def resolve_env(name: str, env: Any) -> str:
         raise ExperimentFileError(f"experiment {name!r}: {e}") from None
 
 
+def first_line(e: BaseException) -> str:
+    """An exception in one line: its type and the first line of its message."""
+    return f"{type(e).__name__}: {(str(e).strip().splitlines() or [''])[0]}".rstrip(": ")
+
+
+def probe_agents(name: str, env: str, env_config: Mapping[str, Any]) -> list[str]:
+    """The agent ids of experiment ``name``'s env, built once with ``env_config`` (grid searches at
+    their first value). Whatever the env's constructor raises (a user's env may raise anything), and
+    an env without agents, is an ExperimentFileError in one line naming the env."""
+    try:
+        probe = make_env(env, first_choice(env_config))
+    except (ValueError, TypeError) as e:  # the env's own word on its settings
+        raise ExperimentFileError(f"experiment {name!r}: env {env!r} with env_config {env_config!r}: {e}") from None
+    except Exception as e:  # noqa: BLE001 - any other failure of the env's constructor, named
+        raise ExperimentFileError(
+            f"experiment {name!r}: env {env!r} with env_config {env_config!r} failed to build: {first_line(e)}"
+        ) from None
+    try:
+        agents = [str(a) for a in (getattr(probe, "possible_agents", None) or getattr(probe, "agents", None) or [])]
+    finally:
+        probe.close()
+    if not agents:
+        raise ExperimentFileError(
+            f"experiment {name!r}: env {env!r} has no agents (its possible_agents and agents are empty); "
+            "a multi-agent env needs at least one"
+        )
+    return agents
+
+
 def build_config(name: str, exp: Mapping[str, Any]):
     """The AlgorithmConfig of one experiment (search spaces left for Tune to resolve)."""
     ensure_registered()  # ray.shutdown() may have emptied Tune's registry since the import
+    check_experiment(f"experiment {name!r}", exp)
     cfg = copy.deepcopy(dict(exp.get("config") or {}))
     env = resolve_env(name, cfg.pop("env", None) or exp.get("env"))
     config = algorithm_class(exp["run"]).get_default_config()
@@ -194,14 +254,11 @@ def build_config(name: str, exp: Mapping[str, Any]):
     if unknown:
         raise ExperimentFileError(f"experiment {name!r}: unknown config key(s) {unknown} for {exp['run']}")
 
+    if not isinstance(env_config, Mapping):
+        raise ExperimentFileError(f"experiment {name!r}: env_config must be a mapping, got {env_config!r}")
+    agents = probe_agents(name, env, env_config)
     config.environment(env, env_config=env_config)
     if mapping is None:  # one policy per agent, named after it (the paper's setting)
-        try:
-            probe = make_env(env, first_choice(env_config))
-        except (ValueError, TypeError) as e:
-            raise ExperimentFileError(f"experiment {name!r}: env {env!r} with env_config {env_config!r}: {e}") from None
-        agents = [str(a) for a in (probe.possible_agents or probe.agents)]
-        probe.close()
         mapping = {a: a for a in agents}
     if not isinstance(mapping, Mapping):
         raise ExperimentFileError(

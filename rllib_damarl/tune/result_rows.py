@@ -38,14 +38,21 @@ def one_per_iteration(rows: Iterable[dict]) -> list[dict]:
 
 
 def read(result_file: str | Path) -> list[dict]:
-    """The rows of a trial's ``result.json``, one per iteration (a torn last line is skipped)."""
+    """The rows of a trial's ``result.json``, one per iteration (a torn last line is skipped, and so
+    is a line that is not a JSON object).
+
+    Raises:
+        UnicodeDecodeError: for a file that is not UTF-8 text (not a result file).
+    """
     rows = []
-    for line in Path(result_file).read_text().splitlines():
+    for line in Path(result_file).read_bytes().decode("utf-8").splitlines():
         if line.strip():
             try:
-                rows.append(json.loads(line))
+                row = json.loads(line)
             except json.JSONDecodeError:
                 continue  # a line the trial was writing when it was killed
+            if isinstance(row, dict):
+                rows.append(row)
     return one_per_iteration(rows)
 
 
