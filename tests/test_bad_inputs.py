@@ -187,6 +187,8 @@ TRAIN_CASES = [
     (["--set", "gumbel_tau=0"], "gumbel_tau must be a number > 0, got 0"),
     (["--stop", "training_iteration=abc"], "stop condition training_iteration='abc': the bound must be a number"),
     (["--stop", "training_iteration=-1"], "stop condition training_iteration=-1: the bound must be > 0"),
+    (["--stop", "env_runners//episode_return_mean=1"], "stop condition 'env_runners//episode_return_mean': an empty"),
+    (["--stop", "/training_iteration=1"], "stop condition '/training_iteration': an empty part between slashes"),
     (["--num-samples", "0"], "--num-samples must be >= 1, got 0"),
     (["--set", "action_delay=100"], "an action delay of 100 steps is not shorter than the episode (8 steps)"),
     (  # a bad later value of a grid search, found before Tune starts (not only the first value)

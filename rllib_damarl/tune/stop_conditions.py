@@ -25,10 +25,12 @@ class UnknownStopMetric(KeyError):
 
 
 def check_stop(stop: Mapping[str, Any]) -> dict:
-    """``stop`` with every bound checked: a finite number, > 0 (a bound of 0 or less would stop a
-    run before it trains)."""
+    """``stop`` with every key and bound checked: a key without an empty part between its ``/``, a
+    bound that is a finite number > 0 (a bound of 0 or less would stop a run before it trains)."""
     out = {}
     for key, bound in stop.items():
+        if not all(str(key).split("/")):
+            raise ValueError(f"stop condition {key!r}: an empty part between slashes (give a result key, a/b)")
         if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not math.isfinite(bound):
             raise ValueError(f"stop condition {key}={bound!r}: the bound must be a number")
         if bound <= 0:
