@@ -237,11 +237,14 @@ def test_an_env_that_is_neither_registered_nor_importable(tmp_path, capsys, env,
 
 
 def test_train_names_the_tuned_examples_when_the_file_is_missing(tmp_path, capsys):
+    from rllib_damarl.tune import tuned_examples
+
     one_line_error(
         capsys,
         ["train", "quickstrat"],
-        "no such file or tuned example: quickstrat; the tuned examples are delay_models, fig4_cooperative_tasks, ",
+        f"no such file or tuned example: quickstrat; the tuned examples are {', '.join(tuned_examples.names())} ",
     )
+    assert {"delay_models", "fig4_cooperative_tasks", "quickstart"} <= set(tuned_examples.names())
 
 
 @pytest.mark.ray
