@@ -4,6 +4,8 @@ Public API:
 
 * :class:`DAMADDPGConfig` / :class:`DAMADDPG` - the paper's algorithm (and its MA, DA, DDPG
   ablations as per-policy switches) on RLlib's new API stack.
+* :class:`DAMAPPOConfig` / :class:`DAMAPPO` - RLlib's PPO with a centralized value function
+  (delay-aware MAPPO; its MA-PPO, DA-PPO, PPO ablations as per-policy switches).
 * :class:`DelayedMultiAgentEnv` - the delayed world (per-agent action / observation delays).
 * :class:`PendingActions` - the delay-aware observation (an env-to-module connector).
 * :func:`with_delays` - both, from one delay configuration, on any ``AlgorithmConfig``.
@@ -13,7 +15,8 @@ Public API:
 * :class:`EpisodeMetrics` - task metrics (e.g. predator-prey touches) in RLlib's results.
 * :func:`trial_name` - Tune trial names after the user's env (not ``damarl/delayed``).
 
-Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` and the env names
+Importing the package runs :func:`register`: the Tune trainables ``"DAMADDPG"`` and ``"DAMAPPO"``
+and the env names
 ``damarl/mpe_speaker_listener``,
 ``damarl/mpe_spread``, ``damarl/mpe_tag``, ``damarl/intersection``, ``damarl/stop_on_target``,
 ``damarl/delayed`` and ``damarl/delayed_single``.
@@ -22,6 +25,7 @@ Importing the package runs :func:`register`: the Tune trainable ``"DAMADDPG"`` a
 from rllib_damarl import _moved
 from rllib_damarl._version import __version__ as __version__
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG, DAMADDPGConfig, JointReplayBuffer
+from rllib_damarl.algorithms.dama_ppo import DAMAPPO, DAMAPPOConfig
 from rllib_damarl.delays.config import AgentDelay, DelayConfig
 from rllib_damarl.delays.models import ConstantDelay, DelayModel, RandomDelay
 from rllib_damarl.delays.pending_actions import PendingActions
@@ -39,6 +43,8 @@ register()
 __all__ = [
     "DAMADDPG",
     "DAMADDPGConfig",
+    "DAMAPPO",
+    "DAMAPPOConfig",
     "JointReplayBuffer",
     "AgentDelay",
     "ConstantDelay",

@@ -1,1 +1,1 @@
-"""RLlib algorithms shipped by rllib-damarl."""
+"""RLlib algorithms shipped by rllib-damarl: DAMA-DDPG (``dama_ddpg``) and DAMA-PPO (``dama_ppo``)."""

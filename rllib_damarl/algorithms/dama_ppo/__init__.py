@@ -1,0 +1,25 @@
+"""DAMA-PPO: config, algorithm, the joint value input's learner connector piece, torch learner and
+RLModule, and the four variants as switches."""
+
+from rllib_damarl.algorithms.dama_ppo.dama_ppo import DAMAPPO, DAMAPPOConfig
+from rllib_damarl.algorithms.dama_ppo.joint_observations import (
+    JOINT_OBS,
+    EnvStepTable,
+    JointObservations,
+    joint_obs_dim,
+)
+from rllib_damarl.algorithms.dama_ppo.torch import DAMAPPOTorchLearner, DAMAPPOTorchRLModule
+from rllib_damarl.algorithms.dama_ppo.variants import VARIANTS, variant_name
+
+__all__ = [
+    "DAMAPPO",
+    "DAMAPPOConfig",
+    "DAMAPPOTorchLearner",
+    "DAMAPPOTorchRLModule",
+    "EnvStepTable",
+    "JOINT_OBS",
+    "JointObservations",
+    "VARIANTS",
+    "joint_obs_dim",
+    "variant_name",
+]

@@ -1,0 +1,270 @@
+"""DAMA-PPO on RLlib's new API stack: config and algorithm.
+
+DAMA-PPO is RLlib's PPO with a centralized value function (MAPPO's centralized training) on
+delay-augmented observations: per policy a stochastic actor on its own observation x_i and a value
+function over all agents' observations at the same env step, the row's own agent first. Its
+ablations are per-policy switches, as DAMA-DDPG's:
+
+=========  ======================  ====================
+variant    ``centralized_critic``  delay aware
+=========  ======================  ====================
+DAMA-PPO   True                    True
+MA-PPO     True                    False
+DA-PPO     False                   True
+PPO        False                   False
+=========  ======================  ====================
+
+Delays and delay awareness come from :func:`rllib_damarl.with_delays` (``aware`` per policy);
+``centralized_critic`` (like every training field) can be overridden per policy through
+``config.rl_module(algorithm_config_overrides_per_module={...})``. With ``centralized_critic=False``
+a policy is RLlib's PPO unchanged: the same RLModule code, the same losses, the same learner
+connector pipeline (no piece is inserted when no policy is centralized), so for the same seed the
+weights are RLlib PPO's bit for bit. Everything else (sampling, GAE, minibatches, epochs, KL, the
+training step) is RLlib's PPO: ``DAMAPPO`` subclasses ``PPO`` and changes only its default config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
+from ray.rllib.algorithms.ppo import PPO, PPOConfig
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.rllib.utils.annotations import override
+
+from rllib_damarl.algorithms.dama_ppo.joint_observations import joint_obs_dim
+from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_learner import DAMAPPOTorchLearner
+from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import (
+    CENTRALIZED_CRITIC,
+    JOINT_OBS_DIM,
+    JOINT_OBS_LAYOUT,
+    DAMAPPOTorchRLModule,
+)
+from rllib_damarl.delays.config import first_choice
+from rllib_damarl.integration.env_factory import make_env
+from rllib_damarl.integration.with_delays import policy_id_of
+
+
+def _probe(env_spec: Any, env_config: dict) -> tuple:
+    """Every agent id of an env, in game order (sorted by str)."""
+    env = make_env(env_spec, env_config)
+    try:
+        return tuple(sorted(env.possible_agents or env.agents, key=str))
+    finally:
+        env.close()
+
+
+@functools.lru_cache(maxsize=64)
+def _probe_cached(env_key: str) -> tuple:
+    """:func:`_probe`, built once per env + env_config (given as JSON)."""
+    return _probe(*json.loads(env_key))
+
+
+def _as_dict(model_config: Any) -> dict:
+    if dataclasses.is_dataclass(model_config):
+        return dataclasses.asdict(model_config)
+    return dict(model_config or {})
+
+
+def _is_bool(v: Any) -> bool:
+    return isinstance(v, (bool, np.bool_))
+
+
+class DAMAPPOConfig(PPOConfig):
+    """Builder for :class:`DAMAPPO`. Defaults are RLlib PPO's, plus ``centralized_critic=True``.
+
+    Example::
+
+        config = (
+            DAMAPPOConfig()
+            .environment("damarl/mpe_spread")
+            .multi_agent(policies=["agent_0", "agent_1", "agent_2"],
+                         policy_mapping_fn=lambda aid, *a, **kw: aid)
+        )
+        config = with_delays(config, action_delay=1)      # DAMA-PPO; aware=False for MA-PPO
+        algo = config.build_algo()
+    """
+
+    def __init__(self, algo_class=None):
+        super().__init__(algo_class=algo_class or DAMAPPO)
+        self.centralized_critic = True
+
+    @override(AlgorithmConfig)
+    def multi_agent(self, *, policies=NotProvided, **kwargs) -> DAMAPPOConfig:
+        """As :meth:`AlgorithmConfig.multi_agent`, but the policies are kept sorted by id: modules are
+        built (their initial weights drawn from the seeded RNG) in ``config.policies`` order, and a
+        ``set`` of ids iterates in a per-process hash order. (RLlib's PPO with the same ids given as
+        a sorted list builds them in the same order.)"""
+        super().multi_agent(policies=policies, **kwargs)
+        if policies is not NotProvided:
+            self.policies = dict(sorted(self.policies.items(), key=lambda item: str(item[0])))
+        return self
+
+    @override(PPOConfig)
+    def training(self, *, centralized_critic: bool = NotProvided, **kwargs) -> DAMAPPOConfig:
+        """DAMA-PPO's training settings (plus PPOConfig's: lr, gamma, lambda_, clip_param,
+        num_epochs, minibatch_size, entropy_coeff, vf_loss_coeff, vf_clip_param, ...).
+
+        Args:
+            centralized_critic: the value function takes all agents' observations at the same env
+                step, the row's own agent first, then the others in game order, then a presence flag
+                per other agent (MAPPO's centralized value; True, the default), or only the policy's
+                own observation (RLlib's PPO; False). The actor always sees its own observation only.
+        """
+        super().training(**kwargs)
+        if centralized_critic is not NotProvided:
+            self.centralized_critic = centralized_critic
+        return self
+
+    # -- the game: agents and their policies ----------------------------------------------------
+    def game_agents(self) -> list[tuple[Any, Any]]:
+        """(agent id, policy id) for every agent of the env, in game order (sorted agent ids)."""
+        env_config = first_choice(dict(self.env_config or {}))  # Tune may still have to sample it
+        try:
+            agents = _probe_cached(json.dumps([self.env, env_config], sort_keys=True))
+        except TypeError:  # an env class, or a config that is not JSON: probe without the cache
+            agents = _probe(self.env, env_config)
+        return [(aid, policy_id_of(self, aid)) for aid in agents]
+
+    def centralized_policies(self) -> list:
+        """The policies whose value function is centralized (after per-policy overrides)."""
+        return [pid for pid in self.policies if self.get_config_for_module(pid).centralized_critic is True]
+
+    @override(PPOConfig)
+    def validate(self) -> None:
+        super().validate()
+        errors = []
+        if not self.enable_rl_module_and_learner or not self.enable_env_runner_and_connector_v2:
+            errors.append("DAMA-PPO runs on the new API stack only")
+        overrides = self.algorithm_config_overrides_per_module or {}
+        if self.policies and overrides:
+            unknown = sorted(map(str, set(overrides) - set(self.policies)))
+            if unknown:
+                errors.append(
+                    f"algorithm_config_overrides_per_module names unknown policies {unknown}; "
+                    f"policies: {sorted(map(str, self.policies))}"
+                )
+        switches = {None: self.centralized_critic}
+        for pid, values in overrides.items():
+            if CENTRALIZED_CRITIC in dict(values):
+                switches[pid] = dict(values)[CENTRALIZED_CRITIC]
+        for pid, value in switches.items():
+            if not _is_bool(value):
+                where = "" if pid is None else f"policy {pid!r}: "
+                errors.append(f"{where}centralized_critic must be True or False, got {value!r}")
+        if errors:
+            raise ValueError("DAMAPPOConfig: " + "; ".join(errors))
+        if not self.is_multi_agent:
+            if self.centralized_critic:
+                raise ValueError(
+                    "DAMAPPOConfig: a centralized critic needs a multi-agent config (config.multi_agent("
+                    "policies=..., policy_mapping_fn=...)); for single-agent PPO set "
+                    "training(centralized_critic=False)"
+                )
+            return
+        central = self.centralized_policies()
+        if not central:
+            return
+        mc = self.model_config
+        if mc.get("vf_share_layers"):
+            errors.append(
+                "a centralized critic cannot share the actor's encoder: vf_share_layers must be False "
+                "(the actor reads its own observation, the value function the joint one)"
+            )
+        if mc.get("use_lstm") or mc.get("use_attention"):
+            errors.append("a centralized critic supports feed-forward models only: use_lstm must be False")
+        for pid in central:
+            c = self.get_config_for_module(pid)
+            if not c.use_critic:
+                errors.append(f"policy {pid!r}: a centralized critic needs use_critic=True (it is the value function)")
+        if not self.add_default_connectors_to_learner_pipeline:
+            errors.append(
+                "a centralized critic needs RLlib's default learner connector pieces "
+                "(add_default_connectors_to_learner_pipeline=True): the joint input goes in after "
+                "AddObservationsFromEpisodesToBatch"
+            )
+        if errors:
+            raise ValueError("DAMAPPOConfig: " + "; ".join(errors))
+        if self.env is not None and self.policies:
+            for aid, pid in self.game_agents():
+                if pid not in self.policies:
+                    raise ValueError(
+                        f"DAMAPPOConfig: policy_mapping_fn maps agent {aid!r} to {pid!r}, which is not "
+                        f"in config.policies {sorted(map(str, self.policies))}"
+                    )
+
+    # -- RLlib hooks ----------------------------------------------------------------------------
+    @override(AlgorithmConfig)
+    def get_config_for_module(self, module_id):
+        """As RLlib's, but also on a frozen config (RLlib 2.61 copies it frozen, then fails to apply
+        the per-module overrides): the override copy is built unfrozen, then frozen."""
+        if module_id in self.algorithm_config_overrides_per_module and module_id not in self._per_module_overrides:
+            config = self.copy(copy_frozen=False).update_from_dict(
+                self.algorithm_config_overrides_per_module[module_id]
+            )
+            if self._is_frozen:
+                config.freeze()
+            self._per_module_overrides[module_id] = config
+        return super().get_config_for_module(module_id)
+
+    @override(PPOConfig)
+    def get_default_rl_module_spec(self) -> RLModuleSpec:
+        return RLModuleSpec(module_class=DAMAPPOTorchRLModule)
+
+    @override(PPOConfig)
+    def get_default_learner_class(self):
+        return DAMAPPOTorchLearner
+
+    @override(AlgorithmConfig)
+    def get_multi_rl_module_spec(self, **kwargs):
+        """RLlib's, and on the learner (not ``inference_only``) each centralized policy's module gets
+        ``centralized_critic``, the joint input's width and its layout (every agent with its policy
+        and observation width, from the connector-transformed, i.e. delay-augmented, spaces)."""
+        spec = super().get_multi_rl_module_spec(**kwargs)
+        specs = spec.rl_module_specs
+        if kwargs.get("inference_only") or not self.is_multi_agent:
+            return spec
+        central = [pid for pid in specs if self.get_config_for_module(pid).centralized_critic is True]
+        if not central or any(s.observation_space is None for s in specs.values()):
+            return spec
+        layout = []
+        for aid, pid in self.game_agents():
+            if pid not in specs:
+                raise ValueError(f"DAMA-PPO: agent {aid!r} maps to policy {pid!r}, which has no RLModule")
+            space = specs[pid].observation_space
+            if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+                raise ValueError(
+                    f"DAMA-PPO: a centralized critic concatenates flat observations, but agent {aid!r} "
+                    f"(policy {pid!r}) has observation space {space!r}; with_delays flattens Dict, "
+                    "Tuple and Discrete observations, or set centralized_critic=False"
+                )
+            layout.append([aid, pid, int(space.shape[0])])
+        width = joint_obs_dim([w for _, _, w in layout])
+        for pid in central:
+            s = specs[pid]
+            if not (isinstance(s.module_class, type) and issubclass(s.module_class, DAMAPPOTorchRLModule)):
+                raise ValueError(
+                    f"DAMA-PPO: policy {pid!r} has a centralized critic, which needs DAMAPPOTorchRLModule "
+                    f"(or a subclass), but its RLModule is {s.module_class!r}; set centralized_critic=False "
+                    "for it or derive your module from DAMAPPOTorchRLModule"
+                )
+            s.model_config = dict(
+                _as_dict(s.model_config),
+                **{CENTRALIZED_CRITIC: True, JOINT_OBS_DIM: width, JOINT_OBS_LAYOUT: layout},
+            )
+        return spec
+
+
+class DAMAPPO(PPO):
+    """DAMA-PPO: RLlib's PPO training step; the centralized value input comes from the learner's
+    connector pipeline (:class:`~rllib_damarl.algorithms.dama_ppo.torch.DAMAPPOTorchLearner`)."""
+
+    @classmethod
+    @override(PPO)
+    def get_default_config(cls) -> DAMAPPOConfig:
+        return DAMAPPOConfig()

@@ -1,0 +1,63 @@
+"""The DAMA-PPO torch Learner: RLlib's PPO learner and losses, with the joint value input.
+
+The losses are ``PPOTorchLearner``'s unchanged (clipped surrogate, value loss, entropy, KL). What
+differs is the learner connector pipeline: after RLlib's PPO learner has put
+``AddOneTsToEpisodesAndTruncate`` first and ``GeneralAdvantageEstimation`` last, this learner
+inserts :class:`~rllib_damarl.algorithms.dama_ppo.joint_observations.JointObservations` right after
+``AddObservationsFromEpisodesToBatch``::
+
+    AddOneTsToEpisodesAndTruncate -> [user pieces] -> AddObservationsFromEpisodesToBatch
+    -> JointObservations -> AddColumnsFromEpisodesToTrainBatch -> ... -> AgentToModuleMapping
+    -> BatchIndividualItems -> NumpyToTensor -> GeneralAdvantageEstimation
+
+so the centralized modules' batches carry the ``joint_obs`` column, GAE's value forward pass
+(``compute_values``) reads it (advantages and value targets from the central values), and so does
+the value loss. Without a centralized policy nothing is inserted: RLlib's PPO learner as it is.
+"""
+
+from __future__ import annotations
+
+from ray.rllib.algorithms.ppo.torch.ppo_torch_learner import PPOTorchLearner
+from ray.rllib.connectors.learner import AddObservationsFromEpisodesToBatch
+from ray.rllib.utils.annotations import override
+
+from rllib_damarl.algorithms.dama_ppo.joint_observations import JointObservations
+from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import CENTRALIZED_CRITIC, JOINT_OBS_LAYOUT
+
+
+class DAMAPPOTorchLearner(PPOTorchLearner):
+    """See the module docstring."""
+
+    @override(PPOTorchLearner)
+    def build(self) -> None:
+        super().build()
+        self.add_joint_observations()
+
+    def centralized_modules(self) -> dict:
+        """module id -> the joint input's layout, for the modules with a centralized critic."""
+        out = {}
+        for mid in self.module.keys():
+            mc = self.module[mid].unwrapped().model_config or {}
+            if mc.get(CENTRALIZED_CRITIC):
+                out[mid] = [tuple(row) for row in mc[JOINT_OBS_LAYOUT]]
+        return out
+
+    def add_joint_observations(self) -> None:
+        """Inserts the JointObservations piece (once) if any module has a centralized critic."""
+        central = self.centralized_modules()
+        pipeline = self._learner_connector
+        if not central or pipeline is None:
+            return
+        if any(isinstance(piece, JointObservations) for piece in pipeline.connectors):
+            return
+        layouts = set(map(tuple, central.values()))
+        if len(layouts) != 1:
+            raise ValueError(f"DAMA-PPO: the centralized policies disagree on the game's agents: {sorted(layouts)}")
+        if not any(type(piece) is AddObservationsFromEpisodesToBatch for piece in pipeline.connectors):
+            # (RLlib's insert_after would append at the end, after GAE, without a word)
+            raise ValueError(
+                "DAMA-PPO: a centralized critic needs RLlib's default learner connector pieces "
+                "(add_default_connectors_to_learner_pipeline=True)"
+            )
+        piece = JointObservations(layout=next(iter(layouts)), centralized=set(central))
+        pipeline.insert_after(AddObservationsFromEpisodesToBatch, piece)

@@ -1,0 +1,514 @@
+"""DAMA-PPO: the joint value input against the episodes, the actor's input, GAE over central values,
+the independent variant against RLlib's PPO, checkpoints, remote env runners, Tune, bad configs,
+and a task where the centralized critic provably helps."""
+
+from __future__ import annotations
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from ray.rllib.algorithms.ppo import PPOConfig
+from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import DefaultPPOTorchRLModule
+from ray.rllib.connectors.learner import AddOneTsToEpisodesAndTruncate
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.rllib.env.multi_agent_env import MultiAgentEnv
+from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
+from ray.rllib.evaluation.postprocessing import Postprocessing
+
+from rllib_damarl import DAMAPPO, DAMAPPOConfig, with_delays
+from rllib_damarl.algorithms.dama_ppo import JOINT_OBS, VARIANTS, JointObservations, variant_name
+from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import JOINT_CRITIC_ENCODER
+
+AGENTS = ["agent_0", "agent_1", "agent_2"]
+
+
+def by_agent(aid, *args, **kwargs):
+    return aid
+
+
+def shared(aid, *args, **kwargs):
+    return "shared"
+
+
+def spread(cls=DAMAPPOConfig, *, policies=AGENTS, mapping=by_agent, **training):
+    """Navigation (3 agents, 25-step episodes), one local env runner, tiny PPO batches."""
+    return (
+        cls()
+        .environment("damarl/mpe_spread", env_config={"N": 3, "max_cycles": 25})
+        .multi_agent(policies=list(policies), policy_mapping_fn=mapping)
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=50)
+        .training(train_batch_size_per_learner=100, minibatch_size=50, num_epochs=2, **training)
+        .debugging(seed=0)
+    )
+
+
+def learner_of(algo):
+    return algo.learner_group._learner
+
+
+def run_learner_connector(algo, episodes):
+    learner = learner_of(algo)
+    return learner._learner_connector(
+        rl_module=learner.module, batch={}, episodes=copy.deepcopy(episodes), shared_data={}, metrics=learner.metrics
+    )
+
+
+def joint_rows_by_hand(episode: MultiAgentEpisode, agent: str) -> np.ndarray:
+    """On MPE every agent observes at every env step: the rows of ``agent`` are env steps
+    0..len(episode) (the last one the bootstrap row), each [own obs, the others' in game order, 1, 1]."""
+    others = [a for a in AGENTS if a != agent]
+    rows = []
+    for t in range(len(episode) + 1):
+        obs = episode.get_observations(t, env_steps=True)
+        assert set(obs) == set(AGENTS)
+        rows.append(np.concatenate([obs[agent], *(obs[a] for a in others), np.ones(len(others))]))
+    return np.asarray(rows, np.float32)
+
+
+def module_weights(algo) -> dict:
+    learner = learner_of(algo)
+    return {
+        mid: {k: v.detach().clone() for k, v in learner.module[mid].state_dict().items()}
+        for mid in learner.module.keys()
+    }
+
+
+def same_weights(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(
+        a[m].keys() == b[m].keys() and all(torch.equal(a[m][k], b[m][k]) for k in a[m]) for m in a
+    )
+
+
+# -- the variants and bad configurations (no Ray) ------------------------------------------------
+
+
+def test_the_four_variants_are_per_policy_switches():
+    assert VARIANTS == {
+        "DAMA-PPO": (True, True),
+        "MA-PPO": (True, False),
+        "DA-PPO": (False, True),
+        "PPO": (False, False),
+    }
+    assert variant_name(True, False) == "MA-PPO" and variant_name(False, True) == "DA-PPO"
+    assert DAMAPPOConfig().centralized_critic is True
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda c: c.training(centralized_critic="yes"), "centralized_critic must be True or False"),
+        (
+            lambda c: c.rl_module(
+                algorithm_config_overrides_per_module={"agent_1": DAMAPPOConfig.overrides(centralized_critic=1)}
+            ),
+            "policy 'agent_1': centralized_critic must be True or False",
+        ),
+        (
+            lambda c: c.rl_module(
+                algorithm_config_overrides_per_module={"ghost": DAMAPPOConfig.overrides(centralized_critic=False)}
+            ),
+            "names unknown policies ['ghost']",
+        ),
+        (lambda c: c.rl_module(model_config={"vf_share_layers": True}), "vf_share_layers must be False"),
+        (lambda c: c.rl_module(model_config={"use_lstm": True}), "feed-forward models only"),
+        (lambda c: c.training(use_critic=False), "needs use_critic=True"),
+        (
+            lambda c: c.learners(add_default_connectors_to_learner_pipeline=False),
+            "add_default_connectors_to_learner_pipeline=True",
+        ),
+        (lambda c: c.multi_agent(policies=["agent_0", "agent_1"]), "maps agent 'agent_2' to 'agent_2'"),
+    ],
+    ids=[
+        "switch",
+        "override",
+        "unknown-policy",
+        "vf-share-layers",
+        "lstm",
+        "no-critic",
+        "no-default-pieces",
+        "mapping",
+    ],
+)
+def test_configurations_that_cannot_work_are_refused(change, message):
+    config = change(spread())
+    with pytest.raises(ValueError) as e:
+        config.validate()
+    assert message in str(e.value)
+
+
+def test_a_centralized_critic_needs_a_multi_agent_config():
+    with pytest.raises(ValueError, match="needs a multi-agent config"):
+        DAMAPPOConfig().environment("CartPole-v1").validate()
+    DAMAPPOConfig().environment("CartPole-v1").training(centralized_critic=False).validate()  # RLlib's PPO
+
+
+def test_settings_that_work_are_accepted():
+    spread().validate()
+    spread(centralized_critic=False).rl_module(model_config={"vf_share_layers": True}).validate()  # RLlib's PPO
+    spread(policies=["shared"], mapping=shared).validate()
+    spread().rl_module(
+        algorithm_config_overrides_per_module={"agent_2": DAMAPPOConfig.overrides(centralized_critic=False)}
+    ).validate()
+
+
+def test_the_tuned_example_is_a_damappo_grid_over_the_variants():
+    from rllib_damarl.tune import experiment_file as ef
+
+    ((name, exp),) = ef.load("dama_ppo_navigation").items()
+    config = ef.build_config(name, exp)
+    assert isinstance(config, DAMAPPOConfig) and config.env == "damarl/delayed"
+    assert config.centralized_critic == {"grid_search": [True, False]}
+    assert config.env_config["aware"] == {"grid_search": [True, False]}
+    assert config.model_config["fcnet_hiddens"] == [64, 64] and config.vf_clip_param == 10000.0
+
+
+# -- the joint value input -------------------------------------------------------------------
+
+
+def turn_based_episode() -> tuple[MultiAgentEpisode, dict, dict]:
+    """Agent "a" (2-wide obs) is there from the start; "b" (3-wide) enters at env step 1; at step 2
+    only b observes (a's action is still pending); at step 3 both observe and the chunk is cut."""
+    ep = MultiAgentEpisode(agent_to_module_mapping_fn=lambda aid, episode: "p" + aid)
+    A = {t: np.full(2, 10.0 + t, np.float32) for t in range(4)}
+    B = {t: np.full(3, 20.0 + t, np.float32) for t in range(4)}
+    ep.add_env_reset(observations={"a": A[0]})
+    ep.add_env_step(observations={"a": A[1], "b": B[1]}, actions={"a": 0}, rewards={"a": 0.0})
+    ep.add_env_step(observations={"b": B[2]}, actions={"a": 1, "b": 0}, rewards={"a": 0.0, "b": 0.0})
+    ep.add_env_step(
+        observations={"a": A[3], "b": B[3]},
+        actions={"b": 1},
+        rewards={"a": 1.0, "b": 1.0},
+        truncateds={"__all__": True},
+    )
+    return ep.to_numpy(), A, B
+
+
+def test_agents_without_an_observation_at_a_step_contribute_zeros_and_a_zero_flag():
+    ep, A, B = turn_based_episode()
+    episodes = [ep]
+    AddOneTsToEpisodesAndTruncate()(rl_module=None, batch={}, episodes=episodes, shared_data={})
+    piece = JointObservations(layout=[("a", "pa", 2), ("b", "pb", 3)], centralized={"pa", "pb"})
+    batch = piece(rl_module=None, batch={}, episodes=episodes)
+    rows = {aid: np.asarray(v) for (_, aid, _), v in batch[JOINT_OBS].items()}
+    zeros2, zeros3 = np.zeros(2), np.zeros(3)
+    # a's rows: env steps 0, 1 and 3 (its bootstrap row: its last observation, at step 3)
+    expected_a = [
+        np.concatenate([A[0], zeros3, [0.0]]),  # b had not entered yet
+        np.concatenate([A[1], B[1], [1.0]]),
+        np.concatenate([A[3], B[3], [1.0]]),
+    ]
+    # b's rows: env steps 1, 2 and 3
+    expected_b = [
+        np.concatenate([B[1], A[1], [1.0]]),
+        np.concatenate([B[2], zeros2, [0.0]]),  # a had no observation at step 2
+        np.concatenate([B[3], A[3], [1.0]]),
+    ]
+    np.testing.assert_array_equal(rows["a"], np.asarray(expected_a, np.float32))
+    np.testing.assert_array_equal(rows["b"], np.asarray(expected_b, np.float32))
+
+
+@pytest.mark.ray
+def test_the_central_value_input_rows_are_the_joint_observations_of_that_env_step(ray_session):
+    algo = with_delays(spread(), action_delay={"agent_0": 2, "agent_1": 1}).build_algo()
+    try:
+        episodes = algo.env_runner.sample(num_timesteps=60)  # two whole episodes and a 10-step chunk
+        assert [len(e) for e in episodes] == [25, 25, 10]
+        batch = run_learner_connector(algo, episodes)
+        widths = {a: algo.get_module(a).observation_space.shape[0] for a in AGENTS}
+        assert widths == {"agent_0": 28, "agent_1": 23, "agent_2": 18}  # 18 + k * 5
+        for agent in AGENTS:
+            expected = np.concatenate([joint_rows_by_hand(e, agent) for e in episodes])
+            got = batch[agent][JOINT_OBS].numpy()
+            assert got.shape == (25 + 1 + 25 + 1 + 10 + 1, sum(widths.values()) + 2)
+            np.testing.assert_array_equal(got, expected)
+            # The actor's column is the agent's own observation, row for row.
+            np.testing.assert_array_equal(batch[agent][Columns.OBS].numpy(), expected[:, : widths[agent]])
+    finally:
+        algo.stop()
+
+
+@pytest.mark.ray
+def test_a_shared_policy_values_each_row_with_its_own_agent_first(ray_session):
+    algo = with_delays(spread(policies=["shared"], mapping=shared), action_delay=1).build_algo()
+    try:
+        episodes = algo.env_runner.sample(num_timesteps=25)
+        batch = run_learner_connector(algo, episodes)
+        # The rows of the shared module, agent by agent in the order RLlib batches them.
+        order = [(e, aid) for e in episodes for aid in e.agent_ids]
+        expected = np.concatenate([joint_rows_by_hand(e, aid) for e, aid in order])
+        np.testing.assert_array_equal(batch["shared"][JOINT_OBS].numpy(), expected)
+        # Own agent first: each row starts with the actor's own observation.
+        w = algo.get_module("shared").observation_space.shape[0]
+        got = batch["shared"]
+        np.testing.assert_array_equal(got[JOINT_OBS].numpy()[:, :w], got[Columns.OBS].numpy())
+    finally:
+        algo.stop()
+
+
+@pytest.mark.ray
+def test_the_actor_never_sees_another_agents_data(ray_session):
+    algo = with_delays(spread(), action_delay=1).build_algo()
+    try:
+        episodes = algo.env_runner.sample(num_timesteps=25)
+        batch = run_learner_connector(algo, episodes)
+        learner = learner_of(algo)
+        for agent in AGENTS:
+            module = learner.module[agent]
+            w = module.observation_space.shape[0]
+            first = next(m for m in module.encoder.actor_encoder.modules() if isinstance(m, torch.nn.Linear))
+            assert first.in_features == w  # the actor's encoder takes x_i only
+            assert module.encoder.critic_encoder is None  # no critic on the own observation
+            b = {k: v for k, v in batch[agent].items()}
+            scrambled = dict(b, **{JOINT_OBS: b[JOINT_OBS].clone()})
+            scrambled[JOINT_OBS][:, w:] = torch.randn_like(scrambled[JOINT_OBS][:, w:])
+            with torch.no_grad():
+                out, out_scrambled = module.forward_train(b), module.forward_train(scrambled)
+                assert torch.equal(out[Columns.ACTION_DIST_INPUTS], out_scrambled[Columns.ACTION_DIST_INPUTS])
+                assert not torch.equal(module.compute_values(b), module.compute_values(scrambled))  # the critic does
+            # On the env runner: the actor only, as RLlib's PPO, with the learner's weights.
+            runner_module = algo.env_runner.module[agent]
+            assert runner_module.inference_only and not hasattr(runner_module, JOINT_CRITIC_ENCODER)
+            assert not hasattr(runner_module, "vf")
+            for k, v in runner_module.state_dict().items():
+                assert torch.equal(v, module.state_dict()[k]), k
+    finally:
+        algo.stop()
+
+
+@pytest.mark.ray
+def test_gae_runs_on_the_central_values(ray_session):
+    gamma, lam = 0.9, 0.8
+    algo = with_delays(spread(gamma=gamma, lambda_=lam), action_delay=1).build_algo()
+    try:
+        (chunk,) = algo.env_runner.sample(num_timesteps=4)  # a 4-step chunk: cut, not done
+        assert len(chunk) == 4 and not chunk.is_done
+        batch = run_learner_connector(algo, [chunk])
+        module = learner_of(algo).module["agent_1"]
+        rows = joint_rows_by_hand(chunk, "agent_1")  # env steps 0..4; row 4 is the bootstrap row
+        with torch.no_grad():
+            v = module.compute_values({JOINT_OBS: torch.from_numpy(rows)}).numpy().astype(np.float64)
+        r = np.asarray(chunk.agent_episodes["agent_1"].get_rewards(slice(0, 4)), np.float64)
+        # By hand: delta_t = r_t + gamma V_{t+1} - V_t (V_4 bootstraps the cut chunk),
+        # A_t = sum_k (gamma lambda)^k delta_{t+k}, value target = A_t + V_t.
+        delta = [r[t] + gamma * v[t + 1] - v[t] for t in range(4)]
+        adv = [sum((gamma * lam) ** k * delta[t + k] for k in range(4 - t)) for t in range(4)]
+        targets = np.asarray([adv[t] + v[t] for t in range(4)])
+        got = batch["agent_1"]
+        np.testing.assert_allclose(got[Postprocessing.VALUE_TARGETS].numpy()[:4], targets, rtol=1e-5, atol=1e-5)
+        assert got[Columns.LOSS_MASK].tolist() == [True] * 4 + [False]
+        # RLlib standardizes the advantages: an increasing affine map of the hand-computed ones.
+        slope, intercept = np.polyfit(adv, got[Postprocessing.ADVANTAGES].numpy()[:4], 1)
+        np.testing.assert_allclose(
+            got[Postprocessing.ADVANTAGES].numpy()[:4], slope * np.asarray(adv) + intercept, atol=1e-4
+        )
+        assert slope > 0
+    finally:
+        algo.stop()
+
+
+# -- RLlib's PPO, checkpoints, remote runners, Tune -----------------------------------------------
+
+
+@pytest.mark.ray
+def test_the_independent_variant_is_rllibs_ppo_bit_for_bit(ray_session):
+    def train(config):
+        algo = with_delays(config, action_delay=1).build_algo()
+        try:
+            initial = module_weights(algo)
+            results = [algo.train() for _ in range(2)]
+            assert not same_weights(initial, module_weights(algo))  # (it trained)
+            return module_weights(algo), results[-1]["learners"]["agent_0"]["vf_loss"], type(algo)
+        finally:
+            algo.stop()
+
+    ppo, ppo_loss, ppo_cls = train(spread(PPOConfig))
+    da, da_loss, da_cls = train(spread(centralized_critic=False))
+    assert ppo_cls.__name__ == "PPO" and da_cls is DAMAPPO
+    assert same_weights(ppo, da) and ppo_loss == da_loss
+
+
+@pytest.mark.ray
+def test_the_centralized_variant_starts_from_rllib_ppos_actor(ray_session):
+    """For the same seed DAMA-PPO's actor starts where RLlib's PPO's (and DA-PPO's) does: the variants'
+    learning curves are paired at their start."""
+    starts = []
+    for config in (spread(PPOConfig), spread()):
+        algo = with_delays(config, action_delay=1).build_algo()
+        try:
+            weights = module_weights(algo)
+            starts.append(
+                {
+                    m: {k: v for k, v in w.items() if k.startswith(("encoder.actor_encoder", "pi."))}
+                    for m, w in weights.items()
+                }
+            )
+        finally:
+            algo.stop()
+    assert all(starts[1][m] for m in AGENTS) and same_weights(*starts)
+
+
+@pytest.mark.ray
+def test_a_checkpoint_restores_and_continues_with_evaluation(ray_session, tmp_path):
+    config = with_delays(
+        spread().evaluation(evaluation_interval=1, evaluation_duration=2, evaluation_duration_unit="episodes"),
+        action_delay={"agent_0": 2, "agent_2": 1},
+    )
+    algo = config.build_algo()
+    try:
+        result = algo.train()
+        assert "evaluation" in result and np.isfinite(result["evaluation"]["env_runners"]["episode_return_mean"])
+        algo.save_to_path(str(tmp_path / "ckpt"))
+        saved = module_weights(algo)
+    finally:
+        algo.stop()
+    restored = DAMAPPO.from_checkpoint(str(tmp_path / "ckpt"))
+    try:
+        assert same_weights(saved, module_weights(restored))
+        assert any(JOINT_CRITIC_ENCODER in k for k in saved["agent_0"])
+        result = restored.train()
+        assert result["training_iteration"] == 2
+        assert all(np.isfinite(result["learners"][a]["vf_loss"]) for a in AGENTS)
+        assert not same_weights(saved, module_weights(restored))
+    finally:
+        restored.stop()
+
+
+@pytest.mark.ray
+def test_trains_on_a_remote_env_runner_with_per_policy_delays(ray_session):
+    config = with_delays(
+        spread().env_runners(num_env_runners=1),
+        action_delay={"agent_0": 2, "agent_1": 1, "agent_2": 1},
+        aware={"agent_1": False},  # DAMA-PPO beside an MA-PPO policy
+    )
+    algo = config.build_algo()
+    try:
+        result = algo.train()
+        assert result["env_runners"]["num_env_steps_sampled"] >= 100
+        assert all(np.isfinite(result["learners"][a]["vf_loss"]) for a in AGENTS)
+        dims = {a: algo.get_module(a).observation_space.shape[0] for a in AGENTS}
+        assert dims == {"agent_0": 28, "agent_1": 18, "agent_2": 23}
+        # The joint input is every agent's augmented observation plus two presence flags.
+        assert learner_of(algo).module["agent_1"].model_config["joint_obs_dim"] == 28 + 18 + 23 + 2
+    finally:
+        algo.stop()
+
+
+@pytest.mark.ray
+def test_tune_runs_damappo_by_name(ray_session, tmp_path):
+    from ray import tune
+
+    results = tune.Tuner(
+        "DAMAPPO",
+        param_space=with_delays(spread(), action_delay=1),
+        run_config=tune.RunConfig(stop={"training_iteration": 1}, storage_path=str(tmp_path), verbose=0),
+    ).fit()
+    assert not results.errors
+    assert results[0].metrics["training_iteration"] == 1
+
+
+def test_a_centralized_critic_refuses_modules_and_spaces_it_cannot_feed():
+    box = gym.spaces.Box(-1.0, 1.0, (18,))
+    act = gym.spaces.Box(0.0, 1.0, (5,))
+    config = spread().rl_module(rl_module_spec=RLModuleSpec(module_class=DefaultPPOTorchRLModule))
+    with pytest.raises(ValueError, match="needs DAMAPPOTorchRLModule"):
+        config.get_multi_rl_module_spec(spaces={a: (box, act) for a in AGENTS})
+    with pytest.raises(ValueError, match="concatenates flat observations"):
+        spread().get_multi_rl_module_spec(spaces={a: (gym.spaces.Discrete(4), act) for a in AGENTS})
+    spec = spread().get_multi_rl_module_spec(spaces={a: (box, act) for a in AGENTS})
+    assert spec.rl_module_specs["agent_0"].model_config["joint_obs_dim"] == 3 * 18 + 2
+    layout = spec.rl_module_specs["agent_2"].model_config["joint_obs_layout"]
+    assert layout == [[a, a, 18] for a in AGENTS]
+    independent = spread(centralized_critic=False).get_multi_rl_module_spec(spaces={a: (box, act) for a in AGENTS})
+    assert "joint_obs_dim" not in independent.rl_module_specs["agent_0"].model_config
+
+
+# -- where a centralized critic provably helps ------------------------------------------------
+
+
+class HiddenBits(MultiAgentEnv):
+    """Two agents, one-step episodes. Each sees its own random bit b_i and wins 1 for naming it
+    (a_i = b_i); both get the team reward [a_0 = b_0] + [a_1 = b_1] + BONUS * s_0 * s_1, with
+    s_i = 2 b_i - 1. The bonus depends on the other agent's hidden bit: given b_i alone it is
+    +-BONUS with equal odds, so a value function on b_i alone cannot predict it and independent
+    PPO's advantages carry noise of std BONUS, which a centralized value function on (b_0, b_1)
+    removes. The best policy is the same for both."""
+
+    BONUS = 10.0
+
+    def __init__(self, config=None):
+        super().__init__()
+        config = config or {}
+        self.agents = self.possible_agents = ["a0", "a1"]
+        self.observation_spaces = {a: gym.spaces.Box(0.0, 1.0, (1,)) for a in self.agents}
+        self.action_spaces = {a: gym.spaces.Discrete(2) for a in self.agents}
+        self.rng = np.random.default_rng(config.get("seed", 0) + 1000 * getattr(config, "vector_index", 0))
+
+    def _obs(self):
+        return {a: np.array([self.bits[i]], np.float32) for i, a in enumerate(self.agents)}
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.bits = self.rng.integers(0, 2, size=2)
+        return self._obs(), {}
+
+    def step(self, actions):
+        team = sum(float(actions[a] == self.bits[i]) for i, a in enumerate(self.agents))
+        team += self.BONUS * float(np.prod(2 * self.bits - 1))
+        done = {a: True for a in self.agents} | {"__all__": True}
+        return self._obs(), {a: team for a in self.agents}, done, {"__all__": False}, {}
+
+
+def hidden_bits(centralized_critic=True, seed=0):
+    return (
+        DAMAPPOConfig()
+        .environment(HiddenBits, env_config={"seed": seed})
+        .multi_agent(policies=["a0", "a1"], policy_mapping_fn=by_agent)
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=8, rollout_fragment_length=32)
+        .training(
+            centralized_critic=centralized_critic,
+            train_batch_size_per_learner=256,
+            minibatch_size=64,
+            num_epochs=16,  # the critic fits the bonus within a few iterations; PPO's clip bounds the actor
+            lr=5e-3,
+            entropy_coeff=0.0,
+            vf_clip_param=1e6,  # RLlib clips the squared value error at 10 by default: no value learning here
+            use_kl_loss=False,
+        )
+        .rl_module(model_config={"fcnet_hiddens": [16]})
+        .debugging(seed=seed)
+    )
+
+
+def correct_probability(algo) -> float:
+    """The policies' mean probability of naming their own bit, over both bits and both agents."""
+    probs = []
+    for aid in ("a0", "a1"):
+        module = learner_of(algo).module[aid]
+        with torch.no_grad():
+            logits = module.forward_inference({Columns.OBS: torch.tensor([[0.0], [1.0]])})[Columns.ACTION_DIST_INPUTS]
+        p = torch.softmax(logits, -1)
+        probs += [float(p[0, 0]), float(p[1, 1])]
+    return float(np.mean(probs))
+
+
+@pytest.mark.ray
+def test_a_centralized_critic_helps_where_the_reward_depends_on_the_others_hidden_observation(ray_session):
+    """Same seed, so the same initial actors (DAMA-PPO's actors start from RLlib PPO's weights), 8
+    iterations of 256 episodes. Measured for seeds 0, 1, 2 (2026-12-21): the centralized critic's
+    policies name their bit with probability 0.962, 0.971, 0.966; the independent ones 0.622, 0.795,
+    0.689."""
+    learned = {}
+    for central in (True, False):
+        algo = hidden_bits(central, seed=0).build_algo()
+        try:
+            for _ in range(8):
+                algo.train()
+            learned[central] = correct_probability(algo)
+        finally:
+            algo.stop()
+    assert learned[True] > 0.9 and learned[True] > learned[False] + 0.15, learned
