@@ -397,6 +397,39 @@ def test_trains_on_a_remote_env_runner_with_per_policy_delays(ray_session):
         algo.stop()
 
 
+def predator_or_prey(aid, *args, **kwargs):
+    return "predator" if aid.startswith("adversary") else "prey"
+
+
+@pytest.mark.ray
+def test_mixed_variants_in_one_run_dama_ppo_predators_and_a_da_ppo_prey(ray_session):
+    config = (
+        DAMAPPOConfig()
+        .environment("damarl/mpe_tag", env_config={"dt": 0.2})
+        .multi_agent(policies=["predator", "prey"], policy_mapping_fn=predator_or_prey)
+        .rl_module(algorithm_config_overrides_per_module={"prey": DAMAPPOConfig.overrides(centralized_critic=False)})
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=50)
+        .training(train_batch_size_per_learner=100, minibatch_size=50, num_epochs=1)
+        .debugging(seed=0)
+    )
+    algo = with_delays(config, action_delay_s={"predator": 0.4}).build_algo()
+    try:
+        result = algo.train()
+        assert all(np.isfinite(result["learners"][p]["vf_loss"]) for p in ("predator", "prey"))
+        learner = learner_of(algo)
+        predator, prey = learner.module["predator"], learner.module["prey"]
+        widths = {p: algo.get_module(p).observation_space.shape[0] for p in ("predator", "prey")}
+        assert widths == {"predator": 16 + 2 * 5, "prey": 14}
+        # Three predators (one shared policy) and the prey: every agent's observation, three flags.
+        assert predator.model_config["joint_obs_dim"] == 3 * widths["predator"] + widths["prey"] + 3
+        assert hasattr(predator, JOINT_CRITIC_ENCODER) and not hasattr(prey, JOINT_CRITIC_ENCODER)
+        assert prey.encoder.critic_encoder is not None  # the prey's value function is RLlib PPO's
+        (piece,) = [c for c in learner._learner_connector.connectors if isinstance(c, JointObservations)]
+        assert piece.centralized == {"predator"}
+    finally:
+        algo.stop()
+
+
 @pytest.mark.ray
 def test_tune_runs_damappo_by_name(ray_session, tmp_path):
     from ray import tune
