@@ -19,7 +19,7 @@ from ray.rllib.env.multi_agent_env import MultiAgentEnv
 from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
 from ray.rllib.evaluation.postprocessing import Postprocessing
 
-from rllib_damarl import DAMAPPO, DAMAPPOConfig, with_delays
+from rllib_damarl import DAMAPPO, DAMAPPOConfig, RandomDelay, with_delays
 from rllib_damarl.algorithms.dama_ppo import JOINT_OBS, VARIANTS, JointObservations, variant_name
 from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import JOINT_CRITIC_ENCODER
 
@@ -393,6 +393,29 @@ def test_trains_on_a_remote_env_runner_with_per_policy_delays(ray_session):
         assert dims == {"agent_0": 28, "agent_1": 18, "agent_2": 23}
         # The joint input is every agent's augmented observation plus two presence flags.
         assert learner_of(algo).module["agent_1"].model_config["joint_obs_dim"] == 28 + 18 + 23 + 2
+    finally:
+        algo.stop()
+
+
+@pytest.mark.ray
+def test_random_per_step_delays_observation_delays_and_observe_delay(ray_session):
+    config = with_delays(
+        spread(),
+        action_delay={"agent_0": RandomDelay(0, 2, per="step"), "agent_1": 1},
+        observation_delay={"agent_2": 1},
+        observe_delay={"agent_0": True},
+    )
+    algo = config.build_algo()
+    try:
+        episodes = algo.env_runner.sample(num_timesteps=25)
+        batch = run_learner_connector(algo, episodes)
+        for agent in AGENTS:  # the joint rows are still the joint observations of each env step
+            expected = np.concatenate([joint_rows_by_hand(e, agent) for e in episodes])
+            np.testing.assert_array_equal(batch[agent][JOINT_OBS].numpy(), expected)
+        result = algo.train()
+        assert all(np.isfinite(result["learners"][a]["vf_loss"]) for a in AGENTS)
+        # agent_0 sees 2 pending actions and their delays: 18 + 2 * 5 + 2
+        assert algo.get_module("agent_0").observation_space.shape == (30,)
     finally:
         algo.stop()
 
