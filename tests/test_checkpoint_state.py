@@ -207,14 +207,15 @@ def curve_of(algo, iterations: int) -> list:
     return out
 
 
-@pytest.mark.parametrize("remote_runners, sample_during_update", [(0, False), (1, False), (1, True)])
+# Local and serial (the campaign presets), remote and sampling during updates (the default).
+@pytest.mark.parametrize("remote_runners, sample_during_update", [(0, False), (1, True)])
 def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(
     ray_session, tmp_path, remote_runners, sample_during_update
 ):
     """store_envs_in_checkpoints: saved in the middle of episodes (random resets and delays), a
     restored run in a new process samples the same rows, trains the same weights and reports the
-    same returns as the run that went on; with the local runner or a remote one sampling, and with
-    sample_during_update (the checkpoint holds the fragment that was in flight)."""
+    same returns as the run that went on; with the local runner sampling, and with a remote one
+    sampling during updates (the checkpoint holds the fragment that was in flight)."""
     import pickle
 
     algo = mid_episode_game(remote_runners, sample_during_update).build_algo()

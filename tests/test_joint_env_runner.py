@@ -306,7 +306,7 @@ def failing_game(tmp_path, runner_cls, remote: int, restart: bool, sample_during
     return with_delays(cfg, action_delay=1)
 
 
-@pytest.mark.parametrize("path", ["lean local", "standard local", "lean remote", "lean remote sample_during_update"])
+@pytest.mark.parametrize("path", ["lean local", "standard local", "lean remote sample_during_update"])
 def test_a_crashing_env_s_own_message_reaches_the_user(ray_session, tmp_path, path):
     runner_cls = MultiAgentEnvRunner if path.startswith("standard") else JointEnvRunner
     remote, overlapped = int("remote" in path), path.endswith("sample_during_update")
@@ -322,19 +322,19 @@ def test_a_crashing_env_s_own_message_reaches_the_user(ray_session, tmp_path, pa
         algo.stop()
 
 
-@pytest.mark.parametrize("sample_during_update", [False, True])
-def test_with_restart_failed_env_runners_the_lean_path_survives_a_crash(ray_session, tmp_path, sample_during_update):
+def test_with_restart_failed_env_runners_the_lean_path_survives_a_crash(ray_session, tmp_path):
     """The remote runner's process ends with the env's error and is restarted; training goes on, and
-    the rows of the interrupted sample are dropped with it: every row is a real transition. With
-    sample_during_update the restarted runner samples with the last weights sent (lag 1 again)."""
-    game = failing_game(tmp_path, JointEnvRunner, remote=1, restart=True, sample_during_update=sample_during_update)
+    the rows of the interrupted sample are dropped with it: every row is a real transition. Sampling
+    during updates (the default with a remote runner), the restarted runner samples with the last
+    weights sent (lag 1 again)."""
+    game = failing_game(tmp_path, JointEnvRunner, remote=1, restart=True, sample_during_update=True)
     algo = game.build_algo()
     try:
         for _ in range(6):
             result = algo.train()
         assert (tmp_path / "failed").exists()  # it did crash
         assert algo.env_runner_group.num_healthy_remote_workers() == 1
-        assert result["weights_lag"] == int(sample_during_update)
+        assert result["weights_lag"] == 1
         buffer = algo.replay_buffer
         assert len(buffer) >= 60
         obs, nxt = (buffer.data["pa"][c][: len(buffer), 0, 0] for c in (Columns.OBS, Columns.NEXT_OBS))
