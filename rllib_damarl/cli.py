@@ -23,6 +23,7 @@ import argparse
 import errno
 import json
 import os
+import shutil
 import signal
 import sys
 import warnings
@@ -35,7 +36,7 @@ from rllib_damarl.analysis.evaluation import CheckpointError, WorldError
 from rllib_damarl.delays.config import each_choice
 from rllib_damarl.integration.env_config import trial_name
 from rllib_damarl.integration.local_ray import start_local_ray
-from rllib_damarl.integration.policy_loading import checkpoint_problem
+from rllib_damarl.integration.policy_loading import checkpoint_problem, damaged_file
 from rllib_damarl.tune import experiment_file as ef
 from rllib_damarl.tune import tuned_examples
 from rllib_damarl.tune.callbacks import Interruption, ProgressTable
@@ -113,8 +114,9 @@ def _check_episodes_and_seed(episodes: int, seed: int) -> None:
 
 def _check_resumable(path: Path) -> None:
     """For ``--resume``: that the experiment directory ``path``, where it exists and holds anything,
-    is one Tune can restore (else a fresh run would start a second trial beside the old one), and
-    that each trial's last checkpoint is usable (else the restore fails inside the trial)."""
+    is one Tune can restore (else a fresh run would start a second trial beside the old one): its
+    Tuner and experiment state whole, and each trial's last checkpoint usable (else the restore fails
+    inside the trial)."""
     from ray import tune
 
     if not path.is_dir() or not any(path.iterdir()):
@@ -124,6 +126,13 @@ def _check_resumable(path: Path) -> None:
             f"--resume: {path} holds no Tune experiment state (the run ended before Tune saved it, e.g. on a "
             "full disk), so it cannot be resumed and a fresh run would add a second trial beside it; move it "
             "away to start afresh"
+        )
+    states = sorted(path.glob("experiment_state-*.json"))[-1:]  # the one Tune restores from (the newest name)
+    bad = damaged_file([path / "tuner.pkl", *states])
+    if bad is not None:
+        raise CLIError(
+            f"--resume: Tune's experiment state {bad[0]} is {bad[1]}, so {path} cannot be resumed (a full disk "
+            "cuts such a file short); move it away to start afresh"
         )
     for trial in sorted(p for p in path.iterdir() if p.is_dir()):
         checkpoints = sorted(trial.glob("checkpoint_*"))
@@ -143,6 +152,14 @@ def _no_space(error: BaseException | None) -> bool:
             return True
         error = getattr(error, "cause", None) or error.__cause__ or error.__context__
     return False
+
+
+def _is_full(storage: Path) -> bool:
+    """Whether the file system under ``storage`` is (all but) full: less than 1 MiB left to write."""
+    try:
+        return shutil.disk_usage(storage).free < 2**20
+    except OSError:
+        return False
 
 
 def _check_reachable(address: str) -> None:
@@ -226,7 +243,7 @@ def cmd_train(args) -> int:
         with interruption.handling_signals():
             summary, errors = _run_plans(plans, args, storage, num_samples, interruption)
     except Exception as e:
-        if _no_space(e):
+        if _no_space(e) or _is_full(storage):  # Tune may fail later, reading a file the full disk cut short
             raise StorageFull(_storage_full(args, storage)) from None
         raise
     except KeyboardInterrupt:  # the second Ctrl-C (or SIGTERM)

@@ -770,6 +770,15 @@ def test_resume_refuses_an_experiment_without_state_and_a_truncated_last_checkpo
         capsys, argv, f"--resume: {storage / 'tiny'} holds no Tune experiment state (the run ended before Tune saved it"
     )
     (storage / "tiny" / "tuner.pkl").write_bytes(pickle.dumps({}))  # what Tuner.can_restore looks for
+    state = storage / "tiny" / "experiment_state-2026-12-21_10-40-54.json"
+    state.write_text('{"trial_data": [["{\\"trial_id')  # as a full disk leaves it
+    one_line_error(
+        capsys,
+        argv,
+        f"--resume: Tune's experiment state {state} is truncated or damaged (Unterminated string starting at: line 1 "
+        f"column 18 (char 17)), so {storage / 'tiny'} cannot be resumed (a full disk cuts such a file short)",
+    )
+    state.write_text('{"trial_data": []}')
     crafted_checkpoint(trial / "checkpoint_000001")
     damaged = truncate(trial / "checkpoint_000001" / "algorithm_state.pkl")
     one_line_error(
@@ -785,6 +794,7 @@ def test_resume_refuses_an_experiment_without_state_and_a_truncated_last_checkpo
     one_line_error(capsys, argv, "checkpoint_000001, is incomplete (no rllib_checkpoint.json, class_and_ctor_args.pkl")
     assert sorted(p.name for p in (storage / "tiny").iterdir()) == [
         "DAMADDPG_damarl_stop_on_target_0_00000",
+        state.name,
         "tuner.pkl",
     ]  # nothing added
 
@@ -849,3 +859,59 @@ def test_a_full_disk_when_a_trial_saves_its_checkpoint_is_one_line(ray_session, 
         f"it); free some space, then continue with `damarl train {yaml_file} --resume --storage {storage}`"
     ], err
     one_line_error(capsys, ["evaluate", str(storage)], "no algorithm checkpoint at")
+
+
+def test_a_run_that_fails_on_a_full_disk_is_named_even_when_tune_fails_on_a_torn_file(tmp_path, capsys, monkeypatch):
+    """A full disk also tears Tune's own files, and Tune may then fail reading one (EOFError on a
+    trial's error.pkl): the free space under --storage tells it apart."""
+    import collections
+    import shutil
+
+    def torn(*args):
+        raise EOFError("Ran out of input")
+
+    monkeypatch.setattr(cli, "start_local_ray", lambda *args: None)  # no Ray: the run fails at once
+    monkeypatch.setattr(cli, "_run_plans", torn)
+    (tmp_path / "tiny.yaml").write_text(BASE)
+    argv = ["train", str(tmp_path / "tiny.yaml"), "--storage", str(tmp_path / "r")]
+    with pytest.raises(EOFError):  # with space left it is not a full disk: Tune's error as it is
+        cli.main(argv)
+    usage = collections.namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(2**30, 2**30 - 4096, 4096))
+    assert cli.main(argv) == 1
+    assert capsys.readouterr().err.strip() == (
+        f"damarl train: error: no space left on device under --storage {tmp_path / 'r'}; free some space, then "
+        f"continue with `damarl train {tmp_path / 'tiny.yaml'} --resume --storage {tmp_path / 'r'}`"
+    )
+
+
+@pytest.mark.ray
+def test_a_full_disk_on_a_small_tmpfs(ray_session, tmp_path, capsys):
+    """The real thing where the machine lets a test mount a tmpfs (root): train ends with one line
+    naming the storage, evaluate passes over what the full disk cut short, --resume starts no second
+    trial."""
+    import subprocess
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)], capture_output=True).returncode:
+        pytest.skip("no tmpfs can be mounted here (needs root); the injected ENOSPC tests stand in")
+    try:
+        (tmp_path / "tiny.yaml").write_text(BASE.replace("training_iteration: 1", "training_iteration: 3"))
+        storage = disk / "results"
+        argv = ["train", str(tmp_path / "tiny.yaml"), "--storage", str(storage), "--verbose", "0"]
+        assert cli.main(argv) == 1
+        err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("damarl train")]
+        assert len(err) == 1 and err[0].startswith(
+            f"damarl train: error: no space left on device under --storage {storage}"
+        )
+        assert cli.main(["evaluate", str(storage), "--episodes", "1"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err[-1] == f"damarl evaluate: error: no algorithm checkpoint at {storage} (none below it is usable)"
+        assert all(line.startswith("damarl evaluate: warning: passed over checkpoint ") for line in err[:-1]), err
+        code = cli.main([*argv, "--resume"])  # the disk still full: refused, or a resume that fails on it
+        err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("damarl train")]
+        assert code in (1, 2) and len(err) == 1, (code, err)
+        assert len([p for p in (storage / "tiny").iterdir() if p.is_dir()]) == 1  # no second trial
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
