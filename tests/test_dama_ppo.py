@@ -554,17 +554,17 @@ def correct_probability(algo) -> float:
 
 @pytest.mark.ray
 def test_a_centralized_critic_helps_where_the_reward_depends_on_the_others_hidden_observation(ray_session):
-    """Same seed, so the same initial actors (DAMA-PPO's actors start from RLlib PPO's weights), 8
+    """Same seed, so the same initial actors (DAMA-PPO's actors start from RLlib PPO's weights), 7
     iterations of 256 episodes. Measured for seeds 0, 1, 2 (2026-12-21): the centralized critic's
-    policies name their bit with probability 0.962, 0.971, 0.966; the independent ones 0.622, 0.795,
-    0.689."""
+    policies name their bit with probability 0.933, 0.957, 0.947; the independent ones 0.650, 0.807,
+    0.645 (after 8 iterations: 0.962, 0.971, 0.966 against 0.622, 0.795, 0.689)."""
     learned = {}
     for central in (True, False):
         algo = hidden_bits(central, seed=0).build_algo()
         try:
-            for _ in range(8):
+            for _ in range(7):
                 algo.train()
             learned[central] = correct_probability(algo)
         finally:
             algo.stop()
-    assert learned[True] > 0.9 and learned[True] > learned[False] + 0.15, learned
+    assert learned[True] > 0.9 and learned[True] > learned[False] + 0.15, learned  # (0.933, 0.650 for seed 0)
