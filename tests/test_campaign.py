@@ -775,6 +775,7 @@ tiny:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 400}
   config:
+    num_env_runners: 0
     env_config: {N: 2, max_cycles: 10}
     action_delay: 1
     num_envs_per_env_runner: 2
@@ -1083,6 +1084,7 @@ tiny-tag:
   run: DAMADDPG
   stop: {num_env_steps_sampled_lifetime: 300}
   config:
+    num_env_runners: 0
     env_config: {num_adversaries: 1, num_good: 1, num_obstacles: 0, max_cycles: 10, dt: 0.2}
     action_delay_s: 0.2
     policy_mapping: {"adversary_*": predator, "agent_*": prey}

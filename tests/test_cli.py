@@ -62,6 +62,7 @@ tiny:
   run: DAMADDPG
   stop: {training_iteration: 2}
   config:
+    num_env_runners: 0
     env_config: {num_agents: 2, max_steps: 8}
     action_delay: {grid_search: [0, 2]}
     num_envs_per_env_runner: 2
