@@ -14,7 +14,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from reproduction.records import ROOT, work_dir
+from reproduction.records import ROOT, is_finished, work_dir
 from reproduction.trials import Trial
 
 
@@ -63,9 +63,10 @@ def _claim_lock(trial: Trial, root: Path) -> Iterator[None]:
 
 
 def claim(trial: Trial, root: Path, pid: int) -> Path | None:
-    """Marks the trial as held by ``pid`` unless a live process holds it already (checked and marked
-    under one lock); the marker, or None when the trial is taken."""
+    """Marks the trial as held by ``pid`` unless a live process holds it already or it has finished
+    meanwhile (checked and marked under one lock: a trial's process writes its result before it
+    drops its marker); the marker, or None when the trial is taken or done."""
     with _claim_lock(trial, root):
-        if is_running(trial, root):
+        if is_running(trial, root) or is_finished(trial, root):
             return None
         return write_marker(trial, root, pid)

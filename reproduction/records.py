@@ -98,11 +98,21 @@ def _read_lines(path: str) -> list[str]:
 
 
 def write_json(path: Path, record: dict) -> Path:
-    """Writes a result file atomically (a reader never sees half a file)."""
+    """Writes a result file atomically (a reader never sees half a file): into a temporary file of
+    this writer's own in the same directory, flushed to disk, then renamed into place, so two
+    writers of one file leave one whole file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=1) + "\n")
-    tmp.replace(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o644)  # mkstemp's 0o600 would keep the file from other readers
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps(record, indent=1) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
 
 

@@ -162,6 +162,23 @@ def _is_full(storage: Path) -> bool:
         return False
 
 
+def _check_cpus(at: str, config, num_cpus: int) -> None:
+    """A trial reserves its CPUs before it starts (the learner's and one per env runner): on a local
+    Ray with fewer, Tune would wait for them forever."""
+    import ray
+
+    needed = config.algo_class.default_resource_request(config).required_resources.get("CPU", 0)
+    if ray.is_initialized():
+        has, ray_cpus = ray.cluster_resources().get("CPU", 0), "the Ray running in this process has"
+    else:
+        has, ray_cpus = num_cpus, "the local Ray has --num-cpus"
+    if needed > has:
+        raise CLIError(
+            f"{at}: a trial needs {needed:g} CPUs (the learner's and its env runners'), {ray_cpus} {has:g}: "
+            f"give --num-cpus {needed:g}, or num_env_runners: 0 (sampling in the learner's process)"
+        )
+
+
 def _check_reachable(address: str) -> None:
     """For ``host:port``, that something listens there (Ray itself retries for minutes)."""
     import socket
@@ -179,6 +196,8 @@ def _check_reachable(address: str) -> None:
 
 
 def cmd_train(args) -> int:
+    if args.num_cpus < 1:
+        raise CLIError(f"--num-cpus must be >= 1, got {args.num_cpus}")
     experiments = ef.load(args.file)
     stop_overrides = dict(ef.parse_assignment(s) for s in args.stop)
     set_overrides = [ef.parse_assignment(s) for s in args.set]
@@ -201,10 +220,14 @@ def cmd_train(args) -> int:
             raise CLIError(f"experiment {name!r}: {e}") from None
         config = ef.build_config(name, exp)
         for where, variant in each_choice(exp):  # every value of every grid search, checked now
+            at = f"experiment {name!r}{f' ({where} of its grid_search)' if where else ''}"
             try:
-                ef.build_config(name, variant).validate()
+                variant_config = ef.build_config(name, variant)
+                variant_config.validate()
             except ValueError as e:
-                raise CLIError(f"experiment {name!r}{f' ({where} of its grid_search)' if where else ''}: {e}") from None
+                raise CLIError(f"{at}: {e}") from None
+            if not args.address:  # the local Ray: the one running in this process, or the one started here
+                _check_cpus(at, variant_config, args.num_cpus)
         plans.append((name, exp, config))
     num_samples = args.num_samples
     if num_samples is not None and num_samples < 1:

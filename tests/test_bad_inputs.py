@@ -170,6 +170,7 @@ tiny:
   config:
     env_config: {num_agents: 2, max_steps: 8}
     action_delay: 1
+    num_env_runners: 0
     num_envs_per_env_runner: 1
     rollout_fragment_length: 8
     min_sample_timesteps_per_iteration: 16
@@ -179,6 +180,8 @@ tiny:
 """
 
 TRAIN_CASES = [
+    (["--set", "num_env_runners=3"], "a trial needs 4 CPUs (the learner's and its env runners')"),
+    (["--num-cpus", "0"], "--num-cpus must be >= 1, got 0"),
     (["--set", "env_config.bogus=3"], "unknown env_config keys ['bogus'] for damarl/stop_on_target"),
     (["--set", "gamma=7"], "gamma must be a number >= 0 and <= 1, got 7"),
     (["--set", "gamma=-1"], "gamma must be a number >= 0 and <= 1, got -1"),

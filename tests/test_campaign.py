@@ -1383,6 +1383,27 @@ def test_two_runs_racing_for_one_trial_cannot_both_claim_it(tmp_path):
     assert not markers.is_running(trial, tmp_path)  # the winner's process is gone: the marker is stale
     assert markers.claim(trial, tmp_path, os.getpid()) is not None and markers.is_running(trial, tmp_path)
     assert markers.claim(trial, tmp_path, os.getpid()) is None  # held by a live process (this one)
+    markers.running_marker(trial, tmp_path).unlink()  # its process wrote the result, then dropped the marker
+    records.write_json(records.result_path(trial, tmp_path), {"trial": trial.spec()})
+    assert markers.claim(trial, tmp_path, os.getpid()) is None  # finished between the check and the claim
+    assert not markers.is_running(trial, tmp_path)
+
+
+def test_result_files_are_written_whole_by_concurrent_writers(tmp_path):
+    """Two writers of one result file (two runs replaying one cross-play) each write a temporary
+    file of their own, so the file ends whole, as one of them wrote it; none is left behind."""
+    import threading
+
+    path = tmp_path / "crossplay.json"
+    records_written = [{"writer": w, "rows": list(range(20_000))} for w in range(4)]
+    threads = [threading.Thread(target=records.write_json, args=(path, r)) for r in records_written]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert json.loads(path.read_text()) in records_written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["crossplay.json"]
+    assert (path.stat().st_mode & 0o777) == 0o644
 
 
 def crafted_tar(members: list[tuple[str, bytes | None]], link: str | None = None) -> bytes:
