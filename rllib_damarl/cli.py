@@ -327,8 +327,10 @@ def _run_plans(plans, args, storage: Path, num_samples, interruption) -> tuple[l
                     verbose=tune_verbose,
                     callbacks=callbacks,
                     checkpoint_config=tune.CheckpointConfig(
-                        checkpoint_at_end=True, checkpoint_frequency=int(exp.get("checkpoint_freq", 0))
+                        checkpoint_at_end=exp.get("checkpoint_at_end", True),
+                        checkpoint_frequency=int(exp.get("checkpoint_freq", 0)),
                     ),
+                    failure_config=tune.FailureConfig(max_failures=int(exp.get("max_failures", 0))),
                 ),
             )
         results = tuner.fit()

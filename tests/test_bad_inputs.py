@@ -472,6 +472,9 @@ STRUCTURE_CASES = [
     (BASE + "  num_samples: 0\n", "num_samples must be a whole number >= 1, got 0"),
     (BASE + "  checkpoint_freq: -1\n", "'tiny': checkpoint_freq must be a whole number >= 0, got -1"),
     (BASE + "  checkpoint_freq: 2.5\n", "checkpoint_freq must be a whole number >= 0, got 2.5"),
+    (BASE + "  max_failures: -1\n", "'tiny': max_failures must be a whole number >= 0, got -1"),
+    (BASE + "  checkpoint_at_end: maybe\n", "'tiny': checkpoint_at_end must be true or false, got 'maybe'"),
+    (BASE + "  storage_path: elsewhere\n", "'tiny': storage_path is not read from the file; damarl train writes under"),
     ("tiny: {env: damarl/stop_on_target\n", "malformed YAML (line 2)"),
     (
         "tiny:\n\tenv: x\n",

@@ -6,7 +6,7 @@ A file holds one or more experiments::
       env: damarl/mpe_spread          # a registered env name, or module:Class (a MultiAgentEnv)
       run: DAMADDPG                   # a registered trainable (DAMADDPG, PPO, SAC, ...)
       stop: {num_env_steps_sampled_lifetime: 625000}
-      num_samples: 3                  # optional Tune keys: num_samples, storage_path, checkpoint_freq
+      num_samples: 3                  # optional: num_samples, checkpoint_freq, checkpoint_at_end, max_failures
       config:
         env_config: {N: 3}
         # delays (as in with_delays): action_delay, observation_delay, action_delay_s,
@@ -53,7 +53,6 @@ EXPERIMENT_KEYS = {
     "stop",
     "config",
     "num_samples",
-    "storage_path",
     "checkpoint_freq",
     "checkpoint_at_end",
     "max_failures",
@@ -133,6 +132,10 @@ def check_experiment(where: str, exp: Any) -> None:
     ``checkpoint_freq`` one >= 0. ``where`` begins each error message."""
     if not isinstance(exp, Mapping):
         raise ExperimentFileError(f"{where} must be a mapping with env, run, stop, config, got {exp!r}")
+    if "storage_path" in exp:
+        raise ExperimentFileError(
+            f"{where}: storage_path is not read from the file; damarl train writes under --storage DIR"
+        )
     unknown = set(exp) - EXPERIMENT_KEYS
     if unknown:
         raise ExperimentFileError(f"{where} has unknown keys {sorted(unknown)}; allowed: {sorted(EXPERIMENT_KEYS)}")
@@ -142,9 +145,11 @@ def check_experiment(where: str, exp: Any) -> None:
     for key in ("env", "run"):
         if key not in exp and not (key == "env" and "env" in (exp.get("config") or {})):
             raise ExperimentFileError(f"{where} has no {key!r}")
-    for key, least in (("num_samples", 1), ("checkpoint_freq", 0)):
+    for key, least in (("num_samples", 1), ("checkpoint_freq", 0), ("max_failures", 0)):
         if key in exp and not _is_count(exp[key], least):
             raise ExperimentFileError(f"{where}: {key} must be a whole number >= {least}, got {exp[key]!r}")
+    if "checkpoint_at_end" in exp and not isinstance(exp["checkpoint_at_end"], bool):
+        raise ExperimentFileError(f"{where}: checkpoint_at_end must be true or false, got {exp['checkpoint_at_end']!r}")
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
