@@ -64,6 +64,7 @@ from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
 from rllib_damarl.delays.config import first_choice, has_search_space
 from rllib_damarl.integration.env_config import DelayedEnvConfig
 from rllib_damarl.integration.env_factory import make_env
+from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
 
 REPLAY_BUFFER_SIZE = "replay_buffer_size"
@@ -195,7 +196,7 @@ def _setting_errors(c: Any) -> list[str]:
     return errors
 
 
-class DAMADDPGConfig(AlgorithmConfig):
+class DAMADDPGConfig(SeededPoliciesConfig, AlgorithmConfig):
     """Builder for :class:`DAMADDPG`. Defaults are the paper's preset (its code's MADDPG settings),
     sampled by one remote env runner while the learner updates (``num_env_runners=0``: the paper's
     serial loop, as every campaign preset runs it).
@@ -256,17 +257,6 @@ class DAMADDPGConfig(AlgorithmConfig):
         self.env_runner_cls = JointEnvRunner
         self.min_time_s_per_iteration = 0
         self.min_sample_timesteps_per_iteration = 2500
-
-    @override(AlgorithmConfig)
-    def multi_agent(self, *, policies=NotProvided, **kwargs) -> DAMADDPGConfig:
-        """As :meth:`AlgorithmConfig.multi_agent`, but the policies are kept sorted by id: modules
-        are built (and their weights drawn from the seeded RNG) in ``config.policies`` order, and a
-        ``set`` of ids iterates in a per-process hash order, so the same seed would build different
-        initial weights for each policy in every run."""
-        super().multi_agent(policies=policies, **kwargs)
-        if policies is not NotProvided:
-            self.policies = dict(sorted(self.policies.items(), key=lambda item: str(item[0])))
-        return self
 
     @override(AlgorithmConfig)
     def training(
@@ -502,19 +492,6 @@ class DAMADDPGConfig(AlgorithmConfig):
                     base.close()
 
     # -- RLlib hooks ----------------------------------------------------------------------------
-    @override(AlgorithmConfig)
-    def get_config_for_module(self, module_id):
-        """As RLlib's, but also on a frozen config (RLlib 2.61 copies it frozen, then fails to apply
-        the per-module overrides): the override copy is built unfrozen, then frozen."""
-        if module_id in self.algorithm_config_overrides_per_module and module_id not in self._per_module_overrides:
-            config = self.copy(copy_frozen=False).update_from_dict(
-                self.algorithm_config_overrides_per_module[module_id]
-            )
-            if self._is_frozen:
-                config.freeze()
-            self._per_module_overrides[module_id] = config
-        return super().get_config_for_module(module_id)
-
     @override(AlgorithmConfig)
     def get_default_rl_module_spec(self) -> RLModuleSpec:
         return RLModuleSpec(module_class=DAMADDPGTorchRLModule)

@@ -47,6 +47,7 @@ from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import (
 )
 from rllib_damarl.delays.config import first_choice
 from rllib_damarl.integration.env_factory import make_env
+from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
 
 
@@ -75,7 +76,7 @@ def _is_bool(v: Any) -> bool:
     return isinstance(v, (bool, np.bool_))
 
 
-class DAMAPPOConfig(PPOConfig):
+class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
     """Builder for :class:`DAMAPPO`. Defaults are RLlib PPO's, plus ``centralized_critic=True``.
 
     Example::
@@ -93,17 +94,6 @@ class DAMAPPOConfig(PPOConfig):
     def __init__(self, algo_class=None):
         super().__init__(algo_class=algo_class or DAMAPPO)
         self.centralized_critic = True
-
-    @override(AlgorithmConfig)
-    def multi_agent(self, *, policies=NotProvided, **kwargs) -> DAMAPPOConfig:
-        """As :meth:`AlgorithmConfig.multi_agent`, but the policies are kept sorted by id: modules are
-        built (their initial weights drawn from the seeded RNG) in ``config.policies`` order, and a
-        ``set`` of ids iterates in a per-process hash order. (RLlib's PPO with the same ids given as
-        a sorted list builds them in the same order.)"""
-        super().multi_agent(policies=policies, **kwargs)
-        if policies is not NotProvided:
-            self.policies = dict(sorted(self.policies.items(), key=lambda item: str(item[0])))
-        return self
 
     @override(PPOConfig)
     def training(self, *, centralized_critic: bool = NotProvided, **kwargs) -> DAMAPPOConfig:
@@ -199,19 +189,6 @@ class DAMAPPOConfig(PPOConfig):
                     )
 
     # -- RLlib hooks ----------------------------------------------------------------------------
-    @override(AlgorithmConfig)
-    def get_config_for_module(self, module_id):
-        """As RLlib's, but also on a frozen config (RLlib 2.61 copies it frozen, then fails to apply
-        the per-module overrides): the override copy is built unfrozen, then frozen."""
-        if module_id in self.algorithm_config_overrides_per_module and module_id not in self._per_module_overrides:
-            config = self.copy(copy_frozen=False).update_from_dict(
-                self.algorithm_config_overrides_per_module[module_id]
-            )
-            if self._is_frozen:
-                config.freeze()
-            self._per_module_overrides[module_id] = config
-        return super().get_config_for_module(module_id)
-
     @override(PPOConfig)
     def get_default_rl_module_spec(self) -> RLModuleSpec:
         return RLModuleSpec(module_class=DAMAPPOTorchRLModule)
