@@ -365,7 +365,7 @@ def test_checkpoints_that_cannot_be_evaluated(ray_session, tmp_path, capsys, mon
     )
     ppo = algo.save_to_path(str(tmp_path / "ppo"))
     algo.stop()
-    one_line_error(capsys, ["evaluate", ppo], "is a PPO checkpoint; greedy evaluation here plays DAMA-DDPG checkpoints")
+    one_line_error(capsys, ["evaluate", ppo], "is a PPO checkpoint; greedy evaluation here plays DAMA-DDPG and")
     # A checkpoint whose config needs a module that is not importable (a user's env elsewhere).
     (tmp_path / "gone" / "learner_group" / "learner" / "rl_module").mkdir(parents=True)
     (tmp_path / "gone" / "rllib_checkpoint.json").write_text("{}")

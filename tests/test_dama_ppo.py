@@ -568,3 +568,35 @@ def test_a_centralized_critic_helps_where_the_reward_depends_on_the_others_hidde
         finally:
             algo.stop()
     assert learned[True] > 0.9 and learned[True] > learned[False] + 0.15, learned  # (0.933, 0.650 for seed 0)
+
+
+@pytest.mark.ray
+def test_damarl_evaluate_and_robustness_play_a_dama_ppo_checkpoint(ray_session, tmp_path, capsys):
+    """Greedy evaluation plays a DAMA-PPO checkpoint: each policy's deterministic action (its
+    Gaussian's mean) scaled to the Box's bounds as its env runners scale it; the same under a test delay."""
+    import json
+
+    from rllib_damarl import cli
+    from rllib_damarl.analysis import evaluation
+
+    algo = with_delays(spread(), action_delay=1).build_algo()
+    try:
+        algo.train()
+        checkpoint = algo.save_to_path(str(tmp_path / "ckpt"))
+    finally:
+        algo.stop()
+    trained = evaluation.load(checkpoint)
+    world = evaluation.make_world(trained)
+    agents = evaluation.GreedyAgents.of(trained, world)
+    obs, infos = world.reset(seed=0)
+    first, again = agents.act(obs, infos), agents.act(obs, infos)
+    for aid, a in first.items():
+        space = world.action_spaces[aid]
+        assert space.contains(a) and np.array_equal(a, again[aid])  # in the env's units, deterministic
+    assert cli.main(["evaluate", checkpoint, "--episodes", "2", "--json", str(tmp_path / "eval.json")]) == 0
+    assert np.isfinite(json.loads((tmp_path / "eval.json").read_text())["team_return"]["mean"])
+    assert cli.main(["evaluate", checkpoint, "--episodes", "1", "--action-delay", "3"]) == 0
+    out = tmp_path / "robustness"
+    assert cli.main(["robustness", checkpoint, "--action-delay", "0,2", "--episodes", "1", "--out", str(out)]) == 0
+    assert len((out / "robustness.csv").read_text().splitlines()) == 1 + 2  # a header, a row per test delay
+    capsys.readouterr()

@@ -24,8 +24,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 from ray.rllib.core.columns import Columns
+from ray.rllib.utils.spaces.space_utils import clip_action, unsquash_action
 
 from rllib_damarl.algorithms.dama_ddpg import DAMADDPG
+from rllib_damarl.algorithms.dama_ppo import DAMAPPO
 from rllib_damarl.delays.config import DelayConfig, DelaySpec, resolve_spec
 from rllib_damarl.delays.keys import PENDING_ACTIONS, PENDING_DELAYS
 from rllib_damarl.delays.pending_actions import augmentation_for
@@ -107,10 +109,10 @@ def load(path: str | Path) -> Trained:
             "from the directory that holds it, or put it on PYTHONPATH"
         ) from None
     algo_cls = saved["class"]
-    if not issubclass(algo_cls, DAMADDPG):
+    if not issubclass(algo_cls, (DAMADDPG, DAMAPPO)):
         raise CheckpointError(
-            f"{ckpt} is a {algo_cls.__name__} checkpoint; greedy evaluation here plays DAMA-DDPG "
-            "checkpoints only (their actors' forward_inference returns actions)"
+            f"{ckpt} is a {algo_cls.__name__} checkpoint; greedy evaluation here plays DAMA-DDPG and "
+            "DAMA-PPO checkpoints only"
         )
     config = algo_cls.get_default_config().update_from_dict(saved["ctor_args_and_kwargs"][0][0])
     modules = MultiRLModule.from_checkpoint(str(ckpt / "learner_group" / "learner" / "rl_module"))
@@ -149,12 +151,20 @@ def make_world(trained: Trained, delay_overrides: Mapping[str, Any] | None = Non
 class GreedyAgents:
     """Acts for every agent with its policy's greedy action on its (augmented) observation."""
 
-    def __init__(self, world: DelayedMultiAgentEnv, modules_of: Mapping[Any, Any], trained: Mapping[Any, DelaySpec]):
+    def __init__(
+        self,
+        world: DelayedMultiAgentEnv,
+        modules_of: Mapping[Any, Any],
+        trained: Mapping[Any, DelaySpec],
+        configs: Mapping[Any, Any] | None = None,
+    ):
         """``trained``: per agent, the :class:`DelaySpec` its policy's run trained with (how many
         pending actions it sees, whether and by what its delays are divided), which the world's
-        delays need not match."""
+        delays need not match; ``configs``: per agent, its run's algorithm config (how a
+        distribution's actions map to the env's: ``normalize_actions``, ``clip_actions``)."""
         self.world = world
         self.modules_of = dict(modules_of)
+        self.configs = dict(configs or {})
         self.aug = {}
         for aid in world.possible_agents:
             spec = trained[aid]
@@ -190,6 +200,7 @@ class GreedyAgents:
             world,
             {a: run.modules[run.policy_of(a)] for a, run in owner.items()},
             {a: specs[id(run)] for a, run in owner.items()},
+            {a: run.config for a, run in owner.items()},
         )
 
     def observe(self, aid, obs, info) -> np.ndarray:
@@ -214,9 +225,27 @@ class GreedyAgents:
         with torch.no_grad():
             for aid, o in obs.items():
                 x = torch.as_tensor(self.observe(aid, o, infos[aid]))[None]
-                a = self.modules_of[aid].forward_inference({Columns.OBS: x})[Columns.ACTIONS][0].numpy()
+                a = self._greedy(aid, x)
                 actions[aid] = a if isinstance(self.world.action_spaces[aid], gym.spaces.Box) else int(a)
         return actions
+
+    def _greedy(self, aid, x: torch.Tensor) -> np.ndarray:
+        """The policy's greedy action in the env's units: DAMA-DDPG's actor returns it; a stochastic
+        policy's (DAMA-PPO's) is its distribution's deterministic action (the mode, or the mean),
+        scaled from [-1, 1] to a Box's bounds and clipped as its run's env runners do."""
+        module = self.modules_of[aid]
+        out = module.forward_inference({Columns.OBS: x})
+        if Columns.ACTIONS in out:
+            return out[Columns.ACTIONS][0].numpy()
+        dist = module.get_inference_action_dist_cls().from_logits(out[Columns.ACTION_DIST_INPUTS])
+        a = dist.to_deterministic().sample()[0].numpy()
+        space, config = self.world.action_spaces[aid], self.configs.get(aid)
+        if isinstance(space, gym.spaces.Box) and config is not None:
+            if config.normalize_actions:  # what RLlib's module-to-env connector does
+                a = unsquash_action(a, space)
+            elif config.clip_actions:
+                a = clip_action(a, space)
+        return np.asarray(a, np.float32) if isinstance(space, gym.spaces.Box) else a
 
 
 def play(
