@@ -387,3 +387,25 @@ def test_show_config_prints_the_settings_that_differ_from_the_defaults(ray_sessi
     assert out[0] == "tiny: settings other than DAMADDPGConfig's defaults"
     assert "  train_batch_size_per_learner: 32" in out and "  seed: 0" in out
     assert not any(line.startswith("  gamma:") for line in out)  # a default, not printed
+
+
+def test_the_first_signal_is_graceful_and_named_a_second_one_quits(capsys):
+    """Within handling_signals: the first SIGTERM (or Ctrl-C) asks for checkpoints and says which
+    signal quits at once; the second one raises KeyboardInterrupt. A pickled Interruption (Tune keeps
+    it in its experiment state) comes back unrequested."""
+    import os
+    import pickle
+    import signal
+
+    from rllib_damarl.tune.callbacks import Interruption
+
+    interruption = Interruption()
+    with interruption.handling_signals():
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert interruption.requested and interruption.signal == signal.SIGTERM
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+    err = capsys.readouterr().err
+    assert "interrupted (SIGTERM)" in err and "SIGTERM again to quit now" in err
+    restored = pickle.loads(pickle.dumps(interruption))
+    assert not restored.requested and restored.signal is None

@@ -106,7 +106,7 @@ class Interruption(Callback):
             name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
             print(
                 f"\ninterrupted ({name}): each running trial saves a checkpoint after its current iteration, then "
-                "the run stops (resume with --resume; Ctrl-C again to quit now)",
+                f"the run stops (resume with --resume; {name} again to quit now)",
                 file=sys.stderr,
                 flush=True,
             )
@@ -145,4 +145,4 @@ class Interruption(Callback):
             os.kill(os.getpid(), signal.SIGUSR1)  # Tune's own stop: trials stay unfinished, state saved
 
     def __getstate__(self) -> dict:  # Tune pickles run_config callbacks into its experiment state
-        return {"requested": False, "checkpointed": set(), "_stopping": False}
+        return {"requested": False, "signal": None, "checkpointed": set(), "_stopping": False}
