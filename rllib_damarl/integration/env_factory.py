@@ -4,6 +4,8 @@ gymnasium id, a class or a creator callable."""
 
 from __future__ import annotations
 
+import functools
+import json
 from collections.abc import Mapping
 from typing import Any
 
@@ -12,6 +14,7 @@ from ray.rllib.env.env_context import EnvContext
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 from ray.tune.registry import ENV_CREATOR, _global_registry, register_env
 
+from rllib_damarl.delays.config import first_choice
 from rllib_damarl.delays.single_agent import DelayedSingleAgentEnv, SingleAgentAsMultiAgent
 from rllib_damarl.delays.world import DelayedMultiAgentEnv
 from rllib_damarl.envs import MPE_ENVS, StopOnTargetEnv
@@ -107,6 +110,31 @@ def make_env(env: Any, env_config: Mapping[str, Any] | None = None, parent: Any 
     raise ValueError(
         f"env {env!r} built a {type(instance).__name__}, neither a ray.rllib.env.MultiAgentEnv nor a gymnasium.Env"
     )
+
+
+def _probe(env: Any, env_config: dict) -> tuple:
+    env = make_env(env, env_config)
+    try:
+        return tuple((aid, env.get_action_space(aid)) for aid in sorted(env.possible_agents or env.agents, key=str))
+    finally:
+        env.close()
+
+
+@functools.lru_cache(maxsize=64)
+def _probe_cached(env_key: str) -> tuple:
+    return _probe(*json.loads(env_key))
+
+
+def game_agents(env: Any, env_config: Mapping[str, Any] | None = None) -> tuple:
+    """(agent id, its action space) for every agent of the env, in game order (sorted by ``str``).
+
+    Builds the env once per env + ``env_config`` (cached when both are JSON); a Tune search space in
+    ``env_config`` is read at its first choice (the agents must not depend on it)."""
+    env_config = first_choice(dict(env_config or {}))
+    try:
+        return _probe_cached(json.dumps([env, env_config], sort_keys=True))
+    except TypeError:  # an env class, or a config that is not JSON: probe without the cache
+        return _probe(env, env_config)
 
 
 def resolve_env_name(env: str) -> str:

@@ -27,7 +27,6 @@ their current policies' (e.g. maddpg-pytorch). Several agents may share a policy
 from __future__ import annotations
 
 import functools
-import json
 import logging
 import math
 from typing import Any, NamedTuple
@@ -61,9 +60,9 @@ from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
     action_width,
     critic_view,
 )
-from rllib_damarl.delays.config import first_choice, has_search_space
+from rllib_damarl.delays.config import has_search_space
 from rllib_damarl.integration.env_config import DelayedEnvConfig
-from rllib_damarl.integration.env_factory import make_env
+from rllib_damarl.integration.env_factory import game_agents, make_env
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
 
@@ -85,21 +84,6 @@ COMPONENT_FRAGMENTS_IN_FLIGHT = "fragments_in_flight"  # sample_during_update: r
 
 _SAMPLE_TAG = "damarl_sample"  # the async requests of sample_during_update
 _WEIGHTS_TAG = "damarl_weights"
-
-
-def _probe(env_spec: Any, env_config: dict) -> tuple:
-    """(agent id, its action space) for every agent of an env, in sorted agent order."""
-    env = make_env(env_spec, env_config)
-    try:
-        return tuple((aid, env.get_action_space(aid)) for aid in sorted(env.possible_agents or env.agents, key=str))
-    finally:
-        env.close()
-
-
-@functools.lru_cache(maxsize=64)
-def _probe_cached(env_key: str) -> tuple:
-    """:func:`_probe`, built once per env + env_config (given as JSON)."""
-    return _probe(*json.loads(env_key))
 
 
 def _is_number(v: Any) -> bool:
@@ -386,16 +370,9 @@ class DAMADDPGConfig(SeededPoliciesConfig, AlgorithmConfig):
         return bool(self.sample_during_update)
 
     # -- the game: agents and their policies ----------------------------------------------------
-    def _probed(self) -> tuple:
-        env_config = first_choice(dict(self.env_config or {}))  # Tune may still have to sample it
-        try:
-            return _probe_cached(json.dumps([self.env, env_config], sort_keys=True))
-        except TypeError:  # an env class, or a config that is not JSON: probe without the cache
-            return _probe(self.env, env_config)
-
     def game_agents(self) -> list[tuple[Any, str]]:
         """(agent id, policy id) for every agent of the env, in sorted agent order."""
-        return [(aid, policy_id_of(self, aid)) for aid, _ in self._probed()]
+        return [(aid, policy_id_of(self, aid)) for aid, _ in game_agents(self.env, self.env_config)]
 
     def agents_of_policy(self) -> dict[str, list]:
         out: dict[str, list] = {pid: [] for pid in sorted(self.policies)}
@@ -462,7 +439,7 @@ class DAMADDPGConfig(SeededPoliciesConfig, AlgorithmConfig):
                 "policy_mapping_fn=...), e.g. one policy per agent"
             )
         game = self.game_agents()
-        for aid, space in self._probed():
+        for aid, space in game_agents(self.env, self.env_config):
             if not isinstance(space, (gym.spaces.Box, gym.spaces.Discrete)):
                 raise ValueError(
                     f"DAMADDPGConfig: agent {aid!r} has action space {space!r}; DAMA-DDPG's actors "

@@ -26,8 +26,6 @@ training step) is RLlib's PPO: ``DAMAPPO`` subclasses ``PPO`` and changes only i
 from __future__ import annotations
 
 import dataclasses
-import functools
-import json
 from typing import Any
 
 import gymnasium as gym
@@ -45,25 +43,9 @@ from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import (
     JOINT_OBS_LAYOUT,
     DAMAPPOTorchRLModule,
 )
-from rllib_damarl.delays.config import first_choice
-from rllib_damarl.integration.env_factory import make_env
+from rllib_damarl.integration.env_factory import game_agents
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
-
-
-def _probe(env_spec: Any, env_config: dict) -> tuple:
-    """Every agent id of an env, in game order (sorted by str)."""
-    env = make_env(env_spec, env_config)
-    try:
-        return tuple(sorted(env.possible_agents or env.agents, key=str))
-    finally:
-        env.close()
-
-
-@functools.lru_cache(maxsize=64)
-def _probe_cached(env_key: str) -> tuple:
-    """:func:`_probe`, built once per env + env_config (given as JSON)."""
-    return _probe(*json.loads(env_key))
 
 
 def _as_dict(model_config: Any) -> dict:
@@ -114,12 +96,7 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
     # -- the game: agents and their policies ----------------------------------------------------
     def game_agents(self) -> list[tuple[Any, Any]]:
         """(agent id, policy id) for every agent of the env, in game order (sorted agent ids)."""
-        env_config = first_choice(dict(self.env_config or {}))  # Tune may still have to sample it
-        try:
-            agents = _probe_cached(json.dumps([self.env, env_config], sort_keys=True))
-        except TypeError:  # an env class, or a config that is not JSON: probe without the cache
-            agents = _probe(self.env, env_config)
-        return [(aid, policy_id_of(self, aid)) for aid in agents]
+        return [(aid, policy_id_of(self, aid)) for aid, _ in game_agents(self.env, self.env_config)]
 
     def centralized_policies(self) -> list:
         """The policies whose value function is centralized (after per-policy overrides)."""
