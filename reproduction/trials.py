@@ -24,6 +24,8 @@ cell of the report it belongs to.
                   without and with observe_delay, conservative, MA at k=2), 3 seeds, then every run
                   tested under the delays 0..6 and random delays in [0, 4] per episode and per step
                   (not in the paper)
+    dama-ppo      DAMA-PPO (issue 34, not in the paper) on navigation dt 0.2 s: first a pilot, DAMA-PPO at
+                  k=4 for 2M env steps (seed 0), whose greedy learning curve chooses the campaign's budget
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import dataclasses
 from typing import Any
 
 from rllib_damarl.algorithms.dama_ddpg.variants import VARIANTS
+from rllib_damarl.algorithms.dama_ppo.variants import VARIANTS as PPO_VARIANTS
 
 # The ablations as (centralized_critic, aware): the paper's four algorithms.
 
@@ -295,7 +298,33 @@ def delay_models() -> list[Trial]:
     return sorted(out, key=lambda t: ("observe_delay" in t.labels["training delay"], t.seed))
 
 
-CAMPAIGNS = {"fig4": fig4, "fig5": fig5, "table2": table2, "intersection": intersection, "delay-models": delay_models}
+PPO_PILOT = "navigation-dt0.2-DAMA-PPO-k4-pilot-s0"
+PPO_PILOT_STEPS = 2_000_000  # the issue's upper bound on the budget
+
+
+def dama_ppo() -> list[Trial]:
+    file = "tuned_examples/dama_ppo_navigation.yaml"
+    centralized, aware = PPO_VARIANTS["DAMA-PPO"]
+    pilot = Trial(
+        "dama-ppo",
+        PPO_PILOT,
+        file,
+        "navigation-dama-ppo",
+        {"task": "navigation", "dt": 0.2, "variant": "DAMA-PPO", "k": 4, "run": "pilot"},
+        {"centralized_critic": centralized, "aware": aware, "action_delay": 4, "seed": 0},
+        stop={"num_env_steps_sampled_lifetime": PPO_PILOT_STEPS},
+    )
+    return [pilot]
+
+
+CAMPAIGNS = {
+    "fig4": fig4,
+    "fig5": fig5,
+    "table2": table2,
+    "intersection": intersection,
+    "delay-models": delay_models,
+    "dama-ppo": dama_ppo,
+}
 
 
 def trials(campaign: str) -> list[Trial]:

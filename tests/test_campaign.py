@@ -61,6 +61,7 @@ def test_campaigns_define_the_issues_trials():
         "table2": 60,
         "intersection": 50,
         "delay-models": 5 * 3,
+        "dama-ppo": 1,  # the pilot
     }
     for campaign in trials.CAMPAIGNS:
         for t in trials.trials(campaign):
