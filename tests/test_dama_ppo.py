@@ -16,11 +16,12 @@ from ray.rllib.connectors.learner import AddOneTsToEpisodesAndTruncate
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
+from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
 from ray.rllib.evaluation.postprocessing import Postprocessing
 
 from rllib_damarl import DAMAPPO, DAMAPPOConfig, RandomDelay, with_delays
-from rllib_damarl.algorithms.dama_ppo import JOINT_OBS, VARIANTS, JointObservations, variant_name
+from rllib_damarl.algorithms.dama_ppo import JOINT_OBS, VARIANTS, DAMAPPOEnvRunner, JointObservations, variant_name
 from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import JOINT_CRITIC_ENCODER
 
 AGENTS = ["agent_0", "agent_1", "agent_2"]
@@ -153,6 +154,45 @@ def test_settings_that_work_are_accepted():
     spread().rl_module(
         algorithm_config_overrides_per_module={"agent_2": DAMAPPOConfig.overrides(centralized_critic=False)}
     ).validate()
+
+
+def test_multi_agent_sampling_converts_each_episode_to_numpy_once_with_rllibs_episodes(monkeypatch):
+    config = spread().env_runners(num_envs_per_env_runner=4).training(train_batch_size_per_learner=200)
+    config.validate()
+    assert config.env_runner_cls is DAMAPPOEnvRunner
+    ours = spread().env_runners(env_runner_cls=MultiAgentEnvRunner)
+    ours.validate()
+    assert ours.env_runner_cls is MultiAgentEnvRunner  # a user's choice stands
+    single = DAMAPPOConfig().environment("CartPole-v1").training(centralized_critic=False)
+    single.validate()
+    assert single.env_runner_cls is None  # RLlib picks its single-agent runner
+
+    conversions = []
+    to_numpy = MultiAgentEpisode.to_numpy
+    monkeypatch.setattr(MultiAgentEpisode, "to_numpy", lambda self: conversions.append(self.id_) or to_numpy(self))
+
+    def sample(cls):
+        torch.manual_seed(0)
+        runner = cls(config=config)
+        try:
+            conversions.clear()
+            episodes = runner.sample(num_timesteps=200)  # 4 envs x 50 steps: 8 finished episodes
+            return episodes, len(conversions), len(set(conversions))
+        finally:
+            runner.stop()
+
+    rllibs, rllib_calls, rllib_converted = sample(MultiAgentEnvRunner)
+    episodes, calls, converted = sample(DAMAPPOEnvRunner)
+    assert calls == converted == len(episodes) == rllib_converted == 8
+    assert rllib_calls > 4 * calls  # RLlib's converts the finished ones again at every later step
+    assert all(e.is_numpy for e in episodes)
+    assert [len(e) for e in episodes] == [len(e) for e in rllibs]
+    for ours_, theirs in zip(episodes, rllibs):
+        for aid in AGENTS:
+            for get in ("get_observations", "get_actions", "get_rewards"):
+                a = getattr(ours_, get)(indices=slice(None), agent_ids=aid)[aid]
+                b = getattr(theirs, get)(indices=slice(None), agent_ids=aid)[aid]
+                assert np.array_equal(a, b), (get, aid)
 
 
 def test_the_tuned_example_is_a_damappo_grid_over_the_variants():

@@ -19,8 +19,10 @@ Delays and delay awareness come from :func:`rllib_damarl.with_delays` (``aware``
 ``config.rl_module(algorithm_config_overrides_per_module={...})``. With ``centralized_critic=False``
 a policy is RLlib's PPO unchanged: the same RLModule code, the same losses, the same learner
 connector pipeline (no piece is inserted when no policy is centralized), so for the same seed the
-weights are RLlib PPO's bit for bit. Everything else (sampling, GAE, minibatches, epochs, KL, the
-training step) is RLlib's PPO: ``DAMAPPO`` subclasses ``PPO`` and changes only its default config.
+weights are RLlib PPO's bit for bit. Everything else (GAE, minibatches, epochs, KL, the training
+step) is RLlib's PPO: ``DAMAPPO`` subclasses ``PPO`` and changes only its default config. Sampling is
+RLlib's ``MultiAgentEnvRunner`` with each episode converted to numpy once
+(:class:`~rllib_damarl.algorithms.dama_ppo.env_runner.DAMAPPOEnvRunner`, the same episodes).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from ray.rllib.algorithms.ppo import PPO, PPOConfig
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 from ray.rllib.utils.annotations import override
 
+from rllib_damarl.algorithms.dama_ppo.env_runner import DAMAPPOEnvRunner
 from rllib_damarl.algorithms.dama_ppo.joint_observations import joint_obs_dim
 from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_learner import DAMAPPOTorchLearner
 from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import (
@@ -126,6 +129,8 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
                 errors.append(f"{where}centralized_critic must be True or False, got {value!r}")
         if errors:
             raise ValueError("DAMAPPOConfig: " + "; ".join(errors))
+        if self.env_runner_cls is None and self.is_multi_agent and not self.output:  # RLlib's choice otherwise
+            self.env_runner_cls = DAMAPPOEnvRunner
         if not self.is_multi_agent:
             if self.centralized_critic:
                 raise ValueError(
