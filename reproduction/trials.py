@@ -25,7 +25,9 @@ cell of the report it belongs to.
                   tested under the delays 0..6 and random delays in [0, 4] per episode and per step
                   (not in the paper)
     dama-ppo      DAMA-PPO (issue 34, not in the paper) on navigation dt 0.2 s: first a pilot, DAMA-PPO at
-                  k=4 for 2M env steps (seed 0), whose greedy learning curve chooses the campaign's budget
+                  k=4 for 2M env steps (seed 0), whose greedy learning curve chose the budget (the tuned
+                  example's stop), then DAMA-PPO, MA-PPO and DA-PPO at k=1 and k=4, 5 seeds; the report
+                  compares them with DAMA-DDPG's Fig. 5 runs of the same cells
 """
 
 from __future__ import annotations
@@ -300,21 +302,31 @@ def delay_models() -> list[Trial]:
 
 PPO_PILOT = "navigation-dt0.2-DAMA-PPO-k4-pilot-s0"
 PPO_PILOT_STEPS = 2_000_000  # the issue's upper bound on the budget
+PPO_KS = (4, 1)  # k=4 first: its claims weigh most
 
 
 def dama_ppo() -> list[Trial]:
-    file = "tuned_examples/dama_ppo_navigation.yaml"
-    centralized, aware = PPO_VARIANTS["DAMA-PPO"]
-    pilot = Trial(
-        "dama-ppo",
-        PPO_PILOT,
-        file,
-        "navigation-dama-ppo",
-        {"task": "navigation", "dt": 0.2, "variant": "DAMA-PPO", "k": 4, "run": "pilot"},
-        {"centralized_critic": centralized, "aware": aware, "action_delay": 4, "seed": 0},
-        stop={"num_env_steps_sampled_lifetime": PPO_PILOT_STEPS},
-    )
-    return [pilot]
+    file = "tuned_examples/dama_ppo_navigation.yaml"  # its stop is the campaign's budget (the pilot chose it)
+    experiment = "navigation-dama-ppo"
+
+    def trial(name: str, run: str, variant: str, k: int, seed: int, stop: dict | None = None) -> Trial:
+        centralized, aware = PPO_VARIANTS[variant]
+        return Trial(
+            "dama-ppo",
+            name,
+            file,
+            experiment,
+            {"run": run, "task": "navigation", "dt": 0.2, "variant": variant, "k": k},
+            {"centralized_critic": centralized, "aware": aware, "action_delay": k, "seed": seed},
+            stop=stop or {},
+        )
+
+    out = [trial(PPO_PILOT, "pilot", "DAMA-PPO", 4, 0, {"num_env_steps_sampled_lifetime": PPO_PILOT_STEPS})]
+    for seed in range(5):  # seed-major
+        for k in PPO_KS:
+            for variant in ("DAMA-PPO", "MA-PPO", "DA-PPO"):
+                out.append(trial(f"navigation-dt0.2-{variant}-k{k}-s{seed}", "campaign", variant, k, seed))
+    return out
 
 
 CAMPAIGNS = {

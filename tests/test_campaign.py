@@ -20,7 +20,7 @@ import scipy.stats
 
 from reproduction import __main__ as campaign_cli
 from reproduction import markers, packing, records, report, resume, scheduler, status, training, trials
-from reproduction.report import delay_models, fig5, gradient_noise, intersection, paper, table2
+from reproduction.report import dama_ppo, delay_models, fig5, gradient_noise, intersection, paper, table2
 from reproduction.report.comparisons import OURS, PAPER, Family
 from reproduction.trials import Trial
 from rllib_damarl.analysis.stats import bootstrap_ci
@@ -61,7 +61,7 @@ def test_campaigns_define_the_issues_trials():
         "table2": 60,
         "intersection": 50,
         "delay-models": 5 * 3,
-        "dama-ppo": 1,  # the pilot
+        "dama-ppo": 1 + 3 * 2 * 5,  # the pilot, then 3 variants x k=1, 4 x 5 seeds
     }
     for campaign in trials.CAMPAIGNS:
         for t in trials.trials(campaign):
@@ -745,6 +745,78 @@ def test_report_fig5_and_intersection_sections_from_result_files(tmp_path):
         "Families of this section, each corrected together (Holm): the paper's claims: 12 comparisons; "
         "our hypotheses: 6 comparisons." in inter
     )
+
+
+def test_report_dama_ppo_section_judges_the_variants_and_compares_with_dama_ddpg(tmp_path):
+    """DAMA-PPO's campaign: DAMA-PPO -50, DA-PPO -54, MA-PPO -58 at the budget (seeds 0.2 apart), each
+    curve 10 lower at its start and rising linearly, 1 s of training per 1,000 env steps; DAMA-DDPG's Fig. 5
+    runs of the same cells flat at -55 to 626,600 env steps at 0.5 s per 1,000. So DAMA-PPO beats both
+    ablations and DAMA-DDPG at each one's budget, and loses to it at equal env steps and equal wall time."""
+    budget = dama_ppo.budget()
+    level = {"DAMA-PPO": -50.0, "MA-PPO": -58.0, "DA-PPO": -54.0}
+
+    def ppo_curve(end: float, seed: int, steps: int) -> list[dict]:
+        at = range(32_000, steps + 1, 32_000)
+        return [
+            {"env_steps": s, "wall_s": s / 1000, "eval_return": end + 0.2 * seed - 10 * (1 - s / steps)} for s in at
+        ]
+
+    base = tmp_path / "docs" / "data" / "reproduction"
+    (base / "dama-ppo").mkdir(parents=True)
+    (base / "fig5").mkdir(parents=True)
+    for t in trials.trials("dama-ppo"):
+        pilot = t.labels["run"] == "pilot"
+        steps = trials.PPO_PILOT_STEPS if pilot else budget
+        rec = _fake_record(t, level[t.labels["variant"]] + 0.2 * t.seed, env_steps=steps)
+        rec["curve"] = ppo_curve(level[t.labels["variant"]], t.seed, steps)
+        rec["experiment"] = records.experiment_of(t)
+        (base / "dama-ppo" / f"{t.name}.json").write_text(json.dumps(rec))
+    ddpg = [
+        t for t in trials.trials("fig5") if t.labels == {"task": "navigation", "dt": 0.2, "variant": "DAMA", "k": 4}
+    ]
+    ddpg += [
+        t for t in trials.trials("fig5") if t.labels == {"task": "navigation", "dt": 0.2, "variant": "DAMA", "k": 1}
+    ]
+    assert len(ddpg) == 10
+    for t in ddpg:
+        rec = _fake_record(t, -55.0 + 0.2 * t.seed, env_steps=626_600)
+        rec["curve"] = [
+            {"env_steps": s, "wall_s": s / 2000, "eval_return": -55.0 + 0.2 * t.seed}
+            for s in range(65_000, 585_001, 65_000)
+        ] + [{"env_steps": 626_600, "wall_s": 313.3}]
+        (base / "fig5" / f"{t.name}.json").write_text(json.dumps(rec))
+    page = report.report(root=tmp_path).read_text()
+    section = page.split("## DAMA-PPO", 1)[1].split("\n## ", 1)[0]
+    assert "| dama-ppo | 31 | 31 |" in page
+    seeds = [0.2 * seed for seed in range(5)]
+    assert sum(line.startswith("| ") and " | k=" in line and "**" in line for line in section.splitlines()) == 10
+    for k in (1, 4):
+        for quote, other in ((dama_ppo.AWARE, "MA-PPO"), (dama_ppo.CENTRAL, "DA-PPO")):
+            line = next(v for v in section.splitlines() if v.startswith(f"| {quote} | k={k} |"))
+            assert (
+                f"| {t95([-50 + x for x in seeds])} |" in line
+                and f"| {t95([level[other] + x for x in seeds])} |" in line
+            )
+            assert line.endswith("**holds** |")
+        # equal env steps: DAMA-PPO's last evaluation at or before 626,600 (608,000), DAMA-DDPG's at 585,000
+        ppo_steps = [-50 + x - 10 * (1 - 608_000 / budget) for x in seeds]
+        line = next(v for v in section.splitlines() if v.startswith(f"| {dama_ppo.VS_DDPG} | k={k}, equal env steps |"))
+        assert f"| {t95(ppo_steps)} |" in line and f"| {t95([-55 + x for x in seeds])} |" in line
+        assert line.endswith("**does not hold** |")
+        # equal wall time: at or before DAMA-DDPG's median 313.3 s: DAMA-PPO at 288,000 env steps (288 s)
+        ppo_wall = [-50 + x - 10 * (1 - 288_000 / budget) for x in seeds]
+        line = next(v for v in section.splitlines() if v.startswith(f"| {dama_ppo.VS_DDPG} | k={k}, equal wall time |"))
+        assert f"| {t95(ppo_wall)} |" in line and line.endswith("**does not hold** |")
+        line = next(
+            v for v in section.splitlines() if v.startswith(f"| {dama_ppo.VS_DDPG} | k={k}, each one's budget |")
+        )
+        assert line.endswith("**holds** |")
+    assert "Families of this section, each corrected together (Holm): our hypotheses: 10 comparisons." in section
+    assert "- k=4: equal env steps: each run's last evaluation at or before 626,600 env steps" in section
+    assert "at or before 313 s of training (the median of DAMA-DDPG's 5 runs" in section
+    assert f"**{budget / 1e6:g}M env steps**" in section and "Training took 33 min." in section  # the pilot: 2,000 s
+    assert "| pilot | 4 | DAMA-PPO | -50.00 (n=1) |" in section
+    assert (tmp_path / "docs" / "img" / "reproduction" / "dama_ppo.png").is_file()
 
 
 def test_claims_in_words_name_what_tells_a_from_b():

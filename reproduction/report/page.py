@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from reproduction.records import ROOT
-from reproduction.report import delay_models, fig4, fig5, intersection, table2
+from reproduction.report import dama_ppo, delay_models, fig4, fig5, intersection, table2
 from reproduction.report.aggregate_view import section_lines
 from reproduction.report.cells import Cells, load_results
 from reproduction.report.comparisons import OURS, PAPER, Family
@@ -35,6 +35,7 @@ SECTIONS: dict[str, Section] = {
     "table2": table2.SECTION,
     "intersection": intersection.SECTION,
     "delay-models": delay_models.SECTION,
+    "dama-ppo": dama_ppo.SECTION,
 }
 
 
