@@ -5,6 +5,7 @@ and a task where the centralized critic provably helps."""
 from __future__ import annotations
 
 import copy
+import json
 
 import gymnasium as gym
 import numpy as np
@@ -640,3 +641,30 @@ def test_damarl_evaluate_and_robustness_play_a_dama_ppo_checkpoint(ray_session, 
     assert cli.main(["robustness", checkpoint, "--action-delay", "0,2", "--episodes", "1", "--out", str(out)]) == 0
     assert len((out / "robustness.csv").read_text().splitlines()) == 1 + 2  # a header, a row per test delay
     capsys.readouterr()
+
+
+@pytest.mark.ray
+def test_damarl_train_runs_the_tuned_example(ray_session, tmp_path):
+    """`damarl train dama_ppo_navigation`, one variant of its grid, one small iteration, evaluated."""
+    from rllib_damarl import cli
+
+    small = {
+        "centralized_critic": "true",
+        "aware": "true",
+        "num_envs_per_env_runner": "2",
+        "rollout_fragment_length": "50",
+        "train_batch_size_per_learner": "100",
+        "minibatch_size": "50",
+        "num_epochs": "1",
+        "evaluation_interval": "1",
+        "evaluation_duration": "2",
+    }
+    sets = [arg for key, value in small.items() for arg in ("--set", f"{key}={value}")]
+    args = ["train", "dama_ppo_navigation", "--storage", str(tmp_path), "--verbose", "0"]
+    assert cli.main([*args, "--stop", "training_iteration=1", *sets]) == 0
+    (trial,) = tmp_path.glob("navigation-dama-ppo/*/")
+    assert list(trial.glob("checkpoint_*"))
+    result = json.loads((trial / "result.json").read_text().splitlines()[-1])
+    assert result["training_iteration"] == 1 and "evaluation" in result
+    params = json.loads((trial / "params.json").read_text())
+    assert params["centralized_critic"] is True and params["env_config"]["aware"] is True
