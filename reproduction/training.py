@@ -2,8 +2,9 @@
 (``python -m reproduction.training --trial SPEC --root ROOT``, started by the scheduler).
 
 A trial: build the tuned example with the trial's overrides, train until the experiment's stop
-condition (recording the learning curve: training return every iteration, the greedy evaluation
-return whenever the YAML's ``evaluation_interval`` runs one), checkpoint, then evaluate the checkpoint
+condition (recording the learning curve: training return every iteration, for PPO also its policies'
+mean entropy, the greedy evaluation return whenever the YAML's ``evaluation_interval`` runs one),
+checkpoint, then evaluate the checkpoint
 greedily on :data:`~reproduction.trials.FINAL_EVAL_EPISODES` episodes from the fixed seed
 :data:`~reproduction.trials.FINAL_EVAL_SEED`. A trial with resume points saves one every
 ``resume_every_s`` seconds of training (:mod:`~reproduction.resume`), and one when it is asked to stop.
@@ -47,6 +48,13 @@ def _number(v) -> float | None:
         return None if v is None else round(float(v), 4)
     except (TypeError, ValueError):
         return None
+
+
+def policy_entropy(result: dict) -> float | None:
+    """The mean over the trained modules of their action distributions' entropy in this iteration's
+    update (RLlib's ``entropy`` learner metric: PPO reports it, DAMA-DDPG does not)."""
+    values = [m["entropy"] for m in result.get("learners", {}).values() if isinstance(m, dict) and "entropy" in m]
+    return _number(sum(values) / len(values)) if values else None
 
 
 def _task_metrics(env_runner_results: dict) -> dict:
@@ -145,6 +153,8 @@ def run_trial(
                 "wall_s": round(time.time() - t0, 1),
                 "train_return": _number(runners.get("episode_return_mean")),
             }
+            if (entropy := policy_entropy(result)) is not None:
+                row["entropy"] = entropy
             # RLlib repeats the last evaluation's results in later iterations: take them when one ran.
             evaluated = (
                 result.get("evaluation", {}).get("env_runners")

@@ -876,6 +876,13 @@ def tiny_campaign(tmp_path, monkeypatch):
     return tmp_path, defined
 
 
+def test_the_curve_records_the_policies_mean_entropy_where_the_learners_report_one():
+    ppo = {"learners": {"a": {"entropy": 1.0, "vf_loss": 3.0}, "b": {"entropy": 2.5}, "__all_modules__": {"x": 1}}}
+    assert training.policy_entropy(ppo) == 1.75
+    assert training.policy_entropy({"learners": {"a": {"critic_loss": 1.0}}}) is None  # DAMA-DDPG reports none
+    assert training.policy_entropy({}) is None
+
+
 def test_run_writes_one_result_per_trial_and_resumes(tiny_campaign):
     root, defined = tiny_campaign
     logs = []

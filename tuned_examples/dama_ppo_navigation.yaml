@@ -5,9 +5,11 @@
 # Run time on 2 CPUs: not measured yet.
 # Settings: MAPPO's reference code's for MPE spread (marlbenchmark/on-policy, train_mpe_spread.sh and
 #   its defaults) where RLlib's PPO has the same knob: lr 7e-4, gamma 0.99, GAE lambda 0.95, clip 0.2,
-#   10 epochs over one minibatch of 3,200 env steps, entropy 0.01, gradient-norm clip 10, 2x64 hidden
-#   layers, no KL penalty. vf_clip_param is raised from RLlib's 10: RLlib clips the squared value
-#   error there, which stops value learning at returns of MPE's scale.
+#   10 epochs over one minibatch of 3,200 env steps, gradient-norm clip 10, 2x64 hidden layers, no KL
+#   penalty. vf_clip_param is raised from RLlib's 10: RLlib clips the squared value error there, which
+#   stops value learning at returns of MPE's scale. No entropy bonus (entropy_coeff 0, as CleanRL's
+#   continuous-action PPO), not MAPPO's 0.01: MAPPO's MPE actions are discrete, ours are a Gaussian
+#   clipped to the Box, whose entropy a bonus grows without bound (docs/dama_ppo.md: the first pilot).
 #   damarl train dama_ppo_navigation
 navigation-dama-ppo:
   env: damarl/mpe_spread
@@ -29,12 +31,12 @@ navigation-dama-ppo:
     gamma: 0.99
     lambda_: 0.95
     clip_param: 0.2
-    entropy_coeff: 0.01
+    entropy_coeff: 0.0
     vf_clip_param: 10000.0
     use_kl_loss: false
     grad_clip: 10.0
     _model_config: {fcnet_hiddens: [64, 64]}
-    evaluation_interval: 25
+    evaluation_interval: 10
     evaluation_duration: 100
     evaluation_duration_unit: episodes
     evaluation_config: {explore: false}
