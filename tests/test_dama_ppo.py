@@ -205,6 +205,7 @@ def test_the_tuned_example_is_a_damappo_grid_over_the_variants():
     assert config.centralized_critic == {"grid_search": [True, False]}
     assert config.env_config["aware"] == {"grid_search": [True, False]}
     assert config.model_config["fcnet_hiddens"] == [64, 64] and config.vf_clip_param == 10000.0
+    assert config.model_config["free_log_std"] is True and config.entropy_coeff == 0.0
 
 
 # -- the joint value input -------------------------------------------------------------------
@@ -492,6 +493,45 @@ def test_mixed_variants_in_one_run_dama_ppo_predators_and_a_da_ppo_prey(ray_sess
         assert piece.centralized == {"predator"}
     finally:
         algo.stop()
+
+
+@pytest.mark.ray
+def test_crossplay_plays_dama_ppo_predators_against_dama_ddpg_prey(ray_session, tmp_path):
+    """`damarl crossplay` over a DAMA-PPO and a DAMA-DDPG checkpoint of one task (predator-prey, the
+    predators delayed 0.4 s): each run's predators against each run's prey, touches per episode."""
+    from rllib_damarl import DAMADDPGConfig, cli
+
+    ppo = (
+        DAMAPPOConfig()
+        .environment("damarl/mpe_tag", env_config={"dt": 0.2})
+        .multi_agent(policies=["predator", "prey"], policy_mapping_fn=predator_or_prey)
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=50)
+        .training(train_batch_size_per_learner=100, minibatch_size=50, num_epochs=1)
+        .debugging(seed=0)
+    )
+    ddpg = (
+        DAMADDPGConfig()
+        .environment("damarl/mpe_tag", env_config={"dt": 0.2})
+        .multi_agent(policies=["predator", "prey"], policy_mapping_fn=predator_or_prey)
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=25)
+        .training(train_batch_size_per_learner=32, num_steps_sampled_before_learning_starts=25)
+        .reporting(min_sample_timesteps_per_iteration=50)
+        .debugging(seed=0)
+    )
+    checkpoints = []
+    for name, config in (("ppo", ppo), ("ddpg", ddpg)):
+        algo = with_delays(config, action_delay_s={"predator": 0.4}).build_algo()
+        try:
+            algo.train()
+            checkpoints.append(algo.save_to_path(str(tmp_path / name)))
+        finally:
+            algo.stop()
+    out = tmp_path / "crossplay"
+    assert cli.main(["crossplay", *checkpoints, "--episodes", "2", "--out", str(out)]) == 0
+    assert (out / "crossplay.md").read_text().startswith("touches_per_episode (mean ± std over 2 greedy episodes)")
+    rows = (out / "crossplay.csv").read_text().splitlines()[1:]
+    assert [row.split(",")[:2] for row in rows] == [["ppo", "ppo"], ["ppo", "ddpg"], ["ddpg", "ppo"], ["ddpg", "ddpg"]]
+    assert all(float(row.split(",")[2]) >= 0 for row in rows)
 
 
 @pytest.mark.ray

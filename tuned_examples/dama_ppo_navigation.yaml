@@ -7,9 +7,11 @@
 #   its defaults) where RLlib's PPO has the same knob: lr 7e-4, gamma 0.99, GAE lambda 0.95, clip 0.2,
 #   10 epochs over one minibatch of 3,200 env steps, gradient-norm clip 10, 2x64 hidden layers, no KL
 #   penalty. vf_clip_param is raised from RLlib's 10: RLlib clips the squared value error there, which
-#   stops value learning at returns of MPE's scale. No entropy bonus (entropy_coeff 0, as CleanRL's
-#   continuous-action PPO), not MAPPO's 0.01: MAPPO's MPE actions are discrete, ours are a Gaussian
-#   clipped to the Box, whose entropy a bonus grows without bound (docs/dama_ppo.md: the first pilot).
+#   stops value learning at returns of MPE's scale. The Gaussian's log std is one learned parameter per
+#   action dimension (free_log_std), as in MAPPO's and CleanRL's code, not RLlib's default of a network
+#   output. No entropy bonus (entropy_coeff 0, as CleanRL's continuous-action PPO), not MAPPO's 0.01:
+#   MAPPO's MPE actions are discrete, ours are a Gaussian clipped to the Box (docs/dama_ppo.md says
+#   what the pilots with the other two settings did).
 #   damarl train dama_ppo_navigation
 navigation-dama-ppo:
   env: damarl/mpe_spread
@@ -35,7 +37,7 @@ navigation-dama-ppo:
     vf_clip_param: 10000.0
     use_kl_loss: false
     grad_clip: 10.0
-    _model_config: {fcnet_hiddens: [64, 64]}
+    _model_config: {fcnet_hiddens: [64, 64], free_log_std: true}
     evaluation_interval: 10
     evaluation_duration: 100
     evaluation_duration_unit: episodes
