@@ -249,14 +249,15 @@ def test_a_tuned_examples_header_has_no_unchecked_measurement(path):
 
 
 def test_the_readme_links_resolve():
-    """Every relative link of the README names a file of the repository, and an anchor it has."""
+    """Every relative link of the README names a file of the repository (or the README itself), and an
+    anchor it has."""
     links = re.findall(r"\]\(([^)\s]+)\)", README.read_text())
     assert links
     for link in links:
         if re.match(r"[a-z]+://", link):
             continue
         path, _, anchor = link.partition("#")
-        target = ROOT / path
+        target = ROOT / path if path else README  # "#anchor": a heading of the README itself
         assert target.exists(), link
         if anchor:
             headings = re.findall(r"^#+ (.+)$", target.read_text(), flags=re.M)
