@@ -1,8 +1,9 @@
 # DAMA-PPO on cooperative navigation (damarl/mpe_spread, 3 agents, dt 0.2 s) with a 1-step action
 # delay: the four variants DAMA-PPO, MA-PPO, DA-PPO and PPO (centralized_critic x aware), seed 0.
-# Expected result: none yet. Nothing has been measured with these settings; issue 34's pilot chooses
-#   the budget (the stop below is its upper bound) and its campaign measures the variants.
-# Run time on 2 CPUs: not measured yet.
+# Expected result: none yet for the variants (issue 34's campaign measures them). The budget, 2M env
+#   steps, is the pilot's (DAMA-PPO, k=4, seed 0: its greedy return had not flattened by 2M; the numbers:
+#   docs/dama_ppo.md, "The tuned example's settings").
+# Run time on 2 CPUs: the pilot trained one variant for 74 min beside other jobs (docs/dama_ppo.md).
 # Settings: MAPPO's reference code's for MPE spread (marlbenchmark/on-policy, train_mpe_spread.sh and
 #   its defaults) where RLlib's PPO has the same knob: lr 7e-4, gamma 0.99, GAE lambda 0.95, clip 0.2,
 #   10 epochs over one minibatch of 3,200 env steps, gradient-norm clip 10, 2x64 hidden layers, no KL
