@@ -185,10 +185,16 @@ def _terminate(signum, frame):
     raise SystemExit(128 + signum)  # so that the run's ``finally`` ends the trials it started
 
 
+TRIAL_HASH_SEED = "0"  # every trial process's PYTHONHASHSEED
+
+
 def _child_env() -> dict:
-    """A trial process's environment: this checkout's ``reproduction`` importable from any root."""
+    """A trial process's environment: this checkout's ``reproduction`` importable from any root, and
+    one hash seed for all (RLlib's MultiAgentEpisode iterates sets of agent ids, so a PPO run's
+    sampling and minibatch order follow Python's string hashing: with it fixed, a trial repeats and
+    continues from its resume point bit for bit)."""
     paths = [str(REPOSITORY), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
-    return {**os.environ, "PYTHONPATH": os.pathsep.join(dict.fromkeys(paths))}
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(dict.fromkeys(paths)), "PYTHONHASHSEED": TRIAL_HASH_SEED}
 
 
 def _run_local(

@@ -30,12 +30,10 @@ from reproduction.markers import write_marker
 from reproduction.records import SCHEMA, experiment_of, git_state, keep_modules, machine, work_dir, write_result
 from reproduction.resume import resume_dir, resume_point, save_resume_point
 from reproduction.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, Trial
-from rllib_damarl.algorithms.dama_ddpg import (
-    COMPONENT_ENV_RUNNER_ENVS,
-    COMPONENT_JOINT_REPLAY_BUFFER,
-    JointEnvRunner,
-)
+from rllib_damarl.algorithms.dama_ddpg import COMPONENT_JOINT_REPLAY_BUFFER, JointEnvRunner
+from rllib_damarl.algorithms.dama_ppo import DAMAPPOEnvRunner
 from rllib_damarl.analysis import evaluation
+from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
 from rllib_damarl.integration.local_ray import start_local_ray
 from rllib_damarl.tune import experiment_file as ef
 from rllib_damarl.tune.stop_conditions import reached
@@ -92,13 +90,15 @@ def run_trial(
     config = ef.build_config(trial.experiment, experiment)
     workdir.mkdir(parents=True, exist_ok=True)
     git = git_state()  # the code it starts with
-    lean = isinstance(config.env_runner_cls, type) and issubclass(config.env_runner_cls, JointEnvRunner)
-    if resume_every_s is not None and not lean:
-        log(f"{trial.name}: no resume points (they need the lean sampling path, JointEnvRunner)")
+    config.validate()  # (DAMA-PPO's validate() chooses its env runner)
+    runner = config.env_runner_cls if isinstance(config.env_runner_cls, type) else None
+    ddpg, ppo = (runner is not None and issubclass(runner, cls) for cls in (JointEnvRunner, DAMAPPOEnvRunner))
+    if resume_every_s is not None and not (ddpg or ppo):
+        log(f"{trial.name}: no resume points (they need DAMA-DDPG's JointEnvRunner or DAMAPPOEnvRunner)")
         resume_every_s = None
     progress = resume_point(trial, experiment, workdir, git, log) if resume_every_s is not None else None
     if resume_every_s is not None:  # the sampling state too, in resume points only (not the final checkpoint)
-        config.training(store_buffer_in_checkpoints=True, store_envs_in_checkpoints=True)
+        config.training(store_envs_in_checkpoints=True, **({"store_buffer_in_checkpoints": True} if ddpg else {}))
     if own_ray:
         start_local_ray(1, log=log, log_to_driver=False)
     asked: list[int] = []  # signals received

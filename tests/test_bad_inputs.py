@@ -112,25 +112,29 @@ def test_envs_in_checkpoints_need_the_lean_path_and_envs_that_pickle():
     ):
         game().training(store_envs_in_checkpoints=True).env_runners(env_runner_cls=MultiAgentEnvRunner).validate()
 
-    config = with_delays(
-        DAMADDPGConfig()
-        .environment(LockedEnv)
-        .training(store_envs_in_checkpoints=True)
-        .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid),
-        action_delay=1,
-    )
-    runner = config.env_runner_cls(config=config)
-    try:
-        with pytest.raises(
-            ValueError,
-            match=r"store_envs_in_checkpoints: the sub-env \(.*DelayedMultiAgentEnv > "
-            r"LockedEnv\) cannot be pickled \(TypeError: "
-            r"cannot pickle '_thread.lock' object\); turn training\(store_envs_in_"
-            r"checkpoints=False\) for this env",
-        ):
-            runner.get_sampling_state()
-    finally:
-        runner.stop()
+    from rllib_damarl import DAMAPPOConfig
+
+    for algo_config in (DAMADDPGConfig, DAMAPPOConfig):  # both algorithms' env runners
+        config = with_delays(
+            algo_config()
+            .environment(LockedEnv)
+            .training(store_envs_in_checkpoints=True)
+            .multi_agent(policies={"a", "b"}, policy_mapping_fn=lambda aid, *a, **k: aid),
+            action_delay=1,
+        )
+        config.validate()  # (DAMA-PPO's validate() chooses its env runner)
+        runner = config.env_runner_cls(config=config)
+        try:
+            with pytest.raises(
+                ValueError,
+                match=r"store_envs_in_checkpoints: the sub-env \(.*DelayedMultiAgentEnv > "
+                r"LockedEnv\) cannot be pickled \(TypeError: "
+                r"cannot pickle '_thread.lock' object\); turn training\(store_envs_in_"
+                r"checkpoints=False\) for this env",
+            ):
+                runner.get_sampling_state()
+        finally:
+            runner.stop()
 
 
 def test_validate_rejects_action_spaces_the_actors_cannot_emit():

@@ -862,11 +862,33 @@ tiny:
     evaluation_config: {explore: false}
 """
 
+TINY_PPO_YAML = """\
+# A tiny DAMA-PPO navigation run: 35-step fragments of 10-step episodes (iterations end mid-episode).
+tiny-ppo:
+  env: damarl/mpe_spread
+  run: DAMAPPO
+  stop: {num_env_steps_sampled_lifetime: 350}
+  config:
+    num_env_runners: 0
+    env_config: {N: 2, max_cycles: 10}
+    action_delay: 1
+    num_envs_per_env_runner: 2
+    rollout_fragment_length: 35
+    train_batch_size_per_learner: 70
+    minibatch_size: 35
+    num_epochs: 2
+    evaluation_interval: 1
+    evaluation_duration: 2
+    evaluation_duration_unit: episodes
+    evaluation_config: {explore: false}
+"""
+
 
 @pytest.fixture
 def tiny_campaign(tmp_path, monkeypatch):
     (tmp_path / "tuned_examples").mkdir()
     (tmp_path / "tuned_examples" / "tiny.yaml").write_text(TINY_YAML)
+    (tmp_path / "tuned_examples" / "tiny_ppo.yaml").write_text(TINY_PPO_YAML)
     defined = [
         Trial("tiny", f"tiny-s{s}", "tuned_examples/tiny.yaml", "tiny", {"variant": "DAMA"}, {"seed": s})
         for s in (0, 1)
@@ -980,19 +1002,27 @@ class Interrupted(Exception):
     """The stand-in for a stopped session in the resume test."""
 
 
-def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(ray_session, tiny_campaign, monkeypatch):
+@pytest.mark.parametrize(
+    "file, experiment_name, steps",
+    [("tiny.yaml", "tiny", 800), ("tiny_ppo.yaml", "tiny-ppo", 350)],
+    ids=["dama-ddpg", "dama-ppo"],
+)
+def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(
+    ray_session, tiny_campaign, monkeypatch, file, experiment_name, steps
+):
     """A trial stopped after its third iteration (resume point: the second) and run again continues
     from the resume point: the same learning curve and final evaluation as a run that never stopped
-    and saved no resume points (10-step episodes on 2 envs: the resume point is mid-episode)."""
+    and saved no resume points (10-step episodes on 2 envs: the resume point is mid-episode); for
+    DAMA-DDPG and for DAMA-PPO."""
     root, _ = tiny_campaign
     trial = Trial(
         "tiny",
         "long-s0",
-        "tuned_examples/tiny.yaml",
-        "tiny",
+        f"tuned_examples/{file}",
+        experiment_name,
         {},
         {"seed": 0},
-        stop={"num_env_steps_sampled_lifetime": 800},
+        stop={"num_env_steps_sampled_lifetime": steps},
     )
     experiment = records.experiment_of(trial, root)
     logs = []

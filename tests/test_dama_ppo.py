@@ -123,6 +123,11 @@ def test_the_four_variants_are_per_policy_switches():
             "add_default_connectors_to_learner_pipeline=True",
         ),
         (lambda c: c.multi_agent(policies=["agent_0", "agent_1"]), "maps agent 'agent_2' to 'agent_2'"),
+        (lambda c: c.training(store_envs_in_checkpoints="yes"), "store_envs_in_checkpoints must be True or False"),
+        (
+            lambda c: c.training(store_envs_in_checkpoints=True).env_runners(env_runner_cls=MultiAgentEnvRunner),
+            "store_envs_in_checkpoints needs DAMAPPOEnvRunner",
+        ),
     ],
     ids=[
         "switch",
@@ -133,6 +138,8 @@ def test_the_four_variants_are_per_policy_switches():
         "no-critic",
         "no-default-pieces",
         "mapping",
+        "store-envs-switch",
+        "store-envs-runner",
     ],
 )
 def test_configurations_that_cannot_work_are_refused(change, message):
@@ -415,6 +422,127 @@ def test_a_checkpoint_restores_and_continues_with_evaluation(ray_session, tmp_pa
         assert result["training_iteration"] == 2
         assert all(np.isfinite(result["learners"][a]["vf_loss"]) for a in AGENTS)
         assert not same_weights(saved, module_weights(restored))
+    finally:
+        restored.stop()
+
+
+RUN = """
+import pickle, sys, torch
+torch.set_num_threads(1)
+import ray
+from rllib_damarl.integration.local_ray import start_local_ray
+start_local_ray(1, log_to_driver=False)
+from rllib_damarl import DAMAPPO
+from tests.test_dama_ppo import curve_and_weights, mid_episode_spread
+mode, ckpt, out = sys.argv[1:4]
+if mode == "first":  # 3 iterations, save, 3 more
+    algo = mid_episode_spread(int(sys.argv[4])).build_algo()
+    curve_and_weights(algo, 3)
+    mid = algo.env_runner_group.foreach_env_runner(
+        lambda r: [e.env_t for e in r._ongoing_episodes] if r.env is not None else [],
+        local_env_runner=not int(sys.argv[4]),
+    )
+    algo.save_to_path(ckpt)
+else:  # restored: 3 more
+    algo, mid = DAMAPPO.from_checkpoint(ckpt), None
+pickle.dump({**curve_and_weights(algo, 3), "env_t": mid}, open(out, "wb"))
+algo.stop()
+ray.shutdown()
+"""
+
+
+def mid_episode_spread(remote_runners: int) -> DAMAPPOConfig:
+    """Navigation with random delays (per step for agent_0, per episode for agent_1) and greedy
+    evaluations, on 2 envs with 35-step fragments of 25-step episodes: every iteration ends mid-episode."""
+    config = (
+        spread(store_envs_in_checkpoints=True)
+        .env_runners(num_env_runners=remote_runners, num_envs_per_env_runner=2, rollout_fragment_length=35)
+        .training(train_batch_size_per_learner=70, minibatch_size=35, num_epochs=2)
+        .evaluation(evaluation_interval=2, evaluation_duration=2, evaluation_duration_unit="episodes")
+    )
+    return with_delays(
+        config,
+        action_delay={
+            "agent_0": RandomDelay(0, 2, per="step"),
+            "agent_1": RandomDelay(1, 3, per="episode"),
+            "agent_2": 1,
+        },
+    )
+
+
+def curve_and_weights(algo, n: int) -> dict:
+    """``n`` more iterations: each one's training return and env steps (and evaluation return), then
+    every learner weight."""
+    curve = []
+    for _ in range(n):
+        result = algo.train()
+        runners = result["env_runners"]
+        curve.append(
+            (
+                runners["num_env_steps_sampled_lifetime"],
+                runners.get("episode_return_mean"),
+                result.get("evaluation", {}).get("env_runners", {}).get("episode_return_mean"),
+            )
+        )
+    return {
+        "curve": curve,
+        "weights": {m: {k: v.numpy() for k, v in w.items()} for m, w in module_weights(algo).items()},
+    }
+
+
+@pytest.mark.ray
+@pytest.mark.parametrize("remote_runners", [0, 1], ids=["local-runner", "remote-runner"])
+def test_store_envs_in_checkpoints_continues_mid_episode_bit_for_bit_in_a_new_process(tmp_path, remote_runners):
+    """Saved mid-episode (random resets and delays), a run restored in a new process samples the same
+    steps, reports the same training and evaluation returns and trains the same weights as the run
+    that went on. Both processes hash strings alike (PYTHONHASHSEED): RLlib's MultiAgentEpisode
+    iterates sets of agent ids, so its sampling and minibatch order follow the hash seed."""
+    import os
+    import pickle
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    def run(*args: str) -> dict:
+        proc = subprocess.run(
+            [sys.executable, "-c", RUN, *args],
+            cwd=Path(__file__).resolve().parents[1],
+            env={**os.environ, "PYTHONHASHSEED": "7"},
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        return pickle.loads(Path(args[2]).read_bytes())
+
+    ckpt = str(tmp_path / "ckpt")
+    uninterrupted = run("first", ckpt, str(tmp_path / "first.pkl"), str(remote_runners))
+    assert any(0 < t < 25 for ts in uninterrupted["env_t"] for t in ts), f"not mid-episode: {uninterrupted['env_t']}"
+    resumed = run("continue", ckpt, str(tmp_path / "continued.pkl"))
+    assert resumed["curve"] == uninterrupted["curve"]
+    assert any(ev is not None for _, _, ev in uninterrupted["curve"]), uninterrupted["curve"]
+    for m, w in uninterrupted["weights"].items():
+        for k, v in w.items():
+            np.testing.assert_array_equal(resumed["weights"][m][k], v, err_msg=f"{m}/{k}")
+
+
+@pytest.mark.ray
+def test_without_store_envs_a_restored_run_starts_new_episodes(ray_session, tmp_path):
+    from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
+
+    algo = mid_episode_spread(0).build_algo()
+    try:
+        algo.train()
+        assert COMPONENT_ENV_RUNNER_ENVS in algo.get_state(not_components=["learner_group"])
+        lean = algo.get_state(not_components=[COMPONENT_ENV_RUNNER_ENVS])
+        assert COMPONENT_ENV_RUNNER_ENVS not in lean
+        algo.save_to_path(str(tmp_path / "ckpt"), state=lean)
+    finally:
+        algo.stop()
+    restored = DAMAPPO.from_checkpoint(str(tmp_path / "ckpt"))
+    try:
+        assert restored.env_runner._needs_initial_reset  # new envs: the next sample resets them
+        assert restored.train()["training_iteration"] == 2
     finally:
         restored.stop()
 

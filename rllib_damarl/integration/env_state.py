@@ -9,6 +9,11 @@ blank surface of its size (a render buffer: the next render draws it again), a p
 font as the same font file at the same size (as None once freetype was quit: it was unusable). An env that holds
 what cannot be pickled (a
 simulator's C handle, a window, a socket) raises the pickling error.
+
+Checkpoints that continue sampling bit for bit keep each env runner's sampling state (its sub-envs,
+its episodes in progress, and its process's global random generators) under
+:data:`COMPONENT_ENV_RUNNER_ENVS`, one entry per env runner index (:func:`runner_sampling_state`,
+:func:`set_runner_sampling_state`); each algorithm's env runner says what its state holds.
 """
 
 from __future__ import annotations
@@ -16,10 +21,15 @@ from __future__ import annotations
 import copyreg
 import io
 import pickle
+import random
 import sys
 from typing import Any
 
+import numpy as np
+import torch
 from gymnasium.utils import EzPickle
+
+COMPONENT_ENV_RUNNER_ENVS = "env_runner_envs"  # the algorithm state's key: env runner index -> sampling state
 
 
 def _with_attributes(obj: Any, state: dict) -> None:
@@ -68,3 +78,45 @@ def dumps(obj: Any) -> bytes:
 
 def loads(data: bytes) -> Any:
     return pickle.loads(data)
+
+
+def unpicklable_env_error(env: Any, error: Exception, option: str = "store_envs_in_checkpoints") -> ValueError:
+    """The error for a sub-env that cannot be pickled: it names the wrappers down to the user's env
+    and the option that turns saving the envs off."""
+    chain = []
+    while env is not None and len(chain) < 10:
+        chain.append(type(env).__name__)
+        env = getattr(env, "env", None)
+    return ValueError(
+        f"{option}: the sub-env ({' > '.join(chain)}) cannot be pickled ({type(error).__name__}: {error}); "
+        f"turn training({option}=False) for this env"
+    )
+
+
+def process_rng_state() -> dict:
+    """This process's global random generators (Python's, NumPy's, torch's CPU one), as they stand."""
+    return {"random": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+
+
+def set_process_rng_state(state: dict) -> None:
+    """Sets this process's global random generators to a :func:`process_rng_state`'s."""
+    random.setstate(state["random"])
+    np.random.set_state(state["numpy"])
+    torch.set_rng_state(state["torch"])
+
+
+def runner_sampling_state(runner) -> tuple[int, bytes | None]:
+    """(the env runner's index, its ``get_sampling_state()``: None for a runner without envs), for
+    ``env_runner_group.foreach_env_runner``."""
+    return runner.worker_index, runner.get_sampling_state()
+
+
+def set_runner_sampling_state(runner, states: dict) -> bool:
+    """Gives the env runner its saved sampling state from ``states`` (runner index -> state);
+    whether one was saved for it (a runner without envs: True)."""
+    if runner.env is None:
+        return True
+    if runner.worker_index not in states:
+        return False
+    runner.set_sampling_state(states[runner.worker_index])
+    return True

@@ -63,6 +63,11 @@ from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
 from rllib_damarl.delays.config import has_search_space
 from rllib_damarl.integration.env_config import DelayedEnvConfig
 from rllib_damarl.integration.env_factory import game_agents, make_env
+from rllib_damarl.integration.env_state import (
+    COMPONENT_ENV_RUNNER_ENVS,
+    runner_sampling_state,
+    set_runner_sampling_state,
+)
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
 
@@ -79,7 +84,6 @@ logger = logging.getLogger(__name__)
 COMPONENT_ENV_STEPS_NOT_TRAINED = "env_steps_not_trained"  # env steps sampled since the last update
 COMPONENT_EXPLORATION_NOISE = "exploration_noise"  # each env runner's exploration noise generators
 COMPONENT_JOINT_REPLAY_BUFFER = "joint_replay_buffer"  # the buffer's filled rows and sampling generator
-COMPONENT_ENV_RUNNER_ENVS = "env_runner_envs"  # each env runner's sub-envs, mid-episode
 COMPONENT_FRAGMENTS_IN_FLIGHT = "fragments_in_flight"  # sample_during_update: requested, not yet added
 
 _SAMPLE_TAG = "damarl_sample"  # the async requests of sample_during_update
@@ -570,21 +574,6 @@ def _exploration_stream_states(runner) -> tuple[int, dict]:
     }
 
 
-def _sampling_state(runner) -> tuple[int, bytes | None]:
-    """(the env runner's index, its pickled sampling state; None for a runner without envs)."""
-    return runner.worker_index, runner.get_sampling_state()
-
-
-def _set_sampling_state(runner, states: dict) -> bool:
-    """Restores the env runner's saved sub-envs; whether it had any (a runner without envs: True)."""
-    if runner.env is None:
-        return True
-    if runner.worker_index not in states:
-        return False
-    runner.set_sampling_state(states[runner.worker_index])
-    return True
-
-
 def _set_weights_version(runner, version: int) -> None:
     """A restored env runner holds the weights of update round ``version`` (RLlib syncs them)."""
     runner.damarl_weights_version = version
@@ -823,7 +812,7 @@ class DAMADDPG(Algorithm):
         if self.config.store_buffer_in_checkpoints and wanted(COMPONENT_JOINT_REPLAY_BUFFER):
             state[COMPONENT_JOINT_REPLAY_BUFFER] = self.replay_buffer.get_state()
         if self.config.store_envs_in_checkpoints and wanted(COMPONENT_ENV_RUNNER_ENVS):
-            saved = self.env_runner_group.foreach_env_runner(_sampling_state)
+            saved = self.env_runner_group.foreach_env_runner(runner_sampling_state)
             state[COMPONENT_ENV_RUNNER_ENVS] = {i: s for i, s in saved if s is not None}
         return state
 
@@ -849,7 +838,7 @@ class DAMADDPG(Algorithm):
                 )
         if COMPONENT_ENV_RUNNER_ENVS in state:
             found = self.env_runner_group.foreach_env_runner(
-                functools.partial(_set_sampling_state, states=state[COMPONENT_ENV_RUNNER_ENVS])
+                functools.partial(set_runner_sampling_state, states=state[COMPONENT_ENV_RUNNER_ENVS])
             )
             if not all(found):
                 logger.warning(

@@ -220,15 +220,7 @@ class JointEnvRunner(MultiAgentEnvRunner):
                 }
             )
         except Exception as e:  # noqa: BLE001 - pickle raises many types
-            chain, env = [], self.env.envs[0]
-            while env is not None and len(chain) < 10:  # the wrappers down to the user's env
-                chain.append(type(env).__name__)
-                env = getattr(env, "env", None)
-            raise ValueError(
-                f"store_envs_in_checkpoints: the sub-env ({' > '.join(chain)}) cannot be "
-                f"pickled ({type(e).__name__}: {e}); turn training(store_envs_in_checkpoints=False) "
-                "for this env"
-            ) from e
+            raise env_state.unpicklable_env_error(self.env.envs[0], e) from e
 
     def set_sampling_state(self, state: bytes) -> None:
         """Replaces the sub-envs and the loop's view of them by a :meth:`get_sampling_state`'s: the

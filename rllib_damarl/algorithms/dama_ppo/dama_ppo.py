@@ -28,6 +28,8 @@ RLlib's ``MultiAgentEnvRunner`` with each episode converted to numpy once
 from __future__ import annotations
 
 import dataclasses
+import functools
+import logging
 from typing import Any
 
 import gymnasium as gym
@@ -46,9 +48,19 @@ from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import (
     JOINT_OBS_LAYOUT,
     DAMAPPOTorchRLModule,
 )
+from rllib_damarl.integration import env_state
 from rllib_damarl.integration.env_factory import game_agents
+from rllib_damarl.integration.env_state import (
+    COMPONENT_ENV_RUNNER_ENVS,
+    runner_sampling_state,
+    set_runner_sampling_state,
+)
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
+
+logger = logging.getLogger(__name__)
+
+COMPONENT_LEARNER_RNG = "learner_rng"  # each learner process's global random generators (minibatch shuffling)
 
 
 def _as_dict(model_config: Any) -> dict:
@@ -79,9 +91,16 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
     def __init__(self, algo_class=None):
         super().__init__(algo_class=algo_class or DAMAPPO)
         self.centralized_critic = True
+        self.store_envs_in_checkpoints = False
 
     @override(PPOConfig)
-    def training(self, *, centralized_critic: bool = NotProvided, **kwargs) -> DAMAPPOConfig:
+    def training(
+        self,
+        *,
+        centralized_critic: bool = NotProvided,
+        store_envs_in_checkpoints: bool = NotProvided,
+        **kwargs,
+    ) -> DAMAPPOConfig:
         """DAMA-PPO's training settings (plus PPOConfig's: lr, gamma, lambda_, clip_param,
         num_epochs, minibatch_size, entropy_coeff, vf_loss_coeff, vf_clip_param, ...).
 
@@ -90,10 +109,19 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
                 step, the row's own agent first, then the others in game order, then a presence flag
                 per other agent (MAPPO's centralized value; True, the default), or only the policy's
                 own observation (RLlib's PPO; False). The actor always sees its own observation only.
+            store_envs_in_checkpoints: include the sampling state in checkpoints, so that a restored
+                run continues bit for bit: each env runner's sub-envs mid-episode, its episodes in
+                progress and its process's random generators (:class:`DAMAPPOEnvRunner`), and the
+                learner process's random generators (minibatch shuffling; with one learner process,
+                ``num_learners`` 0 or 1: with several, their shuffling starts anew). Off by default: a
+                restored run then starts new episodes. ``get_state(not_components=[
+                COMPONENT_ENV_RUNNER_ENVS])`` leaves the env runners' part out of one checkpoint.
         """
         super().training(**kwargs)
         if centralized_critic is not NotProvided:
             self.centralized_critic = centralized_critic
+        if store_envs_in_checkpoints is not NotProvided:
+            self.store_envs_in_checkpoints = store_envs_in_checkpoints
         return self
 
     # -- the game: agents and their policies ----------------------------------------------------
@@ -127,10 +155,19 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
             if not _is_bool(value):
                 where = "" if pid is None else f"policy {pid!r}: "
                 errors.append(f"{where}centralized_critic must be True or False, got {value!r}")
+        if not _is_bool(self.store_envs_in_checkpoints):
+            errors.append(f"store_envs_in_checkpoints must be True or False, got {self.store_envs_in_checkpoints!r}")
         if errors:
             raise ValueError("DAMAPPOConfig: " + "; ".join(errors))
         if self.env_runner_cls is None and self.is_multi_agent and not self.output:  # RLlib's choice otherwise
             self.env_runner_cls = DAMAPPOEnvRunner
+        if self.store_envs_in_checkpoints and not (
+            isinstance(self.env_runner_cls, type) and issubclass(self.env_runner_cls, DAMAPPOEnvRunner)
+        ):
+            raise ValueError(
+                "DAMAPPOConfig: store_envs_in_checkpoints needs DAMAPPOEnvRunner (the default of "
+                f"multi-agent configs), but env_runner_cls is {self.env_runner_cls!r}"
+            )
         if not self.is_multi_agent:
             if self.centralized_critic:
                 raise ValueError(
@@ -221,9 +258,46 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
 
 class DAMAPPO(PPO):
     """DAMA-PPO: RLlib's PPO training step; the centralized value input comes from the learner's
-    connector pipeline (:class:`~rllib_damarl.algorithms.dama_ppo.torch.DAMAPPOTorchLearner`)."""
+    connector pipeline (:class:`~rllib_damarl.algorithms.dama_ppo.torch.DAMAPPOTorchLearner`).
+    With ``store_envs_in_checkpoints`` its state adds the sampling state (see ``training()``)."""
 
     @classmethod
     @override(PPO)
     def get_default_config(cls) -> DAMAPPOConfig:
         return DAMAPPOConfig()
+
+    @override(PPO)
+    def get_state(self, components=None, *, not_components=None, **kwargs):
+        state = super().get_state(components, not_components=not_components, **kwargs)
+        if self.config.store_envs_in_checkpoints:
+            if self._check_component(COMPONENT_ENV_RUNNER_ENVS, components, not_components):
+                saved = self.env_runner_group.foreach_env_runner(runner_sampling_state)
+                state[COMPONENT_ENV_RUNNER_ENVS] = {i: s for i, s in saved if s is not None}
+            one_learner = self.config.num_learners <= 1
+            if one_learner and self._check_component(COMPONENT_LEARNER_RNG, components, not_components):
+                state[COMPONENT_LEARNER_RNG] = next(iter(self.learner_group.foreach_learner(_rng_state))).get()
+        return state
+
+    @override(PPO)
+    def set_state(self, state) -> None:
+        super().set_state(state)
+        if COMPONENT_ENV_RUNNER_ENVS in state:
+            found = self.env_runner_group.foreach_env_runner(
+                functools.partial(set_runner_sampling_state, states=state[COMPONENT_ENV_RUNNER_ENVS])
+            )
+            if not all(found):
+                logger.warning(
+                    "DAMA-PPO restored into env runners that it saved no sampling state of: those "
+                    "start new episodes (seeded from config.seed)"
+                )
+        # After the env runners': a local env runner shares the local learner's process.
+        if COMPONENT_LEARNER_RNG in state and self.config.num_learners <= 1:
+            self.learner_group.foreach_learner(_set_rng_state, state=state[COMPONENT_LEARNER_RNG])
+
+
+def _rng_state(learner) -> dict:
+    return env_state.process_rng_state()
+
+
+def _set_rng_state(learner, state: dict) -> None:
+    env_state.set_process_rng_state(state)

@@ -13,10 +13,15 @@ inserts :class:`~rllib_damarl.algorithms.dama_ppo.joint_observations.JointObserv
 so the centralized modules' batches carry the ``joint_obs`` column, GAE's value forward pass
 (``compute_values``) reads it (advantages and value targets from the central values), and so does
 the value loss. Without a centralized policy nothing is inserted: RLlib's PPO learner as it is.
+
+Its state adds what RLlib 2.61's ``PPOLearner`` leaves out of checkpoints: the adaptive KL
+coefficient of every module (``curr_kl_coeffs_per_module``, which ``use_kl_loss`` raises or lowers
+after every update); without it a restored run would start again from ``kl_coeff``.
 """
 
 from __future__ import annotations
 
+import torch
 from ray.rllib.algorithms.ppo.torch.ppo_torch_learner import PPOTorchLearner
 from ray.rllib.connectors.learner import AddObservationsFromEpisodesToBatch
 from ray.rllib.utils.annotations import override
@@ -24,9 +29,25 @@ from ray.rllib.utils.annotations import override
 from rllib_damarl.algorithms.dama_ppo.joint_observations import JointObservations
 from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import CENTRALIZED_CRITIC, JOINT_OBS_LAYOUT
 
+STATE_KL_COEFFS = "curr_kl_coeffs"  # the learner state's key: module id -> its current KL coefficient
+
 
 class DAMAPPOTorchLearner(PPOTorchLearner):
     """See the module docstring."""
+
+    @override(PPOTorchLearner)
+    def get_state(self, components=None, *, not_components=None, **kwargs):
+        state = super().get_state(components, not_components=not_components, **kwargs)
+        state[STATE_KL_COEFFS] = {mid: float(v.item()) for mid, v in self.curr_kl_coeffs_per_module.items()}
+        return state
+
+    @override(PPOTorchLearner)
+    def set_state(self, state) -> None:
+        super().set_state(state)
+        for mid, value in state.get(STATE_KL_COEFFS, {}).items():
+            if mid in self.module.keys():
+                with torch.no_grad():
+                    self.curr_kl_coeffs_per_module[mid].fill_(value)
 
     @override(PPOTorchLearner)
     def build(self) -> None:
