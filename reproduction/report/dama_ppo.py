@@ -64,13 +64,9 @@ def _last_before(record: dict, key: str, limit: float) -> dict | None:
     return before[-1] if before else None
 
 
-def _ddpg_runs(root: Path, k: int) -> list[dict]:
-    """DAMA-DDPG's Fig. 5 runs of the cell (navigation, dt 0.2 s, delay-aware, k)."""
-    return [
-        r
-        for r in load_results("fig5", root)
-        if r["trial"]["labels"] == {"task": "navigation", "dt": DT, "variant": "DAMA", "k": k}
-    ]
+def _ddpg_runs(fig5: list[dict], k: int) -> list[dict]:
+    """DAMA-DDPG's runs of the cell (navigation, dt 0.2 s, delay-aware, k) among Fig. 5's results."""
+    return [r for r in fig5 if r["trial"]["labels"] == {"task": "navigation", "dt": DT, "variant": "DAMA", "k": k}]
 
 
 def _ppo_runs(cells: Cells, k: int, variant: str = "DAMA-PPO") -> list[dict]:
@@ -93,11 +89,11 @@ def _row(algorithm: str, measure: str, k: int, source: dict, value: float, at: d
     }
 
 
-def limits(cells: Cells, root: Path, k: int) -> tuple[int, float] | None:
+def limits(cells: Cells, fig5: list[dict], k: int) -> tuple[int, float] | None:
     """(env steps, wall seconds) the two algorithms are compared at for delay k: DAMA-DDPG's budget (the
     largest env steps its runs have; DAMA-PPO's is larger) and the median wall time of its runs (its
-    training, the same clock as the curves'); None while either side has no run."""
-    ddpg, ppo = _ddpg_runs(root, k), _ppo_runs(cells, k)
+    training, the same clock as the curves'); None while either side has no run. ``fig5``: Fig. 5's results."""
+    ddpg, ppo = _ddpg_runs(fig5, k), _ppo_runs(cells, k)
     if not ddpg or not ppo:
         return None
     return min(r["env_steps"] for r in ddpg), float(np.median([r["curve"][-1]["wall_s"] for r in ddpg]))
@@ -109,12 +105,13 @@ def judged(cells: Cells, root: Path) -> Cells:
     evaluation during training at or before the limits of :func:`limits`: the YAMLs' evaluation
     episodes), and at each one's budget (each run's final evaluation)."""
     records = [r for r in cells.records if r["trial"]["labels"].get("run") == "campaign"]
+    fig5 = load_results("fig5", root)
     for k in PPO_KS:
-        limit = limits(cells, root, k)
+        limit = limits(cells, fig5, k)
         if limit is None:
             continue
         steps, wall = limit
-        for algorithm, runs in (("DAMA-PPO", _ppo_runs(cells, k)), ("DAMA-DDPG", _ddpg_runs(root, k))):
+        for algorithm, runs in (("DAMA-PPO", _ppo_runs(cells, k)), ("DAMA-DDPG", _ddpg_runs(fig5, k))):
             for r in runs:
                 points = {STEPS: _last_before(r, "env_steps", steps), WALL: _last_before(r, "wall_s", wall)}
                 for measure, point in points.items():
@@ -174,13 +171,13 @@ def pilot_lines(m: Measured) -> list[str]:
 
 def comparison_lines(m: Measured) -> list[str]:
     """Where DAMA-PPO and DAMA-DDPG are compared: the limits per k, and the wall times."""
-    lines = []
+    lines, fig5 = [], load_results("fig5", m.root)
     for k in PPO_KS:
-        limit = limits(m.cells, m.root, k)
+        limit = limits(m.cells, fig5, k)
         if limit is None:
             continue
         steps, wall = limit
-        ppo, ddpg = _ppo_runs(m.cells, k), _ddpg_runs(m.root, k)
+        ppo, ddpg = _ppo_runs(m.cells, k), _ddpg_runs(fig5, k)
         ppo_wall = np.median([r["curve"][-1]["wall_s"] for r in ppo])
         lines.append(
             f"- k={k}: equal env steps: each run's last evaluation at or before {steps:,} env steps (DAMA-DDPG's "
@@ -208,7 +205,7 @@ def _plot(m: Measured, out: Path) -> Path | None:
     pilot = _pilot(m.cells)
     if pilot is None:
         return None
-    ks = [k for k in PPO_KS if _ppo_runs(m.cells, k)]
+    ks, fig5 = [k for k in PPO_KS if _ppo_runs(m.cells, k)], load_results("fig5", m.root)
     fig, axes = pyplot().subplots(1, 1 + 2 * len(ks), figsize=(4.2 * (1 + 2 * len(ks)), 3.6), squeeze=False)
     ax = axes[0][0]
     evals = _evaluations(pilot)
@@ -220,7 +217,7 @@ def _plot(m: Measured, out: Path) -> Path | None:
     ax.legend(fontsize=7)
     for i, k in enumerate(ks):
         groups = {v: _ppo_runs(m.cells, k, v) for v in ("DAMA-PPO", "MA-PPO", "DA-PPO")}
-        groups["DAMA-DDPG"] = _ddpg_runs(m.root, k)
+        groups["DAMA-DDPG"] = _ddpg_runs(fig5, k)
         for col, key, label in ((1 + 2 * i, "env_steps", "env steps"), (2 + 2 * i, "wall_s", "wall time (s)")):
             ax = axes[0][col]
             for name, runs in groups.items():
