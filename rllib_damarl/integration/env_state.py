@@ -12,14 +12,16 @@ simulator's C handle, a window, a socket) raises the pickling error.
 
 Checkpoints that continue sampling bit for bit keep each env runner's sampling state (its sub-envs,
 its episodes in progress, and its process's global random generators) under
-:data:`COMPONENT_ENV_RUNNER_ENVS`, one entry per env runner index (:func:`runner_sampling_state`,
-:func:`set_runner_sampling_state`); each algorithm's env runner says what its state holds.
+:data:`COMPONENT_ENV_RUNNER_ENVS`, one entry per env runner index (:func:`sampling_states`,
+:func:`set_sampling_states`); each algorithm's env runner says what its state holds.
 """
 
 from __future__ import annotations
 
 import copyreg
+import functools
 import io
+import logging
 import pickle
 import random
 import sys
@@ -28,6 +30,8 @@ from typing import Any
 import numpy as np
 import torch
 from gymnasium.utils import EzPickle
+
+logger = logging.getLogger(__name__)
 
 COMPONENT_ENV_RUNNER_ENVS = "env_runner_envs"  # the algorithm state's key: env runner index -> sampling state
 
@@ -105,18 +109,32 @@ def set_process_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def runner_sampling_state(runner) -> tuple[int, bytes | None]:
-    """(the env runner's index, its ``get_sampling_state()``: None for a runner without envs), for
-    ``env_runner_group.foreach_env_runner``."""
+def _runner_sampling_state(runner) -> tuple[int, bytes | None]:
     return runner.worker_index, runner.get_sampling_state()
 
 
-def set_runner_sampling_state(runner, states: dict) -> bool:
-    """Gives the env runner its saved sampling state from ``states`` (runner index -> state);
-    whether one was saved for it (a runner without envs: True)."""
+def _set_runner_sampling_state(runner, states: dict) -> bool:
     if runner.env is None:
         return True
     if runner.worker_index not in states:
         return False
     runner.set_sampling_state(states[runner.worker_index])
     return True
+
+
+def sampling_states(env_runner_group) -> dict:
+    """Every env runner's ``get_sampling_state()`` by runner index (runners without envs left out):
+    what an algorithm's state keeps under :data:`COMPONENT_ENV_RUNNER_ENVS`."""
+    saved = env_runner_group.foreach_env_runner(_runner_sampling_state)
+    return {i: s for i, s in saved if s is not None}
+
+
+def set_sampling_states(env_runner_group, states: dict, algorithm: str) -> None:
+    """Gives every env runner its saved sampling state (from :func:`sampling_states`); warns, naming
+    ``algorithm``, if some runner with envs has none saved (it starts new episodes)."""
+    found = env_runner_group.foreach_env_runner(functools.partial(_set_runner_sampling_state, states=states))
+    if not all(found):
+        logger.warning(
+            f"{algorithm} restored into env runners that it saved no sampling state of: those start "
+            "new episodes (seeded from config.seed)"
+        )

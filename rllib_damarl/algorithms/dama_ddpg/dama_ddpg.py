@@ -61,13 +61,10 @@ from rllib_damarl.algorithms.dama_ddpg.torch.dama_ddpg_torch_rl_module import (
     critic_view,
 )
 from rllib_damarl.delays.config import has_search_space
+from rllib_damarl.integration import env_state
 from rllib_damarl.integration.env_config import DelayedEnvConfig
 from rllib_damarl.integration.env_factory import game_agents, make_env
-from rllib_damarl.integration.env_state import (
-    COMPONENT_ENV_RUNNER_ENVS,
-    runner_sampling_state,
-    set_runner_sampling_state,
-)
+from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
 
@@ -812,8 +809,7 @@ class DAMADDPG(Algorithm):
         if self.config.store_buffer_in_checkpoints and wanted(COMPONENT_JOINT_REPLAY_BUFFER):
             state[COMPONENT_JOINT_REPLAY_BUFFER] = self.replay_buffer.get_state()
         if self.config.store_envs_in_checkpoints and wanted(COMPONENT_ENV_RUNNER_ENVS):
-            saved = self.env_runner_group.foreach_env_runner(runner_sampling_state)
-            state[COMPONENT_ENV_RUNNER_ENVS] = {i: s for i, s in saved if s is not None}
+            state[COMPONENT_ENV_RUNNER_ENVS] = env_state.sampling_states(self.env_runner_group)
         return state
 
     @override(Algorithm)
@@ -837,14 +833,7 @@ class DAMADDPG(Algorithm):
                     "exploration noise stream start theirs from their seed"
                 )
         if COMPONENT_ENV_RUNNER_ENVS in state:
-            found = self.env_runner_group.foreach_env_runner(
-                functools.partial(set_runner_sampling_state, states=state[COMPONENT_ENV_RUNNER_ENVS])
-            )
-            if not all(found):
-                logger.warning(
-                    "DAMA-DDPG restored into env runners that it saved no sub-envs of: those start "
-                    "new episodes (seeded from config.seed)"
-                )
+            env_state.set_sampling_states(self.env_runner_group, state[COMPONENT_ENV_RUNNER_ENVS], "DAMA-DDPG")
         if COMPONENT_JOINT_REPLAY_BUFFER in state:
             self.replay_buffer.set_state(state[COMPONENT_JOINT_REPLAY_BUFFER])
         elif (

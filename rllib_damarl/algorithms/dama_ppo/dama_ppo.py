@@ -28,8 +28,6 @@ RLlib's ``MultiAgentEnvRunner`` with each episode converted to numpy once
 from __future__ import annotations
 
 import dataclasses
-import functools
-import logging
 from typing import Any
 
 import gymnasium as gym
@@ -50,15 +48,9 @@ from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import (
 )
 from rllib_damarl.integration import env_state
 from rllib_damarl.integration.env_factory import game_agents
-from rllib_damarl.integration.env_state import (
-    COMPONENT_ENV_RUNNER_ENVS,
-    runner_sampling_state,
-    set_runner_sampling_state,
-)
+from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
-
-logger = logging.getLogger(__name__)
 
 COMPONENT_LEARNER_RNG = "learner_rng"  # each learner process's global random generators (minibatch shuffling)
 
@@ -271,8 +263,7 @@ class DAMAPPO(PPO):
         state = super().get_state(components, not_components=not_components, **kwargs)
         if self.config.store_envs_in_checkpoints:
             if self._check_component(COMPONENT_ENV_RUNNER_ENVS, components, not_components):
-                saved = self.env_runner_group.foreach_env_runner(runner_sampling_state)
-                state[COMPONENT_ENV_RUNNER_ENVS] = {i: s for i, s in saved if s is not None}
+                state[COMPONENT_ENV_RUNNER_ENVS] = env_state.sampling_states(self.env_runner_group)
             one_learner = self.config.num_learners <= 1
             if one_learner and self._check_component(COMPONENT_LEARNER_RNG, components, not_components):
                 state[COMPONENT_LEARNER_RNG] = next(iter(self.learner_group.foreach_learner(_rng_state))).get()
@@ -282,14 +273,7 @@ class DAMAPPO(PPO):
     def set_state(self, state) -> None:
         super().set_state(state)
         if COMPONENT_ENV_RUNNER_ENVS in state:
-            found = self.env_runner_group.foreach_env_runner(
-                functools.partial(set_runner_sampling_state, states=state[COMPONENT_ENV_RUNNER_ENVS])
-            )
-            if not all(found):
-                logger.warning(
-                    "DAMA-PPO restored into env runners that it saved no sampling state of: those "
-                    "start new episodes (seeded from config.seed)"
-                )
+            env_state.set_sampling_states(self.env_runner_group, state[COMPONENT_ENV_RUNNER_ENVS], "DAMA-PPO")
         # After the env runners': a local env runner shares the local learner's process.
         if COMPONENT_LEARNER_RNG in state and self.config.num_learners <= 1:
             self.learner_group.foreach_learner(_set_rng_state, state=state[COMPONENT_LEARNER_RNG])
