@@ -453,9 +453,12 @@ ray.shutdown()
 
 def mid_episode_spread(remote_runners: int) -> DAMAPPOConfig:
     """Navigation with random delays (per step for agent_0, per episode for agent_1) and greedy
-    evaluations, on 2 envs with 35-step fragments of 25-step episodes: every iteration ends mid-episode."""
+    evaluations, on 2 envs with 35-step fragments of 25-step episodes: every iteration ends mid-episode;
+    a lambda as policy mapping (the episodes hold it), the adaptive KL coefficient (RLlib's default
+    use_kl_loss) and a scheduled entropy coefficient."""
     config = (
-        spread(store_envs_in_checkpoints=True)
+        spread(store_envs_in_checkpoints=True, entropy_coeff=[[0, 0.01], [300, 0.001]])
+        .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *args, **kwargs: aid)
         .env_runners(num_env_runners=remote_runners, num_envs_per_env_runner=2, rollout_fragment_length=35)
         .training(train_batch_size_per_learner=70, minibatch_size=35, num_epochs=2)
         .evaluation(evaluation_interval=2, evaluation_duration=2, evaluation_duration_unit="episodes")
@@ -528,14 +531,15 @@ def test_store_envs_in_checkpoints_continues_mid_episode_bit_for_bit_in_a_new_pr
 
 @pytest.mark.ray
 def test_without_store_envs_a_restored_run_starts_new_episodes(ray_session, tmp_path):
+    from rllib_damarl.algorithms.dama_ppo import COMPONENT_LEARNER_RNG
     from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
 
     algo = mid_episode_spread(0).build_algo()
     try:
         algo.train()
         assert COMPONENT_ENV_RUNNER_ENVS in algo.get_state(not_components=["learner_group"])
-        lean = algo.get_state(not_components=[COMPONENT_ENV_RUNNER_ENVS])
-        assert COMPONENT_ENV_RUNNER_ENVS not in lean
+        lean = algo.get_state(not_components=[COMPONENT_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG])
+        assert not {COMPONENT_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG} & set(lean)
         algo.save_to_path(str(tmp_path / "ckpt"), state=lean)
     finally:
         algo.stop()

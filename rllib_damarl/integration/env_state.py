@@ -10,8 +10,9 @@ font as the same font file at the same size (as None once freetype was quit: it 
 what cannot be pickled (a
 simulator's C handle, a window, a socket) raises the pickling error.
 
-Checkpoints that continue sampling bit for bit keep each env runner's sampling state (its sub-envs,
-its episodes in progress, and its process's global random generators) under
+Checkpoints that continue sampling bit for bit keep each env runner's sampling state (its sub-envs
+mid-episode and what its sampling loop holds of them; DAMA-PPO's also its process's global random
+generators) under
 :data:`COMPONENT_ENV_RUNNER_ENVS`, one entry per env runner index (:func:`sampling_states`,
 :func:`set_sampling_states`); each algorithm's env runner says what its state holds.
 """

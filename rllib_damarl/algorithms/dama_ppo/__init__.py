@@ -1,7 +1,7 @@
 """DAMA-PPO: config, algorithm, env runner, the joint value input's learner connector piece, torch learner and
 RLModule, and the four variants as switches."""
 
-from rllib_damarl.algorithms.dama_ppo.dama_ppo import DAMAPPO, DAMAPPOConfig
+from rllib_damarl.algorithms.dama_ppo.dama_ppo import COMPONENT_LEARNER_RNG, DAMAPPO, DAMAPPOConfig
 from rllib_damarl.algorithms.dama_ppo.env_runner import DAMAPPOEnvRunner
 from rllib_damarl.algorithms.dama_ppo.joint_observations import (
     JOINT_OBS,
@@ -13,6 +13,7 @@ from rllib_damarl.algorithms.dama_ppo.torch import DAMAPPOTorchLearner, DAMAPPOT
 from rllib_damarl.algorithms.dama_ppo.variants import VARIANTS, variant_name
 
 __all__ = [
+    "COMPONENT_LEARNER_RNG",
     "DAMAPPO",
     "DAMAPPOConfig",
     "DAMAPPOEnvRunner",

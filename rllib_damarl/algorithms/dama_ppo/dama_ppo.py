@@ -28,6 +28,7 @@ RLlib's ``MultiAgentEnvRunner`` with each episode converted to numpy once
 from __future__ import annotations
 
 import dataclasses
+import logging
 from typing import Any
 
 import gymnasium as gym
@@ -36,6 +37,7 @@ from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
 from ray.rllib.algorithms.ppo import PPO, PPOConfig
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 from ray.rllib.utils.annotations import override
+from ray.util.debug import log_once
 
 from rllib_damarl.algorithms.dama_ppo.env_runner import DAMAPPOEnvRunner
 from rllib_damarl.algorithms.dama_ppo.joint_observations import joint_obs_dim
@@ -52,7 +54,9 @@ from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
 
-COMPONENT_LEARNER_RNG = "learner_rng"  # each learner process's global random generators (minibatch shuffling)
+logger = logging.getLogger(__name__)
+
+COMPONENT_LEARNER_RNG = "learner_rng"  # the learner process's global random generators (minibatch shuffling)
 
 
 def _as_dict(model_config: Any) -> dict:
@@ -107,7 +111,7 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
                 learner process's random generators (minibatch shuffling; with one learner process,
                 ``num_learners`` 0 or 1: with several, their shuffling starts anew). Off by default: a
                 restored run then starts new episodes. ``get_state(not_components=[
-                COMPONENT_ENV_RUNNER_ENVS])`` leaves the env runners' part out of one checkpoint.
+                COMPONENT_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG])`` leaves them out of one checkpoint.
         """
         super().training(**kwargs)
         if centralized_critic is not NotProvided:
@@ -264,9 +268,17 @@ class DAMAPPO(PPO):
         if self.config.store_envs_in_checkpoints:
             if self._check_component(COMPONENT_ENV_RUNNER_ENVS, components, not_components):
                 state[COMPONENT_ENV_RUNNER_ENVS] = env_state.sampling_states(self.env_runner_group)
-            one_learner = self.config.num_learners <= 1
-            if one_learner and self._check_component(COMPONENT_LEARNER_RNG, components, not_components):
-                state[COMPONENT_LEARNER_RNG] = next(iter(self.learner_group.foreach_learner(_rng_state))).get()
+            if self._check_component(COMPONENT_LEARNER_RNG, components, not_components):
+                if self.config.num_learners <= 1:
+                    result = next(iter(self.learner_group.foreach_learner(_rng_state)))
+                    if not result.ok:
+                        raise result.get()
+                    state[COMPONENT_LEARNER_RNG] = result.get()
+                elif log_once("dama_ppo_learner_rng"):
+                    logger.warning(
+                        f"DAMA-PPO with num_learners={self.config.num_learners}: the learners' random "
+                        "generators are not saved, so a restored run shuffles its minibatches anew"
+                    )
         return state
 
     @override(PPO)

@@ -38,8 +38,9 @@ class DAMAPPOEnvRunner(MultiAgentEnvRunner):
         """What the next ``sample()`` continues from, pickled by :func:`rllib_damarl.integration.env_state.dumps`:
         the sub-envs as they stand (the world mid-episode, the delay queues, their random generators),
         the vector env's step state (which sub-envs reset next), the episodes in progress with the
-        env-to-module output for their next actions, and this process's global random generators
-        (PPO samples its actions from torch's); None for a runner without envs.
+        env-to-module output for their next actions (without their ``policy_mapping_fn``: the restoring
+        runner's config gives it back), and this process's global random generators (PPO samples its
+        actions from torch's CPU one); None for a runner without envs.
 
         Raises:
             ValueError: if a sub-env cannot be pickled (it names the env).
@@ -47,6 +48,10 @@ class DAMAPPOEnvRunner(MultiAgentEnvRunner):
         if self.env is None:
             return None
         vector = self.env.unwrapped
+        episodes = self._episodes_in_state()
+        mappings = [e.agent_to_module_mapping_fn for e in episodes]
+        for e in episodes:  # the config's function (often a lambda, which pickle refuses): put back on load
+            e.agent_to_module_mapping_fn = None
         try:
             return env_state.dumps(
                 {
@@ -62,6 +67,14 @@ class DAMAPPOEnvRunner(MultiAgentEnvRunner):
             )
         except Exception as e:  # noqa: BLE001 - pickle raises many types
             raise env_state.unpicklable_env_error(vector.envs[0], e) from e
+        finally:
+            for e, fn in zip(episodes, mappings):
+                e.agent_to_module_mapping_fn = fn
+
+    def _episodes_in_state(self) -> list:
+        """The episodes a sampling state holds: those in progress and their earlier chunks kept for metrics."""
+        chunks = [e for es in self._ongoing_episodes_for_metrics.values() for e in es]
+        return [e for e in [*self._ongoing_episodes, *chunks] if e is not None]
 
     def set_sampling_state(self, state: bytes) -> None:
         """Replaces the sub-envs, the episodes in progress and this process's global random
@@ -84,4 +97,6 @@ class DAMAPPOEnvRunner(MultiAgentEnvRunner):
         self._ongoing_episodes_for_metrics = saved["ongoing_episodes_for_metrics"]
         self._shared_data = saved["shared_data"]
         self._cached_to_module = saved["cached_to_module"]
+        for episode in self._episodes_in_state():
+            episode.agent_to_module_mapping_fn = self.config.policy_mapping_fn
         env_state.set_process_rng_state(saved["rng"])

@@ -14,9 +14,10 @@ so the centralized modules' batches carry the ``joint_obs`` column, GAE's value 
 (``compute_values``) reads it (advantages and value targets from the central values), and so does
 the value loss. Without a centralized policy nothing is inserted: RLlib's PPO learner as it is.
 
-Its state adds what RLlib 2.61's ``PPOLearner`` leaves out of checkpoints: the adaptive KL
-coefficient of every module (``curr_kl_coeffs_per_module``, which ``use_kl_loss`` raises or lowers
-after every update); without it a restored run would start again from ``kl_coeff``.
+Its state adds what RLlib 2.61's ``PPOLearner`` leaves out of checkpoints: every module's adaptive
+KL coefficient (``curr_kl_coeffs_per_module``, which ``use_kl_loss`` raises or lowers after every
+update) and its scheduled entropy coefficient's current value (set after each update, read by the
+next); without them a restored run would start again from ``kl_coeff`` and the schedule's first value.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from rllib_damarl.algorithms.dama_ppo.joint_observations import JointObservation
 from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import CENTRALIZED_CRITIC, JOINT_OBS_LAYOUT
 
 STATE_KL_COEFFS = "curr_kl_coeffs"  # the learner state's key: module id -> its current KL coefficient
+STATE_ENTROPY_COEFFS = "curr_entropy_coeffs"  # module id -> its scheduled entropy coefficient's current value
 
 
 class DAMAPPOTorchLearner(PPOTorchLearner):
@@ -38,16 +40,27 @@ class DAMAPPOTorchLearner(PPOTorchLearner):
     @override(PPOTorchLearner)
     def get_state(self, components=None, *, not_components=None, **kwargs):
         state = super().get_state(components, not_components=not_components, **kwargs)
-        state[STATE_KL_COEFFS] = {mid: float(v.item()) for mid, v in self.curr_kl_coeffs_per_module.items()}
+        if self._check_component(STATE_KL_COEFFS, components, not_components):
+            state[STATE_KL_COEFFS] = {mid: float(v.item()) for mid, v in self.curr_kl_coeffs_per_module.items()}
+        if self._check_component(STATE_ENTROPY_COEFFS, components, not_components):
+            state[STATE_ENTROPY_COEFFS] = {
+                mid: float(s.get_current_value().item())
+                for mid, s in self.entropy_coeff_schedulers_per_module.items()
+                if s.use_schedule
+            }
         return state
 
     @override(PPOTorchLearner)
     def set_state(self, state) -> None:
         super().set_state(state)
-        for mid, value in state.get(STATE_KL_COEFFS, {}).items():
-            if mid in self.module.keys():
-                with torch.no_grad():
+        with torch.no_grad():
+            for mid, value in state.get(STATE_KL_COEFFS, {}).items():
+                if mid in self.module.keys():
                     self.curr_kl_coeffs_per_module[mid].fill_(value)
+            for mid, value in state.get(STATE_ENTROPY_COEFFS, {}).items():
+                scheduler = self.entropy_coeff_schedulers_per_module[mid] if mid in self.module.keys() else None
+                if scheduler is not None and scheduler.use_schedule:
+                    scheduler.get_current_value().fill_(value)
 
     @override(PPOTorchLearner)
     def build(self) -> None:
