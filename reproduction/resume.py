@@ -1,10 +1,12 @@
 """Resume points: a local trial's whole learning and sampling state with its progress so far, saved
 in its work directory so that a stopped trial continues bit for bit; saved beside the last one and
-swapped in, and continued only by the same code and trial definition."""
+swapped in, and continued only by the same code and trial definition, in a process with the same
+``PYTHONHASHSEED`` (RLlib's multi-agent PPO samples in an order that follows string hashing)."""
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -13,6 +15,11 @@ from ray.rllib.algorithms.algorithm import Algorithm
 
 from reproduction.records import ROOT, work_dir, write_json
 from reproduction.trials import Trial
+
+
+def hash_seed() -> str | None:
+    """This process's PYTHONHASHSEED (None: random), which a resume point records."""
+    return os.environ.get("PYTHONHASHSEED")
 
 
 def resume_dir(workdir: Path) -> Path:
@@ -36,6 +43,8 @@ def resume_point(trial: Trial, experiment: dict, workdir: Path, git: dict, log: 
         if {k: progress.get(k) for k in same} != same
         else f"it was saved by the code at {progress.get('git')}, this is {git}"
         if progress.get("git") != git
+        else f"it was saved with PYTHONHASHSEED={progress.get('hash_seed')}, this process has {hash_seed()}"
+        if progress.get("hash_seed") != hash_seed()
         else None
     )
     if why is not None:

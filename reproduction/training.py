@@ -28,10 +28,10 @@ import torch
 
 from reproduction.markers import write_marker
 from reproduction.records import SCHEMA, experiment_of, git_state, keep_modules, machine, work_dir, write_result
-from reproduction.resume import resume_dir, resume_point, save_resume_point
+from reproduction.resume import hash_seed, resume_dir, resume_point, save_resume_point
 from reproduction.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, Trial
 from rllib_damarl.algorithms.dama_ddpg import COMPONENT_JOINT_REPLAY_BUFFER, JointEnvRunner
-from rllib_damarl.algorithms.dama_ppo import DAMAPPOEnvRunner
+from rllib_damarl.algorithms.dama_ppo import COMPONENT_LEARNER_RNG, DAMAPPOEnvRunner
 from rllib_damarl.analysis import evaluation
 from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
 from rllib_damarl.integration.local_ray import start_local_ray
@@ -121,6 +121,7 @@ def run_trial(
                     "trial": trial.spec(),
                     "experiment": experiment,
                     "git": git,
+                    "hash_seed": hash_seed(),
                     "started": started,
                     "wall_s": round(time.time() - t0, 1),
                     "curve": curve,
@@ -180,7 +181,9 @@ def run_trial(
                 saved_at = time.time()
         checkpoint = algo.save_to_path(
             str(workdir / "checkpoint"),
-            state=algo.get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS]),
+            state=algo.get_state(
+                not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG]
+            ),
         )
     finally:
         if algo is not None:

@@ -1063,6 +1063,16 @@ def test_a_stopped_trial_resumes_from_its_resume_point_bit_for_bit(
     assert resume.resume_point(trial, experiment, wd, records.git_state(root), logs.append) is None
     assert "not resuming from" in logs[0] and "training from scratch" in logs[0] and not (wd / "resume").exists()
 
+    # Nor one saved under another PYTHONHASHSEED (RLlib's PPO samples in string-hash order).
+    (wd / "resume").mkdir()
+    (wd / "resume" / "progress.json").write_text(
+        json.dumps({**progress, "git": records.git_state(root), "hash_seed": "12345"})
+    )
+    logs.clear()
+    monkeypatch.setenv("PYTHONHASHSEED", "0")
+    assert resume.resume_point(trial, experiment, wd, records.git_state(root), logs.append) is None
+    assert "saved with PYTHONHASHSEED=12345, this process has 0" in logs[0]
+
 
 def test_a_time_limit_starts_no_trial_that_would_not_end_in_time(tiny_campaign):
     root, defined = tiny_campaign
