@@ -33,7 +33,7 @@ from reproduction.trials import FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, Trial
 from rllib_damarl.algorithms.dama_ddpg import COMPONENT_JOINT_REPLAY_BUFFER, JointEnvRunner
 from rllib_damarl.algorithms.dama_ppo import COMPONENT_LEARNER_RNG, DAMAPPOEnvRunner
 from rllib_damarl.analysis import evaluation
-from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
+from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS, COMPONENT_EVAL_ENV_RUNNER_ENVS
 from rllib_damarl.integration.local_ray import start_local_ray
 from rllib_damarl.tune import experiment_file as ef
 from rllib_damarl.tune.stop_conditions import reached
@@ -182,7 +182,12 @@ def run_trial(
         checkpoint = algo.save_to_path(
             str(workdir / "checkpoint"),
             state=algo.get_state(
-                not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG]
+                not_components=[
+                    COMPONENT_JOINT_REPLAY_BUFFER,
+                    COMPONENT_ENV_RUNNER_ENVS,
+                    COMPONENT_EVAL_ENV_RUNNER_ENVS,
+                    COMPONENT_LEARNER_RNG,
+                ]
             ),
         )
     finally:

@@ -168,7 +168,8 @@ def test_n_iterations_save_restore_in_a_new_process_m_iterations_is_n_plus_m_bit
 def mid_episode_game(remote_runners: int = 0, sample_during_update: bool = False) -> DAMADDPGConfig:
     """Navigation with random delays (per step for agent_0, per episode for agent_1): random resets,
     random delays and, with 10-step episodes and 7-step fragments on 2 envs, iterations that end in
-    the middle of episodes."""
+    the middle of episodes; greedy evaluations by timesteps every other iteration, whose envs go on
+    from one evaluation to the next (RLlib reseeds them only for evaluations by episodes)."""
     config = (
         DAMADDPGConfig()
         .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
@@ -185,6 +186,7 @@ def mid_episode_game(remote_runners: int = 0, sample_during_update: bool = False
             sample_during_update=sample_during_update,
         )
         .reporting(min_sample_timesteps_per_iteration=14)
+        .evaluation(evaluation_interval=2, evaluation_duration=24, evaluation_duration_unit="timesteps")
         .debugging(seed=11)
     )
     return with_delays(
@@ -193,17 +195,25 @@ def mid_episode_game(remote_runners: int = 0, sample_during_update: bool = False
 
 
 def curve_of(algo, iterations: int) -> list:
-    """Per iteration: the training return and the rows the buffer got (every value of every column)."""
+    """Per iteration: the training return, the evaluation's (None without one) and the rows the
+    buffer got (every value of every column)."""
+
+    def finite(ret):  # NaN: no episode ended in the iteration
+        return None if ret is None or np.isnan(ret) else ret
+
     out = []
     for _ in range(iterations):
         before = algo.replay_buffer.pos
-        ret = algo.train()["env_runners"].get("episode_return_mean")
-        ret = None if ret is None or np.isnan(ret) else ret  # NaN: no episode ended in the iteration
+        result = algo.train()
         rows = {
             pid: {col: arr[before : algo.replay_buffer.pos].tolist() for col, arr in cols.items()}
             for pid, cols in algo.replay_buffer.data.items()
         }
-        out.append((ret, rows))
+        evaluation = result.get("evaluation", {}).get("env_runners", {}).get("episode_return_mean")
+        interval = algo.config.evaluation_interval
+        if not interval or algo.iteration % interval:  # none ran: RLlib repeats the last one's results
+            evaluation = None
+        out.append((finite(result["env_runners"].get("episode_return_mean")), finite(evaluation), rows))
     return out
 
 
@@ -239,6 +249,7 @@ def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     resumed = pickle.loads((tmp_path / "out.pkl").read_bytes())
+    assert sum(ev is not None for _, ev, _ in uninterrupted) == 2, "an evaluation at iterations 4 and 6"
     assert resumed["returns"] == uninterrupted
     assert_same(resumed["fingerprint"], expected)
 

@@ -453,15 +453,16 @@ ray.shutdown()
 
 def mid_episode_spread(remote_runners: int) -> DAMAPPOConfig:
     """Navigation with random delays (per step for agent_0, per episode for agent_1) and greedy
-    evaluations, on 2 envs with 35-step fragments of 25-step episodes: every iteration ends mid-episode;
-    a lambda as policy mapping (the episodes hold it), the adaptive KL coefficient (RLlib's default
-    use_kl_loss) and a scheduled entropy coefficient."""
+    evaluations by timesteps (whose envs go on from one evaluation to the next: RLlib reseeds them
+    only for evaluations by episodes), on 2 envs with 35-step fragments of 25-step episodes: every
+    iteration ends mid-episode; a lambda as policy mapping (the episodes hold it), the adaptive KL
+    coefficient (RLlib's default use_kl_loss) and a scheduled entropy coefficient."""
     config = (
         spread(store_envs_in_checkpoints=True, entropy_coeff=[[0, 0.01], [300, 0.001]])
         .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *args, **kwargs: aid)
         .env_runners(num_env_runners=remote_runners, num_envs_per_env_runner=2, rollout_fragment_length=35)
         .training(train_batch_size_per_learner=70, minibatch_size=35, num_epochs=2)
-        .evaluation(evaluation_interval=2, evaluation_duration=2, evaluation_duration_unit="episodes")
+        .evaluation(evaluation_interval=2, evaluation_duration=60, evaluation_duration_unit="timesteps")
     )
     return with_delays(
         config,

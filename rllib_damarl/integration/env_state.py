@@ -13,19 +13,20 @@ simulator's C handle, a window, a socket) raises the pickling error.
 Checkpoints that continue sampling bit for bit keep each env runner's sampling state (its sub-envs
 mid-episode and what its sampling loop holds of them; DAMA-PPO's also its process's global random
 generators) under
-:data:`COMPONENT_ENV_RUNNER_ENVS`, one entry per env runner index (:func:`sampling_states`,
-:func:`set_sampling_states`); each algorithm's env runner says what its state holds.
+:data:`COMPONENT_ENV_RUNNER_ENVS`, one entry per env runner index, and the evaluation env runners'
+under :data:`COMPONENT_EVAL_ENV_RUNNER_ENVS` (:func:`sampling_states`, :func:`set_sampling_states`);
+each algorithm's env runner says what its state holds.
 """
 
 from __future__ import annotations
 
 import copyreg
-import functools
 import io
 import logging
 import pickle
 import random
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,7 @@ from gymnasium.utils import EzPickle
 logger = logging.getLogger(__name__)
 
 COMPONENT_ENV_RUNNER_ENVS = "env_runner_envs"  # the algorithm state's key: env runner index -> sampling state
+COMPONENT_EVAL_ENV_RUNNER_ENVS = "eval_env_runner_envs"  # the same for the evaluation env runners
 
 
 def _with_attributes(obj: Any, state: dict) -> None:
@@ -99,43 +101,92 @@ def unpicklable_env_error(env: Any, error: Exception, option: str = "store_envs_
 
 
 def process_rng_state() -> dict:
-    """This process's global random generators (Python's, NumPy's, torch's CPU one), as they stand."""
-    return {"random": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+    """This process's global random generators as they stand: Python's, NumPy's, torch's CPU one and,
+    once CUDA is initialized in the process, torch's CUDA ones (one per device)."""
+    state = {"random": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+    if torch.cuda.is_initialized():
+        state["torch_cuda"] = torch.cuda.get_rng_state_all()
+    return state
 
 
 def set_process_rng_state(state: dict) -> None:
-    """Sets this process's global random generators to a :func:`process_rng_state`'s."""
+    """Sets this process's global random generators to a :func:`process_rng_state`'s. Saved CUDA
+    generators are set where this process has as many CUDA devices; otherwise (a CPU-only restore,
+    another device count) torch's CUDA generators keep their seeds, with a warning."""
     random.setstate(state["random"])
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])
+    cuda = state.get("torch_cuda")
+    if cuda is not None:
+        if torch.cuda.is_available() and torch.cuda.device_count() == len(cuda):
+            torch.cuda.set_rng_state_all(cuda)
+        else:
+            logger.warning(
+                f"the saved random state has {len(cuda)} CUDA generator(s), this process "
+                f"{torch.cuda.device_count() if torch.cuda.is_available() else 0} CUDA device(s): "
+                "torch's CUDA generators are not restored"
+            )
 
 
 def _runner_sampling_state(runner) -> tuple[int, bytes | None]:
-    return runner.worker_index, runner.get_sampling_state()
+    get = getattr(runner, "get_sampling_state", None)  # None: an evaluation runner class without one
+    return runner.worker_index, None if get is None else get()
 
 
-def _set_runner_sampling_state(runner, states: dict) -> bool:
+def _set_runner_sampling_state(runner, index: int, state: bytes | None) -> bool:
     if runner.env is None:
         return True
-    if runner.worker_index not in states:
+    if state is None or runner.worker_index != index:
         return False
-    runner.set_sampling_state(states[runner.worker_index])
+    runner.set_sampling_state(state)
     return True
 
 
-def sampling_states(env_runner_group) -> dict:
-    """Every env runner's ``get_sampling_state()`` by runner index (runners without envs left out):
-    what an algorithm's state keeps under :data:`COMPONENT_ENV_RUNNER_ENVS`."""
-    saved = env_runner_group.foreach_env_runner(_runner_sampling_state)
-    return {i: s for i, s in saved if s is not None}
+def _groups(algo) -> dict:
+    return {
+        COMPONENT_ENV_RUNNER_ENVS: algo.env_runner_group,
+        COMPONENT_EVAL_ENV_RUNNER_ENVS: algo.eval_env_runner_group,
+    }
 
 
-def set_sampling_states(env_runner_group, states: dict, algorithm: str) -> None:
-    """Gives every env runner its saved sampling state (from :func:`sampling_states`); warns, naming
-    ``algorithm``, if some runner with envs has none saved (it starts new episodes)."""
-    found = env_runner_group.foreach_env_runner(functools.partial(_set_runner_sampling_state, states=states))
-    if not all(found):
-        logger.warning(
-            f"{algorithm} restored into env runners that it saved no sampling state of: those start "
-            "new episodes (seeded from config.seed)"
-        )
+def sampling_states(algo, wanted: Callable[[str], bool]) -> dict:
+    """The algorithm's env runners' sampling states for a checkpoint: under
+    :data:`COMPONENT_ENV_RUNNER_ENVS` (training) and :data:`COMPONENT_EVAL_ENV_RUNNER_ENVS`
+    (evaluation, where the algorithm has evaluation runners) each runner's ``get_sampling_state()``
+    by runner index (runners without envs left out), for each of the two components ``wanted``.
+
+    The evaluation runners' matter where their envs go on from one evaluation to the next (RLlib
+    reseeds them for an evaluation by episodes, not for one by timesteps)."""
+    out = {}
+    for key, group in _groups(algo).items():
+        if group is not None and wanted(key):
+            saved = group.foreach_env_runner(_runner_sampling_state)
+            out[key] = {i: s for i, s in saved if s is not None}
+    return out
+
+
+def set_sampling_states(algo, state: dict, algorithm: str) -> None:
+    """Gives every env runner its saved sampling state (from :func:`sampling_states`), each remote
+    runner only its own; warns, naming ``algorithm``, if some runner with envs has none saved (it
+    starts new episodes)."""
+    for key, group in _groups(algo).items():
+        if group is None or key not in state:
+            continue
+        states, found = state[key], []
+        local = group.local_env_runner
+        if local is not None:
+            found.append(_set_runner_sampling_state(local, local.worker_index, states.get(local.worker_index)))
+        remote = group.healthy_env_runner_ids()
+        if remote:  # a list of functions: RLlib 2.61 takes per-runner kwargs only with one (or a method name)
+            found += group.foreach_env_runner(
+                [_set_runner_sampling_state] * len(remote),
+                kwargs=[{"index": i, "state": states.get(i)} for i in remote],
+                local_env_runner=False,
+                remote_worker_ids=remote,
+            )
+        if not all(found):
+            which = "evaluation env runners" if key == COMPONENT_EVAL_ENV_RUNNER_ENVS else "env runners"
+            logger.warning(
+                f"{algorithm} restored into {which} that it saved no sampling state of: those start "
+                "new episodes (seeded from config.seed)"
+            )

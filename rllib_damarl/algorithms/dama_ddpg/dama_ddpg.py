@@ -64,7 +64,6 @@ from rllib_damarl.delays.config import has_search_space
 from rllib_damarl.integration import env_state
 from rllib_damarl.integration.env_config import DelayedEnvConfig
 from rllib_damarl.integration.env_factory import game_agents, make_env
-from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
 
@@ -80,6 +79,7 @@ logger = logging.getLogger(__name__)
 # The state components DAMA-DDPG adds to RLlib's (``get_state(not_components=[...])`` leaves any out).
 COMPONENT_ENV_STEPS_NOT_TRAINED = "env_steps_not_trained"  # env steps sampled since the last update
 COMPONENT_EXPLORATION_NOISE = "exploration_noise"  # each env runner's exploration noise generators
+COMPONENT_EVAL_EXPLORATION_NOISE = "eval_exploration_noise"  # the same for the evaluation env runners
 COMPONENT_JOINT_REPLAY_BUFFER = "joint_replay_buffer"  # the buffer's filled rows and sampling generator
 COMPONENT_FRAGMENTS_IN_FLIGHT = "fragments_in_flight"  # sample_during_update: requested, not yet added
 
@@ -305,12 +305,13 @@ class DAMADDPGConfig(SeededPoliciesConfig, AlgorithmConfig):
                 every agent's target action a' (Box actions only). 0 (the preset) turns it off.
             store_buffer_in_checkpoints: include the replay buffer (and its sampling generator) in
                 checkpoints.
-            store_envs_in_checkpoints: include the env runners' sampling state in checkpoints: their
-                sub-envs as they stand (pickled: the world mid-episode, the delay queues, every random
-                generator) and the sampling loop's view of them. With both options a restored run
-                continues bit for bit where the saved one stood (the lean sampling path only; the
-                sub-envs must pickle). ``get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER,
-                COMPONENT_ENV_RUNNER_ENVS])`` leaves either out of one checkpoint.
+            store_envs_in_checkpoints: include the env runners' (training and evaluation) sampling
+                state in checkpoints: their sub-envs as they stand (pickled: the world mid-episode, the
+                delay queues, every random generator) and the sampling loop's view of them. With both
+                options a restored run continues bit for bit where the saved one stood (the lean
+                sampling path only; the sub-envs must pickle). ``get_state(not_components=[
+                COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS, COMPONENT_EVAL_ENV_RUNNER_ENVS])``
+                leaves any of them out of one checkpoint.
             sample_during_update: sample the next rollout fragments while the learner updates (on
                 two cores, or more, both run at once), instead of after it. True needs at least one
                 remote env runner; None (the default) is True with one (``num_env_runners=1``, the
@@ -789,7 +790,7 @@ class DAMADDPG(Algorithm):
     # The joint buffer (optionally, with its sampling generator) and the update cadence travel with
     # checkpoints; RLlib's own state holds the weights, target nets, optimizers, counters, schedules,
     # and (through the modules' get_state) the exploration and learner noise generators; optionally,
-    # the env runners' sub-envs (JointEnvRunner.get_sampling_state). RLlib's ``not_components``
+    # the training and evaluation env runners' sub-envs (JointEnvRunner.get_sampling_state). RLlib's ``not_components``
     # leaves out any of these keys.
     @override(Algorithm)
     def get_state(self, components=None, *, not_components=None, **kwargs):
@@ -803,14 +804,22 @@ class DAMADDPG(Algorithm):
         if wanted(COMPONENT_FRAGMENTS_IN_FLIGHT):  # collected first: the runners' states below follow them
             self._arrived = self._in_flight_fragments()
             state[COMPONENT_FRAGMENTS_IN_FLIGHT] = {"version": self._weights_version, "fragments": list(self._arrived)}
-        if wanted(COMPONENT_EXPLORATION_NOISE):
-            streams = self.env_runner_group.foreach_env_runner(_exploration_stream_states)
-            state[COMPONENT_EXPLORATION_NOISE] = dict(streams)
+        for key, group in self._noise_groups().items():
+            if wanted(key):
+                state[key] = dict(group.foreach_env_runner(_exploration_stream_states))
         if self.config.store_buffer_in_checkpoints and wanted(COMPONENT_JOINT_REPLAY_BUFFER):
             state[COMPONENT_JOINT_REPLAY_BUFFER] = self.replay_buffer.get_state()
-        if self.config.store_envs_in_checkpoints and wanted(COMPONENT_ENV_RUNNER_ENVS):
-            state[COMPONENT_ENV_RUNNER_ENVS] = env_state.sampling_states(self.env_runner_group)
+        if self.config.store_envs_in_checkpoints:
+            state.update(env_state.sampling_states(self, wanted))
         return state
+
+    def _noise_groups(self) -> dict:
+        """State key -> the env runner group whose exploration noise streams it holds (the
+        evaluation runners' explore where ``evaluation_config`` leaves ``explore`` on, RLlib's default)."""
+        groups = {COMPONENT_EXPLORATION_NOISE: self.env_runner_group}
+        if self.eval_env_runner_group is not None:
+            groups[COMPONENT_EVAL_EXPLORATION_NOISE] = self.eval_env_runner_group
+        return groups
 
     @override(Algorithm)
     def set_state(self, state) -> None:
@@ -823,17 +832,17 @@ class DAMADDPG(Algorithm):
             self.env_runner_group.foreach_env_runner(
                 functools.partial(_set_weights_version, version=self._weights_version), local_env_runner=False
             )
-        if COMPONENT_EXPLORATION_NOISE in state:
-            found = self.env_runner_group.foreach_env_runner(
-                functools.partial(_set_exploration_stream_states, streams=state[COMPONENT_EXPLORATION_NOISE])
-            )
+        for key, group in self._noise_groups().items():
+            if key not in state:
+                continue
+            found = group.foreach_env_runner(functools.partial(_set_exploration_stream_states, streams=state[key]))
             if not all(found):
+                which = "evaluation env runners" if key == COMPONENT_EVAL_EXPLORATION_NOISE else "env runners"
                 logger.warning(
-                    "DAMA-DDPG restored into more env runners than it saved: runners without a saved "
+                    f"DAMA-DDPG restored into more {which} than it saved: runners without a saved "
                     "exploration noise stream start theirs from their seed"
                 )
-        if COMPONENT_ENV_RUNNER_ENVS in state:
-            env_state.set_sampling_states(self.env_runner_group, state[COMPONENT_ENV_RUNNER_ENVS], "DAMA-DDPG")
+        env_state.set_sampling_states(self, state, "DAMA-DDPG")
         if COMPONENT_JOINT_REPLAY_BUFFER in state:
             self.replay_buffer.set_state(state[COMPONENT_JOINT_REPLAY_BUFFER])
         elif (

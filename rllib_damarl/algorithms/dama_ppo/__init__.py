@@ -11,8 +11,11 @@ from rllib_damarl.algorithms.dama_ppo.joint_observations import (
 )
 from rllib_damarl.algorithms.dama_ppo.torch import DAMAPPOTorchLearner, DAMAPPOTorchRLModule
 from rllib_damarl.algorithms.dama_ppo.variants import VARIANTS, variant_name
+from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS, COMPONENT_EVAL_ENV_RUNNER_ENVS
 
 __all__ = [
+    "COMPONENT_ENV_RUNNER_ENVS",
+    "COMPONENT_EVAL_ENV_RUNNER_ENVS",
     "COMPONENT_LEARNER_RNG",
     "DAMAPPO",
     "DAMAPPOConfig",

@@ -50,7 +50,6 @@ from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import (
 )
 from rllib_damarl.integration import env_state
 from rllib_damarl.integration.env_factory import game_agents
-from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
 from rllib_damarl.integration.with_delays import policy_id_of
 
@@ -106,12 +105,13 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
                 per other agent (MAPPO's centralized value; True, the default), or only the policy's
                 own observation (RLlib's PPO; False). The actor always sees its own observation only.
             store_envs_in_checkpoints: include the sampling state in checkpoints, so that a restored
-                run continues bit for bit: each env runner's sub-envs mid-episode, its episodes in
-                progress and its process's random generators (:class:`DAMAPPOEnvRunner`), and the
-                learner process's random generators (minibatch shuffling; with one learner process,
-                ``num_learners`` 0 or 1: with several, their shuffling starts anew). Off by default: a
-                restored run then starts new episodes. ``get_state(not_components=[
-                COMPONENT_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG])`` leaves them out of one checkpoint.
+                run continues bit for bit: each env runner's (training and evaluation) sub-envs
+                mid-episode, its episodes in progress and its process's random generators
+                (:class:`DAMAPPOEnvRunner`), and the learner process's random generators (minibatch
+                shuffling; with one learner process, ``num_learners`` 0 or 1: with several, their
+                shuffling starts anew). Off by default: a restored run then starts new episodes.
+                ``get_state(not_components=[COMPONENT_ENV_RUNNER_ENVS, COMPONENT_EVAL_ENV_RUNNER_ENVS,
+                COMPONENT_LEARNER_RNG])`` leaves them out of one checkpoint.
         """
         super().training(**kwargs)
         if centralized_critic is not NotProvided:
@@ -265,10 +265,13 @@ class DAMAPPO(PPO):
     @override(PPO)
     def get_state(self, components=None, *, not_components=None, **kwargs):
         state = super().get_state(components, not_components=not_components, **kwargs)
+
+        def wanted(key: str) -> bool:
+            return self._check_component(key, components, not_components)
+
         if self.config.store_envs_in_checkpoints:
-            if self._check_component(COMPONENT_ENV_RUNNER_ENVS, components, not_components):
-                state[COMPONENT_ENV_RUNNER_ENVS] = env_state.sampling_states(self.env_runner_group)
-            if self._check_component(COMPONENT_LEARNER_RNG, components, not_components):
+            state.update(env_state.sampling_states(self, wanted))
+            if wanted(COMPONENT_LEARNER_RNG):
                 if self.config.num_learners <= 1:
                     result = next(iter(self.learner_group.foreach_learner(_rng_state)))
                     if not result.ok:
@@ -284,8 +287,7 @@ class DAMAPPO(PPO):
     @override(PPO)
     def set_state(self, state) -> None:
         super().set_state(state)
-        if COMPONENT_ENV_RUNNER_ENVS in state:
-            env_state.set_sampling_states(self.env_runner_group, state[COMPONENT_ENV_RUNNER_ENVS], "DAMA-PPO")
+        env_state.set_sampling_states(self, state, "DAMA-PPO")
         # After the env runners': a local env runner shares the local learner's process.
         if COMPONENT_LEARNER_RNG in state and self.config.num_learners <= 1:
             self.learner_group.foreach_learner(_set_rng_state, state=state[COMPONENT_LEARNER_RNG])
