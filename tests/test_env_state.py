@@ -99,3 +99,30 @@ def test_what_cannot_be_pickled_raises_the_pickling_error():
     env.lock = threading.Lock()
     with pytest.raises(TypeError, match="lock"):
         env_state.dumps(env)
+
+
+def test_the_process_rng_state_sets_pythons_numpys_and_torchs_generators_back():
+    import random
+
+    import torch
+
+    saved = env_state.process_rng_state()
+    expected = (random.random(), np.random.random(), torch.rand(1).item())
+    env_state.set_process_rng_state(saved)
+    assert (random.random(), np.random.random(), torch.rand(1).item()) == expected
+
+
+def test_saved_cuda_generators_without_as_many_cuda_devices_warn_and_set_the_others(caplog):
+    import logging
+    import random
+
+    import torch
+
+    saved = env_state.process_rng_state()
+    expected = random.random()
+    n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    saved["torch_cuda"] = [torch.zeros(16, dtype=torch.uint8)] * (n + 1)  # one more device than here
+    with caplog.at_level(logging.WARNING, logger=env_state.__name__):
+        env_state.set_process_rng_state(saved)
+    assert f"{n + 1} CUDA generator(s)" in caplog.text and "not restored" in caplog.text
+    assert random.random() == expected
