@@ -18,6 +18,7 @@ from ray.rllib.core.columns import Columns
 from rllib_damarl import with_delays
 from rllib_damarl.algorithms.dama_ddpg import (
     COMPONENT_ENV_RUNNER_ENVS,
+    COMPONENT_EVAL_ENV_RUNNER_ENVS,
     COMPONENT_JOINT_REPLAY_BUFFER,
     DAMADDPG,
     DAMADDPGConfig,
@@ -168,8 +169,8 @@ def test_n_iterations_save_restore_in_a_new_process_m_iterations_is_n_plus_m_bit
 def mid_episode_game(remote_runners: int = 0, sample_during_update: bool = False) -> DAMADDPGConfig:
     """Navigation with random delays (per step for agent_0, per episode for agent_1): random resets,
     random delays and, with 10-step episodes and 7-step fragments on 2 envs, iterations that end in
-    the middle of episodes; greedy evaluations by timesteps every other iteration, whose envs go on
-    from one evaluation to the next (RLlib reseeds them only for evaluations by episodes)."""
+    the middle of episodes; exploring evaluations (RLlib's default) by timesteps every other iteration,
+    whose envs go on from one evaluation to the next (RLlib reseeds them only by episodes)."""
     config = (
         DAMADDPGConfig()
         .environment("damarl/mpe_spread", env_config={"N": 2, "max_cycles": 10})
@@ -255,14 +256,13 @@ def test_mid_episode_save_restore_in_a_new_process_continues_bit_for_bit(
 
 
 def test_without_the_envs_a_restored_run_starts_new_episodes_and_not_components_leaves_parts_out(ray_session, tmp_path):
+    left_out = [COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS, COMPONENT_EVAL_ENV_RUNNER_ENVS]
     algo = mid_episode_game().build_algo()
     try:
         curve_of(algo, 2)
-        assert {COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS} <= set(
-            algo.get_state(not_components=["learner_group"])
-        )
-        lean = algo.get_state(not_components=[COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS])
-        assert not {COMPONENT_JOINT_REPLAY_BUFFER, COMPONENT_ENV_RUNNER_ENVS} & set(lean)
+        assert set(left_out) <= set(algo.get_state(not_components=["learner_group"]))
+        lean = algo.get_state(not_components=left_out)
+        assert not set(left_out) & set(lean)
         algo.save_to_path(str(tmp_path / "ckpt"), state=lean)
         sampled = algo.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime"))
     finally:
@@ -271,6 +271,7 @@ def test_without_the_envs_a_restored_run_starts_new_episodes_and_not_components_
     try:
         assert restored._refilling and len(restored.replay_buffer) == 0
         assert restored.env_runner._needs_initial_reset  # its envs are new: the next sample resets them
+        assert restored.eval_env_runner._needs_initial_reset
         assert restored.metrics.peek(("env_runners", "num_env_steps_sampled_lifetime")) == sampled
     finally:
         restored.stop()

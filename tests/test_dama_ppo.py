@@ -452,11 +452,12 @@ ray.shutdown()
 
 
 def mid_episode_spread(remote_runners: int) -> DAMAPPOConfig:
-    """Navigation with random delays (per step for agent_0, per episode for agent_1) and greedy
-    evaluations by timesteps (whose envs go on from one evaluation to the next: RLlib reseeds them
-    only for evaluations by episodes), on 2 envs with 35-step fragments of 25-step episodes: every
-    iteration ends mid-episode; a lambda as policy mapping (the episodes hold it), the adaptive KL
-    coefficient (RLlib's default use_kl_loss) and a scheduled entropy coefficient."""
+    """Navigation with random delays (per step for agent_0, per episode for agent_1) and evaluations
+    by timesteps, exploring (RLlib's default; the eval envs, with their episodes on this local
+    evaluation runner, go on from one evaluation to the next: RLlib reseeds them only by episodes), on
+    2 envs with 35-step fragments of 25-step episodes: every iteration ends mid-episode; a lambda as
+    policy mapping (the episodes hold it), the adaptive KL coefficient (RLlib's default use_kl_loss)
+    and a scheduled entropy coefficient."""
     config = (
         spread(store_envs_in_checkpoints=True, entropy_coeff=[[0, 0.01], [300, 0.001]])
         .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *args, **kwargs: aid)
@@ -532,15 +533,19 @@ def test_store_envs_in_checkpoints_continues_mid_episode_bit_for_bit_in_a_new_pr
 
 @pytest.mark.ray
 def test_without_store_envs_a_restored_run_starts_new_episodes(ray_session, tmp_path):
-    from rllib_damarl.algorithms.dama_ppo import COMPONENT_LEARNER_RNG
-    from rllib_damarl.integration.env_state import COMPONENT_ENV_RUNNER_ENVS
+    from rllib_damarl.algorithms.dama_ppo import (
+        COMPONENT_ENV_RUNNER_ENVS,
+        COMPONENT_EVAL_ENV_RUNNER_ENVS,
+        COMPONENT_LEARNER_RNG,
+    )
 
+    sampling = [COMPONENT_ENV_RUNNER_ENVS, COMPONENT_EVAL_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG]
     algo = mid_episode_spread(0).build_algo()
     try:
         algo.train()
-        assert COMPONENT_ENV_RUNNER_ENVS in algo.get_state(not_components=["learner_group"])
-        lean = algo.get_state(not_components=[COMPONENT_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG])
-        assert not {COMPONENT_ENV_RUNNER_ENVS, COMPONENT_LEARNER_RNG} & set(lean)
+        assert set(sampling) <= set(algo.get_state(not_components=["learner_group"]))
+        lean = algo.get_state(not_components=sampling)
+        assert not set(sampling) & set(lean)
         algo.save_to_path(str(tmp_path / "ckpt"), state=lean)
     finally:
         algo.stop()

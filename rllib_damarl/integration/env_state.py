@@ -134,7 +134,7 @@ def _runner_sampling_state(runner) -> tuple[int, bytes | None]:
 
 
 def _set_runner_sampling_state(runner, index: int, state: bytes | None) -> bool:
-    if runner.env is None:
+    if runner.env is None or not hasattr(runner, "set_sampling_state"):  # nothing it could have saved
         return True
     if state is None or runner.worker_index != index:
         return False
@@ -155,8 +155,9 @@ def sampling_states(algo, wanted: Callable[[str], bool]) -> dict:
     (evaluation, where the algorithm has evaluation runners) each runner's ``get_sampling_state()``
     by runner index (runners without envs left out), for each of the two components ``wanted``.
 
-    The evaluation runners' matter where their envs go on from one evaluation to the next (RLlib
-    reseeds them for an evaluation by episodes, not for one by timesteps)."""
+    The evaluation runners' matter for evaluations by timesteps: RLlib reseeds the eval envs only for
+    evaluations by episodes, so by timesteps an evaluation starts from the envs' random generators
+    as the last one left them (and, on a local evaluation runner, from their episodes in progress)."""
     out = {}
     for key, group in _groups(algo).items():
         if group is not None and wanted(key):
