@@ -431,7 +431,7 @@ import pickle, sys, torch
 torch.set_num_threads(1)
 import ray
 from rllib_damarl.integration.local_ray import start_local_ray
-start_local_ray(1, log_to_driver=False)
+start_local_ray(2, log_to_driver=False)  # a remote env runner and a remote evaluation runner
 from rllib_damarl import DAMAPPO
 from tests.test_dama_ppo import curve_and_weights, mid_episode_spread
 mode, ckpt, out = sys.argv[1:4]
@@ -463,7 +463,12 @@ def mid_episode_spread(remote_runners: int) -> DAMAPPOConfig:
         .multi_agent(policies=AGENTS, policy_mapping_fn=lambda aid, *args, **kwargs: aid)
         .env_runners(num_env_runners=remote_runners, num_envs_per_env_runner=2, rollout_fragment_length=35)
         .training(train_batch_size_per_learner=70, minibatch_size=35, num_epochs=2)
-        .evaluation(evaluation_interval=2, evaluation_duration=60, evaluation_duration_unit="timesteps")
+        .evaluation(
+            evaluation_interval=2,
+            evaluation_duration=60,
+            evaluation_duration_unit="timesteps",
+            evaluation_num_env_runners=remote_runners,
+        )
     )
     return with_delays(
         config,
