@@ -1,6 +1,7 @@
 """The README and the docs pages: every Python example runs as written, and the numbers they quote
 are the measured ones (the demo's summary, the random policy's return, the reproduction report's
-verdict counts and aggregate P(X > Y), the measured numbers in the tuned examples' headers)."""
+verdict counts and aggregate P(X > Y), the intervals docs/results.md retells, the measured numbers in the
+tuned examples' headers)."""
 
 import csv
 import json
@@ -68,16 +69,20 @@ def report_sections() -> dict[str, str]:
 
 
 def in_short(section: str) -> tuple[int, int, int, int] | None:
-    """(comparisons, hold, do not hold, inconclusive) from a section's "In short" line, or None."""
+    """(comparisons, hold, do not hold, inconclusive) from a section's "In short" line, or None where the
+    section has none or a comparison is still pending (its campaign is not finished: no README row yet)."""
     found = re.search(r"\*\*In short\*\* \(by the verdict rule, over the (\d+) comparisons[^)]*\): (.*)", section)
     if found is None:
         return None
-    counts = {"hold": 0, "not": 0, "inconclusive": 0}
+    counts = {"hold": 0, "not": 0, "inconclusive": 0, "pending": 0}
     for part in found[2].strip().rstrip(".").split(", "):
         number, verdict = part.split(" ", 1)
         key = {"hold": "hold", "holds": "hold", "do not hold": "not", "does not hold": "not"}.get(verdict, verdict)
         assert key in counts, f"unknown verdict {verdict!r} in {found[0]!r}"
         counts[key] += int(number)
+    assert sum(counts.values()) == int(found[1]), f"the verdicts do not add up to the comparisons: {found[0]!r}"
+    if counts["pending"]:
+        return None
     return int(found[1]), counts["hold"], counts["not"], counts["inconclusive"]
 
 
@@ -314,3 +319,27 @@ def test_the_readme_quotes_the_demo_summary_as_measured():
     assert abs(int(rate) - summary["env_steps"] / summary["wall_s"]) <= 1 + rounding
     assert (first, final) == (f"{summary['first_eval_return']:.2f}", f"{summary['final_eval_return']:.2f}")
     assert (summary["action_delay"], summary["seed"], summary["variant"]) == (1, 0, "DAMA")  # the demo's defaults
+
+
+# A number with its interval as the report prints it: "+5.08 [+1.70, +8.47]", "0.68 [0.65, 0.71]".
+INTERVAL = re.compile(r"[+-]?\d+\.\d+ \[[+-]?\d+\.\d+, [+-]?\d+\.\d+\]")
+# docs/results.md's sections that retell the report (the others measure experiments of their own).
+RETOLD_SECTIONS = ("Does delay awareness pay? (summary)", "Fig. 5: delay sensitivity at full budget")
+
+
+def unsigned(text: str) -> str:
+    """Whitespace joined and '+' dropped: the report prints "+5.08" in its claims tables, "5.08" in others."""
+    return " ".join(text.split()).replace("+", "")
+
+
+def test_the_results_page_retells_the_reports_intervals():
+    """Every "number [low, high]" of docs/results.md's sections that retell the report is one the report
+    prints (a difference with its Welch interval, a cell with its t interval, a P(X > Y) or an IQM)."""
+    parts = re.split(r"^## (.+)$", RESULTS.read_text(), flags=re.M)
+    sections = {h: body for h, body in zip(parts[1::2], parts[2::2]) if h.startswith(RETOLD_SECTIONS)}
+    assert len(sections) == len(RETOLD_SECTIONS), sorted(sections)
+    printed = unsigned(REPORT.read_text())
+    quoted = [m[0] for body in sections.values() for m in INTERVAL.finditer(" ".join(body.split()))]
+    assert len(quoted) > 20, quoted
+    stale = [q for q in quoted if unsigned(q) not in printed]
+    assert not stale, f"docs/results.md quotes intervals that docs/reproduction.md does not print: {stale}"

@@ -10,9 +10,15 @@
 # Expected result (the paper's): both degrade as k grows; DAMA stays above MA and the gap widens with k,
 #   except below 0.2 s, where MA can be slightly better (Fig. 5c).
 # What the campaign measures: docs/reproduction.md, Fig. 5 (every cell, the DAMA - MA gap at each k and
-#   the test of its two ends, the aggregate view). It is still adding seeds 3 and 4, so its numbers move
-#   and none is quoted here.
-# Run time on 2 CPUs: about 6 minutes per trial, two at a time (22 trials per task and seed).
+#   the test of its two ends, the aggregate view); 12 of its 28 comparisons hold, 16 are inconclusive.
+#   The longest delays of this file's two sweeps (greedy team return, 5 seeds each):
+#   measured: docs/data/reproduction/fig5/communication-dt0.1-DAMA-k10-s*.json final_eval.team_return.mean = -50.00 (n=5)
+#   measured: docs/data/reproduction/fig5/communication-dt0.1-MA-k10-s*.json final_eval.team_return.mean = -68.83 (n=5)
+#   measured: docs/data/reproduction/fig5/navigation-dt0.2-DAMA-k10-s*.json final_eval.team_return.mean = -83.93 (n=5)
+#   measured: docs/data/reproduction/fig5/navigation-dt0.2-MA-k10-s*.json final_eval.team_return.mean = -107.76 (n=5)
+#   reported (Fig. 5, every delay): P(DAMA > MA) = 0.82 [0.77, 0.87]
+#   reported (Fig. 5, k >= 4): P(DAMA > MA) = 0.96 [0.92, 1.00]
+# Run time on 2 CPUs: about 7 minutes per trial, two at a time (22 trials per task and seed).
 communication-delay-sweep:
   env: damarl/mpe_speaker_listener
   run: DAMADDPG

@@ -7,7 +7,10 @@
 # Expected result (the paper's): per delay, the DAMA predators score the most touches against the DDPG
 #   prey and the DDPG predators the fewest against the DAMA prey; awareness matters more as the delay grows.
 # What the campaign measures: docs/reproduction.md, Table II (every cell, the cross-play matrices, the
-#   aggregate view). It is still adding seeds 3 and 4, so its numbers move and none is quoted here.
+#   aggregate view); 1 of its 20 comparisons holds, 2 do not, 17 are inconclusive. The predators, pooled
+#   over the delays (each run's touches against every prey run):
+#   reported (Table II, the predators): P(DAMA > MA) = 0.65 [0.44, 0.85]
+#   reported (Table II, the predators): P(DAMA > DA) = 0.09 [0.00, 0.24]
 # Settings: the paper preset (gamma 0.95, 2x64, lr 0.01, tau 0.01, batch 1024, one update per 100 env
 #   steps), dt 0.2 s, the paper's 30,000 episodes of 25 steps (750k env steps; the preset's exploration
 #   anneals from 0.2 to 0 over 625k env steps, so the last 125k run at 0); the campaign (`python -m

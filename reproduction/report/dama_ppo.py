@@ -181,8 +181,8 @@ def comparison_lines(m: Measured) -> list[str]:
         ppo_wall = np.median([r["curve"][-1]["wall_s"] for r in ppo])
         lines.append(
             f"- k={k}: equal env steps: each run's last evaluation at or before {steps:,} env steps (DAMA-DDPG's "
-            f"budget); equal wall time: at or before {wall:.0f} s of training (the median of DAMA-DDPG's {len(ddpg)} "
-            f"runs; DAMA-PPO's {len(ppo)} runs took {ppo_wall:.0f} s median to {budget():,} env steps)."
+            f"budget); equal wall time: at or before {wall:.0f} s of training (the median of DAMA-DDPG's "
+            f"{_runs(len(ddpg))}; DAMA-PPO's {_runs(len(ppo))} took {ppo_wall:.0f} s median to {budget():,} env steps)."
         )
     if not lines:
         return []
@@ -259,3 +259,7 @@ SECTION = Section(
     analysis=comparison_lines,
     after_cells=lambda m: m.canvas.plotted("dama_ppo", lambda out: _plot(m, out)),
 )
+
+
+def _runs(n: int) -> str:
+    return f"{n} run" if n == 1 else f"{n} runs"

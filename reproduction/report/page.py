@@ -106,6 +106,8 @@ def _body(spec: Section, cells: Cells, root: Path, canvas: Canvas, views: list[s
     lines += ["", "### Every cell (each trial's own final evaluation)", ""] + cells_table(cells, keys, metrics)
     lines += spec.after_cells(m)
     sizes = "; ".join(f"{name}: {f.size} comparisons" for name, f in cells.families.items() if f.size)
+    if not sizes:
+        return lines + ["", "Families of this section: none yet (no comparison has its cells' seeds)."]
     return lines + ["", f"Families of this section, each corrected together (Holm): {sizes}."]
 
 
