@@ -142,11 +142,17 @@ def _set_runner_sampling_state(runner, index: int, state: bytes | None) -> bool:
     return True
 
 
-def _groups(algo) -> dict:
-    return {
-        COMPONENT_ENV_RUNNER_ENVS: algo.env_runner_group,
-        COMPONENT_EVAL_ENV_RUNNER_ENVS: algo.eval_env_runner_group,
-    }
+def runner_groups(algo, training: str, evaluation: str) -> dict[str, tuple[Any, str]]:
+    """State key -> (env runner group, its name in messages): the algorithm's training runners under
+    ``training`` and, where it has them, its evaluation runners under ``evaluation``."""
+    groups = {training: (algo.env_runner_group, "env runners")}
+    if algo.eval_env_runner_group is not None:
+        groups[evaluation] = (algo.eval_env_runner_group, "evaluation env runners")
+    return groups
+
+
+def _groups(algo) -> dict[str, tuple[Any, str]]:
+    return runner_groups(algo, COMPONENT_ENV_RUNNER_ENVS, COMPONENT_EVAL_ENV_RUNNER_ENVS)
 
 
 def sampling_states(algo, wanted: Callable[[str], bool]) -> dict:
@@ -159,8 +165,8 @@ def sampling_states(algo, wanted: Callable[[str], bool]) -> dict:
     evaluations by episodes, so by timesteps an evaluation starts from the envs' random generators
     as the last one left them (and, on a local evaluation runner, from their episodes in progress)."""
     out = {}
-    for key, group in _groups(algo).items():
-        if group is not None and wanted(key):
+    for key, (group, _) in _groups(algo).items():
+        if wanted(key):
             saved = group.foreach_env_runner(_runner_sampling_state)
             out[key] = {i: s for i, s in saved if s is not None}
     return out
@@ -170,8 +176,8 @@ def set_sampling_states(algo, state: dict, algorithm: str) -> None:
     """Gives every env runner its saved sampling state (from :func:`sampling_states`), each remote
     runner only its own; warns, naming ``algorithm``, if some runner with envs has none saved (it
     starts new episodes)."""
-    for key, group in _groups(algo).items():
-        if group is None or key not in state:
+    for key, (group, which) in _groups(algo).items():
+        if key not in state:
             continue
         states, found = state[key], []
         local = group.local_env_runner
@@ -186,7 +192,6 @@ def set_sampling_states(algo, state: dict, algorithm: str) -> None:
                 remote_worker_ids=remote,
             )
         if not all(found):
-            which = "evaluation env runners" if key == COMPONENT_EVAL_ENV_RUNNER_ENVS else "env runners"
             logger.warning(
                 f"{algorithm} restored into {which} that it saved no sampling state of: those start "
                 "new episodes (seeded from config.seed)"

@@ -804,7 +804,7 @@ class DAMADDPG(Algorithm):
         if wanted(COMPONENT_FRAGMENTS_IN_FLIGHT):  # collected first: the runners' states below follow them
             self._arrived = self._in_flight_fragments()
             state[COMPONENT_FRAGMENTS_IN_FLIGHT] = {"version": self._weights_version, "fragments": list(self._arrived)}
-        for key, group in self._noise_groups().items():
+        for key, (group, _) in self._noise_groups().items():
             if wanted(key):
                 state[key] = dict(group.foreach_env_runner(_exploration_stream_states))
         if self.config.store_buffer_in_checkpoints and wanted(COMPONENT_JOINT_REPLAY_BUFFER):
@@ -814,12 +814,9 @@ class DAMADDPG(Algorithm):
         return state
 
     def _noise_groups(self) -> dict:
-        """State key -> the env runner group whose exploration noise streams it holds (the
-        evaluation runners' explore where ``evaluation_config`` leaves ``explore`` on, RLlib's default)."""
-        groups = {COMPONENT_EXPLORATION_NOISE: self.env_runner_group}
-        if self.eval_env_runner_group is not None:
-            groups[COMPONENT_EVAL_EXPLORATION_NOISE] = self.eval_env_runner_group
-        return groups
+        """State key -> (the env runner group whose exploration noise streams it holds, its name): the
+        evaluation runners' explore where ``evaluation_config`` leaves ``explore`` on, RLlib's default."""
+        return env_state.runner_groups(self, COMPONENT_EXPLORATION_NOISE, COMPONENT_EVAL_EXPLORATION_NOISE)
 
     @override(Algorithm)
     def set_state(self, state) -> None:
@@ -832,12 +829,11 @@ class DAMADDPG(Algorithm):
             self.env_runner_group.foreach_env_runner(
                 functools.partial(_set_weights_version, version=self._weights_version), local_env_runner=False
             )
-        for key, group in self._noise_groups().items():
+        for key, (group, which) in self._noise_groups().items():
             if key not in state:
                 continue
             found = group.foreach_env_runner(functools.partial(_set_exploration_stream_states, streams=state[key]))
             if not all(found):
-                which = "evaluation env runners" if key == COMPONENT_EVAL_EXPLORATION_NOISE else "env runners"
                 logger.warning(
                     f"DAMA-DDPG restored into more {which} than it saved: runners without a saved "
                     "exploration noise stream start theirs from their seed"
