@@ -171,6 +171,42 @@ def test_a_comparison_asked_for_after_anothers_verdict_joins_the_family():
     assert family.corrected("W", None) is None
 
 
+def test_the_comparisons_no_table_row_prints_are_listed_with_their_tests():
+    """A section prints X as a table row (:meth:`Family.show`) and decides Y and Z in prose: after the family
+    settles, :meth:`Family.unshown` lists Y and Z (not X) in the order asked, each with its words, its test,
+    its Holm-corrected p (Holm of [0.001, 0.03, 0.2]: 0.003, 0.06, 0.2) and the verdict by it; and the
+    report's table of them prints each one's difference with its interval, p and corrected p."""
+    from reproduction.report.verdicts import prose_comparisons_table
+
+    family = Family()
+    p = {"X": 0.001, "Y": 0.03, "Z": 0.2}
+
+    def render() -> None:
+        family.verdict("X", _c(p["X"]), said="X in words")
+        family.show("X")
+        family.verdict("Y", Comparison(2.0, 5, 1.0, 5, 1.0, 0.25, 1.75, p["Y"], "Welch t"), said="Y in words")
+        family.verdict("Z", _c(p["Z"], diff=-1.0), higher_is_better=False, said="Z in words")
+
+    render()
+    family.settle()
+    render()
+    rest = family.unshown()
+    assert [(said, c.p, corrected, verdict) for said, c, corrected, verdict in rest] == [
+        ("Y in words", p["Y"], pytest.approx(0.06), "inconclusive"),
+        ("Z in words", p["Z"], pytest.approx(0.2), "inconclusive"),
+    ]
+    table = prose_comparisons_table(family, OURS)
+    assert "| Y in words | +1.00 [+0.25, +1.75] | Welch t | 0.030 | 0.060 | **inconclusive** |" in table
+    assert "| Z in words | -1.00 | Welch t | 0.200 | 0.200 | **inconclusive** |" in table
+    assert not any("X in words" in line for line in table)
+    assert family.settle() is True  # the next rendering starts with nothing shown
+    assert [said for said, *_ in family.unshown()] == []  # nothing asked since
+    family.show("Y")
+    family.show("Z")
+    render()
+    assert family.unshown() == [] and prose_comparisons_table(family, OURS) == []
+
+
 def test_a_comparison_that_a_corrected_verdict_asks_for_joins_the_family_in_a_later_rendering():
     """A section asks for Y (p 0.001) only where X is not shown: the first rendering (X's own p 0.03 holds)
     does not ask for it; corrected with Z (p 0.04), X's 0.06 is inconclusive, so the second asks for Y and

@@ -6,8 +6,9 @@ A *task* is a cell without its variant label (:attr:`View.task_keys`); a variant
 are its trials there (for Table II's cross-play, its predators' runs, each the mean over the prey's
 runs). Every task contributes as many runs as the fewest any included (task, variant) has, its first
 ones by seed. The normalized score of a run is ``(x - random) / (reference - random)`` with the task's
-random policy (``docs/data/reproduction/random_policy.json``, :mod:`reproduction.baselines`) and the
-reference :attr:`View.reference` names.
+random policy (``docs/data/reproduction/random_policy.json``, :mod:`reproduction.baselines`: that of
+the task's first trial's world, or the baseline :attr:`View.random_key` names) and the reference
+:attr:`View.reference` names.
 """
 
 from __future__ import annotations
@@ -39,6 +40,11 @@ class View:
     where: Callable[[dict], bool] = lambda task: True  # which tasks are included
     judged: bool = False  # aggregate what the claims judge (cross-play pairs, delay tests), not the trials
     scope_note: str = ""
+    random_key: Callable[[dict], str] | None = None  # task -> its random policy's baseline key (default: a trial's)
+
+
+# Said of a view whose tasks have fewer runs than the paper's 5 seeds.
+NOMINAL = ", so its intervals are nominal 95%: a bootstrap of so few runs a task covers less"
 
 
 def _tasks(cells: Cells, view: View) -> list[dict]:
@@ -64,6 +70,9 @@ def _runs(cells: Cells, view: View, task: dict, variant: str) -> list[float]:
 
 
 def _random(cells: Cells, baselines: dict, view: View, task: dict) -> float | None:
+    if view.random_key is not None:
+        key = view.random_key(task)
+        return metric(as_record(key, baselines[key]), view.metric) if key in baselines else None
     for r in cells.records:
         if all(r["trial"]["labels"].get(k) == v for k, v in task.items()):
             names = [r["trial"].get("name")] if "pair" not in r else [r["pair"][0]]
@@ -86,7 +95,8 @@ def aggregate_lines(cells: Cells, view: View, campaign: str, root: Path, img_dir
         "",
         f"**{view.name}** ({len(tasks)} task{'s' if len(tasks) != 1 else ''}: the cells without their "
         f"{view.variant_key}"
-        f"{', ' + view.scope_note if view.scope_note else ''}; {m} runs each): "
+        f"{', ' + view.scope_note if view.scope_note else ''}; {m} runs each"
+        f"{NOMINAL if m < 5 else ''}): "
         + "; ".join(
             f"P({x} > {y}) = {aggregate.probability_of_improvement(scores[x], scores[y])}" for x, y in view.pairs
         )

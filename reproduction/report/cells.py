@@ -132,11 +132,21 @@ class Cells:
     ) -> str:
         """The verdict on "cell ``a`` is better than ``b``", Holm-corrected in ``family``."""
         key = Family.key(self.scope, metric_name, a, b)
-        return self.families[family].verdict(key, self.compare(metric_name, a, b), higher_is_better)
+        op = ">" if higher_is_better else "<"
+        said = f"{_words(a)} {op} {_words(b) if isinstance(b, dict) else f'{b:g}'} ({metric_name})"
+        return self.families[family].verdict(key, self.compare(metric_name, a, b), higher_is_better, said)
+
+    def show(self, metric_name: str, a: dict, b: dict | float, family: str = OURS) -> None:
+        """Marks the comparison as printed in a table row (:meth:`Family.show`)."""
+        self.families[family].show(Family.key(self.scope, metric_name, a, b))
 
     def corrected_p(self, metric_name: str, a: dict, b: dict | float, family: str = OURS) -> float | None:
         key = Family.key(self.scope, metric_name, a, b)
         return self.families[family].corrected(key, self.compare(metric_name, a, b))
+
+
+def _words(labels: dict) -> str:
+    return " ".join(str(v) for v in labels.values())
 
 
 def curve_mean(cells: Cells, key: str, step: int, **labels) -> float | None:

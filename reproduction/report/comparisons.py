@@ -96,6 +96,8 @@ class Family:
         self._adjusted: dict[str, float] = {}
         self._asked: dict[str, Comparison] = {}
         self._closed: set[str] | None = None
+        self._said: dict[str, tuple[str, bool]] = {}  # key -> (the comparison in words, higher is better)
+        self._shown: set[str] = set()  # this rendering's comparisons that a table row prints
 
     @staticmethod
     def key(scope: str, metric: str, a: dict, b: dict | float) -> str:
@@ -103,11 +105,28 @@ class Family:
         sides = sorted(json.dumps(x, sort_keys=True, default=str) for x in (a, b)) if isinstance(b, dict) else [a, b]
         return json.dumps([scope, metric, *sides], sort_keys=True, default=str)
 
-    def verdict(self, key: str, c: Comparison | None, higher_is_better: bool = True) -> str:
-        """The verdict on the comparison ``key`` (recorded for the next :meth:`settle`)."""
+    def verdict(self, key: str, c: Comparison | None, higher_is_better: bool = True, said: str = "") -> str:
+        """The verdict on the comparison ``key`` (recorded for the next :meth:`settle`; ``said``: the
+        comparison in words, for :meth:`unshown`)."""
         if c is not None and not math.isnan(c.p):
             self._asked[key] = c
+            self._said[key] = (said or key, higher_is_better)
         return decide(c, self.corrected(key, c), higher_is_better)
+
+    def show(self, key: str) -> None:
+        """Marks the comparison ``key`` as printed in a table row of this rendering."""
+        self._shown.add(key)
+
+    def unshown(self) -> list[tuple[str, Comparison, float, str]]:
+        """This rendering's comparisons that no table row prints (verdicts given in prose), in the order
+        asked: (the comparison in words, its test, its corrected p, its verdict)."""
+        out = []
+        for key, c in self._asked.items():
+            if key not in self._shown:
+                said, higher_is_better = self._said[key]
+                corrected = self.corrected(key, c)
+                out.append((said, c, corrected, decide(c, corrected, higher_is_better)))
+        return out
 
     def corrected(self, key: str, c: Comparison | None) -> float | None:
         """The comparison's Holm-corrected p-value (its own p before the family is first settled)."""
@@ -118,7 +137,7 @@ class Family:
     def settle(self) -> bool:
         """Corrects the comparisons asked for since the last call together; True if they are the ones
         corrected last time (the family is complete)."""
-        asked, self._asked = self._asked, {}
+        asked, self._asked, self._shown = self._asked, {}, set()
         done = self._closed == set(asked)
         keys = sorted(asked)
         self._adjusted = dict(zip(keys, holm([asked[k].p for k in keys])))

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reproduction.baselines import test_delay_key
 from reproduction.delay_tests import delay_test_records
 from reproduction.report.aggregate_view import View
 from reproduction.report.cells import MIN_SEEDS, Cells
@@ -132,7 +133,7 @@ SECTION = Section(
                 ("DAMA k=2", "MA k=2"),
             ),
             judged=True,
-            scope_note="no IQM: the random policy is played in the training worlds only",
+            random_key=lambda task: test_delay_key(task["test delay"]),
         ),
     ),
 )

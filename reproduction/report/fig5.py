@@ -102,6 +102,7 @@ def gap_table(cells: Cells) -> list[str]:
                 )
             )
             word = cells.families[PAPER].verdict(key, test)
+            cells.families[PAPER].show(key)
             lines.append(
                 f"| {task} | {dt} | " + " | ".join(cols) + f" | {fmt(_interval(growth), n)} | "
                 f"{p_text(None if test is None else test.p)} | "

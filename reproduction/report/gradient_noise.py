@@ -37,7 +37,7 @@ def findings(root: Path, family: Family) -> list[str]:
         f"{at[-1] // 1000}k (x 1e-3) |",
         "|---" * (len(at) + 3) + "|",
     ] + rows
-    verdicts = _twin_verdicts(values["snr"], family, "snr")
+    verdicts = _twin_verdicts(values["snr"], at, family, "snr")
     fit = critic_fit(runs, at, family)
     if verdicts and all(v[-1] == "holds" for v in verdicts.values()):
         reading = "so the centralized critics' noisier actor gradient is one reason they learn slower."
@@ -106,18 +106,20 @@ TWINS = (
 
 
 def _twin_verdicts(
-    values: dict[str, list], family: Family, key: str, higher_is_better: bool = True
+    values: dict[str, list], at: list[int], family: Family, key: str, higher_is_better: bool = True
 ) -> dict[str, list[str]]:
     """Per twin pair present, "decentralized from centralized" -> the verdict of "decentralized better" at each
     point (each a comparison of the section's family)."""
+    op = ">" if higher_is_better else "<"
     return {
         f"{d} from {c}": [
             family.verdict(
                 Family.key("gradient noise", key, {"variant": d, "point": i}, {"variant": c, "point": i}),
                 compare(x, y),
                 higher_is_better,
+                said=f"predators' {key} at {a // 1000}k env steps: {d} {op} {c}",
             )
-            for i, (x, y) in enumerate(zip(values[d], values[c]))
+            for i, (a, x, y) in enumerate(zip(at, values[d], values[c]))
         ]
         for d, c in TWINS
         if d in values and c in values
@@ -158,7 +160,7 @@ def critic_fit(runs: list[dict], at: list[int], family: Family) -> list[str]:
         + " |",
         "|---" * (2 * len(at) + 2) + "|",
     ] + rows
-    heldout, replay = (_twin_verdicts(values[key], family, key, higher_is_better=False) for key in keys)
+    heldout, replay = (_twin_verdicts(values[key], at, family, key, higher_is_better=False) for key in keys)
     better = [pair for pair, vs in heldout.items() if "holds" in vs]
     worse = [pair for pair, vs in heldout.items() if "does not hold" in vs]
     left = (

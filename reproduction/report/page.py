@@ -16,7 +16,7 @@ from reproduction.report.paper import EPISODE_STEPS, EPISODES, PRESET, TABLE2_EP
 from reproduction.report.plots import Canvas
 from reproduction.report.section import Measured, Section
 from reproduction.report.tables import cells_table
-from reproduction.report.verdicts import VERDICT_RULE, claims_table, verdict_summary
+from reproduction.report.verdicts import VERDICT_RULE, claims_table, prose_comparisons_table, verdict_summary
 from reproduction.trials import CAMPAIGNS, FINAL_EVAL_EPISODES, FINAL_EVAL_SEED, trials
 
 SEEDS_NOT_BITS = (
@@ -105,6 +105,8 @@ def _body(spec: Section, cells: Cells, root: Path, canvas: Canvas, views: list[s
     keys, metrics = spec.groups
     lines += ["", "### Every cell (each trial's own final evaluation)", ""] + cells_table(cells, keys, metrics)
     lines += spec.after_cells(m)
+    for name, family in cells.families.items():
+        lines += prose_comparisons_table(family, name)
     sizes = "; ".join(f"{name}: {f.size} comparisons" for name, f in cells.families.items() if f.size)
     if not sizes:
         return lines + ["", "Families of this section: none yet (no comparison has its cells' seeds)."]

@@ -8,7 +8,7 @@ import dataclasses
 import math
 
 from reproduction.report.cells import Cells
-from reproduction.report.comparisons import LEVEL, MIN_SEEDS, OURS, PAPER, VERDICTS, Comparison
+from reproduction.report.comparisons import LEVEL, MIN_SEEDS, OURS, PAPER, VERDICTS, Comparison, Family
 from reproduction.report.tables import fmt
 
 VERDICT_RULE = (
@@ -83,6 +83,7 @@ def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim"
         else:
             b_text, b_name = f"{c.b:g}", "the number"
         comparison = cells.compare(c.metric, c.a, c.b)
+        cells.show(c.metric, c.a, c.b, family)
         better = "higher" if c.higher_is_better else "lower"
         lines.append(
             f"| {c.quote} | {c.row} | {c.metric} ({better} is better) | {_label(c.a)} | {fmt(a_ci, a_n)} | "
@@ -92,6 +93,22 @@ def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim"
             f"**{cells.verdict(c.metric, c.a, c.b, c.higher_is_better, family)}** |"
         )
     return lines
+
+
+def prose_comparisons_table(family: Family, name: str) -> list[str]:
+    """The comparisons of ``family`` (called ``name``) whose verdicts the section gives in prose, not in a
+    table row: each with its difference, interval, test, p, corrected p and verdict."""
+    rest = family.unshown()
+    if not rest:
+        return []
+    return [
+        "",
+        f"The comparisons of {name} whose verdicts the text above gives (A - B, as the text compares them):",
+        "",
+        "| comparison | A - B [95% CI] | test | p | corrected p | verdict |",
+        "|---|---|---|---|---|---|",
+        *(f"| {said} | {_diff(c)} | {c.test} | {p_text(c.p)} | {p_text(p)} | **{v}** |" for said, c, p, v in rest),
+    ]
 
 
 def _side(labels: dict, keys: list[str]) -> str:
