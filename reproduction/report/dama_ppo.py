@@ -182,7 +182,8 @@ def comparison_lines(m: Measured) -> list[str]:
         lines.append(
             f"- k={k}: equal env steps: each run's last evaluation at or before {steps:,} env steps (DAMA-DDPG's "
             f"budget); equal wall time: at or before {wall:.0f} s of training (the median of DAMA-DDPG's "
-            f"{_runs(len(ddpg))}; DAMA-PPO's {_runs(len(ppo))} took {ppo_wall:.0f} s median to {budget():,} env steps)."
+            f"{_runs(len(ddpg))}; DAMA-PPO's {_runs(len(ppo))} took {ppo_wall:.0f} s"
+            f"{' median' if len(ppo) > 1 else ''} to {budget():,} env steps)."
         )
     if not lines:
         return []
