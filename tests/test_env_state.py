@@ -3,6 +3,7 @@ rewards, flags and resets), where plain pickle rebuilds mpe2's envs from their c
 
 from __future__ import annotations
 
+import logging
 import pickle
 
 import numpy as np
@@ -126,3 +127,23 @@ def test_saved_cuda_generators_without_as_many_cuda_devices_warn_and_set_the_oth
         env_state.set_process_rng_state(saved)
     assert f"{n + 1} CUDA generator(s)" in caplog.text and "not restored" in caplog.text
     assert random.random() == expected
+
+
+def test_saved_evaluation_states_without_evaluation_runners_warn(caplog):
+    """A checkpoint with the evaluation runners' sampling states restored into an algorithm without
+    evaluation runners says that they are dropped; the training runners' states still go to them."""
+    from types import SimpleNamespace
+
+    given = []
+    runner = SimpleNamespace(env=object(), worker_index=0, set_sampling_state=given.append)
+    group = SimpleNamespace(local_env_runner=runner, healthy_env_runner_ids=lambda: [])
+    algo = SimpleNamespace(env_runner_group=group, eval_env_runner_group=None)
+    state = {env_state.COMPONENT_ENV_RUNNER_ENVS: {0: b"train"}, env_state.COMPONENT_EVAL_ENV_RUNNER_ENVS: {0: b"eval"}}
+    with caplog.at_level(logging.WARNING, logger=env_state.__name__):
+        env_state.set_sampling_states(algo, state, "X")
+    assert given == [b"train"]
+    assert any("without evaluation env runners" in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger=env_state.__name__):
+        env_state.set_sampling_states(algo, {env_state.COMPONENT_ENV_RUNNER_ENVS: {0: b"train"}}, "X")
+    assert not caplog.records  # nothing dropped, every runner had its state

@@ -175,8 +175,15 @@ def sampling_states(algo, wanted: Callable[[str], bool]) -> dict:
 def set_sampling_states(algo, state: dict, algorithm: str) -> None:
     """Gives every env runner its saved sampling state (from :func:`sampling_states`), each remote
     runner only its own; warns, naming ``algorithm``, if some runner with envs has none saved (it
-    starts new episodes)."""
-    for key, (group, which) in _groups(algo).items():
+    starts new episodes), and if the checkpoint holds the evaluation runners' states but the algorithm
+    has no evaluation runners (they are dropped)."""
+    groups = _groups(algo)
+    if COMPONENT_EVAL_ENV_RUNNER_ENVS in state and COMPONENT_EVAL_ENV_RUNNER_ENVS not in groups:
+        logger.warning(
+            f"{algorithm} restored without evaluation env runners from a checkpoint that saved theirs: "
+            "their sampling states are not used"
+        )
+    for key, (group, which) in groups.items():
         if key not in state:
             continue
         states, found = state[key], []
