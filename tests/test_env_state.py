@@ -136,7 +136,9 @@ def test_saved_evaluation_states_without_evaluation_runners_warn(caplog):
 
     given = []
     runner = SimpleNamespace(env=object(), worker_index=0, set_sampling_state=given.append)
-    group = SimpleNamespace(local_env_runner=runner, healthy_env_runner_ids=lambda: [])
+    group = SimpleNamespace(
+        local_env_runner=runner, healthy_env_runner_ids=lambda: [], num_remote_env_runners=lambda: 0
+    )
     algo = SimpleNamespace(env_runner_group=group, eval_env_runner_group=None)
     state = {env_state.COMPONENT_ENV_RUNNER_ENVS: {0: b"train"}, env_state.COMPONENT_EVAL_ENV_RUNNER_ENVS: {0: b"eval"}}
     with caplog.at_level(logging.WARNING, logger=env_state.__name__):
@@ -147,3 +149,27 @@ def test_saved_evaluation_states_without_evaluation_runners_warn(caplog):
     with caplog.at_level(logging.WARNING, logger=env_state.__name__):
         env_state.set_sampling_states(algo, {env_state.COMPONENT_ENV_RUNNER_ENVS: {0: b"train"}}, "X")
     assert not caplog.records  # nothing dropped, every runner had its state
+
+
+def test_an_unhealthy_remote_runner_at_restore_is_warned_of(caplog):
+    """A remote runner that is not healthy when the state is restored gets none (it will start new
+    episodes): the restore says so, though every healthy runner got its own."""
+    from types import SimpleNamespace
+
+    calls = []
+
+    def foreach_env_runner(funcs, kwargs, local_env_runner, remote_worker_ids):
+        calls.append((remote_worker_ids, kwargs))
+        return [True] * len(remote_worker_ids)
+
+    group = SimpleNamespace(
+        local_env_runner=None,
+        healthy_env_runner_ids=lambda: [1],
+        num_remote_env_runners=lambda: 2,
+        foreach_env_runner=foreach_env_runner,
+    )
+    algo = SimpleNamespace(env_runner_group=group, eval_env_runner_group=None)
+    with caplog.at_level(logging.WARNING, logger=env_state.__name__):
+        env_state.set_sampling_states(algo, {env_state.COMPONENT_ENV_RUNNER_ENVS: {1: b"one", 2: b"two"}}, "X")
+    assert calls == [([1], [{"index": 1, "state": b"one"}])]
+    assert any("unhealthy" in r.getMessage() for r in caplog.records)

@@ -174,8 +174,8 @@ def sampling_states(algo, wanted: Callable[[str], bool]) -> dict:
 
 def set_sampling_states(algo, state: dict, algorithm: str) -> None:
     """Gives every env runner its saved sampling state (from :func:`sampling_states`), each remote
-    runner only its own; warns, naming ``algorithm``, if some runner with envs has none saved (it
-    starts new episodes), and if the checkpoint holds the evaluation runners' states but the algorithm
+    runner only its own; warns, naming ``algorithm``, if some runner with envs has none saved or is
+    unhealthy (it starts new episodes), and if the checkpoint holds the evaluation runners' states but the algorithm
     has no evaluation runners (they are dropped)."""
     groups = _groups(algo)
     if COMPONENT_EVAL_ENV_RUNNER_ENVS in state and COMPONENT_EVAL_ENV_RUNNER_ENVS not in groups:
@@ -191,6 +191,8 @@ def set_sampling_states(algo, state: dict, algorithm: str) -> None:
         if local is not None:
             found.append(_set_runner_sampling_state(local, local.worker_index, states.get(local.worker_index)))
         remote = group.healthy_env_runner_ids()
+        if len(remote) < group.num_remote_env_runners():  # an unhealthy runner gets none: it starts anew
+            found.append(False)
         if remote:  # a list of functions: RLlib 2.61 takes per-runner kwargs only with one (or a method name)
             found += group.foreach_env_runner(
                 [_set_runner_sampling_state] * len(remote),
@@ -200,6 +202,6 @@ def set_sampling_states(algo, state: dict, algorithm: str) -> None:
             )
         if not all(found):
             logger.warning(
-                f"{algorithm} restored into {which} that it saved no sampling state of: those start "
-                "new episodes (seeded from config.seed)"
+                f"{algorithm} restored into {which} that it saved no sampling state of (or that are "
+                "unhealthy): those start new episodes (seeded from config.seed)"
             )
