@@ -133,7 +133,7 @@ class Cells:
         """The verdict on "cell ``a`` is better than ``b``", Holm-corrected in ``family``."""
         key = Family.key(self.scope, metric_name, a, b)
         op = ">" if higher_is_better else "<"
-        said = f"{_words(a)} {op} {_words(b) if isinstance(b, dict) else f'{b:g}'} ({metric_name})"
+        said = f"{label_text(a)} {op} {label_text(b) if isinstance(b, dict) else f'{b:g}'} ({metric_name})"
         return self.families[family].verdict(key, self.compare(metric_name, a, b), higher_is_better, said)
 
     def show(self, metric_name: str, a: dict, b: dict | float, family: str = OURS) -> None:
@@ -145,7 +145,8 @@ class Cells:
         return self.families[family].corrected(key, self.compare(metric_name, a, b))
 
 
-def _words(labels: dict) -> str:
+def label_text(labels: dict) -> str:
+    """A cell's labels as the tables print them ("navigation 0.2 4 DAMA")."""
     return " ".join(str(v) for v in labels.values())
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from reproduction.report.cells import Cells
+from reproduction.report.cells import Cells, label_text
 from reproduction.report.comparisons import LEVEL, MIN_SEEDS, OURS, PAPER, VERDICTS, Comparison, Family
 from reproduction.report.tables import fmt
 
@@ -43,10 +43,6 @@ class Claim:
     higher_is_better: bool = True
 
 
-def _label(d: dict) -> str:
-    return " ".join(str(v) for v in d.values())
-
-
 def _diff(c: Comparison | None) -> str:
     if c is None:
         return "–"
@@ -78,7 +74,7 @@ def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim"
         a_ci = cells.ci(c.metric, **c.a)
         a_n = len(cells.values(c.metric, **c.a))
         if isinstance(c.b, dict):
-            b_ci, b_name = cells.ci(c.metric, **c.b), _label(c.b)
+            b_ci, b_name = cells.ci(c.metric, **c.b), label_text(c.b)
             b_text = fmt(b_ci, len(cells.values(c.metric, **c.b)))
         else:
             b_text, b_name = f"{c.b:g}", "the number"
@@ -86,7 +82,7 @@ def claims_table(cells: Cells, claims: list[Claim], whose: str = "paper's claim"
         cells.show(c.metric, c.a, c.b, family)
         better = "higher" if c.higher_is_better else "lower"
         lines.append(
-            f"| {c.quote} | {c.row} | {c.metric} ({better} is better) | {_label(c.a)} | {fmt(a_ci, a_n)} | "
+            f"| {c.quote} | {c.row} | {c.metric} ({better} is better) | {label_text(c.a)} | {fmt(a_ci, a_n)} | "
             f"{b_name} | {b_text} | {_diff(comparison)} | {comparison.test if comparison else '–'} | "
             f"{p_text(comparison.p if comparison else None)} | "
             f"{p_text(cells.corrected_p(c.metric, c.a, c.b, family))} | "
@@ -121,7 +117,7 @@ def claim_in_words(c: Claim) -> str:
     """ "A > B" (or "<" where lower is better) in the labels that tell A from B."""
     op = ">" if c.higher_is_better else "<"
     if not isinstance(c.b, dict):
-        return f"{_label(c.a)} {op} {c.b:g}"
+        return f"{label_text(c.a)} {op} {c.b:g}"
     diff = [k for k in dict.fromkeys([*c.a, *c.b]) if c.a.get(k) != c.b.get(k)]
     return f"{_side(c.a, diff)} {op} {_side(c.b, diff)}"
 
