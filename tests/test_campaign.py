@@ -785,6 +785,9 @@ def test_report_dama_ppo_section_judges_the_variants_and_compares_with_dama_ddpg
             for s in range(65_000, 585_001, 65_000)
         ] + [{"env_steps": 626_600, "wall_s": 313.3}]
         (base / "fig5" / f"{t.name}.json").write_text(json.dumps(rec))
+    random_policy = {"mean": -100.0}
+    baselines = {t.name: {"team_return": random_policy} for t in trials.trials("dama-ppo")}
+    (base / "random_policy.json").write_text(json.dumps({"dama-ppo": baselines}))
     page = report.report(root=tmp_path).read_text()
     section = page.split("## DAMA-PPO", 1)[1].split("\n## ", 1)[0]
     assert "| dama-ppo | 31 | 31 |" in page
@@ -812,6 +815,14 @@ def test_report_dama_ppo_section_judges_the_variants_and_compares_with_dama_ddpg
         )
         assert line.endswith("**holds** |")
     assert "Families of this section, each corrected together (Holm): our hypotheses: 10 comparisons." in section
+    assert "- **does not hold**: k=4, equal env steps (team_return): DAMA-PPO > DAMA-DDPG;" in section
+    # the aggregate view: every DAMA-PPO run above every ablation's in both tasks (k=1, k=4); normalized
+    # by the random policy (-100) and DAMA-PPO's mean (-49.6): MA-PPO (42 + 0.2 seed) / 50.4
+    view = next(v for v in section.splitlines() if v.startswith("**DAMA-PPO, navigation k=1 and k=4** (2 tasks"))
+    assert "5 runs each): P(DAMA-PPO > MA-PPO) = 1.00 [1.00, 1.00]; P(DAMA-PPO > DA-PPO) = 1.00 [1.00, 1.00]." in view
+    assert "DAMA-PPO 1.00 [1.00, 1.00]; MA-PPO 0.84 [0.84, 0.85]; DA-PPO 0.92 [0.92, 0.93]." in view
+    assert (tmp_path / "docs" / "img" / "reproduction" / "profiles-dama-ppo-navigation-k-1-and-k-4.png").is_file()
+    assert "DAMA-PPO's 5 runs took a median 1984 s to 2,000,000 env steps" in section
     assert "- k=4: equal env steps: each run's last evaluation at or before 626,600 env steps" in section
     assert "at or before 313 s of training (the median of DAMA-DDPG's 5 runs" in section
     assert f"**{budget / 1e6:g}M env steps**" in section and "Training took 33 min." in section  # the pilot: 2,000 s

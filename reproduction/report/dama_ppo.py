@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from reproduction.records import experiment_of
+from reproduction.report.aggregate_view import View
 from reproduction.report.cells import MIN_SEEDS, Cells, load_results
 from reproduction.report.plots import save
 from reproduction.report.section import Measured, Section
@@ -182,8 +183,8 @@ def comparison_lines(m: Measured) -> list[str]:
         lines.append(
             f"- k={k}: equal env steps: each run's last evaluation at or before {steps:,} env steps (DAMA-DDPG's "
             f"budget); equal wall time: at or before {wall:.0f} s of training (the median of DAMA-DDPG's "
-            f"{_runs(len(ddpg))}; DAMA-PPO's {_runs(len(ppo))} took {ppo_wall:.0f} s"
-            f"{' median' if len(ppo) > 1 else ''} to {budget():,} env steps)."
+            f"{_runs(len(ddpg))}; DAMA-PPO's {_runs(len(ppo))} took {'a median ' if len(ppo) > 1 else ''}"
+            f"{ppo_wall:.0f} s to {budget():,} env steps)."
         )
     if not lines:
         return []
@@ -259,6 +260,16 @@ SECTION = Section(
     intro=pilot_lines,
     analysis=comparison_lines,
     after_cells=lambda m: m.canvas.plotted("dama_ppo", lambda out: _plot(m, out)),
+    views=(
+        View(
+            "DAMA-PPO, navigation k=1 and k=4",
+            "team_return",
+            ("run", "k"),
+            "variant",
+            (("DAMA-PPO", "MA-PPO"), ("DAMA-PPO", "DA-PPO")),
+            where=lambda task: task["run"] == "campaign",  # not the pilot
+        ),
+    ),
 )
 
 

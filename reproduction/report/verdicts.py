@@ -107,10 +107,12 @@ def prose_comparisons_table(family: Family, name: str) -> list[str]:
     ]
 
 
+# Labels whose values name themselves ("DAMA", "TD3 extension"); the others print as key=value ("k=4").
+SELF_NAMED = ("variant", "algorithm", "predators", "prey")
+
+
 def _side(labels: dict, keys: list[str]) -> str:
-    return " ".join(
-        str(labels[k]) if k in ("variant", "predators", "prey") else f"{k}={labels[k]}" for k in keys if k in labels
-    )
+    return " ".join(str(labels[k]) if k in SELF_NAMED else f"{k}={labels[k]}" for k in keys if k in labels)
 
 
 def claim_in_words(c: Claim) -> str:
