@@ -145,9 +145,14 @@ class Cells:
         return self.families[family].corrected(key, self.compare(metric_name, a, b))
 
 
+# Labels whose values name themselves ("navigation", "DAMA", "TD3 extension"); the others print as
+# key=value ("dt=0.2", "k=4", "predators=DDPG").
+SELF_NAMED = ("task", "variant", "algorithm", "run", "measure", "training delay")
+
+
 def label_text(labels: dict) -> str:
-    """A cell's labels as the tables print them ("navigation 0.2 4 DAMA")."""
-    return " ".join(str(v) for v in labels.values())
+    """A cell's labels as the tables print them ("navigation dt=0.2 k=4 DAMA")."""
+    return " ".join(str(v) if k in SELF_NAMED else f"{k}={v}" for k, v in labels.items())
 
 
 def curve_mean(cells: Cells, key: str, step: int, **labels) -> float | None:

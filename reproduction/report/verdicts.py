@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from reproduction.report.cells import Cells, label_text
+from reproduction.report.cells import SELF_NAMED, Cells, label_text
 from reproduction.report.comparisons import LEVEL, MIN_SEEDS, OURS, PAPER, VERDICTS, Comparison, Family
 from reproduction.report.tables import fmt
 
@@ -107,12 +107,11 @@ def prose_comparisons_table(family: Family, name: str) -> list[str]:
     ]
 
 
-# Labels whose values name themselves ("DAMA", "TD3 extension"); the others print as key=value ("k=4").
-SELF_NAMED = ("variant", "algorithm", "predators", "prey")
-
-
 def _side(labels: dict, keys: list[str]) -> str:
-    return " ".join(str(labels[k]) if k in SELF_NAMED else f"{k}={labels[k]}" for k in keys if k in labels)
+    """The labels ``keys`` of one side, as :func:`label_text` prints them (the row says whose predators)."""
+    return " ".join(
+        str(labels[k]) if k in (*SELF_NAMED, "predators", "prey") else f"{k}={labels[k]}" for k in keys if k in labels
+    )
 
 
 def claim_in_words(c: Claim) -> str:
