@@ -21,6 +21,7 @@ import scipy.stats
 from reproduction import __main__ as campaign_cli
 from reproduction import markers, packing, records, report, resume, scheduler, status, training, trials
 from reproduction.report import dama_ppo, delay_models, fig5, gradient_noise, intersection, paper, table2
+from reproduction.report.cells import label_text
 from reproduction.report.comparisons import OURS, PAPER, Family
 from reproduction.trials import Trial
 from rllib_damarl.analysis.stats import bootstrap_ci
@@ -849,6 +850,12 @@ def test_claims_in_words_name_what_tells_a_from_b():
     )
     assert report.claim_in_words(c) == "DAMA < MA"
     assert report.claim_in_words(report.Claim("q", "w", "success_rate", {"variant": "MA"}, 0.4, False)) == "MA < 0.4"
+
+
+def test_a_cells_labels_print_bare_where_the_value_names_itself():
+    assert label_text({"task": "navigation", "dt": 0.2, "k": 4, "variant": "DAMA"}) == "navigation dt=0.2 k=4 DAMA"
+    assert label_text({"delay_s": 0.6, "predators": "DDPG", "prey": "DAMA"}) == "delay_s=0.6 predators=DDPG prey=DAMA"
+    assert label_text({"measure": "equal env steps", "k": 1, "algorithm": "DAMA-PPO"}) == "equal env steps k=1 DAMA-PPO"
 
 
 # -- running: resume, result files, markers -----------------------------------------------------------
