@@ -1,5 +1,5 @@
 """What both algorithms' configs add to RLlib's ``AlgorithmConfig``: the same seed builds the same
-policies, and per-policy overrides work on frozen configs.
+policies, per-policy overrides work on frozen configs, and the game's agents with their policies.
 
 :class:`SeededPoliciesConfig` is a mixin placed before the RLlib config class
 (``class DAMADDPGConfig(SeededPoliciesConfig, AlgorithmConfig)``).
@@ -7,13 +7,24 @@ policies, and per-policy overrides work on frozen configs.
 
 from __future__ import annotations
 
+from typing import Any
+
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
 from ray.rllib.utils.annotations import override
 from typing_extensions import Self
 
+from rllib_damarl.integration.env_factory import game_agents
+from rllib_damarl.integration.with_delays import policy_mapping
+
 
 class SeededPoliciesConfig:
-    """Policies kept sorted by id, and per-module overrides built on an unfrozen copy."""
+    """Policies kept sorted by id, per-module overrides built on an unfrozen copy, and
+    :meth:`game_agents`."""
+
+    def game_agents(self) -> list[tuple[Any, Any]]:
+        """(agent id, policy id) for every agent of the env, in game order (sorted by ``str``); raises
+        ValueError where ``policy_mapping_fn`` fails or names a policy not in ``config.policies``."""
+        return list(policy_mapping(self, [aid for aid, _ in game_agents(self.env, self.env_config)]).items())
 
     @override(AlgorithmConfig)
     def multi_agent(self, *, policies=NotProvided, **kwargs) -> Self:

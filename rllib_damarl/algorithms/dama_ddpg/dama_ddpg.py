@@ -65,7 +65,6 @@ from rllib_damarl.integration import env_state
 from rllib_damarl.integration.env_config import DelayedEnvConfig
 from rllib_damarl.integration.env_factory import game_agents, make_env
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
-from rllib_damarl.integration.with_delays import policy_id_of
 
 REPLAY_BUFFER_SIZE = "replay_buffer_size"
 NUM_JOINT_UPDATES_LIFETIME = "num_joint_updates_lifetime"
@@ -372,10 +371,6 @@ class DAMADDPGConfig(SeededPoliciesConfig, AlgorithmConfig):
         return bool(self.sample_during_update)
 
     # -- the game: agents and their policies ----------------------------------------------------
-    def game_agents(self) -> list[tuple[Any, str]]:
-        """(agent id, policy id) for every agent of the env, in sorted agent order."""
-        return [(aid, policy_id_of(self, aid)) for aid, _ in game_agents(self.env, self.env_config)]
-
     def agents_of_policy(self) -> dict[str, list]:
         out: dict[str, list] = {pid: [] for pid in sorted(self.policies)}
         for aid, pid in self.game_agents():
@@ -447,12 +442,6 @@ class DAMADDPGConfig(SeededPoliciesConfig, AlgorithmConfig):
                     f"DAMADDPGConfig: agent {aid!r} has action space {space!r}; DAMA-DDPG's actors "
                     "emit Box (continuous) or Discrete actions (flatten others, e.g. MultiDiscrete "
                     "into one Discrete)"
-                )
-        for aid, pid in game:
-            if pid not in self.policies:
-                raise ValueError(
-                    f"DAMADDPGConfig: policy_mapping_fn maps agent {aid!r} to {pid!r}, which is not "
-                    f"in config.policies {sorted(map(str, self.policies))}"
                 )
         unused = set(self.policies) - {pid for _, pid in game}
         if unused:

@@ -49,9 +49,7 @@ from rllib_damarl.algorithms.dama_ppo.torch.dama_ppo_torch_rl_module import (
     DAMAPPOTorchRLModule,
 )
 from rllib_damarl.integration import env_state
-from rllib_damarl.integration.env_factory import game_agents
 from rllib_damarl.integration.multi_agent_config import SeededPoliciesConfig
-from rllib_damarl.integration.with_delays import policy_id_of
 
 logger = logging.getLogger(__name__)
 
@@ -121,10 +119,6 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
         return self
 
     # -- the game: agents and their policies ----------------------------------------------------
-    def game_agents(self) -> list[tuple[Any, Any]]:
-        """(agent id, policy id) for every agent of the env, in game order (sorted agent ids)."""
-        return [(aid, policy_id_of(self, aid)) for aid, _ in game_agents(self.env, self.env_config)]
-
     def centralized_policies(self) -> list:
         """The policies whose value function is centralized (after per-policy overrides)."""
         return [pid for pid in self.policies if self.get_config_for_module(pid).centralized_critic is True]
@@ -196,12 +190,7 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
         if errors:
             raise ValueError("DAMAPPOConfig: " + "; ".join(errors))
         if self.env is not None and self.policies:
-            for aid, pid in self.game_agents():
-                if pid not in self.policies:
-                    raise ValueError(
-                        f"DAMAPPOConfig: policy_mapping_fn maps agent {aid!r} to {pid!r}, which is not "
-                        f"in config.policies {sorted(map(str, self.policies))}"
-                    )
+            self.game_agents()  # checks policy_mapping_fn against the policies
 
     # -- RLlib hooks ----------------------------------------------------------------------------
     @override(PPOConfig)
