@@ -568,6 +568,10 @@ def test_validation_errors():
         DAMADDPGConfig().environment("damarl/mpe_spread").multi_agent(
             policies={"agent_0", "agent_1"}, policy_mapping_fn=lambda aid, *a, **k: aid
         ).validate()
+    with pytest.raises(ValueError, match=r"policy_mapping_fn failed for agent 'agent_0' with episode=None"):
+        base.copy(copy_frozen=False).multi_agent(
+            policy_mapping_fn=lambda aid, episode, **kw: episode.module_for(aid)
+        ).validate()
     with pytest.raises(ValueError, match=r"policies \['ghost'\] have no agents"):
         DAMADDPGConfig().environment("damarl/mpe_spread").multi_agent(
             policies={"agent_0", "agent_1", "agent_2", "ghost"}, policy_mapping_fn=lambda aid, *a, **k: aid

@@ -123,6 +123,10 @@ def test_the_four_variants_are_per_policy_switches():
             "add_default_connectors_to_learner_pipeline=True",
         ),
         (lambda c: c.multi_agent(policies=["agent_0", "agent_1"]), "maps agent 'agent_2' to 'agent_2'"),
+        (
+            lambda c: c.multi_agent(policy_mapping_fn=lambda aid, episode, **kw: episode.module_for(aid)),
+            "policy_mapping_fn failed for agent 'agent_0' with episode=None",
+        ),
         (lambda c: c.training(store_envs_in_checkpoints="yes"), "store_envs_in_checkpoints must be True or False"),
         (
             lambda c: c.training(store_envs_in_checkpoints=True).env_runners(env_runner_cls=MultiAgentEnvRunner),
@@ -138,6 +142,7 @@ def test_the_four_variants_are_per_policy_switches():
         "no-critic",
         "no-default-pieces",
         "mapping",
+        "mapping-needs-the-episode",
         "store-envs-switch",
         "store-envs-runner",
     ],
