@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 from rllib_damarl import DAMADDPGConfig, cli, with_delays
@@ -111,6 +112,8 @@ def test_envs_in_checkpoints_need_the_lean_path_and_envs_that_pickle():
         r"JointEnvRunner, the default\), got env_runner_cls=.*MultiAgentEnvRunner",
     ):
         game().training(store_envs_in_checkpoints=True).env_runners(env_runner_cls=MultiAgentEnvRunner).validate()
+    with pytest.raises(ValueError, match=r"store_envs_in_checkpoints needs the lean sampling path"):  # NumPy's True
+        game().training(store_envs_in_checkpoints=np.True_).env_runners(env_runner_cls=MultiAgentEnvRunner).validate()
 
     from rllib_damarl import DAMAPPOConfig
 

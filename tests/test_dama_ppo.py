@@ -709,6 +709,11 @@ def test_a_centralized_critic_refuses_modules_and_spaces_it_cannot_feed():
     assert layout == [[a, a, 18] for a in AGENTS]
     independent = spread(centralized_critic=False).get_multi_rl_module_spec(spaces={a: (box, act) for a in AGENTS})
     assert "joint_obs_dim" not in independent.rl_module_specs["agent_0"].model_config
+    numpy_switch = spread(centralized_critic=np.True_)  # a switch validate() accepts is the switch it says
+    numpy_switch.validate()
+    assert numpy_switch.centralized_policies() == list(AGENTS)
+    spec = numpy_switch.get_multi_rl_module_spec(spaces={a: (box, act) for a in AGENTS})
+    assert spec.rl_module_specs["agent_0"].model_config["joint_obs_dim"] == 3 * 18 + 2
 
 
 # -- where a centralized critic provably helps ------------------------------------------------

@@ -406,7 +406,7 @@ class DAMADDPGConfig(SeededPoliciesConfig, AlgorithmConfig):
                 "sample_during_update needs at least one remote env runner to sample while the learner "
                 "updates: config.env_runners(num_env_runners=1) (or more)"
             )
-        if self.store_envs_in_checkpoints is True and not (
+        if self.store_envs_in_checkpoints and not (
             isinstance(self.env_runner_cls, type) and issubclass(self.env_runner_cls, JointEnvRunner)
         ):
             errors.append(

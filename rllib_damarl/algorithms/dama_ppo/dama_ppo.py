@@ -121,7 +121,7 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
     # -- the game: agents and their policies ----------------------------------------------------
     def centralized_policies(self) -> list:
         """The policies whose value function is centralized (after per-policy overrides)."""
-        return [pid for pid in self.policies if self.get_config_for_module(pid).centralized_critic is True]
+        return [pid for pid in self.policies if bool(self.get_config_for_module(pid).centralized_critic)]
 
     @override(PPOConfig)
     def validate(self) -> None:
@@ -210,7 +210,7 @@ class DAMAPPOConfig(SeededPoliciesConfig, PPOConfig):
         specs = spec.rl_module_specs
         if kwargs.get("inference_only") or not self.is_multi_agent:
             return spec
-        central = [pid for pid in specs if self.get_config_for_module(pid).centralized_critic is True]
+        central = [pid for pid in specs if bool(self.get_config_for_module(pid).centralized_critic)]
         if not central or any(s.observation_space is None for s in specs.values()):
             return spec
         layout = []
