@@ -6,8 +6,9 @@
 # Run time on 2 CPUs: the pilot trained one variant for 74 min beside other jobs (docs/dama_ppo.md).
 # Settings: MAPPO's reference code's for MPE spread (marlbenchmark/on-policy, train_mpe_spread.sh and
 #   its defaults) where RLlib's PPO has the same knob: lr 7e-4, gamma 0.99, GAE lambda 0.95, clip 0.2,
-#   10 epochs over one minibatch of 3,200 env steps, gradient-norm clip 10, 2x64 hidden layers, no KL
-#   penalty. vf_clip_param is raised from RLlib's 10: RLlib clips the squared value error there, which
+#   10 epochs of minibatches of 3,200 rows (one per epoch in MAPPO; RLlib counts each agent's 3,328
+#   rows, its bootstrap rows included, so 11 minibatch steps), gradient-norm clip 10, 2x64 hidden
+#   layers, no KL penalty. vf_clip_param is raised from RLlib's 10: RLlib clips the squared value error there, which
 #   stops value learning at returns of MPE's scale. The Gaussian's log std is one learned parameter per
 #   action dimension (free_log_std), as in MAPPO's and CleanRL's code, not RLlib's default of a network
 #   output. No entropy bonus (entropy_coeff 0, as CleanRL's continuous-action PPO), not MAPPO's 0.01:
