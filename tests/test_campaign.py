@@ -850,6 +850,9 @@ def test_claims_in_words_name_what_tells_a_from_b():
     )
     assert report.claim_in_words(c) == "DAMA < MA"
     assert report.claim_in_words(report.Claim("q", "w", "success_rate", {"variant": "MA"}, 0.4, False)) == "MA < 0.4"
+    # The row names whose predators: their variants print bare.
+    c = report.Claim("q", "w", "prey_caught", {"k": 4, "predators": "DAMA"}, {"k": 4, "predators": "DDPG"})
+    assert report.claim_in_words(c) == "DAMA > DDPG"
 
 
 def test_a_cells_labels_print_bare_where_the_value_names_itself():
@@ -1623,3 +1626,7 @@ def test_kept_modules_replace_the_old_ones_only_once_in_place(tmp_path, monkeypa
         packing.unpack_modules(trial, crafted_tar([(pid, None), (f"{pid}/module_state.pkl", b"newer")]), tmp_path)
     assert (kept / "module_state.pkl").read_bytes() == b"new"
     assert sorted(p.name for p in kept.parent.iterdir()) == [pid]
+    # Only the keys asked for, in their order; ``bare`` labels without their key.
+    labels = {"delay_s": 0.6, "predators": "DDPG", "prey": "DAMA"}
+    assert label_text(labels, ["prey", "predators", "absent"], bare=("predators", "prey")) == "DAMA DDPG"
+    assert label_text(labels, ["delay_s"], bare=("predators",)) == "delay_s=0.6"

@@ -5,6 +5,7 @@ grouped by label: a cell's mean and interval, and the test of one cell against a
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -150,9 +151,11 @@ class Cells:
 SELF_NAMED = ("task", "variant", "algorithm", "run", "measure", "training delay")
 
 
-def label_text(labels: dict) -> str:
-    """A cell's labels as the tables print them ("navigation dt=0.2 k=4 DAMA")."""
-    return " ".join(str(v) if k in SELF_NAMED else f"{k}={v}" for k, v in labels.items())
+def label_text(labels: dict, keys: Iterable[str] | None = None, bare: tuple[str, ...] = ()) -> str:
+    """A cell's labels as the tables print them ("navigation dt=0.2 k=4 DAMA"): only ``keys`` (all by
+    default), and the labels in ``bare`` also without their key (where the row already names them)."""
+    shown = labels if keys is None else [k for k in keys if k in labels]
+    return " ".join(str(labels[k]) if k in (*SELF_NAMED, *bare) else f"{k}={labels[k]}" for k in shown)
 
 
 def curve_mean(cells: Cells, key: str, step: int, **labels) -> float | None:

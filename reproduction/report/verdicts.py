@@ -7,9 +7,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from reproduction.report.cells import SELF_NAMED, Cells, label_text
+from reproduction.report.cells import Cells, label_text
 from reproduction.report.comparisons import LEVEL, MIN_SEEDS, OURS, PAPER, VERDICTS, Comparison, Family
 from reproduction.report.tables import fmt
+
+# Labels a claim row already names ("predators" in "whose predators win"): a side prints their values bare.
+_ROLES = ("predators", "prey")
 
 VERDICT_RULE = (
     'Every comparison is a test. A claim "A is better than B" compares the two cells\' seed means: their '
@@ -107,20 +110,14 @@ def prose_comparisons_table(family: Family, name: str) -> list[str]:
     ]
 
 
-def _side(labels: dict, keys: list[str]) -> str:
-    """The labels ``keys`` of one side, as :func:`label_text` prints them (the row says whose predators)."""
-    return " ".join(
-        str(labels[k]) if k in (*SELF_NAMED, "predators", "prey") else f"{k}={labels[k]}" for k in keys if k in labels
-    )
-
-
 def claim_in_words(c: Claim) -> str:
     """ "A > B" (or "<" where lower is better) in the labels that tell A from B."""
     op = ">" if c.higher_is_better else "<"
     if not isinstance(c.b, dict):
         return f"{label_text(c.a)} {op} {c.b:g}"
     diff = [k for k in dict.fromkeys([*c.a, *c.b]) if c.a.get(k) != c.b.get(k)]
-    return f"{_side(c.a, diff)} {op} {_side(c.b, diff)}"
+    # The row says whose predators and prey these are.
+    return f"{label_text(c.a, diff, _ROLES)} {op} {label_text(c.b, diff, _ROLES)}"
 
 
 def verdict_summary(cells: Cells, claims: list[Claim], whose: str = "paper's claim") -> list[str]:
