@@ -70,7 +70,11 @@ def report_sections() -> dict[str, str]:
 
 def in_short(section: str) -> tuple[int, int, int, int] | None:
     """(comparisons, hold, do not hold, inconclusive) from a section's "In short" line, or None where the
-    section has none or a comparison is still pending (its campaign is not finished: no README row yet)."""
+    section has none or its campaign is not finished ("14 of 31 trials finished", or a comparison still
+    pending): no README row yet, as interim verdicts change with every trial."""
+    finished = re.search(r"^(\d+) of (\d+) trials finished", section, flags=re.M)
+    if finished is not None and finished[1] != finished[2]:
+        return None
     found = re.search(r"\*\*In short\*\* \(by the verdict rule, over the (\d+) comparisons[^)]*\): (.*)", section)
     if found is None:
         return None
