@@ -859,6 +859,10 @@ def test_a_cells_labels_print_bare_where_the_value_names_itself():
     assert label_text({"task": "navigation", "dt": 0.2, "k": 4, "variant": "DAMA"}) == "navigation dt=0.2 k=4 DAMA"
     assert label_text({"delay_s": 0.6, "predators": "DDPG", "prey": "DAMA"}) == "delay_s=0.6 predators=DDPG prey=DAMA"
     assert label_text({"measure": "equal env steps", "k": 1, "algorithm": "DAMA-PPO"}) == "equal env steps k=1 DAMA-PPO"
+    # Only the keys asked for, in their order; ``bare`` labels without their key.
+    labels = {"delay_s": 0.6, "predators": "DDPG", "prey": "DAMA"}
+    assert label_text(labels, ["prey", "predators", "absent"], bare=("predators", "prey")) == "DAMA DDPG"
+    assert label_text(labels, ["delay_s"], bare=("predators",)) == "delay_s=0.6"
 
 
 # -- running: resume, result files, markers -----------------------------------------------------------
@@ -1626,7 +1630,3 @@ def test_kept_modules_replace_the_old_ones_only_once_in_place(tmp_path, monkeypa
         packing.unpack_modules(trial, crafted_tar([(pid, None), (f"{pid}/module_state.pkl", b"newer")]), tmp_path)
     assert (kept / "module_state.pkl").read_bytes() == b"new"
     assert sorted(p.name for p in kept.parent.iterdir()) == [pid]
-    # Only the keys asked for, in their order; ``bare`` labels without their key.
-    labels = {"delay_s": 0.6, "predators": "DDPG", "prey": "DAMA"}
-    assert label_text(labels, ["prey", "predators", "absent"], bare=("predators", "prey")) == "DAMA DDPG"
-    assert label_text(labels, ["delay_s"], bare=("predators",)) == "delay_s=0.6"

@@ -116,7 +116,6 @@ def claim_in_words(c: Claim) -> str:
     if not isinstance(c.b, dict):
         return f"{label_text(c.a)} {op} {c.b:g}"
     diff = [k for k in dict.fromkeys([*c.a, *c.b]) if c.a.get(k) != c.b.get(k)]
-    # The row says whose predators and prey these are.
     return f"{label_text(c.a, diff, _ROLES)} {op} {label_text(c.b, diff, _ROLES)}"
 
 
