@@ -129,6 +129,10 @@ README_HEADLINES = {
         "Delay models, under every test delay",
         "DAMA random k in [0, 4] > DAMA k=2",
     ),
+    "dama-ppo-issue-34-not-in-the-paper-delay-aware-mappo-on-navigation-dt-02-s": (
+        "DAMA-PPO, navigation k=1 and k=4",
+        "DAMA-PPO > MA-PPO",
+    ),
 }
 
 

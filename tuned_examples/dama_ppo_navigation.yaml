@@ -1,9 +1,18 @@
 # DAMA-PPO on cooperative navigation (damarl/mpe_spread, 3 agents, dt 0.2 s) with a 1-step action
 # delay: the four variants DAMA-PPO, MA-PPO, DA-PPO and PPO (centralized_critic x aware), seed 0.
-# Expected result: none yet for the variants (issue 34's campaign measures them). The budget, 2M env
-#   steps, is the pilot's (DAMA-PPO, k=4, seed 0: its greedy return had not flattened by 2M; the numbers:
+# Expected result (issue 34's campaign, `python -m reproduction run dama-ppo`: DAMA-PPO, MA-PPO and DA-PPO
+#   at k=1 and k=4, 5 seeds each; greedy team return of the final 100-episode evaluation, k=1):
+#   measured: docs/data/reproduction/dama-ppo/navigation-dt0.2-DAMA-PPO-k1-s*.json final_eval.team_return.mean = -23.60 (n=5)
+#   measured: docs/data/reproduction/dama-ppo/navigation-dt0.2-MA-PPO-k1-s*.json final_eval.team_return.mean = -30.67 (n=5)
+#   measured: docs/data/reproduction/dama-ppo/navigation-dt0.2-DA-PPO-k1-s*.json final_eval.team_return.mean = -23.67 (n=5)
+#   reported (DAMA-PPO, navigation k=1 and k=4): P(DAMA-PPO > MA-PPO) = 1.00 [1.00, 1.00]
+#   Delay awareness pays (DAMA-PPO > MA-PPO holds at k=1 and k=4), the centralized value function shows no
+#   gain over independent delay-aware PPO (DAMA-PPO > DA-PPO inconclusive at both): docs/dama_ppo.md,
+#   "Results". The variant PPO (neither) was not in the campaign. The budget, 2M env steps, is the
+#   pilot's (DAMA-PPO, k=4, seed 0: its greedy return had not flattened by 2M; the numbers:
 #   docs/dama_ppo.md, "The tuned example's settings").
-# Run time on 2 CPUs: the pilot trained one variant for 74 min beside other jobs (docs/dama_ppo.md).
+# Run time on 2 CPUs: one variant, one seed took 22 to 77 min in the campaign, two trials at a time
+#   (docs/reproduction.md, "DAMA-PPO"; the machine's speed varied between sessions: docs/dama_ppo.md).
 # Settings: MAPPO's reference code's for MPE spread (marlbenchmark/on-policy, train_mpe_spread.sh and
 #   its defaults) where RLlib's PPO has the same knob: lr 7e-4, gamma 0.99, GAE lambda 0.95, clip 0.2,
 #   10 epochs of minibatches of 3,200 rows (one per epoch in MAPPO; RLlib counts each agent's 3,328
