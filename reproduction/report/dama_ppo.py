@@ -193,9 +193,10 @@ def comparison_lines(m: Measured) -> list[str]:
         "### DAMA-PPO against DAMA-DDPG",
         "",
         "DAMA-DDPG's numbers are Fig. 5's runs of the same cell (navigation, dt 0.2 s, delay-aware, same k; the "
-        "paper preset, 625k env steps, the serial loop). Wall times are this machine's, beside whatever else ran "
-        "(the campaigns ran one or two trials at a time): they compare the algorithms as run here, not their "
-        "floors.",
+        "paper preset, 625k env steps, the serial loop). Wall times are those of the 2-CPU machines the trials ran "
+        "on (each result file's `machine`; their speed differed between sessions, `docs/dama_ppo.md`), beside "
+        "whatever else ran (the campaigns ran one or two trials at a time): they compare the algorithms as run "
+        "here, not their floors.",
         "",
         *lines,
     ]
